@@ -1,0 +1,1 @@
+//! asha-operator: the operator station's bridge to the robot.

@@ -1,0 +1,1 @@
+//! asha-server: the robot-side teleoperation server (IK, servo buses, control loop, transport).

@@ -1,0 +1,1 @@
+//! End-to-end tests: spawn the real binaries on loopback, plus the tidy checks.

@@ -1,0 +1,1 @@
+//! Test-support library for the end-to-end crate (binary location, temp configs).
