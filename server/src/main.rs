@@ -1,7 +1,32 @@
 //! `asha-server`: command-line entry point.
 //!
 //! Run with `cargo run --release -p asha-server -- --help`.
+//! Each subcommand lives in the library; this file only parses flags and maps errors to exit codes.
+
+use clap::{Parser, Subcommand};
+
+/// The asha robot-side teleoperation server.
+#[derive(Debug, Parser)]
+#[command(name = "asha-server", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {}
+}
 
 fn main() -> std::process::ExitCode {
-    std::process::ExitCode::SUCCESS
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("asha-server: {error:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
 }
