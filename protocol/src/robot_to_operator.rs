@@ -1,0 +1,491 @@
+//! Messages the robot sends to the operator station and to observers.
+//!
+//! Streams: joint state, fingertip pressure, IK status, base state and base command, status/health,
+//! events, command replies; video and audio are binary (see [`crate::media`]).
+
+use serde::{Deserialize, Serialize};
+
+use crate::header::Header;
+use crate::validate::{ValidationError, check_finite, check_identifier, check_len, check_range};
+
+/// Largest number of joints in one joint-state message.
+pub const MAX_JOINTS: usize = 128;
+/// Largest number of entries in any status list (faults, watchdogs, buses, stages, echoes).
+pub const MAX_STATUS_ENTRIES: usize = 256;
+/// Longest free-text field (joint names, messages).
+pub const MAX_TEXT_LEN: usize = 512;
+
+/// A joint's health condition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum HealthFlag {
+    /// The last read timed out.
+    Timeout,
+    /// Replies failed their checksum.
+    ChecksumErrors,
+    /// The servo reports overheating, or the temperature is above the warning threshold.
+    Overheat,
+    /// The servo reports overload, or the load is above the warning threshold.
+    Overload,
+    /// Input voltage out of range.
+    Voltage,
+    /// The joint is derated (reduced speed) by the safety filter.
+    Derated,
+    /// The joint is disabled by the safety filter.
+    Disabled,
+    /// The state is older than a few control cycles.
+    Stale,
+    /// Torque is off.
+    TorqueOff,
+}
+
+/// One joint's measured and commanded state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointSample {
+    /// Joint name as in the robot description (e.g. `R_elbow_pitch_joint`).
+    pub name: String,
+    /// Measured position, radians (metres for prismatic joints).
+    pub position: f64,
+    /// Measured velocity, rad/s.
+    pub velocity: f64,
+    /// Load as a signed fraction of the servo's maximum torque, `-1..=1`.
+    pub effort: f64,
+    /// Servo temperature, °C.
+    pub temperature_c: f64,
+    /// Health conditions; empty when healthy.
+    pub health: Vec<HealthFlag>,
+    /// The position the safety filter last commanded, radians.
+    pub commanded: f64,
+}
+
+/// Every joint's state, sampled in one control step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointState {
+    /// Common header.
+    pub header: Header,
+    /// Joints in configuration order.
+    pub joints: Vec<JointSample>,
+}
+
+/// One fingertip pressure pad.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PressurePad {
+    /// Calibrated force, grams (0..=5000).
+    pub grams: f64,
+    /// Raw Maestro reading, 0..=1023.
+    pub raw: u16,
+}
+
+/// The ten fingertip pads, per hand in the order thumb, index, middle, ring, pinky.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FingertipPressure {
+    /// Common header.
+    pub header: Header,
+    /// Left hand pads.
+    pub left: [PressurePad; 5],
+    /// Right hand pads.
+    pub right: [PressurePad; 5],
+}
+
+/// What the IK solver achieved for one arm in one step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IkArmStatus {
+    /// 0 = no solution (held), 1 = loose tolerance only, 2 = tight tolerance met.
+    pub stage: u8,
+    /// Remaining position error, metres.
+    pub position_error_m: f64,
+    /// Remaining orientation error, radians.
+    pub orientation_error_rad: f64,
+    /// Solve time, microseconds.
+    pub solve_time_us: f64,
+    /// The step was shortened by the per-step joint jump limit.
+    pub limited: bool,
+    /// The target was outside the workspace and clamped onto it.
+    pub clamped: bool,
+    /// False when the arm had no valid target this step.
+    pub active: bool,
+}
+
+/// IK status of both arms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IkStatus {
+    /// Common header.
+    pub header: Header,
+    /// Left arm.
+    pub left: IkArmStatus,
+    /// Right arm.
+    pub right: IkArmStatus,
+}
+
+/// Mobile base state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum BaseMode {
+    /// Not moving; commands are zero.
+    Stopped,
+    /// Following the pedals.
+    Driving,
+    /// Stopping because the pedals went stale or the deadman was released.
+    Braking,
+}
+
+/// Differential-drive base odometry and velocity.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BaseState {
+    /// Common header.
+    pub header: Header,
+    /// Odometry x, metres.
+    pub x_m: f64,
+    /// Odometry y, metres.
+    pub y_m: f64,
+    /// Odometry heading, radians.
+    pub theta_rad: f64,
+    /// Linear velocity, m/s.
+    pub linear_mps: f64,
+    /// Angular velocity, rad/s.
+    pub angular_radps: f64,
+    /// Mode.
+    pub mode: BaseMode,
+}
+
+/// The velocity command the robot sends to its base controller (for an external base, e.g. a
+/// ROS 2 base behind a Zenoh bridge).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BaseCommand {
+    /// Common header.
+    pub header: Header,
+    /// Linear velocity, m/s (forward positive).
+    pub linear_mps: f64,
+    /// Angular velocity, rad/s (counter-clockwise positive).
+    pub angular_radps: f64,
+    /// False means stop now.
+    pub enabled: bool,
+}
+
+/// Robot operating mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum RobotMode {
+    /// No pilot: holding.
+    Idle,
+    /// Ramping from the measured pose to the commanded one.
+    SoftStart,
+    /// Following the pilot.
+    Teleop,
+    /// Holding the current pose (stale input or requested).
+    Hold,
+    /// Moving slowly to the rest pose.
+    Parking,
+    /// At rest.
+    Parked,
+    /// Emergency stop latched.
+    EStop,
+    /// Torque off.
+    TorqueOff,
+}
+
+/// Freshness of one input stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum WatchdogState {
+    /// Never received.
+    Waiting,
+    /// Recent.
+    Fresh,
+    /// Older than the hold threshold.
+    Stale,
+    /// Older than the park threshold.
+    Lost,
+}
+
+/// One input stream's watchdog entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StreamHealth {
+    /// Stream name (`trackers`, `hmd`, `gloves`, `pedals`, `face`, …).
+    pub stream: String,
+    /// Watchdog state.
+    pub state: WatchdogState,
+    /// Age of the latest accepted sample, milliseconds (absent if never received).
+    pub age_ms: Option<f64>,
+    /// Samples accepted.
+    pub accepted: u64,
+    /// Samples rejected (decode or validation errors).
+    pub rejected: u64,
+    /// Latest accepted rate, samples per second.
+    pub rate_hz: f64,
+}
+
+/// An active fault.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fault {
+    /// Stable machine-readable code (e.g. `overheat`, `bus_timeout`).
+    pub code: String,
+    /// The joint or device concerned, if any.
+    pub source: Option<String>,
+    /// Human-readable description.
+    pub message: String,
+}
+
+/// One servo bus's counters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BusStatistics {
+    /// Bus name from the hardware config.
+    pub name: String,
+    /// Transactions attempted.
+    pub transactions: u64,
+    /// Timeouts.
+    pub timeouts: u64,
+    /// Checksum or framing errors.
+    pub checksum_errors: u64,
+    /// Retries made.
+    pub retries: u64,
+    /// Bus cycles per second achieved.
+    pub cycle_hz: f64,
+}
+
+/// Latency percentiles of one pipeline stage, microseconds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageLatency {
+    /// Stage name (`ik`, `bus_write`, `bus_read`, `step`, `input_to_write`, …).
+    pub stage: String,
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Maximum.
+    pub max_us: f64,
+}
+
+/// The robot's echo of one client's latest heartbeat, for round-trip and clock-offset estimates
+/// (NTP style: offset ≈ ((robot_rx − client_tx) + (robot_tx − client_rx)) / 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeartbeatEcho {
+    /// The client.
+    pub client_id: String,
+    /// The heartbeat's sequence number.
+    pub client_seq: u64,
+    /// The heartbeat's `stamp_us` (client clock).
+    pub client_stamp_us: u64,
+    /// When the robot received it (robot clock), µs since the epoch.
+    pub robot_rx_us: u64,
+}
+
+/// Status and health, published at ≥ 10 Hz and served by the status queryable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    /// Common header.
+    pub header: Header,
+    /// Robot identifier.
+    pub robot_id: String,
+    /// Operating mode.
+    pub mode: RobotMode,
+    /// Client currently in control, if any.
+    pub pilot: Option<String>,
+    /// Per input stream watchdog.
+    pub watchdogs: Vec<StreamHealth>,
+    /// Active faults.
+    pub faults: Vec<Fault>,
+    /// Per-bus counters.
+    pub buses: Vec<BusStatistics>,
+    /// Per-stage latency.
+    pub latency: Vec<StageLatency>,
+    /// Latest heartbeat per client.
+    pub echoes: Vec<HeartbeatEcho>,
+    /// Whether a recording is running.
+    pub recording: bool,
+}
+
+/// Severity of an event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum EventLevel {
+    /// Informational.
+    Info,
+    /// Something degraded.
+    Warn,
+    /// Something failed.
+    Error,
+}
+
+/// A log-worthy event (mode change, fault raised or cleared, operator joined).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Common header.
+    pub header: Header,
+    /// Severity.
+    pub level: EventLevel,
+    /// Subsystem (`safety`, `bus`, `transport`, …).
+    pub source: String,
+    /// Description.
+    pub message: String,
+}
+
+/// The outcome of a command.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum CommandOutcome {
+    /// Done.
+    Accepted,
+    /// Refused, with a machine-readable code and a reason.
+    Rejected {
+        /// Stable code: `not_pilot`, `version_mismatch`, `invalid`, `busy`, `unsupported`, `estop_latched`.
+        code: String,
+        /// Human-readable reason.
+        reason: String,
+    },
+}
+
+/// Reply to a [`crate::operator_to_robot::CommandRequest`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandReply {
+    /// Common header.
+    pub header: Header,
+    /// The requesting client.
+    pub client_id: String,
+    /// The request's `request_id`.
+    pub request_id: u64,
+    /// Outcome.
+    pub outcome: CommandOutcome,
+}
+
+fn check_text(field: &'static str, text: &str) -> Result<(), ValidationError> {
+    check_len(field, text.len(), MAX_TEXT_LEN)
+}
+
+impl JointState {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        check_len("joints", self.joints.len(), MAX_JOINTS)?;
+        for joint in &self.joints {
+            check_text("joints.name", &joint.name)?;
+            check_finite("joints.position", joint.position)?;
+            check_finite("joints.velocity", joint.velocity)?;
+            check_range("joints.effort", joint.effort, -1.0, 1.0)?;
+            check_range("joints.temperature_c", joint.temperature_c, -40.0, 200.0)?;
+            check_len("joints.health", joint.health.len(), 16)?;
+            check_finite("joints.commanded", joint.commanded)?;
+        }
+        Ok(())
+    }
+}
+
+impl FingertipPressure {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        for pad in self.left.iter().chain(&self.right) {
+            check_range("pads.grams", pad.grams, 0.0, 5000.0)?;
+            check_range("pads.raw", f64::from(pad.raw), 0.0, 1023.0)?;
+        }
+        Ok(())
+    }
+}
+
+impl IkArmStatus {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_range("stage", f64::from(self.stage), 0.0, 2.0)?;
+        check_range("position_error_m", self.position_error_m, 0.0, 100.0)?;
+        check_range(
+            "orientation_error_rad",
+            self.orientation_error_rad,
+            0.0,
+            10.0,
+        )?;
+        check_range("solve_time_us", self.solve_time_us, 0.0, 1e9)
+    }
+}
+
+impl IkStatus {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        self.left.validate()?;
+        self.right.validate()
+    }
+}
+
+impl BaseState {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        check_range("x_m", self.x_m, -1e6, 1e6)?;
+        check_range("y_m", self.y_m, -1e6, 1e6)?;
+        check_range("theta_rad", self.theta_rad, -10.0, 10.0)?;
+        check_range("linear_mps", self.linear_mps, -10.0, 10.0)?;
+        check_range("angular_radps", self.angular_radps, -20.0, 20.0)
+    }
+}
+
+impl BaseCommand {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        check_range("linear_mps", self.linear_mps, -10.0, 10.0)?;
+        check_range("angular_radps", self.angular_radps, -20.0, 20.0)
+    }
+}
+
+impl Status {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        check_identifier("robot_id", &self.robot_id)?;
+        if let Some(pilot) = &self.pilot {
+            check_identifier("pilot", pilot)?;
+        }
+        check_len("watchdogs", self.watchdogs.len(), MAX_STATUS_ENTRIES)?;
+        check_len("faults", self.faults.len(), MAX_STATUS_ENTRIES)?;
+        check_len("buses", self.buses.len(), MAX_STATUS_ENTRIES)?;
+        check_len("latency", self.latency.len(), MAX_STATUS_ENTRIES)?;
+        check_len("echoes", self.echoes.len(), MAX_STATUS_ENTRIES)?;
+        for watchdog in &self.watchdogs {
+            check_text("watchdogs.stream", &watchdog.stream)?;
+            if let Some(age_ms) = watchdog.age_ms {
+                check_range("watchdogs.age_ms", age_ms, 0.0, 1e12)?;
+            }
+            check_range("watchdogs.rate_hz", watchdog.rate_hz, 0.0, 1e6)?;
+        }
+        for fault in &self.faults {
+            check_text("faults.code", &fault.code)?;
+            check_text("faults.message", &fault.message)?;
+            if let Some(source) = &fault.source {
+                check_text("faults.source", source)?;
+            }
+        }
+        for bus in &self.buses {
+            check_text("buses.name", &bus.name)?;
+            check_range("buses.cycle_hz", bus.cycle_hz, 0.0, 1e6)?;
+        }
+        for stage in &self.latency {
+            check_text("latency.stage", &stage.stage)?;
+            for value in [stage.p50_us, stage.p99_us, stage.max_us] {
+                check_range("latency", value, 0.0, 1e12)?;
+            }
+        }
+        for echo in &self.echoes {
+            check_identifier("echoes.client_id", &echo.client_id)?;
+        }
+        Ok(())
+    }
+}
+
+impl Event {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        check_text("source", &self.source)?;
+        check_text("message", &self.message)
+    }
+}
+
+impl CommandReply {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        check_identifier("client_id", &self.client_id)?;
+        if let CommandOutcome::Rejected { code, reason } = &self.outcome {
+            check_text("outcome.code", code)?;
+            check_text("outcome.reason", reason)?;
+        }
+        Ok(())
+    }
+}
