@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Installs the system packages the build needs when they are missing (Debian/Ubuntu).
+# Sourced by ./test.sh and ./demo.sh; logic beyond package installation lives in Rust.
+set -euo pipefail
+
+asha_missing_packages() {
+  local missing=()
+  command -v cmake >/dev/null 2>&1 || missing+=(cmake)
+  command -v nasm >/dev/null 2>&1 || missing+=(nasm)
+  command -v pkg-config >/dev/null 2>&1 || missing+=(pkg-config)
+  command -v cc >/dev/null 2>&1 || missing+=(build-essential)
+  printf '%s\n' "${missing[@]}"
+}
+
+asha_setup() {
+  if ! command -v cargo >/dev/null 2>&1; then
+    echo "asha: cargo not found; install a Rust toolchain (https://rustup.rs) first" >&2
+    exit 1
+  fi
+  local missing
+  missing=$(asha_missing_packages | tr '\n' ' ' | sed 's/ *$//')
+  [ -z "$missing" ] && return 0
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "asha: installing system packages: $missing" >&2
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    # shellcheck disable=SC2086
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing >/dev/null
+  else
+    echo "asha: missing system packages: $missing" >&2
+    echo "asha: run: sudo apt-get install -y $missing" >&2
+    exit 1
+  fi
+}
