@@ -1,0 +1,345 @@
+//! The bridge from Zenoh callbacks to the control thread: latest-value slots, counters, commands.
+//!
+//! Zenoh delivers samples on its own threads; each sample is decoded and validated here, then
+//! swapped into a latest-value slot (a stale setpoint is overwritten, never queued) and the control
+//! thread is woken.
+//! Only the pilot's samples are accepted: every operator sample carries its client id as the Zenoh
+//! attachment, and samples from anyone else are counted and dropped.
+//! Nothing here blocks the control thread: slots are lock-free swaps, commands a bounded channel.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::Thread;
+
+use arc_swap::ArcSwapOption;
+use asha_protocol::codec::{DecodeError, Message};
+use asha_protocol::operator_to_robot::{
+    Calibration, CommandRequest, FaceFrame, GloveFrame, Heartbeat, HmdPose, OperatorHello, PedalFrame,
+    TrackerFrame,
+};
+use asha_protocol::robot_to_operator::HeartbeatEcho;
+
+/// Capacity of the command queue; a full queue rejects the command with `busy`.
+pub const COMMAND_QUEUE: usize = 64;
+
+/// A sample accepted into a slot.
+#[derive(Debug)]
+pub struct Received<T> {
+    /// The decoded, validated message.
+    pub value: T,
+    /// When it arrived, monotonic µs.
+    pub rx_us: u64,
+}
+
+/// Counters of one input stream, readable from any thread.
+#[derive(Debug, Default)]
+pub struct StreamCounters {
+    /// Samples accepted.
+    pub accepted: AtomicU64,
+    /// Samples that failed to decode or validate.
+    pub rejected: AtomicU64,
+    /// Samples from a client that is not the pilot.
+    pub not_pilot: AtomicU64,
+    /// Samples older than the latest accepted one.
+    pub out_of_order: AtomicU64,
+}
+
+/// Why an input sample was dropped.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IngestError {
+    /// Failed to decode or validate.
+    #[error(transparent)]
+    Decode(#[from] DecodeError),
+    /// Sent by a client that does not hold control (or carried no client id).
+    #[error("sample from {sender:?}, who is not the pilot")]
+    NotPilot {
+        /// The attachment's client id, if any.
+        sender: Option<String>,
+    },
+    /// Its sequence number is not newer than the latest accepted.
+    #[error("sample seq {seq} is older than {latest}")]
+    OutOfOrder {
+        /// The sample's sequence number.
+        seq: u64,
+        /// The latest accepted sequence number.
+        latest: u64,
+    },
+}
+
+/// A latest-value slot for one stream.
+#[derive(Debug)]
+pub struct Slot<T> {
+    latest: ArcSwapOption<Received<T>>,
+    /// The stream's counters.
+    pub counters: StreamCounters,
+}
+
+impl<T> Default for Slot<T> {
+    fn default() -> Self {
+        Self { latest: ArcSwapOption::empty(), counters: StreamCounters::default() }
+    }
+}
+
+impl<T> Slot<T> {
+    /// The latest accepted sample, if any.
+    pub fn latest(&self) -> Option<Arc<Received<T>>> {
+        self.latest.load_full()
+    }
+
+    /// Forgets the latest sample (after the pilot changes).
+    pub fn clear(&self) {
+        self.latest.store(None);
+    }
+}
+
+/// A command to be carried out by the control thread.
+#[derive(Debug, Clone)]
+pub struct QueuedCommand {
+    /// The request.
+    pub request: CommandRequest,
+    /// When it arrived, monotonic µs.
+    pub rx_us: u64,
+}
+
+/// Everything the operator side sends, as the control thread sees it.
+#[derive(Debug)]
+pub struct InputHub {
+    /// Wrist and chest trackers.
+    pub trackers: Slot<TrackerFrame>,
+    /// Headset pose.
+    pub hmd: Slot<HmdPose>,
+    /// Glove flex.
+    pub gloves: Slot<GloveFrame>,
+    /// Pedals.
+    pub pedals: Slot<PedalFrame>,
+    /// Face weights.
+    pub face: Slot<FaceFrame>,
+    /// Operator calibration.
+    pub calibration: Slot<Calibration>,
+    /// Counters of hello, heartbeat and command samples.
+    pub session_counters: StreamCounters,
+    pilot: Mutex<Option<String>>,
+    operators: Mutex<BTreeMap<String, OperatorInfo>>,
+    commands_tx: SyncSender<QueuedCommand>,
+    commands_rx: Mutex<Option<Receiver<QueuedCommand>>>,
+    waker: OnceLock<Thread>,
+    pilot_generation: AtomicU64,
+}
+
+/// What the robot knows about one client.
+#[derive(Debug, Clone, Default)]
+pub struct OperatorInfo {
+    /// Its liveliness token is present.
+    pub alive: bool,
+    /// Its latest hello.
+    pub hello: Option<OperatorHello>,
+    /// Its latest heartbeat, for the status echo.
+    pub echo: Option<HeartbeatEcho>,
+}
+
+impl Default for InputHub {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn decode_counted<M: Message>(counters: &StreamCounters, payload: &[u8]) -> Result<M, IngestError> {
+    asha_protocol::decode::<M>(payload).map_err(|error| {
+        counters.rejected.fetch_add(1, Ordering::Relaxed);
+        IngestError::Decode(error)
+    })
+}
+
+impl InputHub {
+    /// An empty hub.
+    pub fn new() -> Self {
+        let (commands_tx, commands_rx) = sync_channel(COMMAND_QUEUE);
+        Self {
+            trackers: Slot::default(),
+            hmd: Slot::default(),
+            gloves: Slot::default(),
+            pedals: Slot::default(),
+            face: Slot::default(),
+            calibration: Slot::default(),
+            session_counters: StreamCounters::default(),
+            pilot: Mutex::new(None),
+            operators: Mutex::new(BTreeMap::new()),
+            commands_tx,
+            commands_rx: Mutex::new(Some(commands_rx)),
+            waker: OnceLock::new(),
+            pilot_generation: AtomicU64::new(0),
+        }
+    }
+
+    /// Registers the control thread so that fresh samples wake it.
+    pub fn set_waker(&self, thread: Thread) {
+        let _ = self.waker.set(thread);
+    }
+
+    /// Takes the receiving end of the command queue (once, by the control thread).
+    pub fn take_command_receiver(&self) -> Option<Receiver<QueuedCommand>> {
+        self.commands_rx.lock().ok().and_then(|mut guard| guard.take())
+    }
+
+    fn wake(&self) {
+        if let Some(thread) = self.waker.get() {
+            thread.unpark();
+        }
+    }
+
+    /// The client holding control.
+    pub fn pilot(&self) -> Option<String> {
+        self.pilot.lock().map(|guard| guard.clone()).unwrap_or(None)
+    }
+
+    /// Bumped every time the pilot changes; the control thread soft-starts on a change.
+    pub fn pilot_generation(&self) -> u64 {
+        self.pilot_generation.load(Ordering::Acquire)
+    }
+
+    /// Whether the pilot's liveliness token is present.
+    pub fn pilot_alive(&self) -> bool {
+        let Some(pilot) = self.pilot() else { return false };
+        self.operators.lock().map(|ops| ops.get(&pilot).is_some_and(|info| info.alive)).unwrap_or(false)
+    }
+
+    /// Snapshot of the known clients.
+    pub fn operators(&self) -> BTreeMap<String, OperatorInfo> {
+        self.operators.lock().map(|ops| ops.clone()).unwrap_or_default()
+    }
+
+    fn set_pilot(&self, pilot: Option<String>) {
+        if let Ok(mut guard) = self.pilot.lock() {
+            if *guard != pilot {
+                *guard = pilot;
+                self.pilot_generation.fetch_add(1, Ordering::AcqRel);
+                self.trackers.clear();
+                self.hmd.clear();
+                self.gloves.clear();
+                self.pedals.clear();
+                self.face.clear();
+            }
+        }
+        self.wake();
+    }
+
+    /// Gives control to `client` if nobody else holds it. Returns the current pilot on refusal.
+    pub fn take_control(&self, client: &str) -> Result<(), String> {
+        let current = self.pilot();
+        match current {
+            Some(pilot) if pilot != client && self.pilot_alive() => Err(pilot),
+            _ => {
+                self.set_pilot(Some(client.to_owned()));
+                Ok(())
+            }
+        }
+    }
+
+    /// Releases control if `client` holds it.
+    pub fn release_control(&self, client: &str) -> bool {
+        if self.pilot().as_deref() == Some(client) {
+            self.set_pilot(None);
+            true
+        } else {
+            false
+        }
+    }
+
+    /// A client's liveliness token appeared or disappeared.
+    pub fn operator_liveliness(&self, client: &str, alive: bool) {
+        if let Ok(mut ops) = self.operators.lock() {
+            ops.entry(client.to_owned()).or_default().alive = alive;
+        }
+        if !alive && self.pilot().as_deref() == Some(client) {
+            // The pilot is gone: the control thread sees no pilot and holds.
+            self.set_pilot(None);
+        }
+        self.wake();
+    }
+
+    fn check_pilot(&self, counters: &StreamCounters, sender: Option<&str>) -> Result<(), IngestError> {
+        let pilot = self.pilot();
+        if sender.is_some() && pilot.as_deref() == sender {
+            Ok(())
+        } else {
+            counters.not_pilot.fetch_add(1, Ordering::Relaxed);
+            Err(IngestError::NotPilot { sender: sender.map(str::to_owned) })
+        }
+    }
+
+    fn store<M: Message>(&self, slot: &Slot<M>, message: M, rx_us: u64) -> Result<(), IngestError> {
+        if let Some(latest) = slot.latest.load().as_ref() {
+            let latest_seq = latest.value.header().seq;
+            let seq = message.header().seq;
+            // A much smaller sequence number means the sender restarted; accept it.
+            if seq <= latest_seq && latest_seq - seq < 1_000 {
+                slot.counters.out_of_order.fetch_add(1, Ordering::Relaxed);
+                return Err(IngestError::OutOfOrder { seq, latest: latest_seq });
+            }
+        }
+        slot.latest.store(Some(Arc::new(Received { value: message, rx_us })));
+        slot.counters.accepted.fetch_add(1, Ordering::Relaxed);
+        self.wake();
+        Ok(())
+    }
+
+    /// Decodes, checks and stores a pilot stream sample.
+    pub fn ingest<M: Message>(
+        &self,
+        slot: &Slot<M>,
+        payload: &[u8],
+        sender: Option<&str>,
+        rx_us: u64,
+    ) -> Result<(), IngestError> {
+        let message = decode_counted::<M>(&slot.counters, payload)?;
+        self.check_pilot(&slot.counters, sender)?;
+        self.store(slot, message, rx_us)
+    }
+
+    /// Handles a hello sample from any client.
+    pub fn ingest_hello(&self, payload: &[u8]) -> Result<OperatorHello, IngestError> {
+        let hello = decode_counted::<OperatorHello>(&self.session_counters, payload)?;
+        self.session_counters.accepted.fetch_add(1, Ordering::Relaxed);
+        if let Ok(mut ops) = self.operators.lock() {
+            ops.entry(hello.client_id.clone()).or_default().hello = Some(hello.clone());
+        }
+        Ok(hello)
+    }
+
+    /// Handles a heartbeat from any client: remembered for the status echo.
+    pub fn ingest_heartbeat(&self, payload: &[u8], rx_wall_us: u64) -> Result<(), IngestError> {
+        let heartbeat = decode_counted::<Heartbeat>(&self.session_counters, payload)?;
+        self.session_counters.accepted.fetch_add(1, Ordering::Relaxed);
+        if let Ok(mut ops) = self.operators.lock() {
+            ops.entry(heartbeat.client_id.clone()).or_default().echo = Some(HeartbeatEcho {
+                client_id: heartbeat.client_id.clone(),
+                client_seq: heartbeat.header.seq,
+                client_stamp_us: heartbeat.header.stamp_us,
+                robot_rx_us: rx_wall_us,
+            });
+        }
+        Ok(())
+    }
+
+    /// Queues a command for the control thread.
+    pub fn queue_command(&self, request: CommandRequest, rx_us: u64) -> Result<(), CommandQueueFull> {
+        match self.commands_tx.try_send(QueuedCommand { request, rx_us }) {
+            Ok(()) => {
+                self.wake();
+                Ok(())
+            }
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => Err(CommandQueueFull),
+        }
+    }
+}
+
+/// The command queue is full (or the control thread has stopped).
+#[derive(Debug, Clone, Copy, thiserror::Error)]
+#[error("the control thread's command queue is full")]
+pub struct CommandQueueFull;
+
+#[cfg(test)]
+mod tests;

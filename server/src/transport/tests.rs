@@ -1,0 +1,105 @@
+//! Transport tests over real Zenoh sessions on 127.0.0.1.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use arc_swap::ArcSwap;
+use asha_protocol::Header;
+use asha_protocol::operator_to_robot::{Command, CommandRequest, PedalFrame};
+use asha_protocol::robot_to_operator::{CommandOutcome, CommandReply};
+use asha_protocol::{ClientId, KeySpace, RobotId, Stream};
+use zenoh::Wait as _;
+
+use super::*;
+use crate::clock::SystemClock;
+use crate::config::{ZenohMode, ZenohSettings};
+
+fn free_endpoint() -> String {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    format!("tcp/127.0.0.1:{}", listener.local_addr().unwrap().port())
+}
+
+struct Rig {
+    hub: Arc<InputHub>,
+    keys: KeySpace,
+    client: zenoh::Session,
+    _transport: Transport,
+}
+
+async fn rig() -> Rig {
+    let endpoint = free_endpoint();
+    let keys = KeySpace::new(RobotId::new("test-bot").unwrap());
+    let hub = Arc::new(InputHub::new());
+    let replies = Arc::new(QueryReplies { status: ArcSwap::from_pointee(b"{}".to_vec()), config: b"{}".to_vec() });
+    let settings = ZenohSettings { listen: vec![endpoint.clone()], ..ZenohSettings::default() };
+    let transport = Transport::open(&settings, keys.clone(), hub.clone(), replies, Arc::new(SystemClock::new()))
+        .await
+        .unwrap();
+    let client_settings =
+        ZenohSettings { mode: ZenohMode::Peer, listen: vec![], connect: vec![endpoint], ..ZenohSettings::default() };
+    let client = zenoh::open(zenoh_config(&client_settings).unwrap()).await.unwrap();
+    Rig { hub, keys, client, _transport: transport }
+}
+
+async fn eventually(what: &str, mut check: impl FnMut() -> bool) {
+    for _ in 0..200 {
+        if check() {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    panic!("timed out waiting for {what}");
+}
+
+async fn command(rig: &Rig, client: &str, command: Command) -> CommandReply {
+    let request = CommandRequest { header: Header::new(1, 1_765_000_000_000_000), client_id: client.into(), request_id: 42, command };
+    let replies = rig
+        .client
+        .get(rig.keys.query(Query::Command))
+        .payload(asha_protocol::encode(&request).unwrap())
+        .timeout(Duration::from_secs(5))
+        .await
+        .unwrap();
+    let reply = replies.recv_async().await.unwrap();
+    let bytes = reply.result().unwrap().payload().to_bytes().into_owned();
+    asha_protocol::decode(&bytes).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pilot_streams_reach_the_hub_and_others_are_refused() {
+    let rig = rig().await;
+    let client = ClientId::new("station-1").unwrap();
+    let _token = rig.client.liveliness().declare_token(rig.keys.operator_alive(&client)).await.unwrap();
+    eventually("liveliness", || rig.hub.operators().get("station-1").is_some_and(|info| info.alive)).await;
+
+    let reply = command(&rig, "station-1", Command::TakeControl).await;
+    assert_eq!(reply.outcome, CommandOutcome::Accepted);
+    assert_eq!(reply.request_id, 42);
+    let reply = command(&rig, "station-2", Command::TorqueOff).await;
+    assert!(matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "not_pilot"));
+
+    let frame = PedalFrame { header: Header::new(1, 1_765_000_000_000_000), axes: [0.3, 0.0, 0.0], deadman: true, buttons: 0 };
+    let bytes = asha_protocol::encode(&frame).unwrap();
+    let key = rig.keys.stream(Stream::Pedals);
+    rig.client.put(key.clone(), bytes.clone()).attachment("station-2").wait().unwrap();
+    rig.client.put(key.clone(), b"garbage".to_vec()).attachment("station-1").wait().unwrap();
+    rig.client.put(key, bytes).attachment("station-1").wait().unwrap();
+    eventually("pedal sample", || rig.hub.pedals.latest().is_some()).await;
+    assert_eq!(rig.hub.pedals.counters.not_pilot.load(std::sync::atomic::Ordering::Relaxed), 1);
+    assert_eq!(rig.hub.pedals.counters.rejected.load(std::sync::atomic::Ordering::Relaxed), 1);
+
+    drop(_token);
+    eventually("pilot loss", || rig.hub.pilot().is_none()).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn estop_is_accepted_from_anyone_and_queued() {
+    let rig = rig().await;
+    let receiver = rig.hub.take_command_receiver().unwrap();
+    let reply = command(&rig, "bystander", Command::EStop).await;
+    assert_eq!(reply.outcome, CommandOutcome::Accepted);
+    let queued = receiver.try_recv().unwrap();
+    assert_eq!(queued.request.command, Command::EStop);
+    let reply = command(&rig, "bystander", Command::StartRecording { name: None }).await;
+    assert!(matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "unsupported"));
+}
