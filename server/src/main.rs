@@ -3,6 +3,9 @@
 //! Run with `cargo run --release -p asha-server -- --help`.
 //! Each subcommand lives in the library; this file only parses flags and maps errors to exit codes.
 
+use std::io::Write;
+
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 /// The asha robot-side teleoperation server.
@@ -14,10 +17,24 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Time one control-law step on a 55-joint example robot.
+    LawBench {
+        /// Number of steps to time.
+        #[arg(long, default_value_t = 100_000)]
+        steps: u64,
+    },
+}
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {}
+    match cli.command {
+        Command::LawBench { steps } => {
+            let report = asha_server::control::bench::run_law_bench(steps)
+                .context("control-law bench failed")?;
+            writeln!(std::io::stdout().lock(), "{report}").context("writing the report")?;
+            Ok(())
+        }
+    }
 }
 
 fn main() -> std::process::ExitCode {

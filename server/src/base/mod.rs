@@ -171,7 +171,11 @@ impl BaseDriver for SimBase {
         }
         let velocity = self.saturate(command);
         let dt_s = dt.as_secs_f64();
-        let BasePose { x_m, y_m, theta_rad } = self.odometry.pose;
+        let BasePose {
+            x_m,
+            y_m,
+            theta_rad,
+        } = self.odometry.pose;
         let dtheta = velocity.angular_rad_s * dt_s;
         let (dx, dy) = if dtheta.abs() < 1e-9 {
             let distance = velocity.linear_m_s * dt_s;

@@ -21,7 +21,10 @@ fn check(command: BaseVelocity, n_steps: usize, dt_ms: u64, expected: BasePose) 
     let pose = odometry.pose;
     assert!((pose.x_m - expected.x_m).abs() < 1e-9, "{pose:?}");
     assert!((pose.y_m - expected.y_m).abs() < 1e-9, "{pose:?}");
-    assert!((pose.theta_rad - expected.theta_rad).abs() < 1e-9, "{pose:?}");
+    assert!(
+        (pose.theta_rad - expected.theta_rad).abs() < 1e-9,
+        "{pose:?}"
+    );
 }
 
 fn velocity(linear_m_s: f64, angular_rad_s: f64) -> BaseVelocity {
@@ -32,7 +35,11 @@ fn velocity(linear_m_s: f64, angular_rad_s: f64) -> BaseVelocity {
 }
 
 fn pose(x_m: f64, y_m: f64, theta_rad: f64) -> BasePose {
-    BasePose { x_m, y_m, theta_rad }
+    BasePose {
+        x_m,
+        y_m,
+        theta_rad,
+    }
 }
 
 #[test]
@@ -53,10 +60,15 @@ fn quarter_circle_left() {
     let mut base = started();
     let mut odometry = Odometry::default();
     for _ in 0..n_steps {
-        odometry = base.step(velocity(0.25, 0.5), Duration::from_secs_f64(dt_s)).unwrap();
+        odometry = base
+            .step(velocity(0.25, 0.5), Duration::from_secs_f64(dt_s))
+            .unwrap();
     }
     let p = odometry.pose;
-    assert!((p.x_m - 0.5).abs() < 1e-6 && (p.y_m - 0.5).abs() < 1e-6, "{p:?}");
+    assert!(
+        (p.x_m - 0.5).abs() < 1e-6 && (p.y_m - 0.5).abs() < 1e-6,
+        "{p:?}"
+    );
     assert!((p.theta_rad - PI / 2.0).abs() < 1e-6, "{p:?}");
 }
 
@@ -65,7 +77,9 @@ fn full_circle_returns_home() {
     let mut base = started();
     let mut odometry = Odometry::default();
     for _ in 0..1000 {
-        odometry = base.step(velocity(0.3, 2.0 * PI / 5.0), Duration::from_millis(5)).unwrap();
+        odometry = base
+            .step(velocity(0.3, 2.0 * PI / 5.0), Duration::from_millis(5))
+            .unwrap();
     }
     let p = odometry.pose;
     assert!(p.x_m.abs() < 1e-9 && p.y_m.abs() < 1e-9, "{p:?}");
@@ -74,7 +88,9 @@ fn full_circle_returns_home() {
 #[test]
 fn wheel_saturation_keeps_curvature() {
     let mut base = started();
-    let odometry = base.step(velocity(1.0, 2.0), Duration::from_millis(5)).unwrap();
+    let odometry = base
+        .step(velocity(1.0, 2.0), Duration::from_millis(5))
+        .unwrap();
     // Right wheel 1.0 + 2·0.2 = 1.4 m/s → scaled by 0.8 / 1.4.
     let scale = 0.8 / 1.4;
     assert!((odometry.velocity.linear_m_s - scale).abs() < 1e-12);
@@ -100,7 +116,8 @@ fn step_before_start_is_an_error() {
 #[test]
 fn nan_command_stops_and_errors() {
     let mut base = started();
-    base.step(velocity(0.4, 0.0), Duration::from_millis(5)).unwrap();
+    base.step(velocity(0.4, 0.0), Duration::from_millis(5))
+        .unwrap();
     assert_eq!(
         base.step(velocity(f64::NAN, 0.0), Duration::from_millis(5)),
         Err(BaseError::NonFiniteCommand)
@@ -111,10 +128,14 @@ fn nan_command_stops_and_errors() {
 #[test]
 fn stop_zeroes_velocity_and_requires_restart() {
     let mut base = started();
-    base.step(velocity(0.4, 0.1), Duration::from_millis(5)).unwrap();
+    base.step(velocity(0.4, 0.1), Duration::from_millis(5))
+        .unwrap();
     base.stop().unwrap();
     assert_eq!(base.odometry().velocity, BaseVelocity::default());
-    assert!(base.step(velocity(0.4, 0.0), Duration::from_millis(5)).is_err());
+    assert!(
+        base.step(velocity(0.4, 0.0), Duration::from_millis(5))
+            .is_err()
+    );
 }
 
 #[test]

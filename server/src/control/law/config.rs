@@ -415,7 +415,10 @@ impl LawConfig {
 
     /// Index of the joint called `name`.
     pub fn joint_idx(&self, name: &str) -> Option<usize> {
-        self.settings.joints.iter().position(|joint| joint.name == name)
+        self.settings
+            .joints
+            .iter()
+            .position(|joint| joint.name == name)
     }
 
     /// Index of the face weight called `name`.
@@ -445,11 +448,21 @@ fn check(
 }
 
 fn positive(field: &'static str, value: f64) -> Result<(), LawConfigError> {
-    check(value.is_finite() && value > 0.0, field, value, "must be finite and > 0")
+    check(
+        value.is_finite() && value > 0.0,
+        field,
+        value,
+        "must be finite and > 0",
+    )
 }
 
 fn unit_scale(field: &'static str, value: f64) -> Result<(), LawConfigError> {
-    check(value.is_finite() && value > 0.0 && value <= 1.0, field, value, "must be in (0, 1]")
+    check(
+        value.is_finite() && value > 0.0 && value <= 1.0,
+        field,
+        value,
+        "must be in (0, 1]",
+    )
 }
 
 fn validate(settings: &LawSettings) -> Result<(), LawConfigError> {
@@ -476,14 +489,13 @@ fn validate(settings: &LawSettings) -> Result<(), LawConfigError> {
     }
     for side in Side::ALL {
         for channel in HandChannel::ALL {
-            validate_curve(
-                &settings.hands[side.index()].curves[channel.index()].points,
-            )
-            .map_err(|reason| LawConfigError::InvalidCurve {
-                side,
-                channel,
-                reason,
-            })?;
+            validate_curve(&settings.hands[side.index()].curves[channel.index()].points).map_err(
+                |reason| LawConfigError::InvalidCurve {
+                    side,
+                    channel,
+                    reason,
+                },
+            )?;
         }
     }
     for watchdog in &settings.watchdogs {
@@ -517,15 +529,17 @@ fn validate(settings: &LawSettings) -> Result<(), LawConfigError> {
 }
 
 fn validate_joint(joint: &JointConfig, n_weights: usize) -> Result<(), LawConfigError> {
-    let invalid = |field: &'static str, value: f64, reason: &'static str| {
-        LawConfigError::InvalidJointValue {
+    let invalid =
+        |field: &'static str, value: f64, reason: &'static str| LawConfigError::InvalidJointValue {
             joint: joint.name.clone(),
             field,
             value,
             reason,
-        }
-    };
-    for (field, value) in [("lower_rad", joint.lower_rad), ("upper_rad", joint.upper_rad)] {
+        };
+    for (field, value) in [
+        ("lower_rad", joint.lower_rad),
+        ("upper_rad", joint.upper_rad),
+    ] {
         if !value.is_finite() {
             return Err(invalid(field, value, "must be finite"));
         }
@@ -542,7 +556,11 @@ fn validate_joint(joint: &JointConfig, n_weights: usize) -> Result<(), LawConfig
         }
     }
     if !(joint.rest_rad >= joint.lower_rad && joint.rest_rad <= joint.upper_rad) {
-        return Err(invalid("rest_rad", joint.rest_rad, "must be within the limits"));
+        return Err(invalid(
+            "rest_rad",
+            joint.rest_rad,
+            "must be within the limits",
+        ));
     }
     match &joint.source {
         JointSource::Ik { index, .. } => {
@@ -631,7 +649,10 @@ fn validate_derate(derate: &DerateConfig) -> Result<(), LawConfigError> {
         derate.temp_hysteresis_c,
         "must be >= 0",
     )?;
-    unit_scale("derate.reduced_velocity_scale", derate.reduced_velocity_scale)?;
+    unit_scale(
+        "derate.reduced_velocity_scale",
+        derate.reduced_velocity_scale,
+    )?;
     positive("derate.load_warn", derate.load_warn)?;
     check(
         derate.load_critical.is_finite() && derate.load_critical > derate.load_warn,

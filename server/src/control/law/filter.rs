@@ -52,7 +52,7 @@ impl FilterState {
     ///
     /// `dt_s <= 0` or a non-finite target leaves the state unchanged.
     pub fn step_towards(&mut self, target_rad: f64, limits: &FilterLimits, dt_s: f64) {
-        if !(dt_s > 0.0) || !target_rad.is_finite() {
+        if dt_s.is_nan() || dt_s <= 0.0 || !target_rad.is_finite() {
             return;
         }
         let target_rad = target_rad.clamp(limits.lower_rad, limits.upper_rad);
@@ -65,15 +65,25 @@ impl FilterState {
             desired_velocity = 0.0;
         }
         // The walls: never faster than what still stops before a limit.
-        let up = approach_speed(limits.upper_rad - self.position_rad, f64::INFINITY, accel, dt_s);
-        let down = approach_speed(self.position_rad - limits.lower_rad, f64::INFINITY, accel, dt_s);
+        let up = approach_speed(
+            limits.upper_rad - self.position_rad,
+            f64::INFINITY,
+            accel,
+            dt_s,
+        );
+        let down = approach_speed(
+            self.position_rad - limits.lower_rad,
+            f64::INFINITY,
+            accel,
+            dt_s,
+        );
         desired_velocity = desired_velocity.clamp(-down, up);
         self.apply(desired_velocity, limits, dt_s);
     }
 
     /// One filter step that brakes to a standstill at the acceleration limit (a hold).
     pub fn step_brake(&mut self, limits: &FilterLimits, dt_s: f64) {
-        if !(dt_s > 0.0) {
+        if dt_s.is_nan() || dt_s <= 0.0 {
             return;
         }
         self.apply(0.0, limits, dt_s);
@@ -100,7 +110,7 @@ impl FilterState {
 /// The largest speed from which the filter's own braking sequence stops within `distance_rad`,
 /// capped by `v_limit` and by the speed that lands exactly on the target in one tick.
 fn approach_speed(distance_rad: f64, v_limit: f64, accel: f64, dt_s: f64) -> f64 {
-    if !(distance_rad > 0.0) {
+    if distance_rad.is_nan() || distance_rad <= 0.0 {
         return 0.0;
     }
     let step = accel * dt_s;

@@ -404,8 +404,16 @@ pub fn step(
 ) {
     let settings = config.settings();
     let n_joints = config.n_joints();
-    debug_assert_eq!(state.joints.len(), n_joints, "LawState built for another config");
-    debug_assert_eq!(out.joints.len(), n_joints, "StepOutputs built for another config");
+    debug_assert_eq!(
+        state.joints.len(),
+        n_joints,
+        "LawState built for another config"
+    );
+    debug_assert_eq!(
+        out.joints.len(),
+        n_joints,
+        "StepOutputs built for another config"
+    );
     if state.joints.len() != n_joints {
         *state = LawState::new(config);
     }
@@ -678,7 +686,9 @@ fn operator_target(
             axis,
             gain,
             offset_rad,
-        } => streams.neck.map(|neck| gain * neck.axis(*axis) + offset_rad),
+        } => streams
+            .neck
+            .map(|neck| gain * neck.axis(*axis) + offset_rad),
         JointSource::Face { terms, offset_rad } => {
             Some(face::face_target(&inputs.face_weights, terms, *offset_rad))
         }
@@ -719,11 +729,20 @@ fn step_joint(
 
     // What the mode asks of this joint, as (activity, target).
     let (mut activity, mut target) = match mode {
-        Mode::EStop => (policy_activity(settings.torque.estop, JointActivity::Frozen), None),
+        Mode::EStop => (
+            policy_activity(settings.torque.estop, JointActivity::Frozen),
+            None,
+        ),
         Mode::TorqueOff => (JointActivity::Limp, None),
-        Mode::Idle => (policy_activity(settings.torque.idle, JointActivity::Hold), None),
+        Mode::Idle => (
+            policy_activity(settings.torque.idle, JointActivity::Hold),
+            None,
+        ),
         Mode::Parking => (JointActivity::Park, None),
-        Mode::Parked => (policy_activity(settings.torque.parked, JointActivity::Park), None),
+        Mode::Parked => (
+            policy_activity(settings.torque.parked, JointActivity::Park),
+            None,
+        ),
         Mode::Hold | Mode::SoftStart | Mode::Teleop => match joint.source.stream() {
             None => (JointActivity::Park, None),
             Some(stream) => match streams.effective[stream.index()] {
@@ -828,7 +847,10 @@ fn report_faults(
         .is_some_and(f64::is_finite);
     let no_feedback = config.joints()[joint_idx].has_feedback && !has_position;
     for (active, kind) in [
-        (conditions.temperature_warning, FaultKind::TemperatureWarning),
+        (
+            conditions.temperature_warning,
+            FaultKind::TemperatureWarning,
+        ),
         (conditions.over_temperature, FaultKind::OverTemperature),
         (conditions.load_warning, FaultKind::LoadWarning),
         (conditions.overload, FaultKind::Overload),

@@ -126,7 +126,12 @@ pub struct BaseLimiter {
 
 impl BaseLimiter {
     /// Moves the command towards `desired` by at most the acceleration limits times `dt_s`.
-    pub fn step(&mut self, desired: BaseVelocity, mapping: &BaseMapping, dt_s: f64) -> BaseVelocity {
+    pub fn step(
+        &mut self,
+        desired: BaseVelocity,
+        mapping: &BaseMapping,
+        dt_s: f64,
+    ) -> BaseVelocity {
         let dt_s = dt_s.max(0.0);
         let dv = mapping.max_linear_acc_m_s2 * dt_s;
         let dw = mapping.max_angular_acc_rad_s2 * dt_s;

@@ -85,7 +85,10 @@ impl Watchdog {
         }
         let sample_us = sample_us.min(now_us);
         // A late sample older than the one already accepted never rewinds the watchdog.
-        self.last_accepted_us = Some(self.last_accepted_us.map_or(sample_us, |t| t.max(sample_us)));
+        self.last_accepted_us = Some(
+            self.last_accepted_us
+                .map_or(sample_us, |t| t.max(sample_us)),
+        );
         Offer::Accepted
     }
 

@@ -22,7 +22,10 @@ fn joint(name: &str) -> JointConfig {
 fn settings() -> LawSettings {
     LawSettings::with_joints(
         vec![joint("a"), joint("b")],
-        DEFAULT_FACE_WEIGHT_NAMES.iter().map(|s| s.to_string()).collect(),
+        DEFAULT_FACE_WEIGHT_NAMES
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
     )
 }
 
@@ -51,7 +54,10 @@ fn rejects_no_joints() {
 
 #[test]
 fn rejects_duplicate_names() {
-    check(|s| s.joints[1].name = "a".into(), "duplicate joint name \"a\"");
+    check(
+        |s| s.joints[1].name = "a".into(),
+        "duplicate joint name \"a\"",
+    );
 }
 
 #[test]

@@ -4,7 +4,10 @@ use super::*;
 
 fn check(weights: &[f64], terms: &[FaceTerm], offset_rad: f64, expected: f64) {
     let got = face_target(weights, terms, offset_rad);
-    assert!((got - expected).abs() < 1e-12, "got {got}, expected {expected}");
+    assert!(
+        (got - expected).abs() < 1e-12,
+        "got {got}, expected {expected}"
+    );
 }
 
 const JAW: [FaceTerm; 1] = [FaceTerm {

@@ -33,9 +33,15 @@ fn check_bounds(trajectory: &[FilterState], lim: &FilterLimits) {
     for state in trajectory {
         assert!(state.position_rad >= lim.lower_rad - EPS, "{state:?}");
         assert!(state.position_rad <= lim.upper_rad + EPS, "{state:?}");
-        assert!(state.velocity_rad_s.abs() <= lim.max_velocity_rad_s + EPS, "{state:?}");
+        assert!(
+            state.velocity_rad_s.abs() <= lim.max_velocity_rad_s + EPS,
+            "{state:?}"
+        );
         let dv = (state.velocity_rad_s - previous_velocity).abs();
-        assert!(dv <= lim.max_acceleration_rad_s2 * DT + EPS, "dv {dv} at {state:?}");
+        assert!(
+            dv <= lim.max_acceleration_rad_s2 * DT + EPS,
+            "dv {dv} at {state:?}"
+        );
         previous_velocity = state.velocity_rad_s;
     }
 }
@@ -45,7 +51,10 @@ fn check_reaches(start: f64, target: f64, v: f64, a: f64, n_steps: usize, expect
     let trajectory = run(start, target, &lim, n_steps);
     check_bounds(&trajectory, &lim);
     let last = trajectory.last().unwrap();
-    assert!((last.position_rad - expected_final).abs() < 1e-9, "{last:?}");
+    assert!(
+        (last.position_rad - expected_final).abs() < 1e-9,
+        "{last:?}"
+    );
     assert!(last.velocity_rad_s.abs() < 1e-9, "{last:?}");
 }
 

@@ -75,7 +75,11 @@ fn positive_pitch_looks_down() {
     // Rotating x (forward) about +y by +θ tips it towards -z.
     let pitch = 0.3_f64;
     let q = [(pitch / 2.0).cos(), 0.0, (pitch / 2.0).sin(), 0.0];
-    let angles = HmdInput { orientation_wxyz: q }.neck_angles().unwrap();
+    let angles = HmdInput {
+        orientation_wxyz: q,
+    }
+    .neck_angles()
+    .unwrap();
     assert!((angles.pitch_rad - pitch).abs() < 1e-12);
     assert_eq!(angles.axis(NeckAxis::Pitch), angles.pitch_rad);
 }

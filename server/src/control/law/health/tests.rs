@@ -36,8 +36,18 @@ use JointHealth::*;
 #[test]
 fn temperature_warns_then_disables() {
     check(
-        &[(0, temp(40.0)), (1, temp(60.0)), (2, temp(69.9)), (3, temp(70.0))],
-        &[Normal, Reduced(Temperature), Reduced(Temperature), Disabled(Temperature)],
+        &[
+            (0, temp(40.0)),
+            (1, temp(60.0)),
+            (2, temp(69.9)),
+            (3, temp(70.0)),
+        ],
+        &[
+            Normal,
+            Reduced(Temperature),
+            Reduced(Temperature),
+            Disabled(Temperature),
+        ],
     );
 }
 

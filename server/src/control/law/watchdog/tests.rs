@@ -9,13 +9,20 @@ const CONFIG: WatchdogConfig = WatchdogConfig {
 
 fn fed_at(sample_us: u64) -> Watchdog {
     let mut watchdog = Watchdog::default();
-    assert_eq!(watchdog.offer(Some(sample_us), true, sample_us), Offer::Accepted);
+    assert_eq!(
+        watchdog.offer(Some(sample_us), true, sample_us),
+        Offer::Accepted
+    );
     watchdog
 }
 
 fn check(age_us: u64, expected: WatchdogState) {
     let watchdog = fed_at(1_000);
-    assert_eq!(watchdog.state(&CONFIG, 1_000 + age_us), expected, "age {age_us}");
+    assert_eq!(
+        watchdog.state(&CONFIG, 1_000 + age_us),
+        expected,
+        "age {age_us}"
+    );
 }
 
 #[test]
@@ -47,7 +54,10 @@ fn no_data_before_first_sample() {
 fn rejected_sample_does_not_feed_and_counts_once() {
     let mut watchdog = fed_at(0);
     assert_eq!(watchdog.offer(Some(50_000), false, 50_000), Offer::Rejected);
-    assert_eq!(watchdog.offer(Some(50_000), false, 60_000), Offer::NoNewSample);
+    assert_eq!(
+        watchdog.offer(Some(50_000), false, 60_000),
+        Offer::NoNewSample
+    );
     assert_eq!(watchdog.state(&CONFIG, 100_000), WatchdogState::Stale);
 }
 
