@@ -18,7 +18,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Time one control-law step on a 55-joint example robot.
+    /// Time one control-law step on a 43-joint example robot.
     LawBench {
         /// Number of steps to time.
         #[arg(long, default_value_t = 100_000)]

@@ -56,7 +56,7 @@ fn joint(
     }
 }
 
-/// A 55-joint example: 2 × 9 arm/girdle, 2 × 6 hand, 3 neck, 10 face (PWM, no feedback),
+/// A 43-joint example: 2 × 9 arm/girdle, 2 × 6 hand, 3 neck, 10 face (PWM, no feedback),
 /// in the URDF's `R_`/`L_` naming.
 pub fn demo_settings() -> LawSettings {
     let mut joints = Vec::new();
