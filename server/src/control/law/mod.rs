@@ -729,6 +729,7 @@ fn step_joint(
 
     // What the mode asks of this joint, as (activity, target).
     let (mut activity, mut target) = match mode {
+        Mode::EStop if !state.torque_on => (JointActivity::Limp, None),
         Mode::EStop => (
             policy_activity(settings.torque.estop, JointActivity::Frozen),
             None,

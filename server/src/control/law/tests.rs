@@ -469,6 +469,19 @@ fn estop_with_off_policy_goes_limp_and_tracks_measured() {
 }
 
 #[test]
+fn torque_off_during_estop_goes_limp_and_stays_latched() {
+    let mut rig = teleop_rig();
+    rig.inputs.commands.estop = true;
+    rig.tick();
+    rig.inputs.commands.torque = Some(TorqueRequest::Off);
+    rig.tick();
+    assert_eq!(rig.out.mode, Mode::EStop);
+    assert!(rig.out.joints.iter().all(|j| !j.torque_enabled));
+    rig.inputs.commands.release = true;
+    check_mode(&mut rig, 1, Mode::TorqueOff);
+}
+
+#[test]
 fn torque_off_then_on_ramps_from_measured() {
     let mut rig = teleop_rig();
     rig.inputs.commands.torque = Some(TorqueRequest::Off);
