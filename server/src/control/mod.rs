@@ -2,7 +2,7 @@
 //!
 //! [`law`] is the one decision step the control thread calls per tick; the thread itself
 //! (timing, drivers, transport) lives elsewhere and owns all I/O.
-//! [`bench`] times the law (`asha-server law-bench`).
+//! [`mod@bench`] times the law (`asha-server law-bench`).
 
 pub mod bench;
 pub mod law;
