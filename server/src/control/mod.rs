@@ -1,0 +1,8 @@
+//! The control loop's pure core.
+//!
+//! [`law`] is the one decision step the control thread calls per tick; the thread itself
+//! (timing, drivers, transport) lives elsewhere and owns all I/O.
+//! [`mod@bench`] times the law (`asha-server law-bench`).
+
+pub mod bench;
+pub mod law;
