@@ -132,19 +132,32 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
             max: M::MAX_BYTES,
         });
     }
+    // The version is read first, so that a message of another major version is reported as such
+    // even when its shape has changed.
+    if let Ok(probe) = serde_json::from_slice::<VersionProbe>(bytes) {
+        if !VERSION.accepts(probe.header.version) {
+            return Err(DecodeError::UnsupportedVersion { got: probe.header.version });
+        }
+    }
     let message: M = serde_json::from_slice(bytes).map_err(|source| DecodeError::Malformed {
         stream: M::STREAM,
         source,
     })?;
-    let version = message.header().version;
-    if !VERSION.accepts(version) {
-        return Err(DecodeError::UnsupportedVersion { got: version });
-    }
     message.validate().map_err(|source| DecodeError::Invalid {
         stream: M::STREAM,
         source,
     })?;
     Ok(message)
+}
+
+#[derive(serde::Deserialize)]
+struct VersionProbe {
+    header: HeaderVersion,
+}
+
+#[derive(serde::Deserialize)]
+struct HeaderVersion {
+    version: ProtocolVersion,
 }
 
 macro_rules! impl_message {
