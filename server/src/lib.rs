@@ -1,1 +1,4 @@
 //! asha-server: the robot-side teleoperation server (IK, servo buses, control loop, transport).
+
+pub mod ik;
+pub mod ik_bench;

@@ -14,10 +14,15 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Benchmark the IK solvers on a URDF chain, or generate a targets file (`--generate N`).
+    IkBench(asha_server::ik_bench::IkBenchArgs),
+}
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {}
+    match cli.command {
+        Command::IkBench(args) => asha_server::ik_bench::run(&args, &mut std::io::stdout().lock()),
+    }
 }
 
 fn main() -> std::process::ExitCode {

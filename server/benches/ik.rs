@@ -1,0 +1,2 @@
+//! IK benchmarks (placeholder until written).
+fn main() {}

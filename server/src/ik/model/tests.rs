@@ -1,0 +1,2 @@
+//! Tests of `ik::model`.
+use super::*;

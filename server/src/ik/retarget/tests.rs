@@ -1,0 +1,2 @@
+//! Tests of `ik::retarget`.
+use super::*;

@@ -1,0 +1,2 @@
+//! Tests of `ik::solver`.
+use super::*;

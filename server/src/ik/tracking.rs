@@ -1,0 +1,263 @@
+//! Tracking IK for teleoperation: seeded with the current joint state, every joint kept within a
+//! per-step jump limit, redundancy resolved by null-space posture control, and never a flip.
+//!
+//! Each solve works inside the box `limits ∩ [current − jump, current + jump]`, so no returned
+//! value can jump further than the limit, whatever happens. Before the Levenberg–Marquardt
+//! descent, one null-space step moves the arm along its self-motion towards a preferred posture
+//! and away from the joint limits (a barrier potential), which keeps the 7th DoF in the middle
+//! of its feasible range instead of drifting into a wrist limit. When the target is not reachable
+//! within the box, the best configuration inside it is returned and flagged.
+
+use nalgebra::{Isometry3, Matrix6};
+
+use super::model::{Chain, Jacobian, JointVector};
+use super::solver::{
+    Budget, Candidates, Descent, DescentEnd, IkError, Rng, SolveReport, SolverConfig, Stage, Stopwatch, Target,
+    check_target, prepare_seed,
+};
+
+/// Configuration of the tracking solver.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingConfig {
+    /// Tolerances, budget, iteration cap and restart seed (as for the one-shot solver).
+    pub solver: SolverConfig,
+    /// Largest change of any joint in one solve (radians or metres); default 0.1.
+    pub max_jump: f64,
+    /// Gain of the null-space posture step; default 0.5.
+    pub posture_gain: f64,
+    /// Largest null-space posture motion of any joint per solve; default 0.01.
+    pub max_posture_step: f64,
+    /// Weight of the joint-limit barrier `Σ 1/(1−u²) − 1`, with `u` the position in the range
+    /// mapped to [−1, 1]; default 1.
+    pub limit_weight: f64,
+    /// Per-joint weights of the pull towards the preferred posture (range-normalised squared
+    /// distance); `None` means 0.1 for every joint.
+    pub posture_weights: Option<Vec<f64>>,
+    /// The preferred ("comfortable") posture; `None` means the middle of the limits.
+    /// The runtime may replace it per step with [`TrackingSolver::set_preferred_posture`], for
+    /// example from the operator's elbow.
+    pub preferred_posture: Option<Vec<f64>>,
+    /// Random restarts inside the jump box before giving up on a step; default 8.
+    pub local_restarts: u32,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        TrackingConfig {
+            solver: SolverConfig::default(),
+            max_jump: 0.1,
+            posture_gain: 0.5,
+            max_posture_step: 0.01,
+            limit_weight: 1.0,
+            posture_weights: None,
+            preferred_posture: None,
+            local_restarts: 8,
+        }
+    }
+}
+
+/// The jump-limited tracking solver for one chain.
+#[derive(Debug, Clone)]
+pub struct TrackingSolver {
+    chain: Chain,
+    config: TrackingConfig,
+    weights: JointVector,
+    preferred: JointVector,
+}
+
+fn per_joint(chain: &Chain, values: &Option<Vec<f64>>, default: JointVector) -> Result<JointVector, IkError> {
+    match values {
+        None => Ok(default),
+        Some(values) => chain.joint_vector(values).map_err(IkError::Seed),
+    }
+}
+
+impl TrackingSolver {
+    /// A tracking solver for `chain`.
+    pub fn new(chain: Chain, config: TrackingConfig) -> Result<TrackingSolver, IkError> {
+        config.solver.validate()?;
+        let positive = |value: f64| value.is_finite() && value > 0.0;
+        let non_negative = |value: f64| value.is_finite() && value >= 0.0;
+        if !positive(config.max_jump) {
+            return Err(IkError::InvalidConfig("max_jump must be finite and positive"));
+        }
+        if !non_negative(config.posture_gain) || !non_negative(config.max_posture_step) || !non_negative(config.limit_weight) {
+            return Err(IkError::InvalidConfig("posture gains must be finite and non-negative"));
+        }
+        let mut default_weights = JointVector::zeros();
+        for joint_idx in 0..chain.dof() {
+            default_weights[joint_idx] = 0.1;
+        }
+        let weights = per_joint(&chain, &config.posture_weights, default_weights)?;
+        if weights.iter().any(|weight| *weight < 0.0) {
+            return Err(IkError::InvalidConfig("posture weights must be non-negative"));
+        }
+        let preferred = per_joint(&chain, &config.preferred_posture, chain.mid_limits())?;
+        Ok(TrackingSolver {
+            chain,
+            config,
+            weights,
+            preferred,
+        })
+    }
+
+    /// The chain being solved.
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrackingConfig {
+        &self.config
+    }
+
+    /// Replaces the preferred posture (no allocation; for operator-derived elbow postures).
+    pub fn set_preferred_posture(&mut self, posture: &[f64]) -> Result<(), IkError> {
+        self.preferred = self.chain.joint_vector(posture).map_err(IkError::Seed)?;
+        Ok(())
+    }
+
+    /// Negative gradient of the posture cost (limit barrier plus preferred-posture pull).
+    fn posture_descent(&self, q: &JointVector) -> JointVector {
+        let mut direction = JointVector::zeros();
+        for (joint_idx, limits) in self.chain.limits().iter().enumerate() {
+            if !limits.is_bounded() {
+                direction[joint_idx] = -2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx]);
+                continue;
+            }
+            let half_range = 0.5 * (limits.upper - limits.lower);
+            if half_range <= 0.0 {
+                continue;
+            }
+            let mid = 0.5 * (limits.upper + limits.lower);
+            let u = ((q[joint_idx] - mid) / half_range).clamp(-0.999, 0.999);
+            let barrier = self.config.limit_weight * 2.0 * u / ((1.0 - u * u) * (1.0 - u * u)) / half_range;
+            let pull = 2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx]) / (half_range * half_range);
+            direction[joint_idx] = -(barrier + pull);
+        }
+        direction
+    }
+
+    /// One null-space posture step from `q`, clamped into the box.
+    fn posture_step(&self, q: &JointVector, lower: &JointVector, upper: &JointVector) -> JointVector {
+        let n_joints = self.chain.dof();
+        let mut jacobian = Jacobian::zeros();
+        self.chain.fk_jacobian_frame(q, &mut jacobian);
+        let desired = self.posture_descent(q) * self.config.posture_gain;
+        let mut normal = Matrix6::<f64>::identity() * 1e-6;
+        for joint_idx in 0..n_joints {
+            let column = jacobian.fixed_view::<6, 1>(0, joint_idx);
+            normal.ger(1.0, &column, &column, 1.0);
+        }
+        let Some(cholesky) = normal.cholesky() else {
+            return *q;
+        };
+        let task_motion = jacobian * desired;
+        let multipliers = cholesky.solve(&task_motion);
+        let mut step = desired - jacobian.transpose() * multipliers;
+        let largest = step.amax();
+        if largest > self.config.max_posture_step && largest > 0.0 {
+            step *= self.config.max_posture_step / largest;
+        }
+        let mut next = *q + step;
+        for joint_idx in 0..n_joints {
+            next[joint_idx] = next[joint_idx].max(lower[joint_idx]).min(upper[joint_idx]);
+        }
+        next
+    }
+
+    /// Solves for `target` starting from the current joint state `current`, writing the result
+    /// to `out`. Every output value is within the joint limits and within
+    /// [`TrackingConfig::max_jump`] of `current` (after `current` is clamped into the limits).
+    pub fn solve(
+        &self,
+        target: &Isometry3<f64>,
+        current: &[f64],
+        out: &mut [f64],
+        stopwatch: &dyn Stopwatch,
+    ) -> Result<SolveReport, IkError> {
+        check_target(target)?;
+        let (seed_q, seed_clamped) = prepare_seed(&self.chain, current, out.len())?;
+        let n_joints = self.chain.dof();
+        let mut lower = JointVector::zeros();
+        let mut upper = JointVector::zeros();
+        for joint_idx in 0..n_joints {
+            lower[joint_idx] = self.chain.lower()[joint_idx].max(seed_q[joint_idx] - self.config.max_jump);
+            upper[joint_idx] = self.chain.upper()[joint_idx].min(seed_q[joint_idx] + self.config.max_jump);
+        }
+        let target = Target::new(target);
+        let solver_config = &self.config.solver;
+        let descent = Descent {
+            chain: &self.chain,
+            target: &target,
+            lower: &lower,
+            upper: &upper,
+            tight: solver_config.tight.as_vector(),
+            loose: solver_config.loose.as_vector(),
+            patience: 6,
+            max_local_iterations: 60,
+        };
+        let mut budget = Budget {
+            stopwatch,
+            start_us: stopwatch.elapsed_us(),
+            budget_us: solver_config.budget_us,
+            iterations: 0,
+            max_iterations: solver_config.max_iterations,
+            timed_out: false,
+        };
+        let seed_error = target.error(&self.chain.fk_frame(&seed_q));
+        let mut candidates = Candidates {
+            loose: None,
+            best: (seed_q, seed_error),
+        };
+        let mut rng = Rng::new(solver_config.rng_seed);
+        let mut q = self.posture_step(&seed_q, &lower, &upper);
+        let mut restarts = 0;
+        let converged = loop {
+            match descent.run(&mut q, &mut budget, &mut candidates) {
+                DescentEnd::Converged => break true,
+                DescentEnd::OutOfBudget => break false,
+                DescentEnd::Stalled => {
+                    if restarts >= self.config.local_restarts {
+                        break false;
+                    }
+                    restarts += 1;
+                    if restarts == 1 {
+                        q = seed_q;
+                    } else {
+                        for joint_idx in 0..n_joints {
+                            q[joint_idx] = rng.uniform(lower[joint_idx], upper[joint_idx]);
+                        }
+                    }
+                }
+            }
+        };
+        let (stage, result, error) = if converged {
+            (Stage::Tight, q, target.error(&self.chain.fk_frame(&q)))
+        } else if let Some((loose_q, loose_error)) = candidates.loose {
+            (Stage::Loose, loose_q, loose_error)
+        } else {
+            (Stage::None, candidates.best.0, candidates.best.1)
+        };
+        let jump_limited = stage != Stage::Tight
+            && (0..n_joints).any(|joint_idx| {
+                let on_lower = result[joint_idx] <= lower[joint_idx] && lower[joint_idx] > self.chain.lower()[joint_idx];
+                let on_upper = result[joint_idx] >= upper[joint_idx] && upper[joint_idx] < self.chain.upper()[joint_idx];
+                on_lower || on_upper
+            });
+        out.copy_from_slice(&result.as_slice()[..n_joints]);
+        Ok(SolveReport {
+            stage,
+            position_error_m: error.position_norm(),
+            orientation_error_rad: error.orientation_norm(),
+            iterations: budget.iterations,
+            restarts,
+            jump_limited,
+            seed_clamped,
+            timed_out: budget.timed_out && !converged,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,2 @@
+//! Tests of `ik::tracking`.
+use super::*;

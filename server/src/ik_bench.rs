@@ -1,0 +1,429 @@
+//! `asha-server ik-bench`: benchmark the IK solvers on any serial-arm URDF, and generate target
+//! files for it.
+//!
+//! This is the I/O edge of `ik`: it reads the URDF and the targets CSV, owns the real clock
+//! (an [`Instant`]-based [`Stopwatch`]), writes the per-target results CSV and a JSON summary.
+//!
+//! Targets CSV (no header), one row per target: `x,y,z,qx,qy,qz,qw,s1..sn`, the tip pose in the
+//! base frame (metres, unit quaternion) then n seed values (movable joints in chain order).
+//! Results CSV (no header), one row per target: `ok,time_us,stage,q1..qn`, with ok = 1 when the
+//! tight tolerance was met.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use nalgebra::Isometry3;
+
+use crate::ik::{
+    self, Chain, Rng, SolveReport, Solver, SolverConfig, Stage, Stopwatch, Tolerance, TrackingConfig,
+    TrackingSolver,
+};
+
+/// Solve mode of a benchmark run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Every row from its own seed, with the one-shot solver.
+    Oneshot,
+    /// Row 0 from its seed, then each row seeded with the previous solution (tracking solver).
+    Tracking,
+}
+
+/// Flags of `asha-server ik-bench`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct IkBenchArgs {
+    /// The robot URDF.
+    #[arg(long)]
+    pub urdf: PathBuf,
+    /// Base link of the chain.
+    #[arg(long)]
+    pub base: String,
+    /// Tip link of the chain.
+    #[arg(long)]
+    pub tip: String,
+    /// Targets CSV to solve (not with --generate).
+    #[arg(long, required_unless_present = "generate")]
+    pub targets: Option<PathBuf>,
+    /// Solve mode (not with --generate).
+    #[arg(long, value_enum, required_unless_present = "generate")]
+    pub mode: Option<Mode>,
+    /// Time budget per solve in milliseconds.
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout_ms: f64,
+    /// Tight (stage-2) tolerance per axis, metres and radians.
+    #[arg(long, default_value_t = 1e-5)]
+    pub eps: f64,
+    /// Tracking: largest change of any joint per step.
+    #[arg(long, default_value_t = 0.1)]
+    pub max_jump: f64,
+    /// Write a targets file of N samples instead of solving.
+    #[arg(long, conflicts_with_all = ["targets", "mode"])]
+    pub generate: Option<usize>,
+    /// Seed of the generator.
+    #[arg(long, default_value_t = 42)]
+    pub seed: u64,
+    /// Generate a smooth 100 Hz trajectory (q = mid + 0.4·range·sin(2πft + φ)) instead of
+    /// independent samples; every row's seed is the true configuration.
+    #[arg(long, requires = "generate")]
+    pub trajectory: bool,
+    /// Generate independent random seeds instead of the middle of the limits.
+    #[arg(long, requires = "generate")]
+    pub random_seeds: bool,
+    /// Output CSV (results, or the generated targets).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Wall-clock stopwatch for the solvers.
+#[derive(Debug, Clone, Copy)]
+pub struct InstantStopwatch(Instant);
+
+impl InstantStopwatch {
+    /// Starts now.
+    pub fn start() -> InstantStopwatch {
+        InstantStopwatch(Instant::now())
+    }
+}
+
+impl Stopwatch for InstantStopwatch {
+    fn elapsed_us(&self) -> f64 {
+        self.0.elapsed().as_secs_f64() * 1e6
+    }
+}
+
+/// One parsed target row.
+#[derive(Debug, Clone)]
+pub struct TargetRow {
+    /// Tip pose in the base frame.
+    pub pose: Isometry3<f64>,
+    /// Seed joint values.
+    pub seed: Vec<f64>,
+}
+
+/// Runs the command; the JSON summary goes to `summary`.
+pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
+    let urdf = std::fs::read_to_string(&args.urdf).with_context(|| format!("cannot read {}", args.urdf.display()))?;
+    let chain = Chain::from_urdf_str(&urdf, &args.base, &args.tip)
+        .with_context(|| format!("cannot build chain {} -> {}", args.base, args.tip))?;
+    if let Some(count) = args.generate {
+        let rows = if args.trajectory {
+            generate_trajectory(&chain, count, args.seed)
+        } else {
+            generate_samples(&chain, count, args.seed, args.random_seeds)
+        };
+        write_targets(&chain, &args.out, &rows)?;
+        let json = serde_json::json!({
+            "generated": rows.len(),
+            "dof": chain.dof(),
+            "joints": chain.joint_names(),
+            "trajectory": args.trajectory,
+            "out": args.out.display().to_string(),
+        });
+        writeln!(summary, "{json}")?;
+        return Ok(());
+    }
+    let (Some(targets_path), Some(mode)) = (&args.targets, args.mode) else {
+        bail!("--targets and --mode are required unless --generate is given");
+    };
+    if !(args.timeout_ms.is_finite() && args.timeout_ms > 0.0) {
+        bail!("--timeout-ms must be a positive number");
+    }
+    if !(args.eps.is_finite() && args.eps > 0.0) {
+        bail!("--eps must be a positive number");
+    }
+    let text = std::fs::read_to_string(targets_path)
+        .with_context(|| format!("cannot read {}", targets_path.display()))?;
+    let rows = parse_targets(&text, chain.dof()).with_context(|| format!("in {}", targets_path.display()))?;
+    let solver_config = SolverConfig {
+        tight: Tolerance::uniform(args.eps),
+        budget_us: args.timeout_ms * 1000.0,
+        ..SolverConfig::default()
+    };
+    let results = match mode {
+        Mode::Oneshot => run_oneshot(Solver::new(chain.clone(), solver_config)?, &rows)?,
+        Mode::Tracking => {
+            let config = TrackingConfig {
+                solver: solver_config,
+                max_jump: args.max_jump,
+                ..TrackingConfig::default()
+            };
+            run_tracking(TrackingSolver::new(chain.clone(), config)?, &rows)?
+        }
+    };
+    write_results(&args.out, &results)?;
+    let json = summarize(&chain, &rows, &results, mode, args.eps, args.max_jump);
+    writeln!(summary, "{json}")?;
+    Ok(())
+}
+
+/// One solve's outcome in a benchmark.
+#[derive(Debug, Clone)]
+pub struct BenchResult {
+    /// Solver report.
+    pub report: SolveReport,
+    /// Wall time of the call in microseconds.
+    pub time_us: f64,
+    /// Joint values returned.
+    pub q: Vec<f64>,
+}
+
+fn run_oneshot(solver: Solver, rows: &[TargetRow]) -> anyhow::Result<Vec<BenchResult>> {
+    let mut out = vec![0.0; solver.chain().dof()];
+    let mut results = Vec::with_capacity(rows.len());
+    for (row_idx, row) in rows.iter().enumerate() {
+        let stopwatch = InstantStopwatch::start();
+        let report = solver
+            .solve(&row.pose, &row.seed, &mut out, &stopwatch)
+            .with_context(|| format!("row {}", row_idx + 1))?;
+        let time_us = stopwatch.elapsed_us();
+        results.push(BenchResult {
+            report,
+            time_us,
+            q: out.clone(),
+        });
+    }
+    Ok(results)
+}
+
+fn run_tracking(solver: TrackingSolver, rows: &[TargetRow]) -> anyhow::Result<Vec<BenchResult>> {
+    let mut out = vec![0.0; solver.chain().dof()];
+    let mut results: Vec<BenchResult> = Vec::with_capacity(rows.len());
+    for (row_idx, row) in rows.iter().enumerate() {
+        let seed = match results.last() {
+            Some(previous) => previous.q.clone(),
+            None => row.seed.clone(),
+        };
+        let stopwatch = InstantStopwatch::start();
+        let report = solver
+            .solve(&row.pose, &seed, &mut out, &stopwatch)
+            .with_context(|| format!("row {}", row_idx + 1))?;
+        let time_us = stopwatch.elapsed_us();
+        results.push(BenchResult {
+            report,
+            time_us,
+            q: out.clone(),
+        });
+    }
+    Ok(results)
+}
+
+/// Parses a targets CSV for a chain of `dof` joints.
+pub fn parse_targets(text: &str, dof: usize) -> anyhow::Result<Vec<TargetRow>> {
+    let mut rows = Vec::new();
+    for (line_idx, line) in text.lines().enumerate() {
+        let line_no = line_idx + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let values: Vec<f64> = line
+            .split(',')
+            .enumerate()
+            .map(|(column, field)| {
+                field
+                    .trim()
+                    .parse::<f64>()
+                    .with_context(|| format!("line {line_no}, column {}: `{}` is not a number", column + 1, field.trim()))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        if values.len() != 7 + dof {
+            bail!(
+                "line {line_no}: expected {} values (x,y,z,qx,qy,qz,qw and {dof} seed values), got {}",
+                7 + dof,
+                values.len()
+            );
+        }
+        let pose = ik::target_from_parts([values[0], values[1], values[2]], [values[3], values[4], values[5], values[6]])
+            .with_context(|| format!("line {line_no}"))?;
+        let seed = values[7..].to_vec();
+        if let Some(index) = seed.iter().position(|value| !value.is_finite()) {
+            bail!("line {line_no}: seed value {} is not finite", index + 1);
+        }
+        rows.push(TargetRow { pose, seed });
+    }
+    if rows.is_empty() {
+        bail!("no target rows");
+    }
+    Ok(rows)
+}
+
+fn sample_configuration(chain: &Chain, rng: &mut Rng) -> Vec<f64> {
+    chain
+        .limits()
+        .iter()
+        .map(|limits| {
+            let (lower, upper) = limits.sampling_range();
+            rng.uniform(lower, upper)
+        })
+        .collect()
+}
+
+/// `count` targets from uniform random configurations within the limits; seeds at mid-limits,
+/// or independent uniform samples.
+pub fn generate_samples(chain: &Chain, count: usize, seed: u64, random_seeds: bool) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let mut rng = Rng::new(seed);
+    let mid: Vec<f64> = chain.mid_limits().as_slice()[..chain.dof()].to_vec();
+    (0..count)
+        .map(|_| {
+            let q = sample_configuration(chain, &mut rng);
+            let seed_q = if random_seeds {
+                sample_configuration(chain, &mut rng)
+            } else {
+                mid.clone()
+            };
+            (q, seed_q)
+        })
+        .collect()
+}
+
+/// A smooth 100 Hz trajectory of `count` steps: `q_j(t) = mid_j + 0.4·range_j·sin(2π f_j t + φ_j)`
+/// with `f_j ~ U[0.05, 0.25] Hz` and `φ_j ~ U[0, 2π)`. The seed of each row is its true value.
+pub fn generate_trajectory(chain: &Chain, count: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let mut rng = Rng::new(seed);
+    let waves: Vec<(f64, f64, f64, f64)> = chain
+        .limits()
+        .iter()
+        .map(|limits| {
+            let (lower, upper) = limits.sampling_range();
+            let frequency = rng.uniform(0.05, 0.25);
+            let phase = rng.uniform(0.0, std::f64::consts::TAU);
+            (0.5 * (lower + upper), upper - lower, frequency, phase)
+        })
+        .collect();
+    (0..count)
+        .map(|step| {
+            let t = step as f64 * 0.01;
+            let q: Vec<f64> = waves
+                .iter()
+                .map(|(mid, range, frequency, phase)| mid + 0.4 * range * (std::f64::consts::TAU * frequency * t + phase).sin())
+                .collect();
+            (q.clone(), q)
+        })
+        .collect()
+}
+
+fn write_targets(chain: &Chain, path: &Path, rows: &[(Vec<f64>, Vec<f64>)]) -> anyhow::Result<()> {
+    let mut text = String::with_capacity(rows.len() * 300);
+    for (q, seed) in rows {
+        let pose = chain.fk(q)?;
+        let position = pose.translation.vector;
+        let quaternion = pose.rotation.as_ref().coords;
+        text.push_str(&format!(
+            "{},{},{},{},{},{},{}",
+            position.x, position.y, position.z, quaternion.x, quaternion.y, quaternion.z, quaternion.w
+        ));
+        for value in seed {
+            text.push_str(&format!(",{value}"));
+        }
+        text.push('\n');
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn write_results(path: &Path, results: &[BenchResult]) -> anyhow::Result<()> {
+    let mut text = String::with_capacity(results.len() * 160);
+    for result in results {
+        let ok = u8::from(result.report.stage == Stage::Tight);
+        text.push_str(&format!("{ok},{:.3},{}", result.time_us, result.report.stage.as_u8()));
+        for value in &result.q {
+            text.push_str(&format!(",{value}"));
+        }
+        text.push('\n');
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn percentile(sorted: &[f64], fraction: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let index = ((sorted.len() - 1) as f64 * fraction).round() as usize;
+    sorted[index.min(sorted.len() - 1)]
+}
+
+/// Independent check of a result: FK re-evaluated, every target-frame axis within `eps`
+/// (plus 1e-12 for rounding), and every joint within its limits.
+pub fn verify(chain: &Chain, target: &Isometry3<f64>, q: &[f64], eps: f64) -> bool {
+    let Ok(pose) = chain.fk(q) else {
+        return false;
+    };
+    let error = ik::pose_error_target_frame(target, &pose);
+    let within_limits = q.iter().zip(chain.limits()).all(|(value, limits)| limits.contains(*value));
+    within_limits && error.iter().all(|component| component.abs() <= eps + 1e-12)
+}
+
+fn summarize(
+    chain: &Chain,
+    rows: &[TargetRow],
+    results: &[BenchResult],
+    mode: Mode,
+    eps: f64,
+    max_jump: f64,
+) -> serde_json::Value {
+    let count = results.len() as f64;
+    let solved = results.iter().filter(|result| result.report.stage == Stage::Tight).count();
+    let loose = results.iter().filter(|result| result.report.stage == Stage::Loose).count();
+    let verified = results
+        .iter()
+        .zip(rows)
+        .filter(|(result, row)| result.report.stage == Stage::Tight && verify(chain, &row.pose, &result.q, eps))
+        .count();
+    let mut times: Vec<f64> = results.iter().map(|result| result.time_us).collect();
+    times.sort_by(f64::total_cmp);
+    let mean = times.iter().sum::<f64>() / count;
+    // Per-step jump: against the previous output in tracking, against the row's seed in oneshot.
+    let mut jumps: Vec<f64> = Vec::with_capacity(results.len());
+    for (row_idx, result) in results.iter().enumerate() {
+        let reference: &[f64] = match mode {
+            Mode::Tracking if row_idx > 0 => &results[row_idx - 1].q,
+            _ => &rows[row_idx].seed,
+        };
+        let jump = result
+            .q
+            .iter()
+            .zip(reference)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        jumps.push(jump);
+    }
+    let over_limit = jumps.iter().filter(|jump| **jump > max_jump + 1e-12).count();
+    let smooth = results
+        .iter()
+        .zip(&jumps)
+        .filter(|(result, jump)| result.report.stage == Stage::Tight && **jump <= max_jump + 1e-12)
+        .count();
+    let restarts: u64 = results.iter().map(|result| u64::from(result.report.restarts)).sum();
+    let iterations: u64 = results.iter().map(|result| u64::from(result.report.iterations)).sum();
+    let mut sorted_jumps = jumps.clone();
+    sorted_jumps.sort_by(f64::total_cmp);
+    serde_json::json!({
+        "mode": match mode { Mode::Oneshot => "oneshot", Mode::Tracking => "tracking" },
+        "chain": { "base": chain.base(), "tip": chain.tip(), "dof": chain.dof() },
+        "targets": results.len(),
+        "eps": eps,
+        "solve_rate": solved as f64 / count,
+        "verified_rate": verified as f64 / count,
+        "stage1_only": loose,
+        "failed": results.len() - solved - loose,
+        "time_us": {
+            "mean": mean,
+            "median": percentile(&times, 0.5),
+            "p99": percentile(&times, 0.99),
+            "max": times.last().copied().unwrap_or(f64::NAN),
+        },
+        "jump_rad": {
+            "reference": match mode { Mode::Oneshot => "seed", Mode::Tracking => "previous output" },
+            "median": percentile(&sorted_jumps, 0.5),
+            "p99": percentile(&sorted_jumps, 0.99),
+            "max": sorted_jumps.last().copied().unwrap_or(f64::NAN),
+            "limit": max_jump,
+            "over_limit": over_limit,
+        },
+        "smooth_rate": smooth as f64 / count,
+        "mean_restarts": restarts as f64 / count,
+        "mean_iterations": iterations as f64 / count,
+    })
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,2 @@
+//! Tests of `ik_bench`.
+use super::*;
