@@ -8,5 +8,7 @@ pub mod base;
 pub mod clock;
 pub mod config;
 pub mod control;
+pub mod ik;
+pub mod ik_bench;
 pub mod latency;
 pub mod transport;

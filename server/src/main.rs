@@ -24,6 +24,8 @@ enum Command {
         #[arg(long, default_value_t = 100_000)]
         steps: u64,
     },
+    /// Benchmark the IK solvers on a URDF chain, or generate a targets file (`--generate N`).
+    IkBench(asha_server::ik_bench::IkBenchArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -34,6 +36,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             writeln!(std::io::stdout().lock(), "{report}").context("writing the report")?;
             Ok(())
         }
+        Command::IkBench(args) => asha_server::ik_bench::run(&args, &mut std::io::stdout().lock()),
     }
 }
 
