@@ -1,1 +1,3 @@
 //! asha-server: the robot-side teleoperation server (IK, servo buses, control loop, transport).
+
+pub mod servo;
