@@ -1,3 +1,4 @@
 //! asha-server: the robot-side teleoperation server (IK, servo buses, control loop, transport).
 
 pub mod servo;
+pub mod sim;
