@@ -7,7 +7,7 @@
 //! The byte-level reference is `docs/hardware.md` and the research notes in `protocols.md`.
 
 pub mod bus;
-// driver: pending
+pub mod driver;
 pub mod packet;
 pub mod reg;
 
