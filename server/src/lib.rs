@@ -2,3 +2,4 @@
 
 pub mod servo;
 pub mod sim;
+pub mod maestro;

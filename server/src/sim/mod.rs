@@ -10,9 +10,9 @@
 
 pub mod clock;
 pub mod feetech;
-// pub mod maestro;
+pub mod maestro;
 // pub mod pty;
-// pub mod world;
+pub mod world;
 
 /// A small deterministic PRNG (SplitMix64) for fault injection; seeded, so runs repeat.
 #[derive(Debug, Clone)]
