@@ -3,3 +3,4 @@
 pub mod servo;
 pub mod sim;
 pub mod maestro;
+pub mod transmission;
