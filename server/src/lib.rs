@@ -4,3 +4,4 @@ pub mod servo;
 pub mod sim;
 pub mod maestro;
 pub mod transmission;
+pub mod config;

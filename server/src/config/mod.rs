@@ -1,0 +1,3 @@
+//! Configuration loading (the only module that reads `config/*.toml`).
+
+pub mod hardware;
