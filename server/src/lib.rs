@@ -5,3 +5,4 @@ pub mod sim;
 pub mod maestro;
 pub mod transmission;
 pub mod config;
+pub mod hardware;

@@ -5,8 +5,10 @@
 //! Motion model, per servo, integrated in sub-steps of at most 1 ms:
 //! - the goal is clamped to the angle limits (no clamp when both are 0: multi-turn);
 //! - the velocity command is a first-order response `(goal − position) / τ` (τ = 20 ms),
-//!   clamped to the goal speed (0 = the model's maximum), and the velocity changes by at most
-//!   `100 · ACC` steps/s² per second (0 = the model's maximum acceleration);
+//!   clamped to the goal speed (0 = the model's maximum) and to the speed from which the
+//!   acceleration limit can still stop at the goal (`√(2·a·|error|)`), and the velocity changes
+//!   by at most `a = 100 · ACC` steps/s² (ACC 0 = the model's maximum): a trapezoidal move
+//!   that ends in a first-order approach, without overshoot;
 //! - load (0.1 % units, sign bit 10 on the wire) is the position error through a saturating
 //!   P gain plus any external load; temperature relaxes towards `ambient + k·|load|`;
 //!   voltage sags slightly with load;
@@ -279,6 +281,21 @@ impl VirtualServo {
         self.velocity = 0.0;
     }
 
+    /// Acceleration limit, steps/s²: 100 · ACC, or the model's maximum when ACC is 0 (SCS has
+    /// no acceleration register).
+    fn acceleration_limit(&self) -> f64 {
+        let acc_reg = if self.series == Series::Scs {
+            0.0
+        } else {
+            f64::from(self.regs[usize::from(reg::ACCELERATION)]) * 100.0
+        };
+        if acc_reg > 0.0 {
+            acc_reg.min(self.model.max_acceleration)
+        } else {
+            self.model.max_acceleration
+        }
+    }
+
     fn integrate(&mut self, dt: f64) {
         let model = &self.model;
         let (target_velocity, drive) = if self.torque_enabled() {
@@ -289,7 +306,9 @@ impl VirtualServo {
             } else {
                 model.max_speed
             };
-            let v = (error / model.time_constant_s).clamp(-v_max, v_max);
+            // Never faster than what the acceleration limit can stop within the remaining error.
+            let v_stop = (2.0 * self.acceleration_limit() * error.abs()).sqrt();
+            let v = (error / model.time_constant_s).clamp(-v_max, v_max).clamp(-v_stop, v_stop);
             // The position loop's output saturates at 40 % while moving; only an external load
             // can push the servo into overload.
             let holding = (1000.0 * error / model.full_load_error).clamp(-400.0, 400.0);
@@ -298,16 +317,7 @@ impl VirtualServo {
         } else {
             (0.0, 0.0)
         };
-        let acc_reg = if self.series == Series::Scs {
-            0.0
-        } else {
-            f64::from(self.regs[usize::from(reg::ACCELERATION)]) * 100.0
-        };
-        let a_max = if acc_reg > 0.0 {
-            acc_reg.min(model.max_acceleration)
-        } else {
-            model.max_acceleration
-        };
+        let a_max = self.acceleration_limit();
         let dv = (target_velocity - self.velocity).clamp(-a_max * dt, a_max * dt);
         self.velocity += dv;
         self.position += self.velocity * dt;

@@ -11,7 +11,7 @@
 pub mod clock;
 pub mod feetech;
 pub mod maestro;
-// pub mod pty;
+pub mod pty;
 pub mod world;
 
 /// A small deterministic PRNG (SplitMix64) for fault injection; seeded, so runs repeat.

@@ -1,0 +1,192 @@
+//! Bringing up the configured devices (second config stage: open real ports or build
+//! in-process emulators) and the zero-offset calibration command.
+//!
+//! An `emulated` bus gets one virtual servo per configured placement, resting at its nominal
+//! zero (so the demo robot starts in the URDF zero pose), with multi-turn servos configured
+//! with angle limits 0/0 as the real ones must be.
+
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+use crate::config::hardware::{BusConfig, ConfigError, DevicePath, HardwareConfig, MaestroConfig, ZeroOffset, write_calibration};
+use crate::maestro::driver::{MaestroBoard, MaestroError};
+use crate::servo::driver::{DriverError, FeetechBus, ServoSpec};
+use crate::sim::clock::SimClock;
+use crate::sim::feetech::{EmulatedLink, FeetechBusEmulator, SharedFeetechBus};
+use crate::sim::maestro::{MaestroEmulator, MaestroLink, SharedMaestro};
+use crate::sim::world::{World, WorldAnalog};
+
+/// Errors bringing up hardware.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum HardwareError {
+    /// A Feetech bus failed.
+    #[error("bus {bus}")]
+    Bus {
+        /// Bus name.
+        bus: String,
+        /// Cause.
+        #[source]
+        source: DriverError,
+    },
+    /// A Maestro failed.
+    #[error("maestro {board}")]
+    Maestro {
+        /// Board name.
+        board: String,
+        /// Cause.
+        #[source]
+        source: MaestroError,
+    },
+    /// A configuration problem.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+}
+
+/// An opened Feetech bus, with its emulator when emulated.
+#[derive(Debug)]
+pub struct OpenedBus {
+    /// Bus name.
+    pub name: String,
+    /// Driver.
+    pub driver: FeetechBus,
+    /// The in-process emulator, for fault injection and the demo's world model.
+    pub emulator: Option<SharedFeetechBus>,
+}
+
+/// Builds the in-process emulator for one configured bus.
+pub fn emulator_for(hardware: &HardwareConfig, bus: &BusConfig) -> FeetechBusEmulator {
+    let mut emulator = FeetechBusEmulator::new(bus.baud);
+    for joint in hardware.joints.iter().filter(|joint| joint.servo.bus == bus.name) {
+        let servo = emulator.add_servo(joint.servo.spec.id, joint.servo.spec.series);
+        if joint.servo.multi_turn {
+            servo.set_angle_limits(0, 0);
+        }
+        servo.set_position(f64::from(joint.transmission.mount.zero_ticks));
+    }
+    for wrist in hardware.wrists.iter().filter(|wrist| wrist.a.bus == bus.name) {
+        for (placement, mount) in [(&wrist.a, wrist.transmission.a), (&wrist.b, wrist.transmission.b)] {
+            let servo = emulator.add_servo(placement.spec.id, placement.spec.series);
+            servo.set_position(f64::from(mount.zero_ticks));
+        }
+    }
+    emulator
+}
+
+/// Opens one bus: the serial port at its path, or an in-process emulator timed by `clock`.
+pub fn open_bus(hardware: &HardwareConfig, bus: &BusConfig, clock: Arc<dyn SimClock>) -> Result<OpenedBus, HardwareError> {
+    let specs: Vec<ServoSpec> = hardware.servos_on(&bus.name).iter().map(|servo| servo.spec).collect();
+    let wrap = |source| HardwareError::Bus {
+        bus: bus.name.clone(),
+        source,
+    };
+    let (driver, emulator) = match &bus.path {
+        DevicePath::Port(path) => (FeetechBus::open(path, bus.baud, &specs, bus.options.clone()).map_err(wrap)?, None),
+        DevicePath::Emulated => {
+            let emulator = Arc::new(Mutex::new(emulator_for(hardware, bus)));
+            let link = EmulatedLink::new(emulator.clone(), clock);
+            let driver = FeetechBus::with_link(Box::new(link), &specs, bus.options.clone()).map_err(wrap)?;
+            (driver, Some(emulator))
+        }
+    };
+    Ok(OpenedBus {
+        name: bus.name.clone(),
+        driver,
+        emulator,
+    })
+}
+
+/// An opened Maestro board, with its emulator when emulated.
+#[derive(Debug)]
+pub struct OpenedMaestro {
+    /// Board name.
+    pub name: String,
+    /// Driver.
+    pub driver: MaestroBoard,
+    /// The in-process emulator.
+    pub emulator: Option<SharedMaestro>,
+}
+
+/// Opens one Maestro: its command port, or an emulator whose inputs come from `world`.
+pub fn open_maestro(
+    hardware: &HardwareConfig,
+    board: &MaestroConfig,
+    world: &Arc<World>,
+    clock: Arc<dyn SimClock>,
+) -> Result<OpenedMaestro, HardwareError> {
+    let outputs = hardware.outputs_on(&board.name);
+    let (mut driver, emulator) = match &board.path {
+        DevicePath::Port(path) => (
+            MaestroBoard::open(path, &outputs).map_err(|source| HardwareError::Maestro {
+                board: board.name.clone(),
+                source,
+            })?,
+            None,
+        ),
+        DevicePath::Emulated => {
+            let models = hardware
+                .analogs
+                .iter()
+                .filter(|analog| analog.maestro == board.name)
+                .map(|analog| (analog.channel.get(), analog.model.clone()))
+                .collect();
+            let inputs = Arc::new(WorldAnalog::new(world.clone(), models));
+            let output_bytes: Vec<u8> = outputs.iter().map(|channel| channel.get()).collect();
+            let mut emulator = MaestroEmulator::new(&output_bytes, inputs);
+            emulator.set_crc(board.crc);
+            let emulator = Arc::new(Mutex::new(emulator));
+            let link = MaestroLink::new(emulator.clone(), clock);
+            (MaestroBoard::with_link(Box::new(link), &outputs), Some(emulator))
+        }
+    };
+    if board.crc {
+        driver.set_encoding(crate::maestro::packet::Encoding {
+            framing: crate::maestro::packet::Framing::Compact,
+            crc: true,
+        });
+    }
+    Ok(OpenedMaestro {
+        name: board.name.clone(),
+        driver,
+        emulator,
+    })
+}
+
+/// Reads every configured servo's present position and returns it as its zero offset
+/// (the robot must be held in the URDF zero pose). Torque is never enabled.
+pub fn record_zero_offsets(hardware: &HardwareConfig, clock: Arc<dyn SimClock>) -> Result<Vec<ZeroOffset>, HardwareError> {
+    let mut offsets = Vec::new();
+    for bus in &hardware.buses {
+        let mut opened = open_bus(hardware, bus, clock.clone())?;
+        for servo in hardware.servos_on(&bus.name) {
+            let ticks = opened
+                .driver
+                .read_present_position(servo.spec.id)
+                .map_err(|source| HardwareError::Bus {
+                    bus: bus.name.clone(),
+                    source,
+                })?;
+            offsets.push(ZeroOffset {
+                joint: servo.label.clone(),
+                bus: bus.name.clone(),
+                id: servo.spec.id,
+                zero_ticks: ticks.get(),
+            });
+        }
+    }
+    Ok(offsets)
+}
+
+/// `asha-server calibrate-zero`: loads the hardware file, records the offsets, validates them
+/// against the joint limits, and writes the calibration file.
+pub fn calibrate_zero(hardware_file: &Path, out: &Path, clock: Arc<dyn SimClock>) -> Result<Vec<ZeroOffset>, HardwareError> {
+    let hardware = HardwareConfig::load(hardware_file)?;
+    let offsets = record_zero_offsets(&hardware, clock)?;
+    let text = crate::config::hardware::render_calibration(&offsets);
+    crate::config::hardware::apply_calibration_text(&hardware, &text, out)?;
+    write_calibration(out, &offsets)?;
+    Ok(offsets)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,284 @@
+//! Serving an emulator on a pseudo-terminal, for `asha-server sim-bus` and `sim-maestro`.
+//!
+//! A pty delivers bytes instantly, so the server paces them itself: a request is taken to
+//! finish arriving `n · byte_time` after it was written (queued behind any earlier traffic),
+//! and each status packet is written when its last byte would have left the servo (request end
+//! + return delay + its own wire time). The link path is a symlink to the pty's slave side,
+//! created on start and removed on stop; the slave stays open here so the master never sees
+//! a hang-up between clients.
+
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::ops::RangeInclusive;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use serialport::{SerialPort, TTYPort};
+
+use super::clock::{RealClock, SimClock};
+use super::feetech::{Faults, FeetechBusEmulator, Reply, SharedFeetechBus};
+use super::maestro::{MaestroEmulator, SharedMaestro};
+use super::world::FixedInputs;
+use crate::servo::bus::wire_time;
+use crate::servo::{Series, ServoId};
+
+/// Errors of the pty servers.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PtyError {
+    /// The pty pair could not be created.
+    #[error("cannot create a pseudo-terminal")]
+    Create(#[source] serialport::Error),
+    /// The slave has no path.
+    #[error("the pseudo-terminal has no slave path")]
+    NoSlavePath,
+    /// The link exists and is not a symlink (refusing to replace a real file).
+    #[error("{0} exists and is not a symlink")]
+    LinkOccupied(PathBuf),
+    /// Creating or removing the link failed.
+    #[error("cannot create link {path}")]
+    Link {
+        /// Link path.
+        path: PathBuf,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Reading or writing the pty failed.
+    #[error("pseudo-terminal i/o failed")]
+    Io(#[source] std::io::Error),
+    /// A bad command-line value.
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// A pty whose slave is reachable at a symlink.
+pub struct PtyLink {
+    master: TTYPort,
+    _slave: TTYPort,
+    link: PathBuf,
+}
+
+impl std::fmt::Debug for PtyLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PtyLink").field("link", &self.link).finish()
+    }
+}
+
+impl PtyLink {
+    /// Creates a pty pair and points `link` at its slave.
+    pub fn create(link: &Path) -> Result<Self, PtyError> {
+        let (master, slave) = TTYPort::pair().map_err(PtyError::Create)?;
+        let slave_path = slave.name().ok_or(PtyError::NoSlavePath)?;
+        match std::fs::symlink_metadata(link) {
+            Ok(metadata) if metadata.file_type().is_symlink() => {
+                std::fs::remove_file(link).map_err(|source| PtyError::Link {
+                    path: link.to_path_buf(),
+                    source,
+                })?;
+            }
+            Ok(_) => return Err(PtyError::LinkOccupied(link.to_path_buf())),
+            Err(_) => {}
+        }
+        std::os::unix::fs::symlink(&slave_path, link).map_err(|source| PtyError::Link {
+            path: link.to_path_buf(),
+            source,
+        })?;
+        Ok(Self {
+            master,
+            _slave: slave,
+            link: link.to_path_buf(),
+        })
+    }
+
+    /// The symlink path.
+    pub fn link(&self) -> &Path {
+        &self.link
+    }
+}
+
+impl Drop for PtyLink {
+    fn drop(&mut self) {
+        if std::fs::symlink_metadata(&self.link).is_ok_and(|metadata| metadata.file_type().is_symlink()) {
+            let _ = std::fs::remove_file(&self.link);
+        }
+    }
+}
+
+/// How long input may sit incomplete before the line counts as idle.
+const IDLE_FLUSH: Duration = Duration::from_millis(3);
+/// Replies due within this window are waited for precisely instead of polling the port.
+const SPIN_WINDOW: Duration = Duration::from_millis(1);
+
+fn read_with_timeout(master: &mut TTYPort, buf: &mut [u8], timeout: Duration) -> Result<usize, PtyError> {
+    master.set_timeout(timeout).map_err(|error| PtyError::Io(error.into()))?;
+    match master.read(buf) {
+        Ok(n) => Ok(n),
+        Err(error) if matches!(error.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock) => {
+            Ok(0)
+        }
+        Err(error) => Err(PtyError::Io(error)),
+    }
+}
+
+/// Serves a Feetech bus emulator on `pty` until `stop` is set.
+pub fn serve_feetech(pty: &mut PtyLink, bus: &SharedFeetechBus, clock: &dyn SimClock, stop: &AtomicBool) -> Result<(), PtyError> {
+    let baud = bus.lock().map(|bus| bus.baud()).unwrap_or(1_000_000);
+    let mut outgoing: VecDeque<(Duration, Vec<u8>)> = VecDeque::new();
+    let mut replies: Vec<Reply> = Vec::new();
+    let mut buf = [0u8; 1024];
+    let mut wire_free = Duration::ZERO;
+    let mut last_input: Option<Duration> = None;
+    while !stop.load(Ordering::Relaxed) {
+        let now = clock.now();
+        if let Some((due, _)) = outgoing.front()
+            && *due <= now + SPIN_WINDOW
+        {
+            clock.sleep_until(*due);
+            if let Some((_, bytes)) = outgoing.pop_front() {
+                pty.master.write_all(&bytes).map_err(PtyError::Io)?;
+            }
+            continue;
+        }
+        let wait = outgoing
+            .front()
+            .map_or(Duration::from_millis(5), |(due, _)| due.saturating_sub(now + SPIN_WINDOW))
+            .clamp(Duration::from_millis(1), Duration::from_millis(5));
+        let n = read_with_timeout(&mut pty.master, &mut buf, wait)?;
+        let now = clock.now();
+        let Ok(mut emulator) = bus.lock() else {
+            return Ok(());
+        };
+        if n > 0 {
+            let request_end = now.max(wire_free) + wire_time(n, baud);
+            wire_free = request_end;
+            replies.clear();
+            emulator.receive(&buf[..n], request_end, &mut replies);
+            last_input = Some(now);
+            for reply in replies.drain(..) {
+                let end = reply.end(baud);
+                wire_free = wire_free.max(end);
+                outgoing.push_back((end, reply.bytes));
+            }
+        } else if last_input.is_some_and(|at| now - at > IDLE_FLUSH) {
+            replies.clear();
+            emulator.line_idle(now, &mut replies);
+            last_input = None;
+            for reply in replies.drain(..) {
+                let end = reply.end(baud);
+                outgoing.push_back((end, reply.bytes));
+            }
+        } else {
+            emulator.advance_to(now);
+        }
+        outgoing.make_contiguous().sort_by_key(|(due, _)| *due);
+    }
+    Ok(())
+}
+
+/// Serves a Maestro emulator on `pty` until `stop` is set.
+pub fn serve_maestro(pty: &mut PtyLink, board: &SharedMaestro, clock: &dyn SimClock, stop: &AtomicBool) -> Result<(), PtyError> {
+    let mut buf = [0u8; 1024];
+    let mut reply = Vec::new();
+    while !stop.load(Ordering::Relaxed) {
+        let n = read_with_timeout(&mut pty.master, &mut buf, Duration::from_millis(5))?;
+        let now = clock.now();
+        let latency = {
+            let Ok(mut board) = board.lock() else {
+                return Ok(());
+            };
+            reply.clear();
+            if n > 0 {
+                board.receive(&buf[..n], now, &mut reply);
+            } else {
+                board.advance_to(now);
+            }
+            board.latency()
+        };
+        if !reply.is_empty() {
+            clock.sleep_until(now + latency);
+            pty.master.write_all(&reply).map_err(PtyError::Io)?;
+        }
+    }
+    Ok(())
+}
+
+/// Options of `asha-server sim-bus`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimBusOptions {
+    /// Symlink to create.
+    pub link: PathBuf,
+    /// Series of every servo.
+    pub series: Series,
+    /// Servo IDs.
+    pub ids: RangeInclusive<u8>,
+    /// Bus baud rate.
+    pub baud: u32,
+    /// Reply drop probability.
+    pub drop: f64,
+    /// Reply corruption probability.
+    pub corrupt: f64,
+}
+
+/// Parses `A-B` (or a single `A`) into an ID range.
+pub fn parse_id_range(text: &str) -> Result<RangeInclusive<u8>, PtyError> {
+    let usage = || PtyError::Usage(format!("--ids must be A-B with 0 <= A <= B <= 253, got {text:?}"));
+    let (first, last) = text.split_once('-').unwrap_or((text, text));
+    let first: u8 = first.trim().parse().map_err(|_| usage())?;
+    let last: u8 = last.trim().parse().map_err(|_| usage())?;
+    if first > last || ServoId::new(last).is_err() {
+        return Err(usage());
+    }
+    Ok(first..=last)
+}
+
+/// Parses a series name for the CLI.
+pub fn parse_series(text: &str) -> Result<Series, PtyError> {
+    match text {
+        "sts" | "scs" | "smcl" => Series::parse(text).ok_or_else(|| PtyError::Usage(format!("unknown series {text:?}"))),
+        _ => Err(PtyError::Usage(format!("--series must be sts, scs or smcl, got {text:?}"))),
+    }
+}
+
+fn check_probability(name: &str, p: f64) -> Result<f64, PtyError> {
+    if (0.0..=1.0).contains(&p) {
+        Ok(p)
+    } else {
+        Err(PtyError::Usage(format!("--{name} must be a probability in [0, 1], got {p}")))
+    }
+}
+
+/// Runs `sim-bus` until `stop` is set (SIGTERM), then removes the link.
+pub fn run_sim_bus(options: &SimBusOptions, stop: &AtomicBool) -> Result<(), PtyError> {
+    if crate::servo::reg::code_from_baud(options.baud).is_none() {
+        return Err(PtyError::Usage(format!("--baud {} is not a Feetech baud rate", options.baud)));
+    }
+    let mut emulator = FeetechBusEmulator::new(options.baud);
+    for raw in options.ids.clone() {
+        let id = ServoId::new(raw).map_err(|error| PtyError::Usage(error.to_string()))?;
+        emulator.add_servo(id, options.series);
+    }
+    emulator.set_faults(Faults {
+        drop_reply: check_probability("drop", options.drop)?,
+        corrupt_reply: check_probability("corrupt", options.corrupt)?,
+        ..Faults::default()
+    });
+    let bus = Arc::new(Mutex::new(emulator));
+    let mut pty = PtyLink::create(&options.link)?;
+    serve_feetech(&mut pty, &bus, &RealClock::new(), stop)
+}
+
+/// Runs `sim-maestro` until `stop` is set. Channels 12–23 are servo outputs (e.g. L12
+/// actuators); inputs 0–11 read fixed mid-scale values (no simulated robot in this process).
+pub fn run_sim_maestro(link: &Path, stop: &AtomicBool) -> Result<(), PtyError> {
+    let inputs = Arc::new(FixedInputs::uniform(512));
+    let outputs: Vec<u8> = (12..24).collect();
+    let board = Arc::new(Mutex::new(MaestroEmulator::new(&outputs, inputs)));
+    let mut pty = PtyLink::create(link)?;
+    serve_maestro(&mut pty, &board, &RealClock::new(), stop)
+}
+
+#[cfg(test)]
+mod tests;
