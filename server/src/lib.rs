@@ -1,14 +1,20 @@
 //! asha-server: the robot-side teleoperation server.
 //!
 //! Data flow: Zenoh samples ([`transport`]) → latest-value slots → the control thread
-//! ([`control`]) → IK and the safety law ([`control::law`]) → servo drivers → telemetry back out
-//! through [`transport`].
+//! ([`control`]) → IK ([`ik`]) and the safety law ([`control::law`]) → servo drivers ([`servo`],
+//! [`maestro`], through [`transmission`]) → telemetry back out through [`transport`].
+//! Without hardware, [`sim`] provides byte-exact emulators of the buses.
 
 pub mod base;
 pub mod clock;
 pub mod config;
 pub mod control;
+pub mod hardware;
 pub mod ik;
 pub mod ik_bench;
 pub mod latency;
+pub mod maestro;
+pub mod servo;
+pub mod sim;
+pub mod transmission;
 pub mod transport;

@@ -4,6 +4,8 @@
 //! device or network; [`RobotConfig::resolve`] then builds typed settings (key space, paths).
 //! Every error names the file and the key.
 
+pub mod hardware;
+
 use std::path::{Path, PathBuf};
 
 use asha_protocol::{KeySpace, RobotId};
