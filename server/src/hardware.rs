@@ -8,7 +8,10 @@
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
-use crate::config::hardware::{BusConfig, ConfigError, DevicePath, HardwareConfig, MaestroConfig, ZeroOffset, write_calibration};
+use crate::config::hardware::{
+    BusConfig, ConfigError, DevicePath, HardwareConfig, MaestroConfig, ZeroOffset,
+    write_calibration,
+};
 use crate::maestro::driver::{MaestroBoard, MaestroError};
 use crate::servo::driver::{DriverError, FeetechBus, ServoSpec};
 use crate::sim::clock::SimClock;
@@ -57,15 +60,26 @@ pub struct OpenedBus {
 /// Builds the in-process emulator for one configured bus.
 pub fn emulator_for(hardware: &HardwareConfig, bus: &BusConfig) -> FeetechBusEmulator {
     let mut emulator = FeetechBusEmulator::new(bus.baud);
-    for joint in hardware.joints.iter().filter(|joint| joint.servo.bus == bus.name) {
+    for joint in hardware
+        .joints
+        .iter()
+        .filter(|joint| joint.servo.bus == bus.name)
+    {
         let servo = emulator.add_servo(joint.servo.spec.id, joint.servo.spec.series);
         if joint.servo.multi_turn {
             servo.set_angle_limits(0, 0);
         }
         servo.set_position(f64::from(joint.transmission.mount.zero_ticks));
     }
-    for wrist in hardware.wrists.iter().filter(|wrist| wrist.a.bus == bus.name) {
-        for (placement, mount) in [(&wrist.a, wrist.transmission.a), (&wrist.b, wrist.transmission.b)] {
+    for wrist in hardware
+        .wrists
+        .iter()
+        .filter(|wrist| wrist.a.bus == bus.name)
+    {
+        for (placement, mount) in [
+            (&wrist.a, wrist.transmission.a),
+            (&wrist.b, wrist.transmission.b),
+        ] {
             let servo = emulator.add_servo(placement.spec.id, placement.spec.series);
             servo.set_position(f64::from(mount.zero_ticks));
         }
@@ -74,18 +88,30 @@ pub fn emulator_for(hardware: &HardwareConfig, bus: &BusConfig) -> FeetechBusEmu
 }
 
 /// Opens one bus: the serial port at its path, or an in-process emulator timed by `clock`.
-pub fn open_bus(hardware: &HardwareConfig, bus: &BusConfig, clock: Arc<dyn SimClock>) -> Result<OpenedBus, HardwareError> {
-    let specs: Vec<ServoSpec> = hardware.servos_on(&bus.name).iter().map(|servo| servo.spec).collect();
+pub fn open_bus(
+    hardware: &HardwareConfig,
+    bus: &BusConfig,
+    clock: Arc<dyn SimClock>,
+) -> Result<OpenedBus, HardwareError> {
+    let specs: Vec<ServoSpec> = hardware
+        .servos_on(&bus.name)
+        .iter()
+        .map(|servo| servo.spec)
+        .collect();
     let wrap = |source| HardwareError::Bus {
         bus: bus.name.clone(),
         source,
     };
     let (driver, emulator) = match &bus.path {
-        DevicePath::Port(path) => (FeetechBus::open(path, bus.baud, &specs, bus.options.clone()).map_err(wrap)?, None),
+        DevicePath::Port(path) => (
+            FeetechBus::open(path, bus.baud, &specs, bus.options.clone()).map_err(wrap)?,
+            None,
+        ),
         DevicePath::Emulated => {
             let emulator = Arc::new(Mutex::new(emulator_for(hardware, bus)));
             let link = EmulatedLink::new(emulator.clone(), clock);
-            let driver = FeetechBus::with_link(Box::new(link), &specs, bus.options.clone()).map_err(wrap)?;
+            let driver =
+                FeetechBus::with_link(Box::new(link), &specs, bus.options.clone()).map_err(wrap)?;
             (driver, Some(emulator))
         }
     };
@@ -136,7 +162,10 @@ pub fn open_maestro(
             emulator.set_crc(board.crc);
             let emulator = Arc::new(Mutex::new(emulator));
             let link = MaestroLink::new(emulator.clone(), clock);
-            (MaestroBoard::with_link(Box::new(link), &outputs), Some(emulator))
+            (
+                MaestroBoard::with_link(Box::new(link), &outputs),
+                Some(emulator),
+            )
         }
     };
     if board.crc {
@@ -154,7 +183,10 @@ pub fn open_maestro(
 
 /// Reads every configured servo's present position and returns it as its zero offset
 /// (the robot must be held in the URDF zero pose). Torque is never enabled.
-pub fn record_zero_offsets(hardware: &HardwareConfig, clock: Arc<dyn SimClock>) -> Result<Vec<ZeroOffset>, HardwareError> {
+pub fn record_zero_offsets(
+    hardware: &HardwareConfig,
+    clock: Arc<dyn SimClock>,
+) -> Result<Vec<ZeroOffset>, HardwareError> {
     let mut offsets = Vec::new();
     for bus in &hardware.buses {
         let mut opened = open_bus(hardware, bus, clock.clone())?;
@@ -179,7 +211,11 @@ pub fn record_zero_offsets(hardware: &HardwareConfig, clock: Arc<dyn SimClock>) 
 
 /// `asha-server calibrate-zero`: loads the hardware file, records the offsets, validates them
 /// against the joint limits, and writes the calibration file.
-pub fn calibrate_zero(hardware_file: &Path, out: &Path, clock: Arc<dyn SimClock>) -> Result<Vec<ZeroOffset>, HardwareError> {
+pub fn calibrate_zero(
+    hardware_file: &Path,
+    out: &Path,
+    clock: Arc<dyn SimClock>,
+) -> Result<Vec<ZeroOffset>, HardwareError> {
     let hardware = HardwareConfig::load(hardware_file)?;
     let offsets = record_zero_offsets(&hardware, clock)?;
     let text = crate::config::hardware::render_calibration(&offsets);

@@ -3,6 +3,8 @@
 //! Run with `cargo run --release -p asha-server -- --help`.
 //! Each subcommand lives in the library; this file only parses flags and maps errors to exit codes.
 
+use anyhow::Context;
+use asha_server::sim;
 use clap::{Parser, Subcommand};
 
 /// The asha robot-side teleoperation server.
@@ -14,10 +16,92 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Emulate a Feetech servo bus on a pseudo-terminal linked at PATH until SIGTERM.
+    SimBus {
+        /// Symlink to create (removed on exit).
+        #[arg(long, value_name = "PATH")]
+        link: std::path::PathBuf,
+        /// Servo series: sts, scs or smcl.
+        #[arg(long)]
+        series: String,
+        /// Servo IDs, A-B inclusive.
+        #[arg(long, value_name = "A-B")]
+        ids: String,
+        /// Bus baud rate (paces the emulated wire).
+        #[arg(long, default_value_t = 1_000_000)]
+        baud: u32,
+        /// Probability of dropping a reply.
+        #[arg(long, default_value_t = 0.0)]
+        drop: f64,
+        /// Probability of corrupting a reply.
+        #[arg(long, default_value_t = 0.0)]
+        corrupt: f64,
+    },
+    /// Emulate a Pololu Mini Maestro 24 command port on a pseudo-terminal until SIGTERM.
+    SimMaestro {
+        /// Symlink to create (removed on exit).
+        #[arg(long, value_name = "PATH")]
+        link: std::path::PathBuf,
+    },
+    /// Record every servo's present position as its zero offset (robot held in the zero pose).
+    CalibrateZero {
+        /// Hardware description.
+        #[arg(long, value_name = "FILE", default_value = "config/hardware.toml")]
+        hardware: std::path::PathBuf,
+        /// Calibration file to write.
+        #[arg(long, value_name = "FILE", default_value = "config/calibration.toml")]
+        out: std::path::PathBuf,
+    },
+}
+
+/// A flag set by SIGTERM or SIGINT.
+fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(signal, stop.clone())
+            .context("cannot install signal handler")?;
+    }
+    Ok(stop)
+}
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {}
+    match cli.command {
+        Command::SimBus {
+            link,
+            series,
+            ids,
+            baud,
+            drop,
+            corrupt,
+        } => {
+            let options = sim::pty::SimBusOptions {
+                link,
+                series: sim::pty::parse_series(&series)?,
+                ids: sim::pty::parse_id_range(&ids)?,
+                baud,
+                drop,
+                corrupt,
+            };
+            let stop = stop_flag()?;
+            sim::pty::run_sim_bus(&options, &stop).context("sim-bus failed")
+        }
+        Command::SimMaestro { link } => {
+            let stop = stop_flag()?;
+            sim::pty::run_sim_maestro(&link, &stop).context("sim-maestro failed")
+        }
+        Command::CalibrateZero { hardware, out } => {
+            let clock = std::sync::Arc::new(sim::clock::RealClock::new());
+            let offsets = asha_server::hardware::calibrate_zero(&hardware, &out, clock)
+                .context("calibration failed")?;
+            eprintln!(
+                "asha-server: recorded {} zero offsets in {}",
+                offsets.len(),
+                out.display()
+            );
+            Ok(())
+        }
+    }
 }
 
 fn main() -> std::process::ExitCode {

@@ -97,7 +97,12 @@ pub struct JointTransmission {
 
 impl JointTransmission {
     /// Finger tendon: ratio = moment arm / pulley radius.
-    pub fn tendon(pulley_radius_mm: f64, moment_arm_mm: f64, mount: ServoMount, limits: JointLimits) -> Self {
+    pub fn tendon(
+        pulley_radius_mm: f64,
+        moment_arm_mm: f64,
+        mount: ServoMount,
+        limits: JointLimits,
+    ) -> Self {
         Self {
             ratio: moment_arm_mm / pulley_radius_mm,
             mount,
@@ -148,7 +153,11 @@ pub struct CoupledWrist {
 
 impl CoupledWrist {
     /// (roll, pitch) → (ticks A, ticks B), each joint clamped to its limits first.
-    pub fn to_ticks(&self, roll_rad: f64, pitch_rad: f64) -> Result<(ServoTicks, ServoTicks), TransmissionError> {
+    pub fn to_ticks(
+        &self,
+        roll_rad: f64,
+        pitch_rad: f64,
+    ) -> Result<(ServoTicks, ServoTicks), TransmissionError> {
         if !roll_rad.is_finite() || !pitch_rad.is_finite() {
             return Err(TransmissionError::NonFinite);
         }
@@ -164,7 +173,10 @@ impl CoupledWrist {
     pub fn to_angles(&self, a: ServoTicks, b: ServoTicks) -> (f64, f64) {
         let theta_a = self.a.horn_rad(a);
         let theta_b = self.b.horn_rad(b);
-        ((theta_a - theta_b) / (2.0 * self.ratio), (theta_a + theta_b) / (2.0 * self.ratio))
+        (
+            (theta_a - theta_b) / (2.0 * self.ratio),
+            (theta_a + theta_b) / (2.0 * self.ratio),
+        )
     }
 }
 
@@ -193,7 +205,10 @@ impl GirdleTransmission {
             return Err(TransmissionError::NonFinite);
         }
         let angle = self.limits.clamp(angle_rad);
-        Ok((self.neutral_stroke_mm + self.direction * self.lever_mm * angle.sin()).clamp(0.0, self.stroke_mm))
+        Ok(
+            (self.neutral_stroke_mm + self.direction * self.lever_mm * angle.sin())
+                .clamp(0.0, self.stroke_mm),
+        )
     }
 
     /// Stroke (mm) → joint angle.

@@ -16,7 +16,9 @@ use crate::servo::driver::{DEFAULT_BAUD, DriverOptions, ServoSpec};
 use crate::servo::reg;
 use crate::servo::{Series, ServoId, ServoTicks};
 use crate::sim::world::AnalogModel;
-use crate::transmission::{CoupledWrist, GirdleTransmission, JointLimits, JointTransmission, L12_STROKE_MM, ServoMount};
+use crate::transmission::{
+    CoupledWrist, GirdleTransmission, JointLimits, JointTransmission, L12_STROKE_MM, ServoMount,
+};
 
 /// A configuration problem, naming the file and the offending key or joint.
 #[derive(Debug, thiserror::Error)]
@@ -338,7 +340,12 @@ impl Checker<'_> {
     }
 
     fn series(&self, key: &str, text: &str) -> Result<Series, ConfigError> {
-        Series::parse(text).ok_or_else(|| self.error(key, format!("unknown series {text:?} (expected sts, scs or smcl)")))
+        Series::parse(text).ok_or_else(|| {
+            self.error(
+                key,
+                format!("unknown series {text:?} (expected sts, scs or smcl)"),
+            )
+        })
     }
 
     fn direction(&self, key: &str, direction: i8) -> Result<f64, ConfigError> {
@@ -352,7 +359,10 @@ impl Checker<'_> {
     fn limits(&self, key: &str, limits_deg: [f64; 2]) -> Result<JointLimits, ConfigError> {
         let [lower, upper] = limits_deg;
         if !(lower.is_finite() && upper.is_finite() && lower < upper) {
-            return Err(self.error(key, format!("limits must be finite with lower < upper, got [{lower}, {upper}]")));
+            return Err(self.error(
+                key,
+                format!("limits must be finite with lower < upper, got [{lower}, {upper}]"),
+            ));
         }
         Ok(JointLimits {
             lower_rad: lower.to_radians(),
@@ -474,7 +484,10 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
             return Err(check.error(&key, "duplicate bus name"));
         }
         if reg::code_from_baud(bus.baud).is_none() {
-            return Err(check.error(format!("{key}.baud"), format!("{} is not a Feetech baud rate", bus.baud)));
+            return Err(check.error(
+                format!("{key}.baud"),
+                format!("{} is not a Feetech baud rate", bus.baud),
+            ));
         }
         if bus.series.is_empty() {
             return Err(check.error(format!("{key}.series"), "list at least one series"));
@@ -502,7 +515,10 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
     let mut maestros: Vec<MaestroConfig> = Vec::new();
     for (index, board) in raw.maestro.iter().enumerate() {
         if maestros.iter().any(|other| other.name == board.name) {
-            return Err(check.error(format!("maestro[{index}] ({})", board.name), "duplicate maestro name"));
+            return Err(check.error(
+                format!("maestro[{index}] ({})", board.name),
+                "duplicate maestro name",
+            ));
         }
         maestros.push(MaestroConfig {
             name: board.name.clone(),
@@ -513,22 +529,40 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
 
     let mut used_ids: HashSet<(String, u8)> = HashSet::new();
     let mut joint_names: HashSet<String> = HashSet::new();
-    let mut place = |key: &str, bus_name: &str, id: u8, series_text: &str, model: &str, multi_turn: bool, label: &str| {
+    let mut place = |key: &str,
+                     bus_name: &str,
+                     id: u8,
+                     series_text: &str,
+                     model: &str,
+                     multi_turn: bool,
+                     label: &str| {
         let bus = buses
             .iter()
             .find(|bus| bus.name == bus_name)
-            .ok_or_else(|| check.error(format!("{key}.bus"), format!("unknown bus {bus_name:?}")))?;
+            .ok_or_else(|| {
+                check.error(format!("{key}.bus"), format!("unknown bus {bus_name:?}"))
+            })?;
         let series = check.series(&format!("{key}.series"), series_text)?;
         if !bus.series.contains(&series) {
-            return Err(check.error(format!("{key}.series"), format!("series {series} is not listed on bus {bus_name}")));
+            return Err(check.error(
+                format!("{key}.series"),
+                format!("series {series} is not listed on bus {bus_name}"),
+            ));
         }
-        let servo_id = ServoId::new(id).map_err(|error| check.error(format!("{key}.id"), error.to_string()))?;
+        let servo_id = ServoId::new(id)
+            .map_err(|error| check.error(format!("{key}.id"), error.to_string()))?;
         if !used_ids.insert((bus_name.to_owned(), id)) {
-            return Err(check.error(format!("{key}.id"), format!("id {id} is used twice on bus {bus_name}")));
+            return Err(check.error(
+                format!("{key}.id"),
+                format!("id {id} is used twice on bus {bus_name}"),
+            ));
         }
         Ok(ServoPlacement {
             bus: bus_name.to_owned(),
-            spec: ServoSpec { id: servo_id, series },
+            spec: ServoSpec {
+                id: servo_id,
+                series,
+            },
             model: model.to_owned(),
             multi_turn,
             label: label.to_owned(),
@@ -541,7 +575,15 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
         if !joint_names.insert(joint.name.clone()) {
             return Err(check.error(&key, "joint configured twice"));
         }
-        let servo = place(&key, &joint.bus, joint.id, &joint.series, &joint.model, joint.multi_turn, &joint.name)?;
+        let servo = place(
+            &key,
+            &joint.bus,
+            joint.id,
+            &joint.series,
+            &joint.model,
+            joint.multi_turn,
+            &joint.name,
+        )?;
         let limits = check.limits(&format!("{key}.limits_deg"), joint.limits_deg)?;
         let mount = ServoMount {
             direction: check.direction(&format!("{key}.direction"), joint.direction)?,
@@ -556,7 +598,10 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
                 limits,
             },
             (None, Some(tendon)) => JointTransmission::tendon(
-                check.positive(&format!("{key}.tendon.pulley_radius_mm"), tendon.pulley_radius_mm)?,
+                check.positive(
+                    &format!("{key}.tendon.pulley_radius_mm"),
+                    tendon.pulley_radius_mm,
+                )?,
                 check.positive(&format!("{key}.tendon.moment_arm_mm"), tendon.moment_arm_mm)?,
                 mount,
                 limits,
@@ -580,12 +625,23 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
                 return Err(check.error(&key, format!("joint {joint} configured twice")));
             }
         }
-        let mut servo = |side: &str, raw_servo: &RawWristServo| -> Result<(ServoPlacement, ServoMount), ConfigError> {
+        let mut servo = |side: &str,
+                         raw_servo: &RawWristServo|
+         -> Result<(ServoPlacement, ServoMount), ConfigError> {
             let side_key = format!("{key}.{side}");
             let label = format!("{}.{side}", wrist.name);
-            let placement = place(&side_key, &wrist.bus, raw_servo.id, &raw_servo.series, &raw_servo.model, false, &label)?;
+            let placement = place(
+                &side_key,
+                &wrist.bus,
+                raw_servo.id,
+                &raw_servo.series,
+                &raw_servo.model,
+                false,
+                &label,
+            )?;
             let mount = ServoMount {
-                direction: check.direction(&format!("{side_key}.direction"), raw_servo.direction)?,
+                direction: check
+                    .direction(&format!("{side_key}.direction"), raw_servo.direction)?,
                 zero_ticks: raw_servo.zero_ticks,
                 ticks_per_rad: ticks_per_rad(placement.spec.series),
                 tick_range: tick_range(placement.spec.series, false),
@@ -599,7 +655,8 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
             a: a_mount,
             b: b_mount,
             roll_limits: check.limits(&format!("{key}.roll_limits_deg"), wrist.roll_limits_deg)?,
-            pitch_limits: check.limits(&format!("{key}.pitch_limits_deg"), wrist.pitch_limits_deg)?,
+            pitch_limits: check
+                .limits(&format!("{key}.pitch_limits_deg"), wrist.pitch_limits_deg)?,
         };
         let config = WristConfig {
             name: wrist.name.clone(),
@@ -616,10 +673,16 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
     let mut used_channels: HashSet<(String, u8)> = HashSet::new();
     let mut claim_channel = |key: &str, maestro: &str, channel: u8| -> Result<(), ConfigError> {
         if !maestros.iter().any(|board| board.name == maestro) {
-            return Err(check.error(format!("{key}.maestro"), format!("unknown maestro {maestro:?}")));
+            return Err(check.error(
+                format!("{key}.maestro"),
+                format!("unknown maestro {maestro:?}"),
+            ));
         }
         if !used_channels.insert((maestro.to_owned(), channel)) {
-            return Err(check.error(format!("{key}.channel"), format!("channel {channel} of {maestro} is used twice")));
+            return Err(check.error(
+                format!("{key}.channel"),
+                format!("channel {channel} of {maestro} is used twice"),
+            ));
         }
         Ok(())
     };
@@ -631,7 +694,8 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
             return Err(check.error(&key, "joint configured twice"));
         }
         claim_channel(&key, &girdle.maestro, girdle.channel)?;
-        let channel = Channel::new(girdle.channel).map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
+        let channel = Channel::new(girdle.channel)
+            .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
         let transmission = GirdleTransmission {
             lever_mm: check.positive(&format!("{key}.lever_mm"), girdle.lever_mm)?,
             neutral_stroke_mm: girdle.neutral_stroke_mm,
@@ -640,14 +704,22 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
             limits: check.limits(&format!("{key}.limits_deg"), girdle.limits_deg)?,
         };
         if !(0.0..=transmission.stroke_mm).contains(&transmission.neutral_stroke_mm) {
-            return Err(check.error(format!("{key}.neutral_stroke_mm"), "must lie within the actuator stroke"));
+            return Err(check.error(
+                format!("{key}.neutral_stroke_mm"),
+                "must lie within the actuator stroke",
+            ));
         }
         for angle in [transmission.limits.lower_rad, transmission.limits.upper_rad] {
-            let stroke = transmission.neutral_stroke_mm + transmission.direction * transmission.lever_mm * angle.sin();
+            let stroke = transmission.neutral_stroke_mm
+                + transmission.direction * transmission.lever_mm * angle.sin();
             if !(-0.05..=transmission.stroke_mm + 0.05).contains(&stroke) {
                 return Err(check.error(
                     format!("{key}.limits_deg"),
-                    format!("limit {:.1}° needs a stroke of {stroke:.1} mm, outside 0..{} mm", angle.to_degrees(), transmission.stroke_mm),
+                    format!(
+                        "limit {:.1}° needs a stroke of {stroke:.1} mm, outside 0..{} mm",
+                        angle.to_degrees(),
+                        transmission.stroke_mm
+                    ),
                 ));
             }
         }
@@ -661,24 +733,44 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
 
     let mut analogs = Vec::new();
     for analog in &raw.analog {
-        let key = format!("analog {}:{} ({})", analog.maestro, analog.channel, analog.joint);
+        let key = format!(
+            "analog {}:{} ({})",
+            analog.maestro, analog.channel, analog.joint
+        );
         claim_channel(&key, &analog.maestro, analog.channel)?;
-        let channel = Channel::analog(analog.channel).map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
+        let channel = Channel::analog(analog.channel)
+            .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
         if !joint_names.contains(&analog.joint) && !is_passive_joint(&analog.joint) {
-            return Err(check.error(format!("{key}.joint"), format!("unknown joint {:?}", analog.joint)));
+            return Err(check.error(
+                format!("{key}.joint"),
+                format!("unknown joint {:?}", analog.joint),
+            ));
         }
         let model = match analog.kind.as_str() {
             "pressure" => AnalogModel::Pressure {
                 finger_joint: analog.joint.clone(),
             },
             "potentiometer" => {
-                let (Some(angle_a), Some(raw_a), Some(angle_b), Some(raw_b)) =
-                    (analog.angle_a_deg, analog.raw_a, analog.angle_b_deg, analog.raw_b)
-                else {
-                    return Err(check.error(&key, "a potentiometer needs angle_a_deg, raw_a, angle_b_deg and raw_b"));
+                let (Some(angle_a), Some(raw_a), Some(angle_b), Some(raw_b)) = (
+                    analog.angle_a_deg,
+                    analog.raw_a,
+                    analog.angle_b_deg,
+                    analog.raw_b,
+                ) else {
+                    return Err(check.error(
+                        &key,
+                        "a potentiometer needs angle_a_deg, raw_a, angle_b_deg and raw_b",
+                    ));
                 };
-                if raw_a > 1023 || raw_b > 1023 || raw_a == raw_b || !(angle_a - angle_b).is_normal() {
-                    return Err(check.error(&key, "calibration points must differ and readings be 0..=1023"));
+                if raw_a > 1023
+                    || raw_b > 1023
+                    || raw_a == raw_b
+                    || !(angle_a - angle_b).is_normal()
+                {
+                    return Err(check.error(
+                        &key,
+                        "calibration points must differ and readings be 0..=1023",
+                    ));
                 }
                 AnalogModel::Potentiometer {
                     joint: analog.joint.clone(),
@@ -688,7 +780,12 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
                     raw_at_b: raw_b,
                 }
             }
-            other => return Err(check.error(format!("{key}.kind"), format!("unknown kind {other:?} (pressure or potentiometer)"))),
+            other => {
+                return Err(check.error(
+                    format!("{key}.kind"),
+                    format!("unknown kind {other:?} (pressure or potentiometer)"),
+                ));
+            }
         };
         analogs.push(AnalogConfig {
             maestro: analog.maestro.clone(),
@@ -718,10 +815,20 @@ fn check_joint_fits(check: &Checker<'_>, joint: &JointConfig) -> Result<(), Conf
     let (low, high) = mount.tick_range;
     let key = format!("joint {}", joint.name);
     if !(low..=high).contains(&mount.zero_ticks) {
-        return Err(check.error(format!("{key}.zero_ticks"), format!("{} is outside the servo range {low}..={high}", mount.zero_ticks)));
+        return Err(check.error(
+            format!("{key}.zero_ticks"),
+            format!(
+                "{} is outside the servo range {low}..={high}",
+                mount.zero_ticks
+            ),
+        ));
     }
-    for angle in [joint.transmission.limits.lower_rad, joint.transmission.limits.upper_rad] {
-        let raw = f64::from(mount.zero_ticks) + mount.direction * joint.transmission.ratio * angle * mount.ticks_per_rad;
+    for angle in [
+        joint.transmission.limits.lower_rad,
+        joint.transmission.limits.upper_rad,
+    ] {
+        let raw = f64::from(mount.zero_ticks)
+            + mount.direction * joint.transmission.ratio * angle * mount.ticks_per_rad;
         if raw.round() < f64::from(low) || raw.round() > f64::from(high) {
             return Err(check.error(
                 format!("{key}.limits_deg"),
@@ -742,14 +849,32 @@ fn check_wrist_fits(check: &Checker<'_>, wrist: &WristConfig) -> Result<(), Conf
         let (low, high) = mount.tick_range;
         let key = format!("wrist {}.{side}", wrist.name);
         if !(low..=high).contains(&mount.zero_ticks) {
-            return Err(check.error(format!("{key}.zero_ticks"), format!("{} is outside the servo range {low}..={high}", mount.zero_ticks)));
+            return Err(check.error(
+                format!("{key}.zero_ticks"),
+                format!(
+                    "{} is outside the servo range {low}..={high}",
+                    mount.zero_ticks
+                ),
+            ));
         }
-        let extreme = t.ratio * (t.roll_limits.lower_rad.abs().max(t.roll_limits.upper_rad.abs())
-            + t.pitch_limits.lower_rad.abs().max(t.pitch_limits.upper_rad.abs()));
+        let extreme = t.ratio
+            * (t.roll_limits
+                .lower_rad
+                .abs()
+                .max(t.roll_limits.upper_rad.abs())
+                + t.pitch_limits
+                    .lower_rad
+                    .abs()
+                    .max(t.pitch_limits.upper_rad.abs()));
         for horn in [-extreme, extreme] {
             let raw = f64::from(mount.zero_ticks) + horn * mount.ticks_per_rad;
             if raw.round() < f64::from(low) || raw.round() > f64::from(high) {
-                return Err(check.error(key.clone(), format!("combined roll+pitch limits need {raw:.0} ticks, outside {low}..={high}")));
+                return Err(check.error(
+                    key.clone(),
+                    format!(
+                        "combined roll+pitch limits need {raw:.0} ticks, outside {low}..={high}"
+                    ),
+                ));
             }
         }
     }
@@ -790,7 +915,10 @@ pub struct ZeroOffset {
 
 /// Reads `file` and applies its zero offsets to `hardware`, validating each entry (the servo
 /// exists and drives the named joint, the offset is in range, the joint limits still fit).
-pub fn apply_calibration(hardware: &HardwareConfig, file: &Path) -> Result<HardwareConfig, ConfigError> {
+pub fn apply_calibration(
+    hardware: &HardwareConfig,
+    file: &Path,
+) -> Result<HardwareConfig, ConfigError> {
     let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
         file: file.to_path_buf(),
         source,
@@ -799,7 +927,11 @@ pub fn apply_calibration(hardware: &HardwareConfig, file: &Path) -> Result<Hardw
 }
 
 /// [`apply_calibration`] on already-read text.
-pub fn apply_calibration_text(hardware: &HardwareConfig, text: &str, file: &Path) -> Result<HardwareConfig, ConfigError> {
+pub fn apply_calibration_text(
+    hardware: &HardwareConfig,
+    text: &str,
+    file: &Path,
+) -> Result<HardwareConfig, ConfigError> {
     let raw: RawCalibration = toml::from_str(text).map_err(|error| ConfigError::Parse {
         file: file.to_path_buf(),
         message: error.to_string(),
@@ -810,14 +942,33 @@ pub fn apply_calibration_text(hardware: &HardwareConfig, text: &str, file: &Path
     for entry in &raw.servo {
         let key = format!("joint {}", entry.joint);
         if seen.insert((entry.bus.clone(), entry.id), ()).is_some() {
-            return Err(check.error(&key, format!("servo {}/{} calibrated twice", entry.bus, entry.id)));
+            return Err(check.error(
+                &key,
+                format!("servo {}/{} calibrated twice", entry.bus, entry.id),
+            ));
         }
         let placement = hardware
             .servos()
             .find(|servo| servo.bus == entry.bus && servo.spec.id.get() == entry.id)
-            .ok_or_else(|| check.error(&key, format!("no servo {} on bus {} in {}", entry.id, entry.bus, hardware.file.display())))?;
+            .ok_or_else(|| {
+                check.error(
+                    &key,
+                    format!(
+                        "no servo {} on bus {} in {}",
+                        entry.id,
+                        entry.bus,
+                        hardware.file.display()
+                    ),
+                )
+            })?;
         if placement.label != entry.joint {
-            return Err(check.error(&key, format!("servo {}/{} drives {}, not {}", entry.bus, entry.id, placement.label, entry.joint)));
+            return Err(check.error(
+                &key,
+                format!(
+                    "servo {}/{} drives {}, not {}",
+                    entry.bus, entry.id, placement.label, entry.joint
+                ),
+            ));
         }
         let id = placement.spec.id;
         calibrated.set_zero(&entry.bus, id, entry.zero_ticks);
@@ -845,7 +996,9 @@ pub fn render_calibration(offsets: &[ZeroOffset]) -> String {
             .collect(),
     };
     let body = toml::to_string(&raw).unwrap_or_default();
-    format!("# Zero offsets recorded by `asha-server calibrate-zero` (ticks at joint angle zero).\n\n{body}")
+    format!(
+        "# Zero offsets recorded by `asha-server calibrate-zero` (ticks at joint angle zero).\n\n{body}"
+    )
 }
 
 /// Writes a calibration file.

@@ -1,8 +1,8 @@
 use std::sync::atomic::AtomicBool;
 
 use super::*;
-use crate::servo::{ServoId, ServoTicks};
 use crate::servo::driver::DriverOptions;
+use crate::servo::{ServoId, ServoTicks};
 use crate::sim::clock::{ManualClock, RealClock};
 use crate::sim::pty::{PtyLink, serve_feetech};
 use crate::transmission::JointTransmission;
@@ -27,9 +27,17 @@ fn emulated_buses_start_and_report_joint_angles_at_zero() {
         let report = opened.driver.start().unwrap();
         assert!(report.offline.is_empty(), "{}: {report:?}", bus.name);
         opened.driver.read_states().unwrap();
-        for joint in hardware.joints.iter().filter(|joint| joint.servo.bus == bus.name) {
+        for joint in hardware
+            .joints
+            .iter()
+            .filter(|joint| joint.servo.bus == bus.name)
+        {
             let state = opened.driver.state(joint.servo.spec.id).unwrap();
-            assert!(joint.transmission.to_angle(state.position).abs() < 1e-9, "{}", joint.name);
+            assert!(
+                joint.transmission.to_angle(state.position).abs() < 1e-9,
+                "{}",
+                joint.name
+            );
         }
     }
 }
@@ -38,12 +46,20 @@ fn emulated_buses_start_and_report_joint_angles_at_zero() {
 fn calibrate_zero_records_offsets_from_the_emulator() {
     let dir = temp_dir("calibrate");
     let hardware_file = dir.join("hardware.toml");
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/hardware.toml"))
-        .unwrap()
-        .lines()
-        .map(|line| if line.starts_with("path = ") { "path = \"emulated\"" } else { line })
-        .collect::<Vec<_>>()
-        .join("\n");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/hardware.toml"),
+    )
+    .unwrap()
+    .lines()
+    .map(|line| {
+        if line.starts_with("path = ") {
+            "path = \"emulated\""
+        } else {
+            line
+        }
+    })
+    .collect::<Vec<_>>()
+    .join("\n");
     std::fs::write(&hardware_file, text).unwrap();
     let out = dir.join("calibration.toml");
     let offsets = calibrate_zero(&hardware_file, &out, Arc::new(ManualClock::new())).unwrap();
@@ -60,12 +76,24 @@ fn maestro_pressure_rises_when_a_finger_closes_on_the_virtual_object() {
     let hardware = shipped();
     let world = World::new();
     let clock: Arc<dyn SimClock> = Arc::new(ManualClock::new());
-    let bus_config = hardware.buses.iter().find(|bus| bus.name == "R_ttl").unwrap();
+    let bus_config = hardware
+        .buses
+        .iter()
+        .find(|bus| bus.name == "R_ttl")
+        .unwrap();
     let mut bus = open_bus(&hardware, bus_config, clock.clone()).unwrap();
     bus.driver.start().unwrap();
-    let board_config = hardware.maestros.iter().find(|board| board.name == "R_a").unwrap();
+    let board_config = hardware
+        .maestros
+        .iter()
+        .find(|board| board.name == "R_a")
+        .unwrap();
     let mut board = open_maestro(&hardware, board_config, &world, clock.clone()).unwrap();
-    let index = hardware.joints.iter().find(|joint| joint.name == "R_index_proximal_joint").unwrap();
+    let index = hardware
+        .joints
+        .iter()
+        .find(|joint| joint.name == "R_index_proximal_joint")
+        .unwrap();
     let transmission: JointTransmission = index.transmission;
     let pad = crate::maestro::Channel::analog(0).unwrap();
     let pot = crate::maestro::Channel::analog(5).unwrap();
@@ -86,7 +114,10 @@ fn maestro_pressure_rises_when_a_finger_closes_on_the_virtual_object() {
     let pots: Vec<u16> = readings.iter().map(|values| values[1]).collect();
     assert_eq!(pressures[0], crate::sim::world::PAD_REST_RAW);
     assert_eq!(pressures[1], crate::sim::world::PAD_REST_RAW);
-    assert!(pressures[2] > pressures[1] && pressures[3] > pressures[2], "{pressures:?}");
+    assert!(
+        pressures[2] > pressures[1] && pressures[3] > pressures[2],
+        "{pressures:?}"
+    );
     assert!(pots.windows(2).all(|pair| pair[1] > pair[0]), "{pots:?}");
     assert_eq!(pots[0], 100);
 }
@@ -122,7 +153,10 @@ fn real_driver_runs_against_the_emulator_over_a_pty() {
     let mut driver = FeetechBus::open(link.to_str().unwrap(), 1_000_000, &specs, options).unwrap();
     let report = driver.start().unwrap();
     assert_eq!(report.online.len(), 6);
-    let goals: Vec<(ServoId, ServoTicks)> = ids.iter().map(|&id| (id, ServoTicks::new(2500).unwrap())).collect();
+    let goals: Vec<(ServoId, ServoTicks)> = ids
+        .iter()
+        .map(|&id| (id, ServoTicks::new(2500).unwrap()))
+        .collect();
     let started = std::time::Instant::now();
     let n_cycles = 100;
     for _ in 0..n_cycles {
@@ -130,7 +164,10 @@ fn real_driver_runs_against_the_emulator_over_a_pty() {
     }
     let per_cycle = started.elapsed() / n_cycles;
     // Wire model: 8+6·3 = 26 B write + 14 B request + 6·17 B replies = 142 B = 1.42 ms.
-    assert!(per_cycle >= std::time::Duration::from_micros(1400), "{per_cycle:?}");
+    assert!(
+        per_cycle >= std::time::Duration::from_micros(1400),
+        "{per_cycle:?}"
+    );
     assert!(driver.states().iter().all(|state| state.fresh));
     std::thread::sleep(std::time::Duration::from_millis(300));
     driver.read_states().unwrap();
@@ -141,7 +178,14 @@ fn real_driver_runs_against_the_emulator_over_a_pty() {
     std::thread::sleep(std::time::Duration::from_millis(20));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     server.join().unwrap().unwrap();
-    assert!(emulator.lock().unwrap().servos().iter().all(|servo| !servo.torque_enabled()));
+    assert!(
+        emulator
+            .lock()
+            .unwrap()
+            .servos()
+            .iter()
+            .all(|servo| !servo.torque_enabled())
+    );
     assert!(std::fs::symlink_metadata(&link).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }

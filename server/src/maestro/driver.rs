@@ -59,7 +59,9 @@ pub struct MaestroBoard {
 
 impl std::fmt::Debug for MaestroBoard {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MaestroBoard").field("outputs", &self.outputs).finish()
+        f.debug_struct("MaestroBoard")
+            .field("outputs", &self.outputs)
+            .finish()
     }
 }
 
@@ -107,24 +109,36 @@ impl MaestroBoard {
     }
 
     fn send(&mut self, expected: usize) -> Result<usize, MaestroError> {
-        let n_read = self.link.transact(&self.tx, &mut self.rx, expected, self.timeout)?;
+        let n_read = self
+            .link
+            .transact(&self.tx, &mut self.rx, expected, self.timeout)?;
         self.stats.transactions += 1;
         if n_read < expected {
             self.stats.timeouts += 1;
-            return Err(MaestroError::Timeout { got: n_read, expected });
+            return Err(MaestroError::Timeout {
+                got: n_read,
+                expected,
+            });
         }
         Ok(n_read)
     }
 
     /// Reads analog channels (one pipelined batch); `out[i]` gets channel `channels[i]`,
     /// 0–1023 for 0–5 V.
-    pub fn read_analog(&mut self, channels: &[Channel], out: &mut [u16]) -> Result<(), MaestroError> {
+    pub fn read_analog(
+        &mut self,
+        channels: &[Channel],
+        out: &mut [u16],
+    ) -> Result<(), MaestroError> {
         if channels.len() > 24 || out.len() < channels.len() {
             return Err(MaestroError::TooManyChannels(channels.len()));
         }
         self.tx.clear();
         for channel in channels {
-            Command::GetPosition { channel: channel.get() }.encode_into(self.encoding, &mut self.tx)?;
+            Command::GetPosition {
+                channel: channel.get(),
+            }
+            .encode_into(self.encoding, &mut self.tx)?;
         }
         self.send(2 * channels.len())?;
         for (index, value) in out.iter_mut().take(channels.len()).enumerate() {
@@ -141,7 +155,11 @@ impl MaestroBoard {
     }
 
     /// Sets one servo channel's target.
-    pub fn set_target(&mut self, channel: Channel, target: QuarterMicros) -> Result<(), MaestroError> {
+    pub fn set_target(
+        &mut self,
+        channel: Channel,
+        target: QuarterMicros,
+    ) -> Result<(), MaestroError> {
         self.tx.clear();
         Command::SetTarget {
             channel: channel.get(),
@@ -153,7 +171,10 @@ impl MaestroBoard {
 
     /// Sets several targets in one write (one Set Target each, so channels need not be
     /// contiguous).
-    pub fn set_targets(&mut self, targets: &[(Channel, QuarterMicros)]) -> Result<(), MaestroError> {
+    pub fn set_targets(
+        &mut self,
+        targets: &[(Channel, QuarterMicros)],
+    ) -> Result<(), MaestroError> {
         self.tx.clear();
         for (channel, target) in targets {
             Command::SetTarget {
@@ -177,7 +198,11 @@ impl MaestroBoard {
     }
 
     /// Acceleration limit of a servo channel, 0–255; 0 = unlimited.
-    pub fn set_acceleration(&mut self, channel: Channel, acceleration: u8) -> Result<(), MaestroError> {
+    pub fn set_acceleration(
+        &mut self,
+        channel: Channel,
+        acceleration: u8,
+    ) -> Result<(), MaestroError> {
         self.tx.clear();
         Command::SetAcceleration {
             channel: channel.get(),

@@ -232,8 +232,14 @@ impl Command {
                 }
             }
             match self {
-                Self::SetTarget { channel, target: value }
-                | Self::SetSpeed { channel, speed: value }
+                Self::SetTarget {
+                    channel,
+                    target: value,
+                }
+                | Self::SetSpeed {
+                    channel,
+                    speed: value,
+                }
                 | Self::SetAcceleration {
                     channel,
                     acceleration: value,
@@ -256,7 +262,11 @@ impl Command {
                     }
                 }
                 Self::GetPosition { channel } => out.push(data7(*channel)?),
-                Self::GetMovingState | Self::GetErrors | Self::GoHome | Self::StopScript | Self::MiniSsc { .. } => {}
+                Self::GetMovingState
+                | Self::GetErrors
+                | Self::GoHome
+                | Self::StopScript
+                | Self::MiniSsc { .. } => {}
             }
         }
         if encoding.crc {
@@ -304,10 +314,17 @@ pub struct CommandParser {
 
 fn data_len(code: u8, data: &[u8]) -> Option<usize> {
     Some(match code {
-        cmd::SET_TARGET | cmd::SET_SPEED | cmd::SET_ACCELERATION | cmd::RESTART_SCRIPT_WITH_PARAMETER => 3,
+        cmd::SET_TARGET
+        | cmd::SET_SPEED
+        | cmd::SET_ACCELERATION
+        | cmd::RESTART_SCRIPT_WITH_PARAMETER => 3,
         cmd::SET_PWM => 4,
         cmd::GET_POSITION | cmd::RESTART_SCRIPT => 1,
-        cmd::GET_MOVING_STATE | cmd::GET_ERRORS | cmd::GO_HOME | cmd::STOP_SCRIPT | cmd::GET_SCRIPT_STATUS => 0,
+        cmd::GET_MOVING_STATE
+        | cmd::GET_ERRORS
+        | cmd::GO_HOME
+        | cmd::STOP_SCRIPT
+        | cmd::GET_SCRIPT_STATUS => 0,
         cmd::SET_MULTIPLE_TARGETS => match data.first() {
             Some(&count) => 2 + 2 * usize::from(count),
             None => 1,
@@ -426,7 +443,9 @@ impl CommandParser {
             },
             cmd::SET_MULTIPLE_TARGETS => Command::SetMultipleTargets {
                 first_channel: data[1],
-                targets: (0..usize::from(data[0])).map(|index| word(2 + 2 * index)).collect(),
+                targets: (0..usize::from(data[0]))
+                    .map(|index| word(2 + 2 * index))
+                    .collect(),
             },
             cmd::GET_POSITION => Command::GetPosition { channel: data[0] },
             cmd::GET_MOVING_STATE => Command::GetMovingState,

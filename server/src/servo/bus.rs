@@ -34,7 +34,9 @@ pub enum BusError {
         source: std::io::Error,
     },
     /// The request does not fit the link's buffers or the reply buffer is too small.
-    #[error("request of {tx_len} bytes expecting {expected_len} does not fit a {rx_capacity}-byte reply buffer")]
+    #[error(
+        "request of {tx_len} bytes expecting {expected_len} does not fit a {rx_capacity}-byte reply buffer"
+    )]
     BufferTooSmall {
         /// Request length.
         tx_len: usize,
@@ -141,7 +143,9 @@ impl SerialLink for SerialPortLink {
         self.port
             .clear(serialport::ClearBuffer::Input)
             .map_err(|error| self.io_error(error.into()))?;
-        self.port.write_all(tx).map_err(|error| self.io_error(error))?;
+        self.port
+            .write_all(tx)
+            .map_err(|error| self.io_error(error))?;
         self.port.flush().map_err(|error| self.io_error(error))?;
         let deadline = Instant::now() + timeout;
         let mut n_read = 0;

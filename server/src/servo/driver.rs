@@ -371,7 +371,9 @@ impl FeetechBus {
         goals: &[(ServoId, ServoTicks, u16)],
     ) -> Result<(), DriverError> {
         self.write_goal_block(
-            goals.iter().map(|&(id, ticks, speed)| (id, ticks, Some(speed))),
+            goals
+                .iter()
+                .map(|&(id, ticks, speed)| (id, ticks, Some(speed))),
             true,
         )
     }
@@ -429,7 +431,7 @@ impl FeetechBus {
             }
         }
         let probe = self.options.probe_interval.max(1);
-        if self.cycle % u64::from(probe) == 0 {
+        if self.cycle.is_multiple_of(u64::from(probe)) {
             for index in 0..self.slots.len() {
                 if !self.slots[index].health.online {
                     self.read_one_state(index, 0)?;
@@ -475,7 +477,10 @@ impl FeetechBus {
         for attempt in 0..=self.options.retries {
             self.ids.clear();
             for slot in &self.slots {
-                if slot.health.online && slot.spec.series.supports_sync_read() && !slot.answered_this_cycle {
+                if slot.health.online
+                    && slot.spec.series.supports_sync_read()
+                    && !slot.answered_this_cycle
+                {
                     self.ids.push(slot.spec.id.get());
                 }
             }
@@ -503,7 +508,8 @@ impl FeetechBus {
                             self.stats.bad_frames += 1;
                             continue;
                         };
-                        if !self.ids.contains(&frame.id) || frame.params().len() != usize::from(len) {
+                        if !self.ids.contains(&frame.id) || frame.params().len() != usize::from(len)
+                        {
                             self.stats.bad_frames += 1;
                             continue;
                         }
@@ -552,7 +558,12 @@ impl FeetechBus {
         }
     }
 
-    fn record_state(&mut self, index: usize, block: &[u8; reg::STATE_BLOCK_LEN as usize], error: ErrorFlags) {
+    fn record_state(
+        &mut self,
+        index: usize,
+        block: &[u8; reg::STATE_BLOCK_LEN as usize],
+        error: ErrorFlags,
+    ) {
         let overheat_c = self.options.overheat_c;
         let cycle = self.cycle;
         let slot = &mut self.slots[index];
@@ -611,7 +622,12 @@ impl FeetechBus {
 
     /// Reads `out.len()` bytes at `addr` from one servo (raw register bytes, in the servo's
     /// byte order); retries per the options. Returns the reply's ERROR byte.
-    pub fn read_register(&mut self, id: ServoId, addr: u8, out: &mut [u8]) -> Result<ErrorFlags, DriverError> {
+    pub fn read_register(
+        &mut self,
+        id: ServoId,
+        addr: u8,
+        out: &mut [u8],
+    ) -> Result<ErrorFlags, DriverError> {
         self.read_register_with_retries(id, addr, out, self.options.retries)
     }
 
@@ -622,14 +638,21 @@ impl FeetechBus {
         out: &mut [u8],
         retries: u8,
     ) -> Result<ErrorFlags, DriverError> {
-        let len = u8::try_from(out.len()).map_err(|_| PacketError::TooLong { n_params: out.len() })?;
+        let len = u8::try_from(out.len()).map_err(|_| PacketError::TooLong {
+            n_params: out.len(),
+        })?;
         let index = self.slot_index(id.get());
         for attempt in 0..=retries {
             if attempt > 0 {
                 self.stats.retries += 1;
             }
             self.tx.clear();
-            Instruction::Read { id: id.get(), addr, len }.encode_into(&mut self.tx)?;
+            Instruction::Read {
+                id: id.get(),
+                addr,
+                len,
+            }
+            .encode_into(&mut self.tx)?;
             let n_expected = STATUS_OVERHEAD + out.len();
             let n_read = self.transact(n_expected, 1)?;
             if let Some(error) = self.find_reply(id, n_read, out)? {
@@ -644,7 +667,12 @@ impl FeetechBus {
     }
 
     /// Scans the received bytes for `id`'s reply with `out.len()` data bytes.
-    fn find_reply(&mut self, id: ServoId, n_read: usize, out: &mut [u8]) -> Result<Option<ErrorFlags>, DriverError> {
+    fn find_reply(
+        &mut self,
+        id: ServoId,
+        n_read: usize,
+        out: &mut [u8],
+    ) -> Result<Option<ErrorFlags>, DriverError> {
         self.receiver.clear();
         self.receiver.push(&self.rx[..n_read]);
         let mut found = None;
@@ -662,13 +690,23 @@ impl FeetechBus {
     }
 
     /// Writes raw register bytes to one servo and waits for its acknowledgement.
-    pub fn write_register(&mut self, id: ServoId, addr: u8, data: &[u8]) -> Result<ErrorFlags, DriverError> {
+    pub fn write_register(
+        &mut self,
+        id: ServoId,
+        addr: u8,
+        data: &[u8],
+    ) -> Result<ErrorFlags, DriverError> {
         for attempt in 0..=self.options.retries {
             if attempt > 0 {
                 self.stats.retries += 1;
             }
             self.tx.clear();
-            Instruction::Write { id: id.get(), addr, data }.encode_into(&mut self.tx)?;
+            Instruction::Write {
+                id: id.get(),
+                addr,
+                data,
+            }
+            .encode_into(&mut self.tx)?;
             let n_read = self.transact(STATUS_OVERHEAD, 1)?;
             if let Some(error) = self.find_reply(id, n_read, &mut [])? {
                 return Ok(error);
@@ -693,7 +731,9 @@ impl FeetechBus {
 
     /// Reads one servo's present position (used by calibration).
     pub fn read_present_position(&mut self, id: ServoId) -> Result<ServoTicks, DriverError> {
-        let index = self.slot_index(id.get()).ok_or(DriverError::UnknownServo(id))?;
+        let index = self
+            .slot_index(id.get())
+            .ok_or(DriverError::UnknownServo(id))?;
         let map = self.slots[index].spec.series.map();
         let mut bytes = [0u8; 2];
         self.read_register(id, reg::PRESENT_POSITION, &mut bytes)?;
@@ -712,7 +752,10 @@ impl FeetechBus {
 
     /// Health of one servo.
     pub fn health(&self, id: ServoId) -> Option<&ServoHealth> {
-        self.slots.iter().find(|slot| slot.spec.id == id).map(|slot| &slot.health)
+        self.slots
+            .iter()
+            .find(|slot| slot.spec.id == id)
+            .map(|slot| &slot.health)
     }
 
     /// Bus statistics.

@@ -173,7 +173,12 @@ pub fn encode_status_into(
     encode_frame_into(out, id, error.bits(), data)
 }
 
-fn encode_frame_into(out: &mut Vec<u8>, id: u8, code: u8, params: &[u8]) -> Result<(), PacketError> {
+fn encode_frame_into(
+    out: &mut Vec<u8>,
+    id: u8,
+    code: u8,
+    params: &[u8],
+) -> Result<(), PacketError> {
     if params.len() > MAX_PARAMS {
         return Err(PacketError::TooLong {
             n_params: params.len(),
@@ -204,7 +209,15 @@ impl<'a> SyncWriteBuilder<'a> {
     /// Starts a SYNC_WRITE of `data_len` bytes per servo at `addr`, appending to `out`.
     pub fn new(out: &'a mut Vec<u8>, addr: u8, data_len: u8) -> Self {
         let start = out.len();
-        out.extend_from_slice(&[0xFF, 0xFF, BROADCAST_ID, 0, instr::SYNC_WRITE, addr, data_len]);
+        out.extend_from_slice(&[
+            0xFF,
+            0xFF,
+            BROADCAST_ID,
+            0,
+            instr::SYNC_WRITE,
+            addr,
+            data_len,
+        ]);
         Self {
             out,
             start,
@@ -422,9 +435,11 @@ impl<'a> Instruction<'a> {
                 params[..2].copy_from_slice(&position);
                 (id, instr::OFFSET_CALIBRATION, 2)
             }
-            Self::SyncRead { addr, len, ids } => {
-                (BROADCAST_ID, instr::SYNC_READ, fill(&mut params, &[addr, len], ids)?)
-            }
+            Self::SyncRead { addr, len, ids } => (
+                BROADCAST_ID,
+                instr::SYNC_READ,
+                fill(&mut params, &[addr, len], ids)?,
+            ),
             Self::SyncWrite { addr, len, entries } => {
                 if len == 0 || entries.len() % (usize::from(len) + 1) != 0 {
                     return Err(PacketError::MalformedParams {

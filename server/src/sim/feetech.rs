@@ -300,7 +300,8 @@ impl VirtualServo {
         let model = &self.model;
         let (target_velocity, drive) = if self.torque_enabled() {
             let error = self.clamped_goal() - self.position;
-            let goal_speed = f64::from(reg::from_sign_magnitude(self.word(reg::GOAL_SPEED), 15)).abs();
+            let goal_speed =
+                f64::from(reg::from_sign_magnitude(self.word(reg::GOAL_SPEED), 15)).abs();
             let v_max = if goal_speed > 0.0 {
                 goal_speed.min(model.max_speed)
             } else {
@@ -308,7 +309,9 @@ impl VirtualServo {
             };
             // Never faster than what the acceleration limit can stop within the remaining error.
             let v_stop = (2.0 * self.acceleration_limit() * error.abs()).sqrt();
-            let v = (error / model.time_constant_s).clamp(-v_max, v_max).clamp(-v_stop, v_stop);
+            let v = (error / model.time_constant_s)
+                .clamp(-v_max, v_max)
+                .clamp(-v_stop, v_stop);
             // The position loop's output saturates at 40 % while moving; only an external load
             // can push the servo into overload.
             let holding = (1000.0 * error / model.full_load_error).clamp(-400.0, 400.0);
@@ -324,7 +327,8 @@ impl VirtualServo {
         self.load = (drive + self.external_load).clamp(-1000.0, 1000.0);
         let fraction = self.load.abs() / 1000.0;
         let target_temperature = model.ambient_c + model.heating_c * fraction;
-        self.temperature += (target_temperature - self.temperature) * (dt / model.thermal_tau_s).min(1.0);
+        self.temperature +=
+            (target_temperature - self.temperature) * (dt / model.thermal_tau_s).min(1.0);
         self.voltage = model.supply_v - model.sag_v * fraction;
         // Protection: bits listed in the unloading-condition register switch torque off.
         let unload_mask = self.regs[19];
@@ -343,17 +347,29 @@ impl VirtualServo {
         };
         self.write_word_raw(reg::PRESENT_POSITION, map.position_bytes(position));
         let speed = self.velocity.round() as i32;
-        self.write_word_raw(reg::PRESENT_SPEED, map.signed_bytes(speed, reg::WORD_SIGN_BIT));
+        self.write_word_raw(
+            reg::PRESENT_SPEED,
+            map.signed_bytes(speed, reg::WORD_SIGN_BIT),
+        );
         let load = self.load.round() as i32;
-        self.write_word_raw(reg::PRESENT_LOAD, map.signed_bytes(load, reg::LOAD_SIGN_BIT));
-        self.regs[usize::from(reg::PRESENT_VOLTAGE)] = (self.voltage * 10.0).round().clamp(0.0, 255.0) as u8;
-        self.regs[usize::from(reg::PRESENT_TEMPERATURE)] = self.temperature.round().clamp(0.0, 255.0) as u8;
-        self.regs[usize::from(reg::REGISTERED_INSTRUCTION)] = u8::from(self.pending_reg_write.is_some());
+        self.write_word_raw(
+            reg::PRESENT_LOAD,
+            map.signed_bytes(load, reg::LOAD_SIGN_BIT),
+        );
+        self.regs[usize::from(reg::PRESENT_VOLTAGE)] =
+            (self.voltage * 10.0).round().clamp(0.0, 255.0) as u8;
+        self.regs[usize::from(reg::PRESENT_TEMPERATURE)] =
+            self.temperature.round().clamp(0.0, 255.0) as u8;
+        self.regs[usize::from(reg::REGISTERED_INSTRUCTION)] =
+            u8::from(self.pending_reg_write.is_some());
         self.regs[usize::from(reg::SERVO_STATUS)] = self.error().bits();
         let moving = self.velocity.abs() > 1.0;
         self.regs[usize::from(reg::MOVING)] = u8::from(moving);
         let current = (self.load * 0.5).round() as i32;
-        self.write_word_raw(reg::PRESENT_CURRENT, map.signed_bytes(current, reg::WORD_SIGN_BIT));
+        self.write_word_raw(
+            reg::PRESENT_CURRENT,
+            map.signed_bytes(current, reg::WORD_SIGN_BIT),
+        );
     }
 
     /// Applies a WRITE (or ACTION of a REG_WRITE) with its side effects.
@@ -364,14 +380,17 @@ impl VirtualServo {
         for (offset, &byte) in data.iter().enumerate().take(end.saturating_sub(start)) {
             self.regs[start + offset] = byte;
         }
-        let touches = |reg_addr: u8| start <= usize::from(reg_addr) && usize::from(reg_addr) < start + data.len();
+        let touches = |reg_addr: u8| {
+            start <= usize::from(reg_addr) && usize::from(reg_addr) < start + data.len()
+        };
         if touches(reg::TORQUE_ENABLE) && self.regs[usize::from(reg::TORQUE_ENABLE)] == 128 {
             // STS "middle calibration": the present position becomes 2048.
             if let Some(offset_addr) = self.map().position_offset {
                 let shift = self.position.round() as i32 - 2048;
                 let offset_addr = usize::from(offset_addr);
                 let current = reg::from_sign_magnitude(
-                    self.map().word_from([self.regs[offset_addr], self.regs[offset_addr + 1]]),
+                    self.map()
+                        .word_from([self.regs[offset_addr], self.regs[offset_addr + 1]]),
                     11,
                 );
                 let bytes = self.map().signed_bytes(current + shift, 11);
@@ -589,7 +608,9 @@ impl FeetechBusEmulator {
                 None => return,
                 Some(Err(_)) => self.stats.bad_frames += 1,
                 Some(Ok(frame)) => {
-                    let start = out.last().map_or(request_end, |reply| reply.end(self.baud).max(request_end));
+                    let start = out
+                        .last()
+                        .map_or(request_end, |reply| reply.end(self.baud).max(request_end));
                     self.advance_to(request_end);
                     self.execute(&frame, start, out);
                 }
@@ -636,7 +657,8 @@ impl FeetechBusEmulator {
                 // Collect first: an ID change takes effect during the loop.
                 let indices: Vec<usize> = (0..self.servos.len())
                     .filter(|&index| {
-                        self.listening(index) && (target == BROADCAST_ID || self.servos[index].id() == target)
+                        self.listening(index)
+                            && (target == BROADCAST_ID || self.servos[index].id() == target)
                     })
                     .collect();
                 let mut replies: Vec<(usize, Vec<u8>)> = Vec::new();
@@ -644,8 +666,10 @@ impl FeetechBusEmulator {
                     if let Some(data) = self.apply(index, &unicast) {
                         let servo = &self.servos[index];
                         let level = servo.regs[usize::from(reg::RESPONSE_STATUS_LEVEL)];
-                        let is_query = matches!(unicast, Instruction::Ping { .. } | Instruction::Read { .. });
-                        let broadcast_silent = target == BROADCAST_ID && !matches!(unicast, Instruction::Ping { .. });
+                        let is_query =
+                            matches!(unicast, Instruction::Ping { .. } | Instruction::Read { .. });
+                        let broadcast_silent =
+                            target == BROADCAST_ID && !matches!(unicast, Instruction::Ping { .. });
                         if !broadcast_silent && (is_query || level >= 1) {
                             replies.push((index, data));
                         }
@@ -667,7 +691,10 @@ impl FeetechBusEmulator {
                         }
                     }
                     let start = cursor + self.servos[replies[0].0].return_delay();
-                    out.push(Reply { start, bytes: garbled });
+                    out.push(Reply {
+                        start,
+                        bytes: garbled,
+                    });
                     self.stats.replies += 1;
                 } else {
                     for (index, data) in replies {
@@ -705,7 +732,9 @@ impl FeetechBusEmulator {
                 servo.factory_reset();
                 Some(Vec::new())
             }
-            Instruction::ResetState { .. } | Instruction::OffsetCalibration { .. } => Some(Vec::new()),
+            Instruction::ResetState { .. } | Instruction::OffsetCalibration { .. } => {
+                Some(Vec::new())
+            }
             Instruction::SyncRead { .. } | Instruction::SyncWrite { .. } => None,
         }
     }
@@ -759,7 +788,9 @@ pub struct EmulatedLink {
 
 impl std::fmt::Debug for EmulatedLink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("EmulatedLink").field("baud", &self.baud).finish()
+        f.debug_struct("EmulatedLink")
+            .field("baud", &self.baud)
+            .finish()
     }
 }
 
@@ -821,14 +852,20 @@ impl SerialLink for EmulatedLink {
                 last_arrival = arrival;
             }
         }
-        let finish = if n_read == expected_len { last_arrival } else { deadline };
-        self.wire_busy_until = self.wire_busy_until.max(finish.min(
-            self.replies
-                .iter()
-                .map(|reply| reply.end(self.baud))
-                .max()
-                .unwrap_or(tx_end),
-        ));
+        let finish = if n_read == expected_len {
+            last_arrival
+        } else {
+            deadline
+        };
+        self.wire_busy_until = self.wire_busy_until.max(
+            finish.min(
+                self.replies
+                    .iter()
+                    .map(|reply| reply.end(self.baud))
+                    .max()
+                    .unwrap_or(tx_end),
+            ),
+        );
         self.clock.sleep_until(finish);
         Ok(n_read)
     }

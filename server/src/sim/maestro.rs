@@ -73,7 +73,11 @@ impl EmulatedChannel {
         if self.mode != ChannelMode::Servo {
             return;
         }
-        self.target = if target == 0 { 0 } else { target.clamp(self.min, self.max) };
+        self.target = if target == 0 {
+            0
+        } else {
+            target.clamp(self.min, self.max)
+        };
         if self.target == 0 {
             self.position = 0.0;
             self.velocity = 0.0;
@@ -85,7 +89,9 @@ impl EmulatedChannel {
     }
 
     fn moving(&self) -> bool {
-        self.mode == ChannelMode::Servo && self.target != 0 && (self.position - f64::from(self.target)).abs() > 0.5
+        self.mode == ChannelMode::Servo
+            && self.target != 0
+            && (self.position - f64::from(self.target)).abs() > 0.5
     }
 
     fn advance(&mut self, dt: f64) {
@@ -94,7 +100,11 @@ impl EmulatedChannel {
         }
         let target = f64::from(self.target);
         let error = target - self.position;
-        let v_max = if self.speed == 0 { f64::INFINITY } else { f64::from(self.speed) * 100.0 };
+        let v_max = if self.speed == 0 {
+            f64::INFINITY
+        } else {
+            f64::from(self.speed) * 100.0
+        };
         let mut velocity = if self.acceleration == 0 {
             v_max.copysign(error)
         } else {
@@ -231,7 +241,9 @@ impl MaestroEmulator {
                 ref targets,
             } => {
                 for (offset, &target) in targets.iter().enumerate() {
-                    if let Some(channel) = self.channels.get_mut(usize::from(first_channel) + offset) {
+                    if let Some(channel) =
+                        self.channels.get_mut(usize::from(first_channel) + offset)
+                    {
                         channel.set_target(target);
                     }
                 }
@@ -241,7 +253,10 @@ impl MaestroEmulator {
                     channel.speed = speed;
                 }
             }
-            Command::SetAcceleration { channel, acceleration } => {
+            Command::SetAcceleration {
+                channel,
+                acceleration,
+            } => {
                 if let Some(channel) = self.channels.get_mut(usize::from(channel)) {
                     channel.acceleration = acceleration.min(255);
                 }
@@ -250,7 +265,9 @@ impl MaestroEmulator {
                 let value = self.position_of(channel);
                 out.extend_from_slice(&value.to_le_bytes());
             }
-            Command::GetMovingState => out.push(u8::from(self.channels.iter().any(EmulatedChannel::moving))),
+            Command::GetMovingState => {
+                out.push(u8::from(self.channels.iter().any(EmulatedChannel::moving)))
+            }
             Command::GetErrors => {
                 out.extend_from_slice(&self.errors.to_le_bytes());
                 self.errors = 0;
@@ -277,7 +294,9 @@ impl MaestroEmulator {
         };
         match state.mode {
             ChannelMode::Servo => state.position.round() as u16,
-            ChannelMode::Input if channel < N_ANALOG_CHANNELS => self.inputs.sample(channel).min(1023),
+            ChannelMode::Input if channel < N_ANALOG_CHANNELS => {
+                self.inputs.sample(channel).min(1023)
+            }
             ChannelMode::Input => {
                 if self.inputs.sample(channel) >= 512 {
                     1023
@@ -317,7 +336,13 @@ impl MaestroLink {
 }
 
 impl SerialLink for MaestroLink {
-    fn transact(&mut self, tx: &[u8], rx: &mut [u8], expected_len: usize, timeout: Duration) -> Result<usize, BusError> {
+    fn transact(
+        &mut self,
+        tx: &[u8],
+        rx: &mut [u8],
+        expected_len: usize,
+        timeout: Duration,
+    ) -> Result<usize, BusError> {
         if expected_len > rx.len() {
             return Err(BusError::BufferTooSmall {
                 tx_len: tx.len(),

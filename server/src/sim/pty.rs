@@ -3,9 +3,9 @@
 //! A pty delivers bytes instantly, so the server paces them itself: a request is taken to
 //! finish arriving `n · byte_time` after it was written (queued behind any earlier traffic),
 //! and each status packet is written when its last byte would have left the servo (request end
-//! + return delay + its own wire time). The link path is a symlink to the pty's slave side,
-//! created on start and removed on stop; the slave stays open here so the master never sees
-//! a hang-up between clients.
+//! plus return delay plus its own wire time). The link path is a symlink to the pty's slave
+//! side, created on start and removed on stop; the slave stays open here so the master never
+//! sees a hang-up between clients.
 
 use std::collections::VecDeque;
 use std::io::{Read, Write};
@@ -101,7 +101,9 @@ impl PtyLink {
 
 impl Drop for PtyLink {
     fn drop(&mut self) {
-        if std::fs::symlink_metadata(&self.link).is_ok_and(|metadata| metadata.file_type().is_symlink()) {
+        if std::fs::symlink_metadata(&self.link)
+            .is_ok_and(|metadata| metadata.file_type().is_symlink())
+        {
             let _ = std::fs::remove_file(&self.link);
         }
     }
@@ -112,11 +114,24 @@ const IDLE_FLUSH: Duration = Duration::from_millis(3);
 /// Replies due within this window are waited for precisely instead of polling the port.
 const SPIN_WINDOW: Duration = Duration::from_millis(1);
 
-fn read_with_timeout(master: &mut TTYPort, buf: &mut [u8], timeout: Duration) -> Result<usize, PtyError> {
-    master.set_timeout(timeout).map_err(|error| PtyError::Io(error.into()))?;
+fn read_with_timeout(
+    master: &mut TTYPort,
+    buf: &mut [u8],
+    timeout: Duration,
+) -> Result<usize, PtyError> {
+    master
+        .set_timeout(timeout)
+        .map_err(|error| PtyError::Io(error.into()))?;
     match master.read(buf) {
         Ok(n) => Ok(n),
-        Err(error) if matches!(error.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock) => {
+        Err(error)
+            if matches!(
+                error.kind(),
+                std::io::ErrorKind::TimedOut
+                    | std::io::ErrorKind::Interrupted
+                    | std::io::ErrorKind::WouldBlock
+            ) =>
+        {
             Ok(0)
         }
         Err(error) => Err(PtyError::Io(error)),
@@ -124,7 +139,12 @@ fn read_with_timeout(master: &mut TTYPort, buf: &mut [u8], timeout: Duration) ->
 }
 
 /// Serves a Feetech bus emulator on `pty` until `stop` is set.
-pub fn serve_feetech(pty: &mut PtyLink, bus: &SharedFeetechBus, clock: &dyn SimClock, stop: &AtomicBool) -> Result<(), PtyError> {
+pub fn serve_feetech(
+    pty: &mut PtyLink,
+    bus: &SharedFeetechBus,
+    clock: &dyn SimClock,
+    stop: &AtomicBool,
+) -> Result<(), PtyError> {
     let baud = bus.lock().map(|bus| bus.baud()).unwrap_or(1_000_000);
     let mut outgoing: VecDeque<(Duration, Vec<u8>)> = VecDeque::new();
     let mut replies: Vec<Reply> = Vec::new();
@@ -144,7 +164,9 @@ pub fn serve_feetech(pty: &mut PtyLink, bus: &SharedFeetechBus, clock: &dyn SimC
         }
         let wait = outgoing
             .front()
-            .map_or(Duration::from_millis(5), |(due, _)| due.saturating_sub(now + SPIN_WINDOW))
+            .map_or(Duration::from_millis(5), |(due, _)| {
+                due.saturating_sub(now + SPIN_WINDOW)
+            })
             .clamp(Duration::from_millis(1), Duration::from_millis(5));
         let n = read_with_timeout(&mut pty.master, &mut buf, wait)?;
         let now = clock.now();
@@ -179,7 +201,12 @@ pub fn serve_feetech(pty: &mut PtyLink, bus: &SharedFeetechBus, clock: &dyn SimC
 }
 
 /// Serves a Maestro emulator on `pty` until `stop` is set.
-pub fn serve_maestro(pty: &mut PtyLink, board: &SharedMaestro, clock: &dyn SimClock, stop: &AtomicBool) -> Result<(), PtyError> {
+pub fn serve_maestro(
+    pty: &mut PtyLink,
+    board: &SharedMaestro,
+    clock: &dyn SimClock,
+    stop: &AtomicBool,
+) -> Result<(), PtyError> {
     let mut buf = [0u8; 1024];
     let mut reply = Vec::new();
     while !stop.load(Ordering::Relaxed) {
@@ -224,7 +251,11 @@ pub struct SimBusOptions {
 
 /// Parses `A-B` (or a single `A`) into an ID range.
 pub fn parse_id_range(text: &str) -> Result<RangeInclusive<u8>, PtyError> {
-    let usage = || PtyError::Usage(format!("--ids must be A-B with 0 <= A <= B <= 253, got {text:?}"));
+    let usage = || {
+        PtyError::Usage(format!(
+            "--ids must be A-B with 0 <= A <= B <= 253, got {text:?}"
+        ))
+    };
     let (first, last) = text.split_once('-').unwrap_or((text, text));
     let first: u8 = first.trim().parse().map_err(|_| usage())?;
     let last: u8 = last.trim().parse().map_err(|_| usage())?;
@@ -237,8 +268,12 @@ pub fn parse_id_range(text: &str) -> Result<RangeInclusive<u8>, PtyError> {
 /// Parses a series name for the CLI.
 pub fn parse_series(text: &str) -> Result<Series, PtyError> {
     match text {
-        "sts" | "scs" | "smcl" => Series::parse(text).ok_or_else(|| PtyError::Usage(format!("unknown series {text:?}"))),
-        _ => Err(PtyError::Usage(format!("--series must be sts, scs or smcl, got {text:?}"))),
+        "sts" | "scs" | "smcl" => {
+            Series::parse(text).ok_or_else(|| PtyError::Usage(format!("unknown series {text:?}")))
+        }
+        _ => Err(PtyError::Usage(format!(
+            "--series must be sts, scs or smcl, got {text:?}"
+        ))),
     }
 }
 
@@ -246,14 +281,19 @@ fn check_probability(name: &str, p: f64) -> Result<f64, PtyError> {
     if (0.0..=1.0).contains(&p) {
         Ok(p)
     } else {
-        Err(PtyError::Usage(format!("--{name} must be a probability in [0, 1], got {p}")))
+        Err(PtyError::Usage(format!(
+            "--{name} must be a probability in [0, 1], got {p}"
+        )))
     }
 }
 
 /// Runs `sim-bus` until `stop` is set (SIGTERM), then removes the link.
 pub fn run_sim_bus(options: &SimBusOptions, stop: &AtomicBool) -> Result<(), PtyError> {
     if crate::servo::reg::code_from_baud(options.baud).is_none() {
-        return Err(PtyError::Usage(format!("--baud {} is not a Feetech baud rate", options.baud)));
+        return Err(PtyError::Usage(format!(
+            "--baud {} is not a Feetech baud rate",
+            options.baud
+        )));
     }
     let mut emulator = FeetechBusEmulator::new(options.baud);
     for raw in options.ids.clone() {

@@ -98,7 +98,9 @@ impl World {
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, WorldState> {
-        self.state.lock().unwrap_or_else(|poison| poison.into_inner())
+        self.state
+            .lock()
+            .unwrap_or_else(|poison| poison.into_inner())
     }
 
     /// Publishes a joint angle (rad).
@@ -175,7 +177,11 @@ impl AnalogModel {
             } => {
                 let angle = world.joint_angle(joint);
                 let span = angle_b_rad - angle_a_rad;
-                let t = if span.abs() < 1e-9 { 0.0 } else { (angle - angle_a_rad) / span };
+                let t = if span.abs() < 1e-9 {
+                    0.0
+                } else {
+                    (angle - angle_a_rad) / span
+                };
                 let raw = f64::from(*raw_at_a) + t * (f64::from(*raw_at_b) - f64::from(*raw_at_a));
                 raw.round().clamp(0.0, 1023.0) as u16
             }

@@ -19,7 +19,11 @@ fn limits(lower_deg: f64, upper_deg: f64) -> JointLimits {
 }
 
 fn check(transmission: &JointTransmission, angle_deg: f64, ticks: i32) {
-    assert_eq!(transmission.to_ticks(angle_deg.to_radians()).unwrap().get(), ticks, "{angle_deg}°");
+    assert_eq!(
+        transmission.to_ticks(angle_deg.to_radians()).unwrap().get(),
+        ticks,
+        "{angle_deg}°"
+    );
 }
 
 #[test]
@@ -43,14 +47,22 @@ fn direction_reverses_and_yaw_gear_ratio_applies() {
         mount: mount(2048, -1.0),
         limits: limits(-60.0, 60.0),
     };
-    check(&joint, 10.0, 2048 - (2.917f64 * 10.0 / 360.0 * 4096.0).round() as i32);
+    check(
+        &joint,
+        10.0,
+        2048 - (2.917f64 * 10.0 / 360.0 * 4096.0).round() as i32,
+    );
 }
 
 #[test]
 fn tendon_ratio_is_moment_arm_over_pulley_radius() {
     let finger = JointTransmission::tendon(6.0, 9.0, mount(1000, 1.0), limits(0.0, 75.0));
     assert!((finger.ratio - 1.5).abs() < 1e-12);
-    check(&finger, 60.0, 1000 + (1.5f64 * 60.0 / 360.0 * 4096.0).round() as i32);
+    check(
+        &finger,
+        60.0,
+        1000 + (1.5f64 * 60.0 / 360.0 * 4096.0).round() as i32,
+    );
     check(&finger, -10.0, 1000);
 }
 

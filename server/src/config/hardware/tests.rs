@@ -1,7 +1,9 @@
 use super::*;
 
 fn repo_file(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../config").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../config")
+        .join(name)
 }
 
 fn shipped() -> HardwareConfig {
@@ -25,7 +27,9 @@ limits_deg = [0.0, 120.0]
 "#;
 
 fn error_of(text: &str) -> String {
-    HardwareConfig::parse(text, Path::new("hw.toml")).unwrap_err().to_string()
+    HardwareConfig::parse(text, Path::new("hw.toml"))
+        .unwrap_err()
+        .to_string()
 }
 
 #[test]
@@ -41,16 +45,29 @@ fn shipped_config_describes_the_open_arms() {
     assert_eq!(hardware.analogs.len(), 26);
     assert_eq!(hardware.servos_on("R_rs485").len(), 6);
     assert_eq!(hardware.servos_on("R_ttl").len(), 7);
-    let pitch = hardware.joints.iter().find(|joint| joint.name == "R_shoulder_pitch_joint").unwrap();
+    let pitch = hardware
+        .joints
+        .iter()
+        .find(|joint| joint.name == "R_shoulder_pitch_joint")
+        .unwrap();
     assert_eq!(pitch.transmission.ratio, 2.0);
     assert_eq!(pitch.servo.spec.series, Series::Smcl);
-    assert!(hardware.analogs.iter().all(|analog| analog.channel.get() < 12));
+    assert!(
+        hardware
+            .analogs
+            .iter()
+            .all(|analog| analog.channel.get() < 12)
+    );
 }
 
 #[test]
 fn shipped_config_covers_every_urdf_actuated_joint() {
     let hardware = shipped();
-    let mut names: HashSet<String> = hardware.joints.iter().map(|joint| joint.name.clone()).collect();
+    let mut names: HashSet<String> = hardware
+        .joints
+        .iter()
+        .map(|joint| joint.name.clone())
+        .collect();
     for wrist in &hardware.wrists {
         names.insert(wrist.roll_joint.clone());
         names.insert(wrist.pitch_joint.clone());
@@ -59,9 +76,13 @@ fn shipped_config_covers_every_urdf_actuated_joint() {
         names.insert(girdle.joint.clone());
     }
     let urdf = std::fs::read_to_string(repo_file("open_arms.urdf")).unwrap();
-    for line in urdf.lines().filter(|line| line.contains("type=\"revolute\"")) {
+    for line in urdf
+        .lines()
+        .filter(|line| line.contains("type=\"revolute\""))
+    {
         let name = line.split('"').nth(1).unwrap();
-        let mimic_or_driven = names.contains(name) || name.contains("intermediate") || name.contains("distal");
+        let mimic_or_driven =
+            names.contains(name) || name.contains("intermediate") || name.contains("distal");
         assert!(mimic_or_driven, "{name} has no actuator in hardware.toml");
     }
 }
@@ -77,23 +98,41 @@ fn minimal_config_loads() {
 #[test]
 fn errors_name_the_file_and_joint() {
     let text = MINIMAL.replace("gear_ratio = 2.0", "gear_ratio = -2.0");
-    assert_eq!(error_of(&text), "hw.toml: joint elbow.gear_ratio: must be a positive number, got -2");
+    assert_eq!(
+        error_of(&text),
+        "hw.toml: joint elbow.gear_ratio: must be a positive number, got -2"
+    );
 }
 
 #[test]
 fn limits_that_overrun_the_servo_are_rejected() {
     let text = MINIMAL.replace("[0.0, 120.0]", "[0.0, 200.0]");
     let message = error_of(&text);
-    assert!(message.starts_with("hw.toml: joint elbow.limits_deg: limit 200.0° maps to"), "{message}");
+    assert!(
+        message.starts_with("hw.toml: joint elbow.limits_deg: limit 200.0° maps to"),
+        "{message}"
+    );
 }
 
 #[test]
 fn unknown_bus_series_and_duplicates_are_rejected() {
-    assert!(error_of(&MINIMAL.replace("bus = \"arm\"", "bus = \"leg\"")).contains("joint elbow.bus: unknown bus \"leg\""));
-    assert!(error_of(&MINIMAL.replace("series = \"sts\"", "series = \"scs\"")).contains("series scs is not listed on bus arm"));
-    let twice = format!("{MINIMAL}{}", &MINIMAL[MINIMAL.find("[[joint]]").unwrap()..].replace("\"elbow\"", "\"wrist\""));
+    assert!(
+        error_of(&MINIMAL.replace("bus = \"arm\"", "bus = \"leg\""))
+            .contains("joint elbow.bus: unknown bus \"leg\"")
+    );
+    assert!(
+        error_of(&MINIMAL.replace("series = \"sts\"", "series = \"scs\""))
+            .contains("series scs is not listed on bus arm")
+    );
+    let twice = format!(
+        "{MINIMAL}{}",
+        &MINIMAL[MINIMAL.find("[[joint]]").unwrap()..].replace("\"elbow\"", "\"wrist\"")
+    );
     assert!(error_of(&twice).contains("joint wrist.id: id 1 is used twice on bus arm"));
-    assert!(error_of(&MINIMAL.replace("gear_ratio = 2.0", "gear_ratio = 2.0\ncolour = 1")).contains("unknown field"));
+    assert!(
+        error_of(&MINIMAL.replace("gear_ratio = 2.0", "gear_ratio = 2.0\ncolour = 1"))
+            .contains("unknown field")
+    );
 }
 
 #[test]
@@ -109,7 +148,11 @@ fn analog_channels_must_be_analog() {
     let text = format!(
         "{MINIMAL}\n[[maestro]]\nname = \"m\"\npath = \"emulated\"\n\n[[analog]]\nmaestro = \"m\"\nchannel = 14\nkind = \"pressure\"\njoint = \"elbow\"\n"
     );
-    assert!(error_of(&text).contains("channel 14 is not analog"), "{}", error_of(&text));
+    assert!(
+        error_of(&text).contains("channel 14 is not analog"),
+        "{}",
+        error_of(&text)
+    );
 }
 
 #[test]
@@ -131,10 +174,20 @@ fn calibration_applies_and_validates() {
     assert_eq!(calibrated.joints[0].transmission.mount.zero_ticks, 900);
 
     let wrong_joint = text.replace("\"elbow\"", "\"knee\"");
-    let message = apply_calibration_text(&hardware, &wrong_joint, Path::new("cal.toml")).unwrap_err().to_string();
-    assert_eq!(message, "cal.toml: joint knee: servo arm/1 drives elbow, not knee");
+    let message = apply_calibration_text(&hardware, &wrong_joint, Path::new("cal.toml"))
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        message,
+        "cal.toml: joint knee: servo arm/1 drives elbow, not knee"
+    );
 
     let overrun = text.replace("900", "3900");
-    let message = apply_calibration_text(&hardware, &overrun, Path::new("cal.toml")).unwrap_err().to_string();
-    assert!(message.starts_with("cal.toml: joint elbow.limits_deg"), "{message}");
+    let message = apply_calibration_text(&hardware, &overrun, Path::new("cal.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.starts_with("cal.toml: joint elbow.limits_deg"),
+        "{message}"
+    );
 }

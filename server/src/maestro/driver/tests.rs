@@ -10,7 +10,11 @@ fn rig() -> (MaestroBoard, SharedMaestro, Arc<FixedInputs>) {
     let emulator = Arc::new(Mutex::new(MaestroEmulator::new(&[12, 13], inputs.clone())));
     let link = MaestroLink::new(emulator.clone(), Arc::new(ManualClock::new()));
     let outputs = [Channel::new(12).unwrap(), Channel::new(13).unwrap()];
-    (MaestroBoard::with_link(Box::new(link), &outputs), emulator, inputs)
+    (
+        MaestroBoard::with_link(Box::new(link), &outputs),
+        emulator,
+        inputs,
+    )
 }
 
 #[test]
@@ -35,7 +39,9 @@ fn analog_channel_rejects_digital_channels() {
 fn drives_actuator_and_stop_switches_it_off() {
     let (mut board, emulator, _) = rig();
     let channel = Channel::new(12).unwrap();
-    board.set_target(channel, QuarterMicros::from_micros(2000.0)).unwrap();
+    board
+        .set_target(channel, QuarterMicros::from_micros(2000.0))
+        .unwrap();
     assert_eq!(board.get_position(channel).unwrap(), 8000);
     board.stop().unwrap();
     assert_eq!(emulator.lock().unwrap().channel(12).unwrap().target(), 0);
@@ -44,7 +50,10 @@ fn drives_actuator_and_stop_switches_it_off() {
 #[test]
 fn start_clears_errors() {
     let (mut board, emulator, _) = rig();
-    emulator.lock().unwrap().receive(&[0x05], Duration::ZERO, &mut Vec::new());
+    emulator
+        .lock()
+        .unwrap()
+        .receive(&[0x05], Duration::ZERO, &mut Vec::new());
     assert_eq!(board.start().unwrap(), 0x10);
     assert_eq!(board.get_errors().unwrap(), 0);
 }

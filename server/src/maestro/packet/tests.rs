@@ -14,7 +14,13 @@ fn check(command: Command, vector: &str, crc: &str) {
     assert_eq!(out, hex(vector), "{command:?}");
     let mut with_crc = Vec::new();
     command
-        .encode_into(Encoding { crc: true, ..COMPACT }, &mut with_crc)
+        .encode_into(
+            Encoding {
+                crc: true,
+                ..COMPACT
+            },
+            &mut with_crc,
+        )
         .unwrap();
     let mut expected = hex(vector);
     expected.extend(hex(crc));
@@ -51,8 +57,22 @@ fn crc7_matches_pololu_vectors() {
 
 #[test]
 fn guide_set_target_vectors() {
-    check(Command::SetTarget { channel: 0, target: 6000 }, "84 00 70 2E", "2B");
-    check(Command::SetTarget { channel: 2, target: 6000 }, "84 02 70 2E", "18");
+    check(
+        Command::SetTarget {
+            channel: 0,
+            target: 6000,
+        },
+        "84 00 70 2E",
+        "2B",
+    );
+    check(
+        Command::SetTarget {
+            channel: 2,
+            target: 6000,
+        },
+        "84 02 70 2E",
+        "18",
+    );
 }
 
 #[test]
@@ -69,7 +89,14 @@ fn guide_set_multiple_targets() {
 
 #[test]
 fn speed_and_acceleration() {
-    check(Command::SetSpeed { channel: 5, speed: 140 }, "87 05 0C 01", "59");
+    check(
+        Command::SetSpeed {
+            channel: 5,
+            speed: 140,
+        },
+        "87 05 0C 01",
+        "59",
+    );
     check(
         Command::SetAcceleration {
             channel: 5,
@@ -90,13 +117,30 @@ fn queries_and_go_home() {
 
 #[test]
 fn l12_end_stops() {
-    check(Command::SetTarget { channel: 12, target: 4000 }, "84 0C 20 1F", "73");
-    check(Command::SetTarget { channel: 12, target: 8000 }, "84 0C 40 3E", "0E");
+    check(
+        Command::SetTarget {
+            channel: 12,
+            target: 4000,
+        },
+        "84 0C 20 1F",
+        "73",
+    );
+    check(
+        Command::SetTarget {
+            channel: 12,
+            target: 8000,
+        },
+        "84 0C 40 3E",
+        "0E",
+    );
 }
 
 #[test]
 fn pololu_protocol_vectors() {
-    let set = Command::SetTarget { channel: 0, target: 6000 };
+    let set = Command::SetTarget {
+        channel: 0,
+        target: 6000,
+    };
     assert_eq!(pololu(&set, 12), hex("AA 0C 04 00 70 2E"));
     assert_eq!(crc7(&hex("AA 0C 04 00 70 2E")), 0x22);
     let get = Command::GetPosition { channel: 5 };
@@ -108,7 +152,10 @@ fn pololu_protocol_vectors() {
 fn parser_ignores_other_device_numbers() {
     let mut parser = CommandParser::new(12, false);
     let mut parsed = Vec::new();
-    for byte in pololu(&Command::GoHome, 13).into_iter().chain(pololu(&Command::GoHome, 12)) {
+    for byte in pololu(&Command::GoHome, 13)
+        .into_iter()
+        .chain(pololu(&Command::GoHome, 12))
+    {
         parser.push(byte, &mut parsed);
     }
     assert_eq!(parsed, vec![Parsed::Command(Command::GoHome)]);
@@ -140,8 +187,19 @@ fn parser_flags_protocol_and_crc_errors() {
 #[test]
 fn encoder_rejects_out_of_range_values() {
     let mut out = Vec::new();
-    assert!(Command::SetTarget { channel: 0, target: 0x4000 }.encode_into(COMPACT, &mut out).is_err());
-    assert!(Command::GetPosition { channel: 0x80 }.encode_into(COMPACT, &mut out).is_err());
+    assert!(
+        Command::SetTarget {
+            channel: 0,
+            target: 0x4000
+        }
+        .encode_into(COMPACT, &mut out)
+        .is_err()
+    );
+    assert!(
+        Command::GetPosition { channel: 0x80 }
+            .encode_into(COMPACT, &mut out)
+            .is_err()
+    );
     assert!(
         Command::SetMultipleTargets {
             first_channel: 0,
@@ -154,11 +212,19 @@ fn encoder_rejects_out_of_range_values() {
 
 fn arb_command() -> impl Strategy<Value = Command> {
     prop_oneof![
-        (0u8..24, 0u16..0x4000).prop_map(|(channel, target)| Command::SetTarget { channel, target }),
+        (0u8..24, 0u16..0x4000)
+            .prop_map(|(channel, target)| Command::SetTarget { channel, target }),
         (0u8..24, 0u16..0x4000).prop_map(|(channel, speed)| Command::SetSpeed { channel, speed }),
-        (0u8..24, 0u16..256).prop_map(|(channel, acceleration)| Command::SetAcceleration { channel, acceleration }),
-        (0u8..24, prop::collection::vec(0u16..0x4000, 1..24))
-            .prop_map(|(first_channel, targets)| Command::SetMultipleTargets { first_channel, targets }),
+        (0u8..24, 0u16..256).prop_map(|(channel, acceleration)| Command::SetAcceleration {
+            channel,
+            acceleration
+        }),
+        (0u8..24, prop::collection::vec(0u16..0x4000, 1..24)).prop_map(
+            |(first_channel, targets)| Command::SetMultipleTargets {
+                first_channel,
+                targets
+            }
+        ),
         (0u8..24).prop_map(|channel| Command::GetPosition { channel }),
         Just(Command::GetErrors),
         Just(Command::GoHome),

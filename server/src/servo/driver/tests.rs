@@ -2,7 +2,7 @@ use std::sync::{Arc, Mutex};
 
 use super::*;
 use crate::sim::clock::{ManualClock, SimClock};
-use crate::sim::feetech::{EmulatedLink, FeetechBusEmulator, Faults, SharedFeetechBus};
+use crate::sim::feetech::{EmulatedLink, Faults, FeetechBusEmulator, SharedFeetechBus};
 
 fn id(raw: u8) -> ServoId {
     ServoId::new(raw).unwrap()
@@ -24,10 +24,17 @@ fn rig(servos: &[(u8, Series)]) -> Rig {
     let link = EmulatedLink::new(emulator.clone(), clock.clone());
     let specs: Vec<ServoSpec> = servos
         .iter()
-        .map(|&(raw, series)| ServoSpec { id: id(raw), series })
+        .map(|&(raw, series)| ServoSpec {
+            id: id(raw),
+            series,
+        })
         .collect();
     let bus = FeetechBus::with_link(Box::new(link), &specs, DriverOptions::default()).unwrap();
-    Rig { bus, emulator, clock }
+    Rig {
+        bus,
+        emulator,
+        clock,
+    }
 }
 
 fn sts_arm(n: u8) -> Vec<(u8, Series)> {
@@ -37,7 +44,12 @@ fn sts_arm(n: u8) -> Vec<(u8, Series)> {
 #[test]
 fn start_enables_torque_and_holds_present_position() {
     let mut rig = rig(&[(1, Series::Sts), (2, Series::Smcl), (3, Series::Scs)]);
-    rig.emulator.lock().unwrap().servo_mut(1).unwrap().set_position(1234.0);
+    rig.emulator
+        .lock()
+        .unwrap()
+        .servo_mut(1)
+        .unwrap()
+        .set_position(1234.0);
     let report = rig.bus.start().unwrap();
     assert_eq!(report.online, vec![id(1), id(2), id(3)]);
     let emulator = rig.emulator.lock().unwrap();
@@ -83,10 +95,25 @@ fn goals_move_mixed_series_servos() {
 #[test]
 fn goals_are_clamped_to_angle_limits() {
     let mut rig = rig(&[(1, Series::Sts)]);
-    rig.emulator.lock().unwrap().servo_mut(1).unwrap().set_angle_limits(1000, 3000);
+    rig.emulator
+        .lock()
+        .unwrap()
+        .servo_mut(1)
+        .unwrap()
+        .set_angle_limits(1000, 3000);
     rig.bus.start().unwrap();
-    rig.bus.write_goals(&[(id(1), ServoTicks::new(3500).unwrap())]).unwrap();
-    assert_eq!(rig.emulator.lock().unwrap().servo(1).unwrap().goal_position(), 3000);
+    rig.bus
+        .write_goals(&[(id(1), ServoTicks::new(3500).unwrap())])
+        .unwrap();
+    assert_eq!(
+        rig.emulator
+            .lock()
+            .unwrap()
+            .servo(1)
+            .unwrap()
+            .goal_position(),
+        3000
+    );
 }
 
 #[test]
@@ -134,7 +161,11 @@ fn one_percent_dropped_replies_keep_every_joint_fresh() {
     assert!(worst_age <= 1, "worst age {worst_age} cycles");
     assert!(rig.bus.stats().retries > 50);
     assert!(rig.emulator.lock().unwrap().stats().dropped > 200);
-    assert!(rig.bus.servos().all(|spec| rig.bus.health(spec.id).unwrap().online));
+    assert!(
+        rig.bus
+            .servos()
+            .all(|spec| rig.bus.health(spec.id).unwrap().online)
+    );
 }
 
 #[test]
@@ -153,7 +184,11 @@ fn corrupted_replies_are_counted_and_retried() {
         }
     }
     assert!(worst_age <= 1);
-    assert!(rig.bus.stats().checksum_errors > 20, "{:?}", rig.bus.stats());
+    assert!(
+        rig.bus.stats().checksum_errors > 20,
+        "{:?}",
+        rig.bus.stats()
+    );
 }
 
 #[test]
@@ -182,7 +217,10 @@ fn dead_servo_is_flagged_and_does_not_stall_the_others() {
         }
     }
     // Once offline, the dead servo costs nothing per cycle (only a probe every 50 cycles).
-    assert!(worst <= healthy + Duration::from_micros(50), "{worst:?} vs {healthy:?}");
+    assert!(
+        worst <= healthy + Duration::from_micros(50),
+        "{worst:?} vs {healthy:?}"
+    );
     // It comes back when it answers again.
     rig.emulator.lock().unwrap().servo_mut(5).unwrap().dead = false;
     for _ in 0..50 {
@@ -208,7 +246,12 @@ fn dead_scs_servo_is_flagged_too() {
 fn overheating_servo_is_flagged() {
     let mut rig = rig(&sts_arm(3));
     rig.bus.start().unwrap();
-    rig.emulator.lock().unwrap().servo_mut(2).unwrap().set_temperature(78.0);
+    rig.emulator
+        .lock()
+        .unwrap()
+        .servo_mut(2)
+        .unwrap()
+        .set_temperature(78.0);
     rig.bus.read_states().unwrap();
     let health = rig.bus.health(id(2)).unwrap();
     assert!(health.overheated);
@@ -223,7 +266,12 @@ fn overheating_servo_is_flagged() {
 #[test]
 fn injected_error_bits_are_reported() {
     let mut rig = rig(&sts_arm(2));
-    rig.emulator.lock().unwrap().servo_mut(1).unwrap().forced_error = ErrorFlags::OVERCURRENT;
+    rig.emulator
+        .lock()
+        .unwrap()
+        .servo_mut(1)
+        .unwrap()
+        .forced_error = ErrorFlags::OVERCURRENT;
     rig.bus.read_states().unwrap();
     let health = rig.bus.health(id(1)).unwrap();
     assert!(health.last_error.contains(ErrorFlags::OVERCURRENT));
@@ -238,7 +286,10 @@ fn stop_switches_torque_off_even_after_errors() {
     for _ in 0..5 {
         rig.bus.read_states().unwrap();
     }
-    assert!(matches!(rig.bus.ping(id(3)), Err(DriverError::Timeout { .. })));
+    assert!(matches!(
+        rig.bus.ping(id(3)),
+        Err(DriverError::Timeout { .. })
+    ));
     rig.bus.stop().unwrap();
     let emulator = rig.emulator.lock().unwrap();
     for raw in [1, 2, 4] {
@@ -269,7 +320,9 @@ fn unknown_and_duplicate_servos_are_rejected() {
 fn fourteen_servo_cycle_matches_wire_time_model() {
     let mut rig = rig(&sts_arm(14));
     rig.bus.start().unwrap();
-    let goals: Vec<(ServoId, ServoTicks)> = (1..=14).map(|raw| (id(raw), ServoTicks::new(2048).unwrap())).collect();
+    let goals: Vec<(ServoId, ServoTicks)> = (1..=14)
+        .map(|raw| (id(raw), ServoTicks::new(2048).unwrap()))
+        .collect();
     let before = rig.clock.now();
     rig.bus.step(&goals).unwrap();
     let cycle = rig.clock.now() - before;

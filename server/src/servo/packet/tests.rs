@@ -154,9 +154,8 @@ fn e6_manual_action() {
 
 #[test]
 fn e7_manual_sync_write() {
-    let entries = hex(
-        "01 00 08 00 00 E8 03 02 00 08 00 00 E8 03 03 00 08 00 00 E8 03 04 00 08 00 00 E8 03",
-    );
+    let entries =
+        hex("01 00 08 00 00 E8 03 02 00 08 00 00 E8 03 03 00 08 00 00 E8 03 04 00 08 00 00 E8 03");
     check(
         Instruction::SyncWrite {
             addr: 0x2A,
@@ -364,8 +363,12 @@ fn parse_rejects_malformed_params() {
 }
 
 fn arb_instruction() -> impl Strategy<Value = (u8, u8, Vec<u8>)> {
-    (0u8..=0xFE, prop::collection::vec(any::<u8>(), 0..40), 0usize..10).prop_map(
-        |(id, data, kind)| {
+    (
+        0u8..=0xFE,
+        prop::collection::vec(any::<u8>(), 0..40),
+        0usize..10,
+    )
+        .prop_map(|(id, data, kind)| {
             let code = [
                 instr::PING,
                 instr::READ,
@@ -379,8 +382,7 @@ fn arb_instruction() -> impl Strategy<Value = (u8, u8, Vec<u8>)> {
                 instr::SYNC_WRITE,
             ][kind];
             (id, code, data)
-        },
-    )
+        })
 }
 
 proptest! {

@@ -18,19 +18,31 @@ fn exchange(bus: &mut FeetechBusEmulator, request: &str) -> Vec<u8> {
 }
 
 fn check(bus: &mut FeetechBusEmulator, request: &str, expected_reply: &str) {
-    assert_eq!(exchange(bus, request), hex(expected_reply), "reply to {request}");
+    assert_eq!(
+        exchange(bus, request),
+        hex(expected_reply),
+        "reply to {request}"
+    );
 }
 
 #[test]
 fn e1_ping_gets_e2_reply() {
-    check(&mut bus(Series::Sts, &[1]), "FF FF 01 02 01 FB", "FF FF 01 02 00 FC");
+    check(
+        &mut bus(Series::Sts, &[1]),
+        "FF FF 01 02 01 FB",
+        "FF FF 01 02 00 FC",
+    );
 }
 
 #[test]
 fn e4_read_position_gets_e4r() {
     let mut bus = bus(Series::Sts, &[1]);
     bus.servo_mut(1).unwrap().set_position(2048.0);
-    check(&mut bus, "FF FF 01 04 02 38 02 BE", "FF FF 01 04 00 00 08 F2");
+    check(
+        &mut bus,
+        "FF FF 01 04 02 38 02 BE",
+        "FF FF 01 04 00 00 08 F2",
+    );
 }
 
 #[test]
@@ -38,14 +50,22 @@ fn e4e_error_bits_appear_in_the_status_byte() {
     let mut bus = bus(Series::Sts, &[1]);
     bus.servo_mut(1).unwrap().set_position(2048.0);
     bus.servo_mut(1).unwrap().forced_error = ErrorFlags::from_bits(0x24);
-    check(&mut bus, "FF FF 01 04 02 38 02 BE", "FF FF 01 04 24 00 08 CE");
+    check(
+        &mut bus,
+        "FF FF 01 04 02 38 02 BE",
+        "FF FF 01 04 24 00 08 CE",
+    );
 }
 
 #[test]
 fn e9_scs_replies_big_endian() {
     let mut bus = bus(Series::Scs, &[3]);
     bus.servo_mut(3).unwrap().set_position(512.0);
-    check(&mut bus, "FF FF 03 04 02 38 02 BC", "FF FF 03 04 00 02 00 F6");
+    check(
+        &mut bus,
+        "FF FF 03 04 02 38 02 BC",
+        "FF FF 03 04 00 02 00 F6",
+    );
 }
 
 #[test]
@@ -74,7 +94,11 @@ fn sync_read_skips_absent_and_dead_servos() {
 
 #[test]
 fn scs_ignores_sync_read() {
-    check(&mut bus(Series::Scs, &[1, 2]), "FF FF FE 06 82 38 04 01 02 3A", "");
+    check(
+        &mut bus(Series::Scs, &[1, 2]),
+        "FF FF FE 06 82 38 04 01 02 3A",
+        "",
+    );
 }
 
 #[test]
@@ -148,7 +172,11 @@ fn e30_middle_calibration_makes_present_2048() {
     let mut bus = bus(Series::Sts, &[1]);
     bus.servo_mut(1).unwrap().set_position(3000.0);
     check(&mut bus, "FF FF 01 04 03 28 80 4F", "FF FF 01 02 00 FC");
-    check(&mut bus, "FF FF 01 04 02 38 02 BE", "FF FF 01 04 00 00 08 F2");
+    check(
+        &mut bus,
+        "FF FF 01 04 02 38 02 BE",
+        "FF FF 01 04 00 00 08 F2",
+    );
 }
 
 #[test]
@@ -175,7 +203,11 @@ fn reply_waits_for_return_delay() {
     let mut bus = bus(Series::Sts, &[1]);
     bus.servo_mut(1).unwrap().set_return_delay(250);
     let mut replies = Vec::new();
-    bus.receive(&hex("FF FF 01 02 01 FB"), Duration::from_micros(60), &mut replies);
+    bus.receive(
+        &hex("FF FF 01 02 01 FB"),
+        Duration::from_micros(60),
+        &mut replies,
+    );
     assert_eq!(replies[0].start, Duration::from_micros(560));
     assert_eq!(replies[0].end(1_000_000), Duration::from_micros(620));
 }
@@ -198,7 +230,11 @@ fn servo_moves_to_goal_within_speed_limit() {
     bus.receive(&request, Duration::ZERO, &mut replies);
     bus.advance_to(Duration::from_millis(1000));
     let servo = bus.servo(1).unwrap();
-    assert!((servo.position() - 2000.0).abs() < 40.0, "{}", servo.position());
+    assert!(
+        (servo.position() - 2000.0).abs() < 40.0,
+        "{}",
+        servo.position()
+    );
     assert_eq!(servo.registers()[usize::from(reg::MOVING)], 1);
     bus.advance_to(Duration::from_millis(2500));
     let servo = bus.servo(1).unwrap();
@@ -212,7 +248,8 @@ fn goal_is_clamped_to_angle_limits_unless_multi_turn() {
     bus.servo_mut(2).unwrap().set_angle_limits(0, 0);
     exchange(&mut bus, "FF FF FE 04 03 28 01 D1");
     let mut request = Vec::new();
-    let mut builder = crate::servo::packet::SyncWriteBuilder::new(&mut request, reg::GOAL_POSITION, 2);
+    let mut builder =
+        crate::servo::packet::SyncWriteBuilder::new(&mut request, reg::GOAL_POSITION, 2);
     builder.push(1, &reg::STS_MAP.position_bytes(5000)).unwrap();
     builder.push(2, &reg::STS_MAP.position_bytes(5000)).unwrap();
     builder.finish();
@@ -260,13 +297,23 @@ fn emulated_link_paces_wire_time_on_manual_clock() {
     let mut link = EmulatedLink::new(bus, clock.clone());
     let mut rx = [0u8; 16];
     let n = link
-        .transact(&hex("FF FF 01 02 01 FB"), &mut rx, 6, Duration::from_millis(5))
+        .transact(
+            &hex("FF FF 01 02 01 FB"),
+            &mut rx,
+            6,
+            Duration::from_millis(5),
+        )
         .unwrap();
     assert_eq!(&rx[..n], &hex("FF FF 01 02 00 FC")[..]);
     assert_eq!(clock.now(), Duration::from_micros(120));
     // A missing reply costs exactly the timeout.
     let n = link
-        .transact(&hex("FF FF 07 02 01 F5"), &mut rx, 6, Duration::from_millis(5))
+        .transact(
+            &hex("FF FF 07 02 01 F5"),
+            &mut rx,
+            6,
+            Duration::from_millis(5),
+        )
         .unwrap();
     assert_eq!(n, 0);
     assert_eq!(clock.now(), Duration::from_micros(5120));

@@ -43,7 +43,10 @@ fn pipelined_get_positions_answer_in_order() {
 fn set_target_drives_servo_channel_and_clamps() {
     let (mut board, _) = board();
     exchange(&mut board, "84 0C 20 1F");
-    assert_eq!(exchange(&mut board, "90 0C"), 4000u16.to_le_bytes().to_vec());
+    assert_eq!(
+        exchange(&mut board, "90 0C"),
+        4000u16.to_le_bytes().to_vec()
+    );
     exchange(&mut board, "84 0C 7F 7F");
     assert_eq!(board.channel(12).unwrap().target(), 8000);
     // Input channels ignore targets.

@@ -22,11 +22,19 @@ fn link_is_created_and_removed() {
     let link = dir.join("bus0");
     {
         let pty = PtyLink::create(&link).unwrap();
-        assert!(std::fs::symlink_metadata(pty.link()).unwrap().file_type().is_symlink());
+        assert!(
+            std::fs::symlink_metadata(pty.link())
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
     }
     assert!(std::fs::symlink_metadata(&link).is_err());
     let file = dir.join("regular");
     std::fs::write(&file, b"x").unwrap();
-    assert!(matches!(PtyLink::create(&file), Err(PtyError::LinkOccupied(_))));
+    assert!(matches!(
+        PtyLink::create(&file),
+        Err(PtyError::LinkOccupied(_))
+    ));
     std::fs::remove_dir_all(&dir).unwrap();
 }
