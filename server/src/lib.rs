@@ -14,6 +14,7 @@ pub mod ik;
 pub mod ik_bench;
 pub mod latency;
 pub mod maestro;
+pub mod robot;
 pub mod servo;
 pub mod sim;
 pub mod transmission;
