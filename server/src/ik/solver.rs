@@ -328,9 +328,10 @@ impl Target {
     }
 }
 
-/// Damped least-squares step restricted to the free joints:
-/// `dq = Jᵀ (J Jᵀ + λ I)⁻¹ e`, with an active set on the box `[lower, upper]`.
-/// Also returns the factor used, for a null-space projection by the caller.
+/// Weighted damped least-squares step restricted to the free joints:
+/// `dq = W Jᵀ (J W Jᵀ + λ I)⁻¹ e` with `W = diag(weights)`, and an active set on the box
+/// `[lower, upper]` (a joint on a bound whose step points outward is frozen and the step
+/// re-solved). `None` when the normal matrix cannot be factored.
 pub(crate) fn constrained_step(
     jacobian: &Jacobian,
     error: &Vector6<f64>,
@@ -339,6 +340,7 @@ pub(crate) fn constrained_step(
     lower: &JointVector,
     upper: &JointVector,
     n_joints: usize,
+    weights: &JointVector,
     free: &mut [bool; super::model::MAX_DOF],
 ) -> Option<JointVector> {
     for joint_idx in 0..n_joints {
@@ -350,7 +352,7 @@ pub(crate) fn constrained_step(
         for joint_idx in 0..n_joints {
             if free[joint_idx] {
                 let column = jacobian.fixed_view::<6, 1>(0, joint_idx);
-                normal.ger(1.0, &column, &column, 1.0);
+                normal.ger(weights[joint_idx], &column, &column, 1.0);
             }
         }
         let cholesky = normal.cholesky()?;
@@ -361,7 +363,7 @@ pub(crate) fn constrained_step(
             if !free[joint_idx] {
                 continue;
             }
-            let delta = jacobian.fixed_view::<6, 1>(0, joint_idx).dot(&multipliers);
+            let delta = weights[joint_idx] * jacobian.fixed_view::<6, 1>(0, joint_idx).dot(&multipliers);
             let at_lower = q[joint_idx] <= lower[joint_idx] && delta < 0.0;
             let at_upper = q[joint_idx] >= upper[joint_idx] && delta > 0.0;
             if at_lower || at_upper {
@@ -449,6 +451,8 @@ pub(crate) struct Descent<'a> {
     pub(crate) patience: u32,
     /// Iteration cap for this descent.
     pub(crate) max_local_iterations: u32,
+    /// Joint-space weights of the step (weighted least norm); ones for a plain LM step.
+    pub(crate) weights: JointVector,
 }
 
 impl Descent<'_> {
@@ -485,6 +489,7 @@ impl Descent<'_> {
                 self.lower,
                 self.upper,
                 n_joints,
+                &self.weights,
                 &mut free,
             ) else {
                 scale *= 10.0;
@@ -514,6 +519,68 @@ impl Descent<'_> {
             }
         }
     }
+}
+
+/// Global search for the tight solution nearest (max-norm) to `seed_q`: up to `attempts`
+/// descents from uniform random starts within the limits, keeping the nearest converged one.
+pub(crate) fn nearest_solution(
+    chain: &Chain,
+    target: &Target,
+    seed_q: &JointVector,
+    tight: &Tolerance,
+    budget: &mut Budget<'_>,
+    rng: &mut Rng,
+    attempts: u32,
+) -> Option<JointVector> {
+    let n_joints = chain.dof();
+    let descent = Descent {
+        chain,
+        target,
+        lower: chain.lower(),
+        upper: chain.upper(),
+        tight: tight.as_vector(),
+        loose: tight.as_vector(),
+        patience: 6,
+        max_local_iterations: 100,
+        weights: ones(n_joints),
+    };
+    let mut candidates = Candidates {
+        loose: None,
+        best: (*seed_q, target.error(&chain.fk_frame(seed_q))),
+    };
+    let mut nearest: Option<(JointVector, f64)> = None;
+    for _attempt in 0..attempts {
+        let mut q = JointVector::zeros();
+        for joint_idx in 0..n_joints {
+            let limits = chain.limits()[joint_idx];
+            let (lower, upper) = if limits.is_bounded() {
+                (limits.lower, limits.upper)
+            } else {
+                (seed_q[joint_idx] - std::f64::consts::PI, seed_q[joint_idx] + std::f64::consts::PI)
+            };
+            q[joint_idx] = rng.uniform(lower, upper);
+        }
+        match descent.run(&mut q, budget, &mut candidates) {
+            DescentEnd::Converged => {
+                let distance = (q - seed_q).amax();
+                if nearest.is_none_or(|(_, best)| distance < best) {
+                    nearest = Some((q, distance));
+                }
+            }
+            DescentEnd::OutOfBudget => break,
+            DescentEnd::Stalled => {}
+        }
+    }
+    nearest.map(|(q, _)| q)
+}
+
+/// A weight vector of ones on the first `n_joints` entries.
+pub(crate) fn ones(n_joints: usize) -> JointVector {
+    let mut weights = JointVector::zeros();
+    for joint_idx in 0..n_joints {
+        weights[joint_idx] = 1.0;
+    }
+    weights
 }
 
 /// The one-shot seeded two-stage IK solver for one chain.
@@ -590,6 +657,7 @@ impl Solver {
             loose: self.config.loose.as_vector(),
             patience: 6,
             max_local_iterations: 100,
+            weights: ones(n_joints),
         };
         let mut budget = Budget {
             stopwatch,

@@ -25,7 +25,7 @@ pub struct TrackingConfig {
     pub max_jump: f64,
     /// Gain of the null-space posture step; default 0.5.
     pub posture_gain: f64,
-    /// Largest null-space posture motion of any joint per solve; default 0.01.
+    /// Largest null-space posture motion of any joint per solve; default 0.05.
     pub max_posture_step: f64,
     /// Weight of the joint-limit barrier `Σ 1/(1−u²) − 1`, with `u` the position in the range
     /// mapped to [−1, 1]; default 1.
@@ -37,8 +37,16 @@ pub struct TrackingConfig {
     /// The runtime may replace it per step with [`TrackingSolver::set_preferred_posture`], for
     /// example from the operator's elbow.
     pub preferred_posture: Option<Vec<f64>>,
-    /// Random restarts inside the jump box before giving up on a step; default 8.
+    /// Random restarts inside the jump box before giving up on a step; default 2.
     pub local_restarts: u32,
+    /// Weighted-least-norm slowdown of joints moving towards a nearby limit: such a joint's
+    /// step weight is `1 / (1 + limit_slowdown · |∂barrier/∂u|)`; default 1.
+    pub limit_slowdown: f64,
+    /// Recovery: when the target is out of reach inside the jump box, search globally (this many
+    /// descents) for the solution nearest the current state and step towards it at the jump
+    /// limit, so the arm regains exact tracking after the feasible self-motion set it was in has
+    /// vanished; 0 disables it (then the output is the best configuration inside the box).
+    pub recovery_attempts: u32,
 }
 
 impl Default for TrackingConfig {
@@ -47,11 +55,13 @@ impl Default for TrackingConfig {
             solver: SolverConfig::default(),
             max_jump: 0.1,
             posture_gain: 0.5,
-            max_posture_step: 0.01,
+            max_posture_step: 0.05,
             limit_weight: 1.0,
             posture_weights: None,
             preferred_posture: None,
-            local_restarts: 8,
+            local_restarts: 2,
+            limit_slowdown: 1.0,
+            recovery_attempts: 16,
         }
     }
 }
@@ -81,7 +91,13 @@ impl TrackingSolver {
         if !positive(config.max_jump) {
             return Err(IkError::InvalidConfig("max_jump must be finite and positive"));
         }
-        if !non_negative(config.posture_gain) || !non_negative(config.max_posture_step) || !non_negative(config.limit_weight) {
+        let gains = [
+            config.posture_gain,
+            config.max_posture_step,
+            config.limit_weight,
+            config.limit_slowdown,
+        ];
+        if !gains.iter().all(|gain| non_negative(*gain)) {
             return Err(IkError::InvalidConfig("posture gains must be finite and non-negative"));
         }
         let mut default_weights = JointVector::zeros();
@@ -138,6 +154,27 @@ impl TrackingSolver {
         direction
     }
 
+    /// Weighted-least-norm weights at `q`: joints whose plain step `step` heads towards a
+    /// nearby limit are slowed down, so the other joints take over the motion.
+    fn step_weights(&self, q: &JointVector, step: &JointVector) -> JointVector {
+        let mut weights = super::solver::ones(self.chain.dof());
+        for (joint_idx, limits) in self.chain.limits().iter().enumerate() {
+            if !limits.is_bounded() {
+                continue;
+            }
+            let half_range = 0.5 * (limits.upper - limits.lower);
+            if half_range <= 0.0 {
+                continue;
+            }
+            let u = ((q[joint_idx] - 0.5 * (limits.upper + limits.lower)) / half_range).clamp(-0.999, 0.999);
+            if u * step[joint_idx] > 0.0 {
+                let slope = 2.0 * u.abs() / ((1.0 - u * u) * (1.0 - u * u));
+                weights[joint_idx] = 1.0 / (1.0 + self.config.limit_slowdown * slope);
+            }
+        }
+        weights
+    }
+
     /// One null-space posture step from `q`, clamped into the box.
     fn posture_step(&self, q: &JointVector, lower: &JointVector, upper: &JointVector) -> JointVector {
         let n_joints = self.chain.dof();
@@ -166,6 +203,33 @@ impl TrackingSolver {
         next
     }
 
+    /// Weights for this solve, from the direction of a plain damped step at the seed.
+    fn initial_weights(&self, target: &Target, q: &JointVector, lower: &JointVector, upper: &JointVector) -> JointVector {
+        let n_joints = self.chain.dof();
+        let ones = super::solver::ones(n_joints);
+        if self.config.limit_slowdown == 0.0 {
+            return ones;
+        }
+        let mut jacobian = Jacobian::zeros();
+        let frame = self.chain.fk_jacobian_frame(q, &mut jacobian);
+        let error = target.error(&frame);
+        let mut free = [true; super::model::MAX_DOF];
+        match super::solver::constrained_step(
+            &jacobian,
+            &error.base_frame,
+            error.cost + 1e-9,
+            q,
+            lower,
+            upper,
+            n_joints,
+            &ones,
+            &mut free,
+        ) {
+            Some(step) => self.step_weights(q, &step),
+            None => ones,
+        }
+    }
+
     /// Solves for `target` starting from the current joint state `current`, writing the result
     /// to `out`. Every output value is within the joint limits and within
     /// [`TrackingConfig::max_jump`] of `current` (after `current` is clamped into the limits).
@@ -187,6 +251,7 @@ impl TrackingSolver {
         }
         let target = Target::new(target);
         let solver_config = &self.config.solver;
+        let weights = self.initial_weights(&target, &seed_q, &lower, &upper);
         let descent = Descent {
             chain: &self.chain,
             target: &target,
@@ -196,6 +261,7 @@ impl TrackingSolver {
             loose: solver_config.loose.as_vector(),
             patience: 6,
             max_local_iterations: 60,
+            weights,
         };
         let mut budget = Budget {
             stopwatch,
@@ -232,13 +298,30 @@ impl TrackingSolver {
                 }
             }
         };
-        let (stage, result, error) = if converged {
+        let (stage, mut result, mut error) = if converged {
             (Stage::Tight, q, target.error(&self.chain.fk_frame(&q)))
         } else if let Some((loose_q, loose_error)) = candidates.loose {
             (Stage::Loose, loose_q, loose_error)
         } else {
             (Stage::None, candidates.best.0, candidates.best.1)
         };
+        if stage == Stage::None && self.config.recovery_attempts > 0 {
+            let found = super::solver::nearest_solution(
+                &self.chain,
+                &target,
+                &seed_q,
+                &solver_config.tight,
+                &mut budget,
+                &mut rng,
+                self.config.recovery_attempts,
+            );
+            if let Some(solution) = found {
+                for joint_idx in 0..n_joints {
+                    result[joint_idx] = solution[joint_idx].max(lower[joint_idx]).min(upper[joint_idx]);
+                }
+                error = target.error(&self.chain.fk_frame(&result));
+            }
+        }
         let jump_limited = stage != Stage::Tight
             && (0..n_joints).any(|joint_idx| {
                 let on_lower = result[joint_idx] <= lower[joint_idx] && lower[joint_idx] > self.chain.lower()[joint_idx];
