@@ -54,6 +54,13 @@ pub struct IkBenchArgs {
     /// Tight (stage-2) tolerance per axis, metres and radians.
     #[arg(long, default_value_t = 1e-5)]
     pub eps: f64,
+    /// Cap on solver iterations per solve.
+    #[arg(long, default_value_t = 20_000)]
+    pub max_iterations: u32,
+    /// Ignore the wall clock inside the solver (the iteration cap alone bounds a solve), for
+    /// reproducible solve rates on a loaded machine; times are still measured.
+    #[arg(long)]
+    pub deterministic: bool,
     /// Tracking: largest change of any joint per step.
     #[arg(long, default_value_t = 0.1)]
     pub max_jump: f64,
@@ -90,6 +97,10 @@ impl Stopwatch for InstantStopwatch {
     fn elapsed_us(&self) -> f64 {
         self.0.elapsed().as_secs_f64() * 1e6
     }
+}
+
+fn solver_clock(stopwatch: &InstantStopwatch, deterministic: bool) -> &dyn Stopwatch {
+    if deterministic { &ik::NoClock } else { stopwatch }
 }
 
 /// One parsed target row.
@@ -138,17 +149,18 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
     let solver_config = SolverConfig {
         tight: Tolerance::uniform(args.eps),
         budget_us: args.timeout_ms * 1000.0,
+        max_iterations: args.max_iterations,
         ..SolverConfig::default()
     };
     let results = match mode {
-        Mode::Oneshot => run_oneshot(Solver::new(chain.clone(), solver_config)?, &rows)?,
+        Mode::Oneshot => run_oneshot(Solver::new(chain.clone(), solver_config)?, &rows, args.deterministic)?,
         Mode::Tracking => {
             let config = TrackingConfig {
                 solver: solver_config,
                 max_jump: args.max_jump,
                 ..TrackingConfig::default()
             };
-            run_tracking(TrackingSolver::new(chain.clone(), config)?, &rows)?
+            run_tracking(TrackingSolver::new(chain.clone(), config)?, &rows, args.deterministic)?
         }
     };
     write_results(&args.out, &results)?;
@@ -168,13 +180,13 @@ pub struct BenchResult {
     pub q: Vec<f64>,
 }
 
-fn run_oneshot(solver: Solver, rows: &[TargetRow]) -> anyhow::Result<Vec<BenchResult>> {
+fn run_oneshot(solver: Solver, rows: &[TargetRow], deterministic: bool) -> anyhow::Result<Vec<BenchResult>> {
     let mut out = vec![0.0; solver.chain().dof()];
     let mut results = Vec::with_capacity(rows.len());
     for (row_idx, row) in rows.iter().enumerate() {
         let stopwatch = InstantStopwatch::start();
         let report = solver
-            .solve(&row.pose, &row.seed, &mut out, &stopwatch)
+            .solve(&row.pose, &row.seed, &mut out, solver_clock(&stopwatch, deterministic))
             .with_context(|| format!("row {}", row_idx + 1))?;
         let time_us = stopwatch.elapsed_us();
         results.push(BenchResult {
@@ -186,7 +198,7 @@ fn run_oneshot(solver: Solver, rows: &[TargetRow]) -> anyhow::Result<Vec<BenchRe
     Ok(results)
 }
 
-fn run_tracking(solver: TrackingSolver, rows: &[TargetRow]) -> anyhow::Result<Vec<BenchResult>> {
+fn run_tracking(solver: TrackingSolver, rows: &[TargetRow], deterministic: bool) -> anyhow::Result<Vec<BenchResult>> {
     let mut out = vec![0.0; solver.chain().dof()];
     let mut results: Vec<BenchResult> = Vec::with_capacity(rows.len());
     for (row_idx, row) in rows.iter().enumerate() {
@@ -196,7 +208,7 @@ fn run_tracking(solver: TrackingSolver, rows: &[TargetRow]) -> anyhow::Result<Ve
         };
         let stopwatch = InstantStopwatch::start();
         let report = solver
-            .solve(&row.pose, &seed, &mut out, &stopwatch)
+            .solve(&row.pose, &seed, &mut out, solver_clock(&stopwatch, deterministic))
             .with_context(|| format!("row {}", row_idx + 1))?;
         let time_us = stopwatch.elapsed_us();
         results.push(BenchResult {

@@ -80,6 +80,10 @@ pub struct SolverConfig {
     pub budget_us: f64,
     /// Cap on Levenberg–Marquardt iterations per solve, over all restarts; default 20 000.
     pub max_iterations: u32,
+    /// Iterations always granted before the time budget is looked at (default 64), so a solve
+    /// whose thread was preempted by the OS still gets its first descent; this bounds the
+    /// overrun to about 64 iterations of CPU time.
+    pub min_iterations: u32,
     /// Seed of the restart generator (reset at every solve, so solves are deterministic).
     pub rng_seed: u64,
 }
@@ -91,6 +95,7 @@ impl Default for SolverConfig {
             tight: Tolerance::uniform(1e-5),
             budget_us: 5000.0,
             max_iterations: 20_000,
+            min_iterations: 64,
             rng_seed: 0x5eed_a5a4_1c00_ffee,
         }
     }
@@ -402,6 +407,7 @@ pub(crate) struct Budget<'a> {
     pub(crate) budget_us: f64,
     pub(crate) iterations: u32,
     pub(crate) max_iterations: u32,
+    pub(crate) min_iterations: u32,
     pub(crate) timed_out: bool,
 }
 
@@ -410,7 +416,9 @@ impl Budget<'_> {
         if self.iterations >= self.max_iterations {
             return true;
         }
-        if self.iterations % 4 == 0 && self.stopwatch.elapsed_us() - self.start_us >= self.budget_us {
+        if self.iterations >= self.min_iterations
+            && self.iterations % 4 == 0
+            && self.stopwatch.elapsed_us() - self.start_us >= self.budget_us {
             self.timed_out = true;
             return true;
         }
@@ -665,6 +673,7 @@ impl Solver {
             budget_us: self.config.budget_us,
             iterations: 0,
             max_iterations: self.config.max_iterations,
+            min_iterations: self.config.min_iterations,
             timed_out: false,
         };
         let seed_error = target.error(&self.chain.fk_frame(&seed_q));

@@ -269,6 +269,7 @@ impl TrackingSolver {
             budget_us: solver_config.budget_us,
             iterations: 0,
             max_iterations: solver_config.max_iterations,
+            min_iterations: solver_config.min_iterations,
             timed_out: false,
         };
         let seed_error = target.error(&self.chain.fk_frame(&seed_q));
