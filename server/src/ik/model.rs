@@ -421,26 +421,6 @@ impl Chain {
             }
             joints.push(chain_joint);
         }
-        if joint_names.is_empty() {
-            return Err(ModelError::NoMovableJoints {
-                base: base.to_owned(),
-                tip: tip.to_owned(),
-            });
-        }
-        if joint_names.len() > MAX_DOF {
-            return Err(ModelError::TooManyJoints {
-                what: "independent joints",
-                got: joint_names.len(),
-                max: MAX_DOF,
-            });
-        }
-        if joints.len() > MAX_CHAIN_JOINTS {
-            return Err(ModelError::TooManyJoints {
-                what: "movable joints",
-                got: joints.len(),
-                max: MAX_CHAIN_JOINTS,
-            });
-        }
         for (joint_idx, joint) in pending_mimic {
             let (master, multiplier, offset) = resolve_mimic(robot, joint)?;
             let Some(variable) = joint_names.iter().position(|name| *name == master) else {
@@ -474,6 +454,26 @@ impl Chain {
                 master,
                 multiplier,
                 offset,
+            });
+        }
+        if joint_names.is_empty() {
+            return Err(ModelError::NoMovableJoints {
+                base: base.to_owned(),
+                tip: tip.to_owned(),
+            });
+        }
+        if joint_names.len() > MAX_DOF {
+            return Err(ModelError::TooManyJoints {
+                what: "independent joints",
+                got: joint_names.len(),
+                max: MAX_DOF,
+            });
+        }
+        if joints.len() > MAX_CHAIN_JOINTS {
+            return Err(ModelError::TooManyJoints {
+                what: "movable joints",
+                got: joints.len(),
+                max: MAX_CHAIN_JOINTS,
             });
         }
         let mut lower = JointVector::zeros();
@@ -689,4 +689,4 @@ pub(crate) fn axis_rotation(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

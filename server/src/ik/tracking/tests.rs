@@ -1,2 +1,138 @@
-//! Tests of `ik::tracking`.
+//! Tests of `ik::tracking`: the jump limit is never exceeded (property test), outputs stay in
+//! the limits, smooth paths are tracked exactly, unreachable steps are flagged, bad inputs.
+
 use super::*;
+use crate::ik::model::tests::OPEN_ARMS;
+use crate::ik::solver::NoClock;
+use expect_test::expect;
+use proptest::prelude::{ProptestConfig, prop_assert, proptest};
+
+fn right_arm() -> Chain {
+    Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand_palm_link").unwrap()
+}
+
+fn unit_to_q(chain: &Chain, unit: &[f64]) -> Vec<f64> {
+    unit.iter().zip(chain.limits()).map(|(u, l)| l.lower + u * (l.upper - l.lower)).collect()
+}
+
+fn max_jump(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn never_jumps_beyond_the_limit(
+        current in proptest::collection::vec(0.0f64..1.0, 7),
+        goal in proptest::collection::vec(0.0f64..1.0, 7),
+        max_jump_rad in 0.01f64..0.3,
+    ) {
+        let chain = right_arm();
+        let config = TrackingConfig { max_jump: max_jump_rad, ..TrackingConfig::default() };
+        let solver = TrackingSolver::new(chain.clone(), config).unwrap();
+        let current = unit_to_q(&chain, &current);
+        let target = chain.fk(&unit_to_q(&chain, &goal)).unwrap();
+        let mut out = vec![0.0; 7];
+        let report = solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+        prop_assert!(max_jump(&out, &current) <= max_jump_rad + 1e-12);
+        for (value, limits) in out.iter().zip(chain.limits()) {
+            prop_assert!(limits.contains(*value));
+        }
+        if report.stage == Stage::Tight {
+            let error = crate::ik::pose_error_target_frame(&target, &chain.fk(&out).unwrap());
+            prop_assert!(error.iter().all(|component| component.abs() <= 1e-5));
+        }
+    }
+}
+
+#[test]
+fn tracks_a_smooth_path_exactly_and_without_jumps() {
+    let chain = right_arm();
+    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mid = chain.mid_limits();
+    let mut current: Vec<f64> = (0..7).map(|joint_idx| mid[joint_idx]).collect();
+    let mut out = vec![0.0; 7];
+    for step in 0..300 {
+        let t = step as f64 * 0.01;
+        let truth: Vec<f64> = chain
+            .limits()
+            .iter()
+            .enumerate()
+            .map(|(joint_idx, l)| {
+                let phase = 0.3 * joint_idx as f64 * t;
+                0.5 * (l.lower + l.upper) + 0.2 * (l.upper - l.lower) * phase.sin()
+            })
+            .collect();
+        let target = chain.fk(&truth).unwrap();
+        let report = solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+        assert_eq!(report.stage, Stage::Tight, "step {step}");
+        assert!(max_jump(&out, &current) <= 0.1);
+        current.copy_from_slice(&out);
+    }
+}
+
+#[test]
+fn unreachable_step_is_flagged_and_limited() {
+    let chain = right_arm();
+    let mid = chain.mid_limits();
+    let current: Vec<f64> = (0..7).map(|joint_idx| mid[joint_idx]).collect();
+    // Without recovery the output is the best configuration inside the jump box.
+    let config = TrackingConfig { recovery_attempts: 0, ..TrackingConfig::default() };
+    let solver = TrackingSolver::new(chain.clone(), config).unwrap();
+    // A reachable pose far from the current one: not reachable within one 0.1 rad step.
+    let far = unit_to_q(&chain, &[0.9, 0.1, 0.9, 0.1, 0.9, 0.1, 0.9]);
+    let target = chain.fk(&far).unwrap();
+    let mut out = vec![0.0; 7];
+    let report = solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+    assert_ne!(report.stage, Stage::Tight);
+    assert!(report.jump_limited);
+    assert!(max_jump(&out, &current) <= 0.1 + 1e-12);
+    // The step made progress towards the target.
+    let before = chain.fk(&current).unwrap().translation.vector - target.translation.vector;
+    assert!(report.position_error_m < before.norm());
+}
+
+#[test]
+fn recovery_steps_towards_a_solution_at_the_jump_limit() {
+    let chain = right_arm();
+    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mid = chain.mid_limits();
+    let mut current: Vec<f64> = (0..7).map(|joint_idx| mid[joint_idx]).collect();
+    let far = unit_to_q(&chain, &[0.9, 0.1, 0.9, 0.1, 0.9, 0.1, 0.9]);
+    let target = chain.fk(&far).unwrap();
+    let mut out = vec![0.0; 7];
+    // Held target: the arm gets there in bounded steps, never jumping more than the limit.
+    let mut reached = None;
+    for step in 0..100 {
+        let report = solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+        assert!(max_jump(&out, &current) <= 0.1 + 1e-12);
+        current.copy_from_slice(&out);
+        if report.stage == Stage::Tight {
+            reached = Some(step);
+            break;
+        }
+    }
+    assert!(reached.is_some_and(|step| step > 0));
+}
+
+#[test]
+fn bad_inputs_give_clear_errors() {
+    let chain = right_arm();
+    let bad = TrackingConfig { max_jump: 0.0, ..TrackingConfig::default() };
+    expect!["invalid solver configuration: max_jump must be finite and positive"]
+        .assert_eq(&TrackingSolver::new(chain.clone(), bad).unwrap_err().to_string());
+    let short = TrackingConfig { posture_weights: Some(vec![1.0; 3]), ..TrackingConfig::default() };
+    expect!["invalid seed: expected 7 joint values, got 3"]
+        .assert_eq(&TrackingSolver::new(chain.clone(), short).unwrap_err().to_string());
+    let mut solver = TrackingSolver::new(chain, TrackingConfig::default()).unwrap();
+    assert!(solver.set_preferred_posture(&[0.0; 7]).is_ok());
+    assert!(solver.set_preferred_posture(&[0.0; 8]).is_err());
+    let mut out = vec![0.0; 7];
+    expect!["target pose is not finite"].assert_eq(
+        &solver
+            .solve(&Isometry3::translation(0.0, f64::INFINITY, 0.0), &[0.0; 7], &mut out, &NoClock)
+            .unwrap_err()
+            .to_string(),
+    );
+}
