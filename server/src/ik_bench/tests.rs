@@ -1,2 +1,92 @@
-//! Tests of `ik_bench`.
+//! Tests of `ik_bench`: targets parsing errors, generation round trip, an end-to-end run.
+
 use super::*;
+use expect_test::expect;
+
+const OPEN_ARMS: &str = include_str!("../../../config/open_arms.urdf");
+
+fn chain() -> Chain {
+    Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand_palm_link").unwrap()
+}
+
+fn check_parse_error(text: &str, expected: expect_test::Expect) {
+    let error = parse_targets(text, 2).unwrap_err();
+    expected.assert_eq(&format!("{error:#}"));
+}
+
+#[test]
+fn bad_target_rows_give_clear_errors() {
+    check_parse_error("0,0,0,0,0,0,1,0\n", expect!["line 1: expected 9 values (x,y,z,qx,qy,qz,qw and 2 seed values), got 8"]);
+    check_parse_error("0,0,0,0,0,0,1,0,0\n0,0,x,0,0,0,1,0,0\n", expect!["line 2, column 3: `x` is not a number: invalid float literal"]);
+    check_parse_error("0,0,0,0,0,0,2,0,0\n", expect!["line 1: target quaternion is not unit length (norm 2)"]);
+    check_parse_error("NaN,0,0,0,0,0,1,0,0\n", expect!["line 1: target pose is not finite"]);
+    check_parse_error("0,0,0,0,0,0,1,0,inf\n", expect!["line 1: seed value 2 is not finite"]);
+    check_parse_error("\n", expect!["no target rows"]);
+}
+
+#[test]
+fn generated_targets_are_fk_of_samples_within_limits() {
+    let chain = chain();
+    for (q, seed) in generate_samples(&chain, 50, 1, true) {
+        assert!(q.iter().zip(chain.limits()).all(|(value, limits)| limits.contains(*value)));
+        assert_eq!(seed.len(), 7);
+        assert!(verify(&chain, &chain.fk(&q).unwrap(), &q, 1e-9));
+    }
+    let path = generate_trajectory(&chain, 200, 1);
+    let largest_step = path
+        .windows(2)
+        .flat_map(|pair| pair[0].0.iter().zip(&pair[1].0).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max);
+    assert!(largest_step < 0.02, "{largest_step}");
+}
+
+#[test]
+fn run_writes_one_result_row_per_target_and_a_summary() {
+    let dir = std::env::temp_dir().join(format!("asha-ik-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = dir.join("arm.urdf");
+    std::fs::write(&urdf, OPEN_ARMS).unwrap();
+    let targets = dir.join("targets.csv");
+    let results = dir.join("results.csv");
+    let mut args = IkBenchArgs {
+        urdf,
+        base: "R_clavicle_link".into(),
+        tip: "R_hand_palm_link".into(),
+        targets: None,
+        mode: None,
+        timeout_ms: 5.0,
+        eps: 1e-5,
+        max_iterations: 20_000,
+        deterministic: true,
+        max_jump: 0.1,
+        generate: Some(20),
+        seed: 3,
+        trajectory: true,
+        random_seeds: false,
+        out: targets.clone(),
+    };
+    let mut summary = Vec::new();
+    run(&args, &mut summary).unwrap();
+    for mode in [Mode::Oneshot, Mode::Tracking] {
+        args.generate = None;
+        args.trajectory = false;
+        args.targets = Some(targets.clone());
+        args.mode = Some(mode);
+        args.out = results.clone();
+        summary.clear();
+        run(&args, &mut summary).unwrap();
+        let json: serde_json::Value = serde_json::from_slice(&summary).unwrap();
+        assert_eq!(json["targets"], 20);
+        assert_eq!(json["solve_rate"], 1.0);
+        if mode == Mode::Tracking {
+            assert_eq!(json["jump_rad"]["over_limit"], 0);
+        }
+        let text = std::fs::read_to_string(&results).unwrap();
+        assert_eq!(text.lines().count(), 20);
+        assert!(text.lines().all(|line| line.starts_with("1,") && line.split(',').count() == 10));
+    }
+    args.base = "nope".into();
+    expect!["cannot build chain nope -> R_hand_palm_link: unknown link `nope`"]
+        .assert_eq(&format!("{:#}", run(&args, &mut summary).unwrap_err()));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
