@@ -80,6 +80,10 @@ pub struct SolverConfig {
     pub budget_us: f64,
     /// Cap on Levenberg–Marquardt iterations per solve, over all restarts; default 20 000.
     pub max_iterations: u32,
+    /// Iterations always granted before the time budget is looked at (default 64), so a solve
+    /// whose thread was preempted by the OS still gets its first descent; this bounds the
+    /// overrun to about 64 iterations of CPU time.
+    pub min_iterations: u32,
     /// Seed of the restart generator (reset at every solve, so solves are deterministic).
     pub rng_seed: u64,
 }
@@ -91,6 +95,7 @@ impl Default for SolverConfig {
             tight: Tolerance::uniform(1e-5),
             budget_us: 5000.0,
             max_iterations: 20_000,
+            min_iterations: 64,
             rng_seed: 0x5eed_a5a4_1c00_ffee,
         }
     }
@@ -328,9 +333,10 @@ impl Target {
     }
 }
 
-/// Damped least-squares step restricted to the free joints:
-/// `dq = Jᵀ (J Jᵀ + λ I)⁻¹ e`, with an active set on the box `[lower, upper]`.
-/// Also returns the factor used, for a null-space projection by the caller.
+/// Weighted damped least-squares step restricted to the free joints:
+/// `dq = W Jᵀ (J W Jᵀ + λ I)⁻¹ e` with `W = diag(weights)`, and an active set on the box
+/// `[lower, upper]` (a joint on a bound whose step points outward is frozen and the step
+/// re-solved). `None` when the normal matrix cannot be factored.
 pub(crate) fn constrained_step(
     jacobian: &Jacobian,
     error: &Vector6<f64>,
@@ -339,6 +345,7 @@ pub(crate) fn constrained_step(
     lower: &JointVector,
     upper: &JointVector,
     n_joints: usize,
+    weights: &JointVector,
     free: &mut [bool; super::model::MAX_DOF],
 ) -> Option<JointVector> {
     for joint_idx in 0..n_joints {
@@ -350,7 +357,7 @@ pub(crate) fn constrained_step(
         for joint_idx in 0..n_joints {
             if free[joint_idx] {
                 let column = jacobian.fixed_view::<6, 1>(0, joint_idx);
-                normal.ger(1.0, &column, &column, 1.0);
+                normal.ger(weights[joint_idx], &column, &column, 1.0);
             }
         }
         let cholesky = normal.cholesky()?;
@@ -361,7 +368,7 @@ pub(crate) fn constrained_step(
             if !free[joint_idx] {
                 continue;
             }
-            let delta = jacobian.fixed_view::<6, 1>(0, joint_idx).dot(&multipliers);
+            let delta = weights[joint_idx] * jacobian.fixed_view::<6, 1>(0, joint_idx).dot(&multipliers);
             let at_lower = q[joint_idx] <= lower[joint_idx] && delta < 0.0;
             let at_upper = q[joint_idx] >= upper[joint_idx] && delta > 0.0;
             if at_lower || at_upper {
@@ -400,6 +407,7 @@ pub(crate) struct Budget<'a> {
     pub(crate) budget_us: f64,
     pub(crate) iterations: u32,
     pub(crate) max_iterations: u32,
+    pub(crate) min_iterations: u32,
     pub(crate) timed_out: bool,
 }
 
@@ -408,7 +416,9 @@ impl Budget<'_> {
         if self.iterations >= self.max_iterations {
             return true;
         }
-        if self.iterations % 4 == 0 && self.stopwatch.elapsed_us() - self.start_us >= self.budget_us {
+        if self.iterations >= self.min_iterations
+            && self.iterations % 4 == 0
+            && self.stopwatch.elapsed_us() - self.start_us >= self.budget_us {
             self.timed_out = true;
             return true;
         }
@@ -449,6 +459,8 @@ pub(crate) struct Descent<'a> {
     pub(crate) patience: u32,
     /// Iteration cap for this descent.
     pub(crate) max_local_iterations: u32,
+    /// Joint-space weights of the step (weighted least norm); ones for a plain LM step.
+    pub(crate) weights: JointVector,
 }
 
 impl Descent<'_> {
@@ -485,6 +497,7 @@ impl Descent<'_> {
                 self.lower,
                 self.upper,
                 n_joints,
+                &self.weights,
                 &mut free,
             ) else {
                 scale *= 10.0;
@@ -514,6 +527,68 @@ impl Descent<'_> {
             }
         }
     }
+}
+
+/// Global search for the tight solution nearest (max-norm) to `seed_q`: up to `attempts`
+/// descents from uniform random starts within the limits, keeping the nearest converged one.
+pub(crate) fn nearest_solution(
+    chain: &Chain,
+    target: &Target,
+    seed_q: &JointVector,
+    tight: &Tolerance,
+    budget: &mut Budget<'_>,
+    rng: &mut Rng,
+    attempts: u32,
+) -> Option<JointVector> {
+    let n_joints = chain.dof();
+    let descent = Descent {
+        chain,
+        target,
+        lower: chain.lower(),
+        upper: chain.upper(),
+        tight: tight.as_vector(),
+        loose: tight.as_vector(),
+        patience: 6,
+        max_local_iterations: 100,
+        weights: ones(n_joints),
+    };
+    let mut candidates = Candidates {
+        loose: None,
+        best: (*seed_q, target.error(&chain.fk_frame(seed_q))),
+    };
+    let mut nearest: Option<(JointVector, f64)> = None;
+    for _attempt in 0..attempts {
+        let mut q = JointVector::zeros();
+        for joint_idx in 0..n_joints {
+            let limits = chain.limits()[joint_idx];
+            let (lower, upper) = if limits.is_bounded() {
+                (limits.lower, limits.upper)
+            } else {
+                (seed_q[joint_idx] - std::f64::consts::PI, seed_q[joint_idx] + std::f64::consts::PI)
+            };
+            q[joint_idx] = rng.uniform(lower, upper);
+        }
+        match descent.run(&mut q, budget, &mut candidates) {
+            DescentEnd::Converged => {
+                let distance = (q - seed_q).amax();
+                if nearest.is_none_or(|(_, best)| distance < best) {
+                    nearest = Some((q, distance));
+                }
+            }
+            DescentEnd::OutOfBudget => break,
+            DescentEnd::Stalled => {}
+        }
+    }
+    nearest.map(|(q, _)| q)
+}
+
+/// A weight vector of ones on the first `n_joints` entries.
+pub(crate) fn ones(n_joints: usize) -> JointVector {
+    let mut weights = JointVector::zeros();
+    for joint_idx in 0..n_joints {
+        weights[joint_idx] = 1.0;
+    }
+    weights
 }
 
 /// The one-shot seeded two-stage IK solver for one chain.
@@ -590,6 +665,7 @@ impl Solver {
             loose: self.config.loose.as_vector(),
             patience: 6,
             max_local_iterations: 100,
+            weights: ones(n_joints),
         };
         let mut budget = Budget {
             stopwatch,
@@ -597,6 +673,7 @@ impl Solver {
             budget_us: self.config.budget_us,
             iterations: 0,
             max_iterations: self.config.max_iterations,
+            min_iterations: self.config.min_iterations,
             timed_out: false,
         };
         let seed_error = target.error(&self.chain.fk_frame(&seed_q));
