@@ -15,6 +15,7 @@ pub mod ik_bench;
 pub mod latency;
 pub mod maestro;
 pub mod robot;
+pub mod telemetry;
 pub mod servo;
 pub mod sim;
 pub mod transmission;

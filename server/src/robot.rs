@@ -93,6 +93,7 @@ struct Exchange {
     stats: BusStats,
     write_latency: LatencyWindow,
     errors: u64,
+    cycle_hz: f64,
 }
 
 #[derive(Debug, Default)]
@@ -111,6 +112,8 @@ pub struct BusReport {
     pub stats: BusStats,
     /// Driver-level errors (I/O failures).
     pub errors: u64,
+    /// Bus cycles (write + read) per second, over the last half second.
+    pub cycle_hz: f64,
     /// Input-to-write latency window (µs): operator stamp to sync-write done.
     pub write_latency: LatencyWindow,
 }
@@ -525,6 +528,7 @@ impl RobotHardware {
                     name: bus.name.clone(),
                     stats: exchange.stats.clone(),
                     errors: exchange.errors,
+                    cycle_hz: exchange.cycle_hz,
                     write_latency: exchange.write_latency.clone(),
                 })
             })
@@ -585,6 +589,8 @@ fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
     let mut torque_off: Vec<ServoId> = Vec::with_capacity(64);
     let mut torque_is_off: Vec<ServoId> = Vec::with_capacity(64);
     let mut seen_generation = 0;
+    let mut window_start_us = clock.monotonic_us();
+    let mut window_cycles = 0u32;
     while !shared.stop.load(Ordering::SeqCst) {
         let mut input_stamp_us = None;
         let mut fresh_goals = false;
@@ -651,6 +657,13 @@ fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
             }
             exchange.stats = driver.stats().clone();
             exchange.errors += errors;
+            window_cycles += 1;
+            let now_us = clock.monotonic_us();
+            if now_us.saturating_sub(window_start_us) >= 500_000 {
+                exchange.cycle_hz = f64::from(window_cycles) * 1e6 / (now_us - window_start_us) as f64;
+                window_start_us = now_us;
+                window_cycles = 0;
+            }
         }
     }
     // Every stop path leaves the servos without torque.

@@ -5,6 +5,7 @@
 //! Every error names the file and the key.
 
 pub mod hardware;
+pub mod robot;
 
 use std::path::{Path, PathBuf};
 

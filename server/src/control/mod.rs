@@ -4,5 +4,7 @@
 //! (timing, drivers, transport) lives elsewhere and owns all I/O.
 //! [`mod@bench`] times the law (`asha-server law-bench`).
 
+pub mod arm;
 pub mod bench;
 pub mod law;
+pub mod runner;

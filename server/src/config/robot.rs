@@ -1,0 +1,654 @@
+//! `config/robot.toml`: the robot server's own settings, and their resolution against the
+//! hardware description and the URDF into the control law's joint list.
+//!
+//! The joint list is derived, not repeated: every actuated joint of `hardware.toml` becomes a law
+//! joint; joints on an IK chain take their target from that arm's IK, finger joints from the
+//! glove channel their name names, girdle joints stay at rest.
+//! Neck and face joints come from the `[[neck]]` and `[[face]]` tables.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::hardware::HardwareConfig;
+use super::{ConfigError, ZenohSettings, invalid, parse_toml};
+use crate::control::law::{
+    self, FaceTerm, HandChannel, JointConfig, JointGroup, JointSource, LawSettings, NeckAxis, Side, TorquePolicy,
+};
+
+/// The default robot configuration, compiled in for `asha-server demo`.
+pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");
+/// The default hardware description, compiled in for `asha-server demo`.
+pub const DEFAULT_HARDWARE_TOML: &str = include_str!("../../../config/hardware.toml");
+/// The Open Arms robot description, compiled in for `asha-server demo`.
+pub const DEFAULT_URDF: &str = include_str!("../../../config/open_arms.urdf");
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    robot_id: String,
+    urdf: PathBuf,
+    hardware: PathBuf,
+    #[serde(default)]
+    calibration: Option<PathBuf>,
+    #[serde(default)]
+    zenoh: ZenohSettings,
+    #[serde(default)]
+    control: ControlSettings,
+    #[serde(default)]
+    telemetry: TelemetrySettings,
+    ik: RawIk,
+    #[serde(default)]
+    retarget: RetargetSettings,
+    #[serde(default)]
+    safety: RawSafety,
+    #[serde(default)]
+    hands: HandSettings,
+    #[serde(default)]
+    base: BaseSettings,
+    #[serde(default)]
+    neck: Vec<RawNeck>,
+    #[serde(default)]
+    face: Vec<RawFace>,
+    #[serde(default)]
+    joint: Vec<RawJointOverride>,
+}
+
+/// `[control]`: the control thread.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlSettings {
+    /// Fixed step rate (Hz); default 200.
+    pub rate_hz: f64,
+    /// Also step as soon as a fresh operator sample arrives; default true.
+    pub wake_on_input: bool,
+    /// Shortest time between two steps (µs), so that wake-ups never outrun what the bus can
+    /// carry; default 1500.
+    pub min_step_interval_us: u64,
+}
+
+impl Default for ControlSettings {
+    fn default() -> Self {
+        Self { rate_hz: 200.0, wake_on_input: true, min_step_interval_us: 1500 }
+    }
+}
+
+/// `[telemetry]`: publish rates (Hz).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TelemetrySettings {
+    /// Joint state; default 100.
+    pub joint_state_hz: f64,
+    /// Fingertip pressure; default 100.
+    pub pressure_hz: f64,
+    /// IK status; default 50.
+    pub ik_hz: f64,
+    /// Base state and command; default 50.
+    pub base_hz: f64,
+    /// Status; default 10.
+    pub status_hz: f64,
+}
+
+impl Default for TelemetrySettings {
+    fn default() -> Self {
+        Self { joint_state_hz: 100.0, pressure_hz: 100.0, ik_hz: 50.0, base_hz: 50.0, status_hz: 10.0 }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawIk {
+    #[serde(default = "default_budget_us")]
+    budget_us: f64,
+    #[serde(default = "default_eps")]
+    eps: f64,
+    #[serde(default = "default_max_jump")]
+    max_jump_rad: f64,
+    arm: Vec<RawArm>,
+}
+
+fn default_budget_us() -> f64 {
+    1000.0
+}
+fn default_eps() -> f64 {
+    1e-5
+}
+fn default_max_jump() -> f64 {
+    0.1
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawArm {
+    side: String,
+    torso: String,
+    base: String,
+    tip: String,
+    shoulder: String,
+}
+
+/// One arm's IK chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmSettings {
+    /// Which arm.
+    pub side: Side,
+    /// The torso link the operator's chest maps to.
+    pub torso: String,
+    /// First link of the IK chain (after the shoulder girdle).
+    pub base: String,
+    /// The hand link whose pose IK controls.
+    pub tip: String,
+    /// The link at the shoulder centre (reach is measured from it).
+    pub shoulder: String,
+}
+
+/// IK settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkSettings {
+    /// Time budget per solve in the control loop (µs).
+    pub budget_us: f64,
+    /// Tight tolerance (per axis).
+    pub eps: f64,
+    /// Largest joint change per step (rad).
+    pub max_jump_rad: f64,
+    /// Both arms.
+    pub arms: Vec<ArmSettings>,
+}
+
+/// `[retarget]`: operator-to-robot mapping used until the operator sends a calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RetargetSettings {
+    /// Operator shoulder-to-wrist length (m); default 0.55.
+    pub operator_arm_length_m: f64,
+    /// Left shoulder in the chest tracker's frame (m); the right one is its mirror.
+    pub operator_left_shoulder_in_chest_m: [f64; 3],
+    /// Reach limit as a fraction of the robot's arm length; default 0.98.
+    pub max_reach_fraction: f64,
+    /// Smallest reach (m); default 0.08.
+    pub min_reach_m: f64,
+}
+
+impl Default for RetargetSettings {
+    fn default() -> Self {
+        Self {
+            operator_arm_length_m: 0.55,
+            operator_left_shoulder_in_chest_m: [0.0, 0.18, 0.0],
+            max_reach_fraction: 0.98,
+            min_reach_m: 0.08,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawSafety {
+    hold_after_ms: f64,
+    park_after_ms: f64,
+    soft_start_ms: f64,
+    soft_start_initial_velocity_scale: f64,
+    park_velocity_scale: f64,
+    max_velocity_deg_s: f64,
+    max_acceleration_deg_s2: f64,
+    torque_idle: String,
+    torque_estop: String,
+    torque_parked: String,
+    torque_disabled_joint: String,
+    temperature_warn_c: f64,
+    temperature_critical_c: f64,
+    load_warn: f64,
+    load_critical: f64,
+}
+
+impl Default for RawSafety {
+    fn default() -> Self {
+        Self {
+            hold_after_ms: 100.0,
+            park_after_ms: 2000.0,
+            soft_start_ms: 2000.0,
+            soft_start_initial_velocity_scale: 0.1,
+            park_velocity_scale: 0.25,
+            max_velocity_deg_s: 120.0,
+            max_acceleration_deg_s2: 600.0,
+            torque_idle: "hold".into(),
+            torque_estop: "hold".into(),
+            torque_parked: "hold".into(),
+            torque_disabled_joint: "off".into(),
+            temperature_warn_c: 60.0,
+            temperature_critical_c: 70.0,
+            load_warn: 0.7,
+            load_critical: 0.95,
+        }
+    }
+}
+
+/// `[hands]`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HandSettings {
+    /// Fingertip pad full scale (g); default 500.
+    pub pad_full_scale_g: f64,
+}
+
+impl Default for HandSettings {
+    fn default() -> Self {
+        Self { pad_full_scale_g: 500.0 }
+    }
+}
+
+/// `[base]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseSettings {
+    /// `sim` (simulated odometry) or `external` (only publish `robot/base_cmd`).
+    pub driver: String,
+    /// Wheel track (m).
+    pub track_width_m: f64,
+    /// Wheel speed limit (m/s).
+    pub max_wheel_speed_m_s: f64,
+    /// Forward speed at full forward pedal (m/s).
+    pub forward_m_s: f64,
+    /// Reverse speed at full reverse pedal (m/s, positive).
+    pub reverse_m_s: f64,
+    /// Turn rate at full turn pedal (rad/s).
+    pub turn_rad_s: f64,
+    /// Pedal deadband (0..1).
+    pub deadband: f64,
+    /// Linear acceleration limit (m/s²).
+    pub max_linear_acc_m_s2: f64,
+    /// Angular acceleration limit (rad/s²).
+    pub max_angular_acc_rad_s2: f64,
+}
+
+impl Default for BaseSettings {
+    fn default() -> Self {
+        Self {
+            driver: "sim".into(),
+            track_width_m: 0.4,
+            max_wheel_speed_m_s: 0.8,
+            forward_m_s: 0.5,
+            reverse_m_s: 0.25,
+            turn_rad_s: 0.8,
+            deadband: 0.05,
+            max_linear_acc_m_s2: 0.5,
+            max_angular_acc_rad_s2: 1.5,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNeck {
+    name: String,
+    axis: String,
+    #[serde(default = "one")]
+    gain: f64,
+    #[serde(default)]
+    offset_deg: f64,
+    limits_deg: [f64; 2],
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFace {
+    name: String,
+    limits_deg: [f64; 2],
+    #[serde(default)]
+    offset_deg: f64,
+    /// Weight name → gain (degrees at weight 1).
+    terms: std::collections::BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawJointOverride {
+    name: String,
+    #[serde(default)]
+    max_velocity_deg_s: Option<f64>,
+    #[serde(default)]
+    max_acceleration_deg_s2: Option<f64>,
+    #[serde(default)]
+    rest_deg: Option<f64>,
+}
+
+/// The resolved robot configuration.
+#[derive(Debug, Clone)]
+pub struct RobotConfig {
+    /// The robot file.
+    pub file: PathBuf,
+    /// Robot identifier (key prefix `asha/<robot_id>`).
+    pub robot_id: asha_protocol::RobotId,
+    /// URDF text.
+    pub urdf: String,
+    /// Hardware description.
+    pub hardware: HardwareConfig,
+    /// Zenoh session.
+    pub zenoh: ZenohSettings,
+    /// Control thread.
+    pub control: ControlSettings,
+    /// Publish rates.
+    pub telemetry: TelemetrySettings,
+    /// IK.
+    pub ik: IkSettings,
+    /// Default retargeting.
+    pub retarget: RetargetSettings,
+    /// Hands.
+    pub hands: HandSettings,
+    /// Base.
+    pub base: BaseSettings,
+    /// The control law's settings (joint list included).
+    pub law: LawSettings,
+}
+
+fn side(path: &Path, key: &str, text: &str) -> Result<Side, ConfigError> {
+    match text {
+        "left" => Ok(Side::Left),
+        "right" => Ok(Side::Right),
+        other => Err(invalid(path, key, format!("{other:?} is not left or right"))),
+    }
+}
+
+fn torque_policy(path: &Path, key: &str, text: &str) -> Result<TorquePolicy, ConfigError> {
+    match text {
+        "hold" => Ok(TorquePolicy::Hold),
+        "off" => Ok(TorquePolicy::Off),
+        other => Err(invalid(path, key, format!("{other:?} is not hold or off"))),
+    }
+}
+
+fn hand_channel(joint: &str) -> Option<HandChannel> {
+    let bare = joint.get(2..)?;
+    [
+        ("index_proximal", HandChannel::Index),
+        ("middle_proximal", HandChannel::Middle),
+        ("ring_proximal", HandChannel::Ring),
+        ("pinky_proximal", HandChannel::Pinky),
+        ("thumb_proximal", HandChannel::Thumb),
+        ("thumb_roll", HandChannel::ThumbRoll),
+        ("index_base", HandChannel::Spread),
+    ]
+    .into_iter()
+    .find(|(prefix, _)| bare.starts_with(prefix))
+    .map(|(_, channel)| channel)
+}
+
+fn side_of(joint: &str) -> Option<Side> {
+    if joint.starts_with("L_") {
+        Some(Side::Left)
+    } else if joint.starts_with("R_") {
+        Some(Side::Right)
+    } else {
+        None
+    }
+}
+
+fn positive(path: &Path, key: &str, value: f64) -> Result<f64, ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(invalid(path, key, format!("{value} must be a positive number")))
+    }
+}
+
+impl RobotConfig {
+    /// Loads `file` and the files it names (relative to its folder).
+    pub fn load(file: &Path) -> Result<RobotConfig, ConfigError> {
+        let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read { path: file.to_owned(), source })?;
+        let folder = file.parent().unwrap_or(Path::new("."));
+        Self::from_parts(file, &text, |name| {
+            let path = folder.join(name);
+            std::fs::read_to_string(&path).map_err(|source| ConfigError::Read { path, source })
+        })
+    }
+
+    /// The compiled-in Open Arms configuration with every device emulated (`asha-server demo`).
+    pub fn builtin_demo() -> Result<RobotConfig, ConfigError> {
+        let mut config = Self::from_parts(Path::new("<builtin>/robot.toml"), DEFAULT_ROBOT_TOML, |name| {
+            match name.to_str() {
+                Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
+                Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
+                _ => Err(ConfigError::Read {
+                    path: name.to_owned(),
+                    source: std::io::Error::new(std::io::ErrorKind::NotFound, "not compiled in"),
+                }),
+            }
+        })?;
+        config.hardware = config.hardware.with_all_emulated();
+        Ok(config)
+    }
+
+    /// Parses and resolves a robot file whose referenced files are read by `read`.
+    pub fn from_parts(
+        file: &Path,
+        text: &str,
+        read: impl Fn(&Path) -> Result<String, ConfigError>,
+    ) -> Result<RobotConfig, ConfigError> {
+        let raw: RawRobot = parse_toml(file, text)?;
+        let robot_id = asha_protocol::RobotId::new(&raw.robot_id).map_err(|error| invalid(file, "robot_id", error.to_string()))?;
+        raw.zenoh.validate(file)?;
+        positive(file, "control.rate_hz", raw.control.rate_hz)?;
+        if raw.control.rate_hz > 2000.0 {
+            return Err(invalid(file, "control.rate_hz", "at most 2000 Hz"));
+        }
+        for (key, value) in [
+            ("telemetry.joint_state_hz", raw.telemetry.joint_state_hz),
+            ("telemetry.pressure_hz", raw.telemetry.pressure_hz),
+            ("telemetry.ik_hz", raw.telemetry.ik_hz),
+            ("telemetry.base_hz", raw.telemetry.base_hz),
+            ("telemetry.status_hz", raw.telemetry.status_hz),
+        ] {
+            positive(file, key, value)?;
+        }
+        positive(file, "ik.budget_us", raw.ik.budget_us)?;
+        positive(file, "ik.eps", raw.ik.eps)?;
+        positive(file, "ik.max_jump_rad", raw.ik.max_jump_rad)?;
+        positive(file, "retarget.operator_arm_length_m", raw.retarget.operator_arm_length_m)?;
+        positive(file, "hands.pad_full_scale_g", raw.hands.pad_full_scale_g)?;
+        if !["sim", "external"].contains(&raw.base.driver.as_str()) {
+            return Err(invalid(file, "base.driver", format!("{:?} is not sim or external", raw.base.driver)));
+        }
+        let hardware_text = read(&raw.hardware)?;
+        let hardware_path = file.parent().unwrap_or(Path::new(".")).join(&raw.hardware);
+        let mut hardware = HardwareConfig::parse(&hardware_text, &hardware_path)
+            .map_err(|error| invalid(file, "hardware", error.to_string()))?;
+        if let Some(calibration) = &raw.calibration {
+            if let Ok(calibration_text) = read(calibration) {
+                hardware = super::hardware::apply_calibration_text(&hardware, &calibration_text, calibration)
+                    .map_err(|error| invalid(file, "calibration", error.to_string()))?;
+            }
+        }
+        let urdf = read(&raw.urdf)?;
+
+        let mut arms = Vec::new();
+        let mut chains = Vec::new();
+        for (arm_idx, arm) in raw.ik.arm.iter().enumerate() {
+            let key = format!("ik.arm[{arm_idx}]");
+            let side = side(file, &format!("{key}.side"), &arm.side)?;
+            let chain = crate::ik::Chain::from_urdf_str(&urdf, &arm.base, &arm.tip)
+                .map_err(|error| invalid(file, &key, error.to_string()))?;
+            crate::ik::Chain::from_urdf_str(&urdf, &arm.torso, &arm.shoulder)
+                .map_err(|error| invalid(file, format!("{key}.shoulder"), error.to_string()))?;
+            chains.push((side, chain));
+            arms.push(ArmSettings {
+                side,
+                torso: arm.torso.clone(),
+                base: arm.base.clone(),
+                tip: arm.tip.clone(),
+                shoulder: arm.shoulder.clone(),
+            });
+        }
+
+        let safety = &raw.safety;
+        let max_velocity = positive(file, "safety.max_velocity_deg_s", safety.max_velocity_deg_s)?.to_radians();
+        let max_acceleration =
+            positive(file, "safety.max_acceleration_deg_s2", safety.max_acceleration_deg_s2)?.to_radians();
+
+        // The actuated joints, in hardware order, with their limits.
+        let mut actuated: Vec<(String, f64, f64)> = Vec::new();
+        for joint in &hardware.joints {
+            let limits = joint.transmission.limits;
+            actuated.push((joint.name.clone(), limits.lower_rad, limits.upper_rad));
+        }
+        for wrist in &hardware.wrists {
+            let roll = wrist.transmission.roll_limits;
+            let pitch = wrist.transmission.pitch_limits;
+            actuated.push((wrist.roll_joint.clone(), roll.lower_rad, roll.upper_rad));
+            actuated.push((wrist.pitch_joint.clone(), pitch.lower_rad, pitch.upper_rad));
+        }
+        for girdle in &hardware.girdles {
+            let limits = girdle.transmission.limits;
+            actuated.push((girdle.joint.clone(), limits.lower_rad, limits.upper_rad));
+        }
+
+        let mut joints = Vec::new();
+        for (name, lower, upper) in actuated {
+            let ik = chains
+                .iter()
+                .find_map(|(side, chain)| chain.joint_names().iter().position(|joint| *joint == name).map(|index| (*side, index)));
+            let (group, source) = if let Some((side, index)) = ik {
+                let group = if side == Side::Left { JointGroup::LeftArm } else { JointGroup::RightArm };
+                (group, JointSource::Ik { side, index })
+            } else if let (Some(channel), Some(side)) = (hand_channel(&name), side_of(&name)) {
+                let group = if side == Side::Left { JointGroup::LeftHand } else { JointGroup::RightHand };
+                (group, JointSource::Hand { side, channel, open_rad: lower.max(0.0).min(upper), closed_rad: upper })
+            } else if name.contains("shoulder_elevation") || name.contains("shoulder_protraction") {
+                (JointGroup::Girdle, JointSource::Fixed)
+            } else {
+                return Err(invalid(
+                    file,
+                    "hardware",
+                    format!("joint {name} is neither on an IK chain, a finger, nor a girdle joint"),
+                ));
+            };
+            joints.push(JointConfig {
+                rest_rad: 0.0_f64.clamp(lower, upper),
+                name,
+                group,
+                source,
+                lower_rad: lower,
+                upper_rad: upper,
+                max_velocity_rad_s: max_velocity,
+                max_acceleration_rad_s2: max_acceleration,
+                has_feedback: true,
+            });
+        }
+        // IK joints without an actuator cannot be driven: refuse rather than silently ignore.
+        for (side, chain) in &chains {
+            for name in chain.joint_names() {
+                if !joints.iter().any(|joint| &joint.name == name) {
+                    return Err(invalid(file, "ik.arm", format!("{side:?} chain joint {name} has no actuator in the hardware file")));
+                }
+            }
+        }
+        for (neck_idx, neck) in raw.neck.iter().enumerate() {
+            let key = format!("neck[{neck_idx}]");
+            let axis = match neck.axis.as_str() {
+                "yaw" => NeckAxis::Yaw,
+                "pitch" => NeckAxis::Pitch,
+                "roll" => NeckAxis::Roll,
+                other => return Err(invalid(file, format!("{key}.axis"), format!("{other:?} is not yaw, pitch or roll"))),
+            };
+            joints.push(JointConfig {
+                name: neck.name.clone(),
+                group: JointGroup::Head,
+                source: JointSource::Neck { axis, gain: neck.gain, offset_rad: neck.offset_deg.to_radians() },
+                lower_rad: neck.limits_deg[0].to_radians(),
+                upper_rad: neck.limits_deg[1].to_radians(),
+                max_velocity_rad_s: max_velocity,
+                max_acceleration_rad_s2: max_acceleration,
+                rest_rad: 0.0_f64.clamp(neck.limits_deg[0].to_radians(), neck.limits_deg[1].to_radians()),
+                has_feedback: false,
+            });
+        }
+        let face_weight_names: Vec<String> = law::DEFAULT_FACE_WEIGHT_NAMES.iter().map(|name| (*name).to_owned()).collect();
+        for (face_idx, face) in raw.face.iter().enumerate() {
+            let key = format!("face[{face_idx}]");
+            let mut terms = Vec::new();
+            for (weight, gain_deg) in &face.terms {
+                let weight_idx = face_weight_names
+                    .iter()
+                    .position(|name| name == weight)
+                    .ok_or_else(|| invalid(file, format!("{key}.terms.{weight}"), "unknown face weight"))?;
+                terms.push(FaceTerm { weight_idx, gain_rad: gain_deg.to_radians() });
+            }
+            let (lower, upper) = (face.limits_deg[0].to_radians(), face.limits_deg[1].to_radians());
+            joints.push(JointConfig {
+                name: face.name.clone(),
+                group: JointGroup::Face,
+                source: JointSource::Face { terms, offset_rad: face.offset_deg.to_radians() },
+                lower_rad: lower,
+                upper_rad: upper,
+                max_velocity_rad_s: 4.0 * max_velocity,
+                max_acceleration_rad_s2: 4.0 * max_acceleration,
+                rest_rad: face.offset_deg.to_radians().clamp(lower, upper),
+                has_feedback: false,
+            });
+        }
+        for (override_idx, entry) in raw.joint.iter().enumerate() {
+            let key = format!("joint[{override_idx}]");
+            let joint = joints
+                .iter_mut()
+                .find(|joint| joint.name == entry.name)
+                .ok_or_else(|| invalid(file, format!("{key}.name"), format!("no joint named {}", entry.name)))?;
+            if let Some(value) = entry.max_velocity_deg_s {
+                joint.max_velocity_rad_s = positive(file, &format!("{key}.max_velocity_deg_s"), value)?.to_radians();
+            }
+            if let Some(value) = entry.max_acceleration_deg_s2 {
+                joint.max_acceleration_rad_s2 = positive(file, &format!("{key}.max_acceleration_deg_s2"), value)?.to_radians();
+            }
+            if let Some(value) = entry.rest_deg {
+                let rest = value.to_radians();
+                if !(joint.lower_rad..=joint.upper_rad).contains(&rest) {
+                    return Err(invalid(file, format!("{key}.rest_deg"), "outside the joint limits"));
+                }
+                joint.rest_rad = rest;
+            }
+        }
+
+        let mut law = LawSettings::with_joints(joints, face_weight_names);
+        for watchdog in &mut law.watchdogs {
+            watchdog.hold_after_us = (positive(file, "safety.hold_after_ms", safety.hold_after_ms)? * 1000.0) as u64;
+            watchdog.park_after_us = (positive(file, "safety.park_after_ms", safety.park_after_ms)? * 1000.0) as u64;
+        }
+        law.soft_start.duration_us = (positive(file, "safety.soft_start_ms", safety.soft_start_ms)? * 1000.0) as u64;
+        law.soft_start.initial_velocity_scale = safety.soft_start_initial_velocity_scale;
+        law.park.velocity_scale = safety.park_velocity_scale;
+        law.torque.idle = torque_policy(file, "safety.torque_idle", &safety.torque_idle)?;
+        law.torque.estop = torque_policy(file, "safety.torque_estop", &safety.torque_estop)?;
+        law.torque.parked = torque_policy(file, "safety.torque_parked", &safety.torque_parked)?;
+        law.torque.disabled_joint = torque_policy(file, "safety.torque_disabled_joint", &safety.torque_disabled_joint)?;
+        law.derate.temp_warn_c = safety.temperature_warn_c;
+        law.derate.temp_critical_c = safety.temperature_critical_c;
+        law.derate.load_warn = safety.load_warn;
+        law.derate.load_critical = safety.load_critical;
+        let base = &raw.base;
+        law.base.axes[0].linear_m_s = base.forward_m_s;
+        law.base.axes[0].deadband = base.deadband;
+        law.base.axes[1].linear_m_s = -base.reverse_m_s.abs();
+        law.base.axes[1].deadband = base.deadband;
+        law.base.axes[2].angular_rad_s = base.turn_rad_s;
+        law.base.max_linear_acc_m_s2 = positive(file, "base.max_linear_acc_m_s2", base.max_linear_acc_m_s2)?;
+        law.base.max_angular_acc_rad_s2 = positive(file, "base.max_angular_acc_rad_s2", base.max_angular_acc_rad_s2)?;
+        // The control law validates the whole set (limits, rests, sources) once more.
+        law::LawConfig::new(law.clone()).map_err(|error| invalid(file, "safety", error.to_string()))?;
+
+        Ok(RobotConfig {
+            file: file.to_owned(),
+            robot_id,
+            urdf,
+            hardware,
+            zenoh: raw.zenoh,
+            control: raw.control,
+            telemetry: raw.telemetry,
+            ik: IkSettings { budget_us: raw.ik.budget_us, eps: raw.ik.eps, max_jump_rad: raw.ik.max_jump_rad, arms },
+            retarget: raw.retarget,
+            hands: raw.hands,
+            base: raw.base,
+            law,
+        })
+    }
+}

@@ -1,0 +1,189 @@
+//! One arm's teleoperation pipeline: operator wrist → retargeted hand target → tracking IK.
+//!
+//! Pure: it takes poses and joint values and returns joint targets; the solver's time budget is
+//! enforced through the injected [`Stopwatch`].
+
+use asha_protocol::operator_to_robot::Calibration as WireCalibration;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+
+use crate::config::robot::{ArmSettings, IkSettings, RetargetSettings};
+use crate::control::law::Side;
+use crate::ik::{
+    Calibration, Chain, IkError, NeutralPose, RetargetError, Retargeter, SolveReport, Stopwatch, TrackingConfig,
+    TrackingSolver, Workspace,
+};
+
+/// Why an arm could not be set up.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ArmError {
+    /// The chain could not be built.
+    #[error("arm chain: {0}")]
+    Model(#[from] crate::ik::ModelError),
+    /// The solver refused its configuration.
+    #[error("arm solver: {0}")]
+    Ik(#[from] IkError),
+    /// The calibration is unusable.
+    #[error("arm calibration: {0}")]
+    Retarget(#[from] RetargetError),
+}
+
+/// The result of one arm step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmStep {
+    /// The solver's report.
+    pub report: SolveReport,
+    /// The target was clamped onto the workspace.
+    pub clamped: bool,
+    /// The target in the torso frame.
+    pub target_in_torso: Isometry3<f64>,
+}
+
+/// Retargeting and IK of one arm.
+#[derive(Debug, Clone)]
+pub struct ArmController {
+    side: Side,
+    solver: TrackingSolver,
+    retargeter: Retargeter,
+    torso_to_base: Isometry3<f64>,
+    robot_shoulder: Vector3<f64>,
+    robot_hand_neutral: Isometry3<f64>,
+    robot_arm_length_m: f64,
+    settings: RetargetSettings,
+}
+
+fn quaternion(xyzw: [f64; 4]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(Quaternion::new(xyzw[3], xyzw[0], xyzw[1], xyzw[2]))
+}
+
+/// A wire pose as an isometry.
+pub fn isometry(position: [f64; 3], orientation_xyzw: [f64; 4]) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(position[0], position[1], position[2]), quaternion(orientation_xyzw))
+}
+
+impl ArmController {
+    /// Builds the arm from the URDF and settings, with the default (uncalibrated) retargeting.
+    pub fn new(urdf: &str, arm: &ArmSettings, ik: &IkSettings, retarget: &RetargetSettings) -> Result<Self, ArmError> {
+        let chain = Chain::from_urdf_str(urdf, &arm.base, &arm.tip)?;
+        let torso_to_base = Chain::from_urdf_str(urdf, &arm.torso, &arm.base)?;
+        let zeros = vec![0.0; torso_to_base.dof()];
+        let torso_to_base = torso_to_base.fk(&zeros)?;
+        let torso_to_shoulder = Chain::from_urdf_str(urdf, &arm.torso, &arm.shoulder)?;
+        let robot_shoulder = torso_to_shoulder.fk(&vec![0.0; torso_to_shoulder.dof()])?.translation.vector;
+        let robot_hand_neutral = torso_to_base * chain.fk(&vec![0.0; chain.dof()])?;
+        let robot_arm_length_m = (robot_hand_neutral.translation.vector - robot_shoulder).norm();
+        let mut config = TrackingConfig { max_jump: ik.max_jump_rad, ..TrackingConfig::default() };
+        config.solver.budget_us = ik.budget_us;
+        config.solver.tight = crate::ik::Tolerance::uniform(ik.eps);
+        let solver = TrackingSolver::new(chain, config)?;
+        let mut controller = ArmController {
+            side: arm.side,
+            solver,
+            retargeter: Retargeter::new(Calibration {
+                operator_shoulder: Vector3::zeros(),
+                robot_shoulder,
+                chest_to_torso: UnitQuaternion::identity(),
+                scale: 1.0,
+                position_offset: Vector3::zeros(),
+                wrist_to_hand: UnitQuaternion::identity(),
+                workspace: Workspace { max_reach_m: robot_arm_length_m, min_reach_m: 0.0, bounds: None },
+            })?,
+            torso_to_base,
+            robot_shoulder,
+            robot_hand_neutral,
+            robot_arm_length_m,
+            settings: *retarget,
+        };
+        controller.calibrate_default()?;
+        Ok(controller)
+    }
+
+    /// Which arm.
+    pub fn side(&self) -> Side {
+        self.side
+    }
+
+    /// The chain's movable joints, in IK order.
+    pub fn joint_names(&self) -> &[String] {
+        self.solver.chain().joint_names()
+    }
+
+    /// Number of IK joints.
+    pub fn dof(&self) -> usize {
+        self.solver.chain().dof()
+    }
+
+    /// The retargeting in use.
+    pub fn retargeter(&self) -> &Retargeter {
+        &self.retargeter
+    }
+
+    fn mirror(&self, left: [f64; 3]) -> Vector3<f64> {
+        match self.side {
+            Side::Left => Vector3::new(left[0], left[1], left[2]),
+            Side::Right => Vector3::new(left[0], -left[1], left[2]),
+        }
+    }
+
+    fn neutral(&self, operator_shoulder: Vector3<f64>, arm_length_m: f64, wrist_neutral: UnitQuaternion<f64>) -> NeutralPose {
+        // Neutral: arms hanging, so the operator's wrist is one arm length below the shoulder.
+        let operator_wrist =
+            Isometry3::from_parts(Translation3::from(operator_shoulder - Vector3::z() * arm_length_m), wrist_neutral);
+        NeutralPose {
+            operator_wrist,
+            operator_shoulder,
+            operator_arm_length_m: arm_length_m,
+            robot_hand: self.robot_hand_neutral,
+            robot_shoulder: self.robot_shoulder,
+            robot_arm_length_m: self.robot_arm_length_m,
+            chest_to_torso: UnitQuaternion::identity(),
+            workspace: Workspace {
+                max_reach_m: self.robot_arm_length_m * self.settings.max_reach_fraction,
+                min_reach_m: self.settings.min_reach_m,
+                bounds: None,
+            },
+        }
+    }
+
+    /// Retargeting from the configured operator dimensions, tracker orientation identity at neutral.
+    pub fn calibrate_default(&mut self) -> Result<(), ArmError> {
+        let shoulder = self.mirror(self.settings.operator_left_shoulder_in_chest_m);
+        let neutral = self.neutral(shoulder, self.settings.operator_arm_length_m, UnitQuaternion::identity());
+        self.retargeter = Retargeter::new(Calibration::from_neutral(&neutral)?)?;
+        Ok(())
+    }
+
+    /// Retargeting from an operator station's calibration.
+    pub fn calibrate(&mut self, calibration: &WireCalibration) -> Result<(), ArmError> {
+        let (shoulder, length, neutral) = match self.side {
+            Side::Left => (calibration.left_shoulder_in_chest, calibration.left_arm_length_m, calibration.left_wrist_neutral),
+            Side::Right => {
+                (calibration.right_shoulder_in_chest, calibration.right_arm_length_m, calibration.right_wrist_neutral)
+            }
+        };
+        let shoulder = Vector3::new(shoulder[0], shoulder[1], shoulder[2]);
+        let neutral = self.neutral(shoulder, length, quaternion(neutral));
+        self.retargeter = Retargeter::new(Calibration::from_neutral(&neutral)?)?;
+        Ok(())
+    }
+
+    /// Maps the operator wrist (in the chest tracker's frame) to a target, then solves IK seeded
+    /// with `current` (the measured joint positions), writing the solution into `out`.
+    pub fn step(
+        &self,
+        wrist_in_chest: &Isometry3<f64>,
+        current: &[f64],
+        out: &mut [f64],
+        stopwatch: &dyn Stopwatch,
+    ) -> Result<ArmStep, ArmError> {
+        let retargeted = self.retargeter.retarget(wrist_in_chest)?;
+        let target_in_base = self.torso_to_base.inverse() * retargeted.target;
+        let report = self.solver.solve(&target_in_base, current, out, stopwatch)?;
+        Ok(ArmStep { report, clamped: retargeted.clamped, target_in_torso: retargeted.target })
+    }
+
+    /// Forward kinematics of the hand in the torso frame.
+    pub fn hand_in_torso(&self, q: &[f64]) -> Result<Isometry3<f64>, ArmError> {
+        Ok(self.torso_to_base * self.solver.chain().fk(q)?)
+    }
+}

@@ -1,0 +1,536 @@
+//! The control thread: a fixed-rate loop outside tokio, also woken by fresh operator samples.
+//!
+//! Each step: read the latest inputs from the [`InputHub`], run tracking IK per arm seeded with
+//! the measured joints, call [`law::step`], hand the goals to the bus workers (which write them
+//! at once), step the base, and pass a telemetry frame to the publisher through a bounded
+//! channel (dropped and counted when full).
+//! Telemetry frames are recycled through a return channel, so steady-state steps do not allocate
+//! for telemetry.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
+use std::time::{Duration, Instant};
+
+use asha_protocol::operator_to_robot::{Command, FaceChannel, RequestedMode, TrackerFrame};
+use nalgebra::Isometry3;
+
+use super::arm::{ArmController, ArmStep, isometry};
+use super::law::{
+    self, GloveInput, IkTarget, JointActivity, JointFeedback, LawConfig, LawState, Side, StepInputs, StepOutputs,
+    Stream, TorqueRequest,
+};
+use crate::base::{BaseDriver, BaseVelocity, Odometry};
+use crate::clock::Clock;
+use crate::config::robot::RobotConfig;
+use crate::ik::{Stage, Stopwatch};
+use crate::latency::LatencyWindow;
+use crate::robot::{JointReading, PadReading, RobotHardware};
+use crate::transport::inputs::{InputHub, QueuedCommand};
+
+/// Latency windows travel with every this-many-th frame.
+pub const LATENCY_EVERY: u64 = 20;
+
+/// One arm's IK outcome for telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ArmTelemetry {
+    /// Stage reached (0, 1, 2).
+    pub stage: u8,
+    /// Position error (m).
+    pub position_error_m: f64,
+    /// Orientation error (rad).
+    pub orientation_error_rad: f64,
+    /// Solve time (µs).
+    pub solve_time_us: f64,
+    /// Jump-limited.
+    pub limited: bool,
+    /// Workspace-clamped.
+    pub clamped: bool,
+    /// The arm had a target this step.
+    pub active: bool,
+}
+
+/// Everything one step reports, in a reusable frame.
+#[derive(Debug, Clone)]
+pub struct TelemetryFrame {
+    /// Wall-clock stamp (µs since the epoch).
+    pub stamp_us: u64,
+    /// Step counter.
+    pub step: u64,
+    /// Measured joints, law order.
+    pub readings: Vec<JointReading>,
+    /// The law's outputs.
+    pub outputs: StepOutputs,
+    /// Fingertip pads (left thumb..pinky, right thumb..pinky).
+    pub pads: [PadReading; 10],
+    /// IK per arm (left, right).
+    pub arms: [ArmTelemetry; 2],
+    /// Base odometry.
+    pub odometry: Odometry,
+    /// Commands that were not applied (reason per command).
+    pub rejected_commands: u64,
+    /// Telemetry frames dropped because the publisher was behind.
+    pub telemetry_dropped: u64,
+    /// Whether the latency windows below are filled in (every [`LATENCY_EVERY`] steps).
+    pub with_latency: bool,
+    /// IK solve times (µs), per step with an active arm.
+    pub ik_latency: LatencyWindow,
+    /// Whole-step duration (µs).
+    pub step_latency: LatencyWindow,
+    /// Step period jitter: |actual − nominal| start-to-start (µs).
+    pub period_jitter: LatencyWindow,
+    /// Input receive to goal hand-off (µs, server-internal).
+    pub input_to_goal: LatencyWindow,
+}
+
+/// Counters shared with the status publisher.
+#[derive(Debug, Default)]
+pub struct ControlCounters {
+    /// Steps run.
+    pub steps: AtomicU64,
+    /// Telemetry frames dropped (publisher behind).
+    pub telemetry_dropped: AtomicU64,
+}
+
+struct WallStopwatch {
+    start: Instant,
+}
+
+impl Stopwatch for WallStopwatch {
+    fn elapsed_us(&self) -> f64 {
+        self.start.elapsed().as_secs_f64() * 1e6
+    }
+}
+
+/// What the control thread needs.
+pub struct ControlParts {
+    /// Resolved configuration.
+    pub config: Arc<RobotConfig>,
+    /// Operator inputs.
+    pub hub: Arc<InputHub>,
+    /// Time.
+    pub clock: Arc<dyn Clock>,
+    /// Devices.
+    pub robot: RobotHardware,
+    /// The base driver (simulated) or none (external base controller).
+    pub base: Option<Box<dyn BaseDriver>>,
+    /// Telemetry out.
+    pub telemetry: SyncSender<Box<TelemetryFrame>>,
+    /// Frames coming back for reuse.
+    pub recycled: Receiver<Box<TelemetryFrame>>,
+    /// Set to stop.
+    pub stop: Arc<AtomicBool>,
+    /// Shared counters.
+    pub counters: Arc<ControlCounters>,
+}
+
+/// Why the control thread could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControlError {
+    /// The law refused its configuration.
+    #[error("control law configuration: {0}")]
+    Law(#[from] law::LawConfigError),
+    /// An arm could not be set up.
+    #[error(transparent)]
+    Arm(#[from] super::arm::ArmError),
+    /// The command queue was already taken.
+    #[error("the command queue is already in use")]
+    CommandQueue,
+}
+
+struct ArmSlot {
+    controller: ArmController,
+    /// Law joint index of each IK joint.
+    law_joints: Vec<usize>,
+    seed: Vec<f64>,
+    solution: Vec<f64>,
+}
+
+fn face_weight_map(config: &LawConfig) -> Vec<(FaceChannel, usize)> {
+    FaceChannel::ALL
+        .iter()
+        .filter_map(|channel| {
+            let name = serde_json::to_value(channel).ok()?.as_str()?.to_owned();
+            config.face_weight_idx(&name).map(|idx| (*channel, idx))
+        })
+        .collect()
+}
+
+/// The control thread's state.
+pub struct Controller {
+    parts: ControlParts,
+    law_config: LawConfig,
+    law_state: LawState,
+    inputs: StepInputs,
+    arms: Vec<ArmSlot>,
+    commands: Receiver<QueuedCommand>,
+    face_map: Vec<(FaceChannel, usize)>,
+    readings: Vec<JointReading>,
+    pads: [PadReading; 10],
+    positions: Vec<f64>,
+    torque: Vec<bool>,
+    arm_telemetry: [ArmTelemetry; 2],
+    odometry: Odometry,
+    last_tracker_seq: Option<u64>,
+    last_pilot_generation: u64,
+    last_calibration_seq: Option<u64>,
+    spare: Vec<Box<TelemetryFrame>>,
+    ik_latency: LatencyWindow,
+    step_latency: LatencyWindow,
+    period_jitter: LatencyWindow,
+    input_to_goal: LatencyWindow,
+    rejected_commands: u64,
+    step: u64,
+    last_step_us: Option<u64>,
+}
+
+impl Controller {
+    /// Builds the control state; nothing moves until [`Controller::run`].
+    pub fn new(parts: ControlParts) -> Result<Controller, ControlError> {
+        let law_config = LawConfig::new(parts.config.law.clone())?;
+        let commands = parts.hub.take_command_receiver().ok_or(ControlError::CommandQueue)?;
+        let mut arms = Vec::new();
+        for arm in &parts.config.ik.arms {
+            let controller = ArmController::new(&parts.config.urdf, arm, &parts.config.ik, &parts.config.retarget)?;
+            let law_joints = controller
+                .joint_names()
+                .iter()
+                .map(|name| law_config.joint_idx(name).unwrap_or(usize::MAX))
+                .collect();
+            let dof = controller.dof();
+            arms.push(ArmSlot { controller, law_joints, seed: vec![0.0; dof], solution: vec![0.0; dof] });
+        }
+        let n_joints = law_config.n_joints();
+        let face_map = face_weight_map(&law_config);
+        Ok(Controller {
+            law_state: LawState::new(&law_config),
+            inputs: StepInputs::new(&law_config),
+            readings: vec![JointReading::default(); n_joints],
+            positions: law_config.joints().iter().map(|joint| joint.rest_rad).collect(),
+            torque: vec![false; n_joints],
+            law_config,
+            arms,
+            commands,
+            face_map,
+            pads: [PadReading::default(); 10],
+            arm_telemetry: [ArmTelemetry::default(); 2],
+            odometry: Odometry::default(),
+            last_tracker_seq: None,
+            last_pilot_generation: 0,
+            last_calibration_seq: None,
+            spare: Vec::new(),
+            ik_latency: LatencyWindow::new(),
+            step_latency: LatencyWindow::new(),
+            period_jitter: LatencyWindow::new(),
+            input_to_goal: LatencyWindow::new(),
+            rejected_commands: 0,
+            step: 0,
+            last_step_us: None,
+            parts,
+        })
+    }
+
+    /// The law's configuration (joint order of every frame).
+    pub fn law_config(&self) -> &LawConfig {
+        &self.law_config
+    }
+
+    /// Runs until the stop flag is set, then stops every device.
+    pub fn run(mut self) {
+        let period_us = (1e6 / self.parts.config.control.rate_hz).round() as u64;
+        let min_interval_us = self.parts.config.control.min_step_interval_us.min(period_us);
+        let wake_on_input = self.parts.config.control.wake_on_input;
+        self.parts.hub.set_waker(std::thread::current());
+        let clock = self.parts.clock.clone();
+        let mut next_us = clock.monotonic_us();
+        while !self.parts.stop.load(Ordering::SeqCst) {
+            let now = clock.monotonic_us();
+            if now < next_us {
+                let remaining = Duration::from_micros(next_us - now);
+                if wake_on_input {
+                    std::thread::park_timeout(remaining);
+                } else {
+                    std::thread::sleep(remaining);
+                }
+                let woke = clock.monotonic_us();
+                if woke < next_us {
+                    // Woken early: step now if this is a fresh operator sample and the bus can
+                    // take it, otherwise go back to sleep.
+                    let since_last = self.last_step_us.map_or(u64::MAX, |last| woke.saturating_sub(last));
+                    if !(self.has_fresh_input() && since_last >= min_interval_us) {
+                        continue;
+                    }
+                }
+            }
+            let start_us = clock.monotonic_us();
+            let periodic = start_us >= next_us;
+            if periodic {
+                // Jitter: how late the periodic step starts against its deadline.
+                self.period_jitter.record(start_us.saturating_sub(next_us) as f64);
+            }
+            self.step(start_us);
+            self.last_step_us = Some(start_us);
+            self.step_latency.record(clock.monotonic_us().saturating_sub(start_us) as f64);
+            if periodic {
+                next_us += period_us;
+                if next_us <= start_us {
+                    // Fell behind by more than a period: restart the schedule instead of bursting.
+                    next_us = start_us + period_us;
+                }
+            } else {
+                next_us = next_us.max(start_us + min_interval_us);
+            }
+        }
+        self.parts.robot.stop();
+        if let Some(base) = self.parts.base.as_mut() {
+            let _ = base.stop();
+        }
+    }
+
+    fn has_fresh_input(&self) -> bool {
+        self.parts
+            .hub
+            .trackers
+            .latest()
+            .is_some_and(|latest| Some(latest.value.header.seq) != self.last_tracker_seq)
+            || self.parts.hub.pilot_generation() != self.last_pilot_generation
+    }
+
+    fn drain_commands(&mut self) {
+        self.inputs.commands = law::Commands::default();
+        while let Ok(queued) = self.commands.try_recv() {
+            let commands = &mut self.inputs.commands;
+            match queued.request.command {
+                Command::EStop => commands.estop = true,
+                Command::Release => commands.release = true,
+                Command::TorqueOn => commands.torque = Some(TorqueRequest::On),
+                Command::TorqueOff => commands.torque = Some(TorqueRequest::Off),
+                Command::SetMode { mode: RequestedMode::Park } => commands.park = true,
+                Command::SetMode { mode: RequestedMode::Teleop } => commands.resume = true,
+                Command::Calibrate => self.apply_calibration(),
+                _ => self.rejected_commands += 1,
+            }
+        }
+    }
+
+    fn apply_calibration(&mut self) {
+        let Some(calibration) = self.parts.hub.calibration.latest() else {
+            self.rejected_commands += 1;
+            return;
+        };
+        for arm in &mut self.arms {
+            if arm.controller.calibrate(&calibration.value).is_err() {
+                self.rejected_commands += 1;
+            }
+        }
+        self.last_calibration_seq = Some(calibration.value.header.seq);
+    }
+
+    fn tracker_inputs(&mut self, frame: &TrackerFrame, stopwatch: &WallStopwatch) {
+        let chest = isometry(frame.chest.position, frame.chest.orientation);
+        for arm in &mut self.arms {
+            let side = arm.controller.side();
+            let wrist = match side {
+                Side::Left => &frame.left_wrist,
+                Side::Right => &frame.right_wrist,
+            };
+            let telemetry = &mut self.arm_telemetry[side.index()];
+            let target = &mut self.inputs.ik[side.index()];
+            if !(frame.chest.valid && wrist.valid) {
+                target.valid = false;
+                telemetry.active = false;
+                continue;
+            }
+            let wrist_in_chest: Isometry3<f64> = chest.inverse() * isometry(wrist.position, wrist.orientation);
+            for (seed, law_idx) in arm.seed.iter_mut().zip(&arm.law_joints) {
+                let measured = self.readings.get(*law_idx).and_then(|reading| reading.position_rad);
+                *seed = measured.or_else(|| self.positions.get(*law_idx).copied()).unwrap_or(0.0);
+            }
+            let started = stopwatch.elapsed_us();
+            let result: Result<ArmStep, _> = arm.controller.step(&wrist_in_chest, &arm.seed, &mut arm.solution, stopwatch);
+            let solve_time_us = stopwatch.elapsed_us() - started;
+            self.ik_latency.record(solve_time_us);
+            match result {
+                Ok(step) => {
+                    target.valid = step.report.stage != Stage::None;
+                    for (index, value) in arm.solution.iter().enumerate() {
+                        target.positions_rad[index] = *value;
+                    }
+                    *telemetry = ArmTelemetry {
+                        stage: step.report.stage.as_u8(),
+                        position_error_m: step.report.position_error_m,
+                        orientation_error_rad: step.report.orientation_error_rad,
+                        solve_time_us,
+                        limited: step.report.jump_limited,
+                        clamped: step.clamped,
+                        active: true,
+                    };
+                }
+                Err(_) => {
+                    target.valid = false;
+                    *telemetry = ArmTelemetry { active: false, solve_time_us, ..ArmTelemetry::default() };
+                }
+            }
+        }
+    }
+
+    fn step(&mut self, now_us: u64) {
+        let stopwatch = WallStopwatch { start: Instant::now() };
+        let hub = self.parts.hub.clone();
+        self.step += 1;
+        self.parts.counters.steps.fetch_add(1, Ordering::Relaxed);
+        // Feedback first: it seeds IK.
+        self.parts.robot.read(&mut self.readings, &mut self.pads, &self.positions);
+        for (feedback, reading) in self.inputs.feedback.iter_mut().zip(&self.readings) {
+            *feedback = JointFeedback {
+                position_rad: reading.position_rad,
+                temperature_c: reading.temperature_c,
+                load: reading.load,
+                driver_fault: reading.fault && !reading.open_loop,
+            };
+        }
+        self.drain_commands();
+        let generation = hub.pilot_generation();
+        if generation != self.last_pilot_generation {
+            self.last_pilot_generation = generation;
+            self.last_tracker_seq = None;
+        }
+        self.inputs.operator_present = hub.pilot_alive();
+
+        let mut input_stamp_us = None;
+        let mut input_rx_us = None;
+        match hub.trackers.latest() {
+            Some(latest) => {
+                self.inputs.sample_us[Stream::Trackers.index()] = Some(latest.rx_us);
+                if Some(latest.value.header.seq) != self.last_tracker_seq {
+                    self.last_tracker_seq = Some(latest.value.header.seq);
+                    input_stamp_us = Some(latest.value.header.stamp_us);
+                    input_rx_us = Some(latest.rx_us);
+                }
+                let frame = latest.value.clone();
+                self.tracker_inputs(&frame, &stopwatch);
+            }
+            None => {
+                self.inputs.sample_us[Stream::Trackers.index()] = None;
+                for target in &mut self.inputs.ik {
+                    *target = IkTarget::default();
+                }
+                for telemetry in &mut self.arm_telemetry {
+                    telemetry.active = false;
+                }
+            }
+        }
+        self.inputs.sample_us[Stream::Gloves.index()] = None;
+        if let Some(latest) = hub.gloves.latest() {
+            let mut any_valid = false;
+            for (side, hand) in [(Side::Left, &latest.value.left), (Side::Right, &latest.value.right)] {
+                if hand.valid {
+                    any_valid = true;
+                    self.inputs.gloves[side.index()] = GloveInput { raw: hand.values() };
+                }
+            }
+            if any_valid {
+                self.inputs.sample_us[Stream::Gloves.index()] = Some(latest.rx_us);
+            }
+        }
+        self.inputs.sample_us[Stream::Hmd.index()] = None;
+        if let (Some(hmd), Some(trackers)) = (hub.hmd.latest(), hub.trackers.latest()) {
+            if hmd.value.valid && trackers.value.chest.valid {
+                let chest = isometry(trackers.value.chest.position, trackers.value.chest.orientation);
+                let head = isometry(hmd.value.pose.position, hmd.value.pose.orientation);
+                let relative = (chest.inverse() * head).rotation;
+                let q = relative.quaternion();
+                self.inputs.hmd.orientation_wxyz = [q.w, q.i, q.j, q.k];
+                self.inputs.sample_us[Stream::Hmd.index()] = Some(hmd.rx_us);
+            }
+        }
+        self.inputs.sample_us[Stream::Pedals.index()] = None;
+        if let Some(pedals) = hub.pedals.latest() {
+            self.inputs.pedals.axes = pedals.value.axes;
+            self.inputs.pedals.deadman = pedals.value.deadman;
+            self.inputs.sample_us[Stream::Pedals.index()] = Some(pedals.rx_us);
+        }
+        self.inputs.sample_us[Stream::Face.index()] = None;
+        if let Some(face) = hub.face.latest() {
+            for (channel, weight_idx) in &self.face_map {
+                if let (Some(weight), Some(slot)) = (face.value.weights.get(channel), self.inputs.face_weights.get_mut(*weight_idx)) {
+                    *slot = *weight;
+                }
+            }
+            self.inputs.sample_us[Stream::Face.index()] = Some(face.rx_us);
+        }
+
+        let mut outputs = self.take_frame();
+        law::step(&mut self.law_state, &self.inputs, &self.law_config, now_us, &mut outputs.outputs);
+        for (joint_idx, command) in outputs.outputs.joints.iter().enumerate() {
+            self.positions[joint_idx] = command.position_rad;
+            self.torque[joint_idx] = command.torque_enabled && command.activity != JointActivity::Limp;
+        }
+        self.parts.robot.write(&self.positions, &self.torque, input_stamp_us);
+        if let Some(rx_us) = input_rx_us {
+            self.input_to_goal.record(self.parts.clock.monotonic_us().saturating_sub(rx_us) as f64);
+        }
+
+        let dt = self.last_step_us.map_or(Duration::ZERO, |last| Duration::from_micros(now_us.saturating_sub(last)));
+        let command = if outputs.outputs.base_active { outputs.outputs.base } else { BaseVelocity::default() };
+        if let Some(base) = self.parts.base.as_mut() {
+            if let Ok(odometry) = base.step(command, dt.min(Duration::from_millis(100))) {
+                self.odometry = odometry;
+            }
+        } else {
+            self.odometry.velocity = command;
+        }
+        self.send_frame(outputs);
+    }
+
+    fn take_frame(&mut self) -> Box<TelemetryFrame> {
+        while let Ok(frame) = self.parts.recycled.try_recv() {
+            self.spare.push(frame);
+        }
+        self.spare.pop().unwrap_or_else(|| {
+            Box::new(TelemetryFrame {
+                stamp_us: 0,
+                step: 0,
+                readings: self.readings.clone(),
+                outputs: StepOutputs::new(&self.law_config),
+                pads: [PadReading::default(); 10],
+                arms: [ArmTelemetry::default(); 2],
+                odometry: Odometry::default(),
+                rejected_commands: 0,
+                telemetry_dropped: 0,
+                with_latency: false,
+                ik_latency: LatencyWindow::new(),
+                step_latency: LatencyWindow::new(),
+                period_jitter: LatencyWindow::new(),
+                input_to_goal: LatencyWindow::new(),
+            })
+        })
+    }
+
+    fn send_frame(&mut self, mut frame: Box<TelemetryFrame>) {
+        frame.stamp_us = self.parts.clock.wall_us();
+        frame.step = self.step;
+        frame.readings.clear();
+        frame.readings.extend_from_slice(&self.readings);
+        frame.pads = self.pads;
+        frame.arms = self.arm_telemetry;
+        frame.odometry = self.odometry;
+        frame.rejected_commands = self.rejected_commands;
+        frame.telemetry_dropped = self.parts.counters.telemetry_dropped.load(Ordering::Relaxed);
+        frame.with_latency = self.step % LATENCY_EVERY == 0;
+        if frame.with_latency {
+            frame.ik_latency.clone_from(&self.ik_latency);
+            frame.step_latency.clone_from(&self.step_latency);
+            frame.period_jitter.clone_from(&self.period_jitter);
+            frame.input_to_goal.clone_from(&self.input_to_goal);
+        }
+        match self.parts.telemetry.try_send(frame) {
+            Ok(()) => {}
+            Err(TrySendError::Full(frame) | TrySendError::Disconnected(frame)) => {
+                self.parts.counters.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
+                self.spare.push(frame);
+            }
+        }
+    }
+}

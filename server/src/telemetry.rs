@@ -1,0 +1,422 @@
+//! Telemetry out: turns the control thread's frames into protocol messages and publishes them.
+//!
+//! Runs on its own thread, off the control path: it receives frames through a bounded channel,
+//! publishes each stream at its configured rate, builds the status (also served by the status
+//! queryable) and emits events on mode changes and faults, then hands the frame back for reuse.
+
+use std::collections::BTreeSet;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc::{Receiver, SyncSender};
+
+use asha_protocol::Header;
+use asha_protocol::robot_to_operator::{
+    BaseCommand, BaseMode, BaseState, BusStatistics, Event, EventLevel, Fault as WireFault, FingertipPressure,
+    HealthFlag, IkArmStatus, IkStatus, JointSample, JointState, PressurePad, RobotMode, StageLatency, Status,
+    StreamHealth, WatchdogState as WireWatchdog,
+};
+
+use crate::clock::Clock;
+use crate::config::robot::RobotConfig;
+use crate::control::law::{FaultKind, JointActivity, JointHealth, LawConfig, Mode, Stream, WatchdogState};
+use crate::control::runner::{ArmTelemetry, ControlCounters, TelemetryFrame};
+use crate::latency::{LatencyWindow, Percentiles};
+use crate::robot::BusReport;
+use crate::transport::inputs::{InputHub, StreamCounters};
+use crate::transport::{QueryReplies, RobotPublishers};
+
+/// What the publisher needs besides the frames.
+pub struct TelemetryParts {
+    /// Resolved configuration.
+    pub config: Arc<RobotConfig>,
+    /// Joint order and names.
+    pub law_config: LawConfig,
+    /// Inputs (for watchdog counters, pilot, echoes).
+    pub hub: Arc<InputHub>,
+    /// Time.
+    pub clock: Arc<dyn Clock>,
+    /// Publishers.
+    pub publishers: Arc<RobotPublishers>,
+    /// Status reply storage.
+    pub replies: Arc<QueryReplies>,
+    /// Control counters.
+    pub counters: Arc<ControlCounters>,
+    /// Bus statistics source.
+    pub bus_reports: Box<dyn Fn() -> Vec<BusReport> + Send>,
+}
+
+struct Rate {
+    interval_us: u64,
+    last_us: Option<u64>,
+}
+
+impl Rate {
+    fn new(hz: f64) -> Self {
+        Self { interval_us: (1e6 / hz).round() as u64, last_us: None }
+    }
+
+    fn due(&mut self, now_us: u64) -> bool {
+        match self.last_us {
+            Some(last) if now_us < last + self.interval_us => false,
+            _ => {
+                // Keep the cadence instead of drifting by the frame interval.
+                self.last_us = Some(self.last_us.map_or(now_us, |last| (last + self.interval_us).max(now_us - self.interval_us.min(now_us))));
+                true
+            }
+        }
+    }
+}
+
+/// Maps the law's mode onto the wire's.
+pub fn wire_mode(mode: Mode) -> RobotMode {
+    match mode {
+        Mode::Idle => RobotMode::Idle,
+        Mode::SoftStart => RobotMode::SoftStart,
+        Mode::Teleop => RobotMode::Teleop,
+        Mode::Hold => RobotMode::Hold,
+        Mode::Parking => RobotMode::Parking,
+        Mode::Parked => RobotMode::Parked,
+        Mode::EStop => RobotMode::EStop,
+        Mode::TorqueOff => RobotMode::TorqueOff,
+    }
+}
+
+fn wire_watchdog(state: WatchdogState) -> WireWatchdog {
+    match state {
+        WatchdogState::NoData => WireWatchdog::Waiting,
+        WatchdogState::Fresh => WireWatchdog::Fresh,
+        WatchdogState::Stale => WireWatchdog::Stale,
+        WatchdogState::Lost => WireWatchdog::Lost,
+    }
+}
+
+fn fault_code(kind: FaultKind) -> (&'static str, &'static str) {
+    match kind {
+        FaultKind::TemperatureWarning => ("temperature_warning", "temperature at the warning level: speed reduced"),
+        FaultKind::OverTemperature => ("overheat", "over temperature: joint disabled"),
+        FaultKind::LoadWarning => ("load_warning", "sustained high load: speed reduced"),
+        FaultKind::Overload => ("overload", "sustained overload: joint disabled"),
+        FaultKind::DriverFault => ("driver_fault", "the servo reports an error or does not answer: joint disabled"),
+        FaultKind::NoFeedback => ("no_feedback", "no valid measured position"),
+    }
+}
+
+fn percentiles_entry(stage: &str, window: &LatencyWindow, scratch: &mut Vec<f64>) -> StageLatency {
+    let Percentiles { p50_us, p99_us, max_us, .. } = window.percentiles(scratch);
+    StageLatency { stage: stage.to_owned(), p50_us, p99_us, max_us }
+}
+
+fn ik_arm(arm: &ArmTelemetry) -> IkArmStatus {
+    IkArmStatus {
+        stage: arm.stage.min(2),
+        position_error_m: arm.position_error_m.clamp(0.0, 100.0),
+        orientation_error_rad: arm.orientation_error_rad.clamp(0.0, 10.0),
+        solve_time_us: arm.solve_time_us.clamp(0.0, 1e9),
+        limited: arm.limited,
+        clamped: arm.clamped,
+        active: arm.active,
+    }
+}
+
+fn finite_or(value: f64, fallback: f64) -> f64 {
+    if value.is_finite() { value } else { fallback }
+}
+
+struct Publisher {
+    parts: TelemetryParts,
+    joint_rate: Rate,
+    pressure_rate: Rate,
+    ik_rate: Rate,
+    base_rate: Rate,
+    status_rate: Rate,
+    seq: [u64; 8],
+    latency: Vec<StageLatency>,
+    scratch: Vec<f64>,
+    last_mode: Option<Mode>,
+    active_faults: BTreeSet<(usize, &'static str)>,
+    last_accepted: Vec<u64>,
+    last_rate_us: u64,
+    rates_hz: Vec<f64>,
+}
+
+impl Publisher {
+    fn next_seq(&mut self, stream: usize) -> u64 {
+        let seq = self.seq[stream];
+        self.seq[stream] += 1;
+        seq
+    }
+
+    fn publish<M: asha_protocol::Message>(&self, publisher: &crate::transport::StreamPublisher, message: &M) {
+        match asha_protocol::encode(message) {
+            Ok(bytes) => {
+                if let Err(error) = publisher.put(bytes) {
+                    tracing::debug!(%error, "publish failed");
+                }
+            }
+            Err(error) => tracing::warn!(%error, "telemetry message rejected by the encoder"),
+        }
+    }
+
+    fn event(&mut self, level: EventLevel, source: &str, message: String) {
+        let header = Header::new(self.next_seq(7), self.parts.clock.wall_us());
+        let event = Event { header, level, source: source.to_owned(), message };
+        match level {
+            EventLevel::Error => tracing::error!(source, "{}", event.message),
+            EventLevel::Warn => tracing::warn!(source, "{}", event.message),
+            _ => tracing::info!(source, "{}", event.message),
+        }
+        let publishers = self.parts.publishers.clone();
+        self.publish(&publishers.events, &event);
+    }
+
+    fn joint_state(&mut self, frame: &TelemetryFrame) -> JointState {
+        let warn_c = self.parts.config.law.derate.temp_warn_c;
+        let joints = self
+            .parts
+            .law_config
+            .joints()
+            .iter()
+            .enumerate()
+            .map(|(joint_idx, joint)| {
+                let reading = frame.readings.get(joint_idx).copied().unwrap_or_default();
+                let command = frame.outputs.joints.get(joint_idx);
+                let mut health = Vec::new();
+                if reading.offline {
+                    health.push(HealthFlag::Timeout);
+                }
+                if reading.overheated || reading.temperature_c.is_some_and(|t| t >= warn_c) {
+                    health.push(HealthFlag::Overheat);
+                }
+                if reading.stale && !reading.open_loop {
+                    health.push(HealthFlag::Stale);
+                }
+                if let Some(command) = command {
+                    match command.health {
+                        JointHealth::Normal => {}
+                        JointHealth::Reduced(_) => health.push(HealthFlag::Derated),
+                        JointHealth::Disabled(_) => health.push(HealthFlag::Disabled),
+                    }
+                    if !command.torque_enabled || command.activity == JointActivity::Limp {
+                        health.push(HealthFlag::TorqueOff);
+                    }
+                }
+                let commanded = command.map_or(joint.rest_rad, |command| command.position_rad);
+                JointSample {
+                    name: joint.name.clone(),
+                    position: finite_or(reading.position_rad.unwrap_or(commanded), commanded),
+                    velocity: finite_or(reading.velocity_rad_s, 0.0),
+                    effort: finite_or(reading.load.unwrap_or(0.0), 0.0).clamp(-1.0, 1.0),
+                    temperature_c: finite_or(reading.temperature_c.unwrap_or(25.0), 25.0).clamp(-40.0, 200.0),
+                    health,
+                    commanded: finite_or(commanded, joint.rest_rad),
+                }
+            })
+            .collect();
+        JointState { header: Header::new(self.next_seq(0), frame.stamp_us), joints }
+    }
+
+    fn stream_health(&mut self, frame: &TelemetryFrame, now_us: u64) -> Vec<StreamHealth> {
+        let hub = self.parts.hub.clone();
+        let slots: [(&str, Stream, &StreamCounters, Option<u64>); 5] = [
+            ("trackers", Stream::Trackers, &hub.trackers.counters, hub.trackers.latest().map(|s| s.rx_us)),
+            ("hmd", Stream::Hmd, &hub.hmd.counters, hub.hmd.latest().map(|s| s.rx_us)),
+            ("gloves", Stream::Gloves, &hub.gloves.counters, hub.gloves.latest().map(|s| s.rx_us)),
+            ("pedals", Stream::Pedals, &hub.pedals.counters, hub.pedals.latest().map(|s| s.rx_us)),
+            ("face", Stream::Face, &hub.face.counters, hub.face.latest().map(|s| s.rx_us)),
+        ];
+        let monotonic = self.parts.clock.monotonic_us();
+        let elapsed_s = (now_us.saturating_sub(self.last_rate_us)) as f64 / 1e6;
+        let update_rates = elapsed_s >= 0.5;
+        let health = slots
+            .iter()
+            .enumerate()
+            .map(|(idx, (name, stream, counters, rx_us))| {
+                let accepted = counters.accepted.load(Ordering::Relaxed);
+                let rejected = counters.rejected.load(Ordering::Relaxed)
+                    + counters.not_pilot.load(Ordering::Relaxed)
+                    + frame.outputs.rejected.per_stream[stream.index()];
+                if update_rates {
+                    self.rates_hz[idx] = accepted.saturating_sub(self.last_accepted[idx]) as f64 / elapsed_s;
+                    self.last_accepted[idx] = accepted;
+                }
+                StreamHealth {
+                    stream: (*name).to_owned(),
+                    state: wire_watchdog(frame.outputs.watchdogs[stream.index()]),
+                    age_ms: rx_us.map(|rx| monotonic.saturating_sub(rx) as f64 / 1000.0),
+                    accepted,
+                    rejected,
+                    rate_hz: self.rates_hz[idx],
+                }
+            })
+            .collect();
+        if update_rates {
+            self.last_rate_us = now_us;
+        }
+        health
+    }
+
+    fn status(&mut self, frame: &TelemetryFrame) -> Status {
+        let now_us = frame.stamp_us;
+        let watchdogs = self.stream_health(frame, now_us);
+        let faults = frame
+            .outputs
+            .faults
+            .iter()
+            .map(|fault| {
+                let (code, message) = fault_code(fault.kind);
+                WireFault {
+                    code: code.to_owned(),
+                    source: self.parts.law_config.joints().get(fault.joint_idx).map(|joint| joint.name.clone()),
+                    message: message.to_owned(),
+                }
+            })
+            .collect();
+        let reports = (self.parts.bus_reports)();
+        let mut latency = self.latency.clone();
+        let mut write_latency = LatencyWindow::new();
+        let mut buses = Vec::new();
+        for report in &reports {
+            buses.push(BusStatistics {
+                name: report.name.clone(),
+                transactions: report.stats.transactions,
+                timeouts: report.stats.timeouts,
+                checksum_errors: report.stats.checksum_errors + report.stats.bad_frames,
+                retries: report.stats.retries,
+                cycle_hz: report.cycle_hz,
+            });
+            if write_latency.percentiles(&mut self.scratch).count < report.write_latency.percentiles(&mut self.scratch).count
+            {
+                write_latency = report.write_latency.clone();
+            }
+        }
+        latency.push(percentiles_entry("input_to_write", &write_latency, &mut self.scratch));
+        let hub = self.parts.hub.clone();
+        let echoes = hub.operators().into_values().filter_map(|info| info.echo).collect();
+        Status {
+            header: Header::new(self.next_seq(4), now_us),
+            robot_id: self.parts.config.robot_id.as_str().to_owned(),
+            mode: wire_mode(frame.outputs.mode),
+            pilot: hub.pilot(),
+            watchdogs,
+            faults,
+            buses,
+            latency,
+            echoes,
+            recording: false,
+        }
+    }
+
+    fn handle(&mut self, frame: &TelemetryFrame) {
+        let now_us = frame.stamp_us;
+        let publishers = self.parts.publishers.clone();
+        if frame.with_latency {
+            self.latency = vec![
+                percentiles_entry("ik", &frame.ik_latency, &mut self.scratch),
+                percentiles_entry("step", &frame.step_latency, &mut self.scratch),
+                percentiles_entry("period_jitter", &frame.period_jitter, &mut self.scratch),
+                percentiles_entry("input_to_goal", &frame.input_to_goal, &mut self.scratch),
+            ];
+        }
+        if self.last_mode != Some(frame.outputs.mode) {
+            let previous = self.last_mode.replace(frame.outputs.mode);
+            let level = match frame.outputs.mode {
+                Mode::EStop => EventLevel::Warn,
+                _ => EventLevel::Info,
+            };
+            self.event(level, "safety", format!("mode {:?} -> {:?}", previous.map(wire_mode), wire_mode(frame.outputs.mode)));
+        }
+        let current: BTreeSet<(usize, &'static str)> =
+            frame.outputs.faults.iter().map(|fault| (fault.joint_idx, fault_code(fault.kind).0)).collect();
+        for (joint_idx, code) in current.difference(&self.active_faults.clone()) {
+            let joint = self.parts.law_config.joints().get(*joint_idx).map_or("?", |joint| joint.name.as_str()).to_owned();
+            self.event(EventLevel::Warn, "safety", format!("fault {code} on {joint}"));
+        }
+        for (joint_idx, code) in self.active_faults.clone().difference(&current) {
+            let joint = self.parts.law_config.joints().get(*joint_idx).map_or("?", |joint| joint.name.as_str()).to_owned();
+            self.event(EventLevel::Info, "safety", format!("fault {code} cleared on {joint}"));
+        }
+        self.active_faults = current;
+
+        if self.joint_rate.due(now_us) {
+            let state = self.joint_state(frame);
+            self.publish(&publishers.joint_state, &state);
+        }
+        if self.pressure_rate.due(now_us) {
+            let pad = |index: usize| PressurePad {
+                grams: finite_or(frame.pads[index].grams, 0.0).clamp(0.0, 5000.0),
+                raw: frame.pads[index].raw.min(1023),
+            };
+            let pressure = FingertipPressure {
+                header: Header::new(self.next_seq(1), now_us),
+                left: [pad(0), pad(1), pad(2), pad(3), pad(4)],
+                right: [pad(5), pad(6), pad(7), pad(8), pad(9)],
+            };
+            self.publish(&publishers.pressure, &pressure);
+        }
+        if self.ik_rate.due(now_us) {
+            let ik = IkStatus { header: Header::new(self.next_seq(2), now_us), left: ik_arm(&frame.arms[0]), right: ik_arm(&frame.arms[1]) };
+            self.publish(&publishers.ik, &ik);
+        }
+        if self.base_rate.due(now_us) {
+            let odometry = frame.odometry;
+            let moving = odometry.velocity.linear_m_s.abs() > 1e-4 || odometry.velocity.angular_rad_s.abs() > 1e-4;
+            let mode = match (frame.outputs.base_active, moving) {
+                (true, _) => BaseMode::Driving,
+                (false, true) => BaseMode::Braking,
+                (false, false) => BaseMode::Stopped,
+            };
+            let theta = odometry.pose.theta_rad.sin().atan2(odometry.pose.theta_rad.cos());
+            let base = BaseState {
+                header: Header::new(self.next_seq(3), now_us),
+                x_m: finite_or(odometry.pose.x_m, 0.0).clamp(-1e6, 1e6),
+                y_m: finite_or(odometry.pose.y_m, 0.0).clamp(-1e6, 1e6),
+                theta_rad: finite_or(theta, 0.0),
+                linear_mps: finite_or(odometry.velocity.linear_m_s, 0.0).clamp(-10.0, 10.0),
+                angular_radps: finite_or(odometry.velocity.angular_rad_s, 0.0).clamp(-20.0, 20.0),
+                mode,
+            };
+            self.publish(&publishers.base, &base);
+            let command = BaseCommand {
+                header: Header::new(self.next_seq(5), now_us),
+                linear_mps: finite_or(frame.outputs.base.linear_m_s, 0.0).clamp(-10.0, 10.0),
+                angular_radps: finite_or(frame.outputs.base.angular_rad_s, 0.0).clamp(-20.0, 20.0),
+                enabled: frame.outputs.base_active,
+            };
+            self.publish(&publishers.base_command, &command);
+        }
+        if self.status_rate.due(now_us) {
+            let status = self.status(frame);
+            if let Ok(bytes) = asha_protocol::encode(&status) {
+                self.parts.replies.status.store(Arc::new(bytes.clone()));
+                if let Err(error) = publishers.status.put(bytes) {
+                    tracing::debug!(%error, "status publish failed");
+                }
+            }
+        }
+    }
+}
+
+/// Runs the publisher until the frame channel closes.
+pub fn run(parts: TelemetryParts, frames: Receiver<Box<TelemetryFrame>>, recycle: SyncSender<Box<TelemetryFrame>>) {
+    let telemetry = parts.config.telemetry;
+    let mut publisher = Publisher {
+        joint_rate: Rate::new(telemetry.joint_state_hz),
+        pressure_rate: Rate::new(telemetry.pressure_hz),
+        ik_rate: Rate::new(telemetry.ik_hz),
+        base_rate: Rate::new(telemetry.base_hz),
+        status_rate: Rate::new(telemetry.status_hz),
+        seq: [0; 8],
+        latency: Vec::new(),
+        scratch: Vec::with_capacity(crate::latency::WINDOW),
+        last_mode: None,
+        active_faults: BTreeSet::new(),
+        last_accepted: vec![0; 5],
+        last_rate_us: 0,
+        rates_hz: vec![0.0; 5],
+        parts,
+    };
+    while let Ok(frame) = frames.recv() {
+        publisher.handle(&frame);
+        let _ = recycle.try_send(frame);
+    }
+}
