@@ -17,8 +17,8 @@ use anyhow::{Context, bail};
 use nalgebra::Isometry3;
 
 use crate::ik::{
-    self, Chain, Rng, SolveReport, Solver, SolverConfig, Stage, Stopwatch, Tolerance, TrackingConfig,
-    TrackingSolver,
+    self, Chain, Rng, SolveReport, Solver, SolverConfig, Stage, Stopwatch, Tolerance,
+    TrackingConfig, TrackingSolver,
 };
 
 /// Solve mode of a benchmark run.
@@ -100,7 +100,11 @@ impl Stopwatch for InstantStopwatch {
 }
 
 fn solver_clock(stopwatch: &InstantStopwatch, deterministic: bool) -> &dyn Stopwatch {
-    if deterministic { &ik::NoClock } else { stopwatch }
+    if deterministic {
+        &ik::NoClock
+    } else {
+        stopwatch
+    }
 }
 
 /// One parsed target row.
@@ -114,7 +118,8 @@ pub struct TargetRow {
 
 /// Runs the command; the JSON summary goes to `summary`.
 pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
-    let urdf = std::fs::read_to_string(&args.urdf).with_context(|| format!("cannot read {}", args.urdf.display()))?;
+    let urdf = std::fs::read_to_string(&args.urdf)
+        .with_context(|| format!("cannot read {}", args.urdf.display()))?;
     let chain = Chain::from_urdf_str(&urdf, &args.base, &args.tip)
         .with_context(|| format!("cannot build chain {} -> {}", args.base, args.tip))?;
     if let Some(count) = args.generate {
@@ -145,7 +150,8 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
     }
     let text = std::fs::read_to_string(targets_path)
         .with_context(|| format!("cannot read {}", targets_path.display()))?;
-    let rows = parse_targets(&text, chain.dof()).with_context(|| format!("in {}", targets_path.display()))?;
+    let rows = parse_targets(&text, chain.dof())
+        .with_context(|| format!("in {}", targets_path.display()))?;
     let solver_config = SolverConfig {
         tight: Tolerance::uniform(args.eps),
         budget_us: args.timeout_ms * 1000.0,
@@ -153,14 +159,22 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
         ..SolverConfig::default()
     };
     let results = match mode {
-        Mode::Oneshot => run_oneshot(Solver::new(chain.clone(), solver_config)?, &rows, args.deterministic)?,
+        Mode::Oneshot => run_oneshot(
+            Solver::new(chain.clone(), solver_config)?,
+            &rows,
+            args.deterministic,
+        )?,
         Mode::Tracking => {
             let config = TrackingConfig {
                 solver: solver_config,
                 max_jump: args.max_jump,
                 ..TrackingConfig::default()
             };
-            run_tracking(TrackingSolver::new(chain.clone(), config)?, &rows, args.deterministic)?
+            run_tracking(
+                TrackingSolver::new(chain.clone(), config)?,
+                &rows,
+                args.deterministic,
+            )?
         }
     };
     write_results(&args.out, &results)?;
@@ -180,13 +194,22 @@ pub struct BenchResult {
     pub q: Vec<f64>,
 }
 
-fn run_oneshot(solver: Solver, rows: &[TargetRow], deterministic: bool) -> anyhow::Result<Vec<BenchResult>> {
+fn run_oneshot(
+    solver: Solver,
+    rows: &[TargetRow],
+    deterministic: bool,
+) -> anyhow::Result<Vec<BenchResult>> {
     let mut out = vec![0.0; solver.chain().dof()];
     let mut results = Vec::with_capacity(rows.len());
     for (row_idx, row) in rows.iter().enumerate() {
         let stopwatch = InstantStopwatch::start();
         let report = solver
-            .solve(&row.pose, &row.seed, &mut out, solver_clock(&stopwatch, deterministic))
+            .solve(
+                &row.pose,
+                &row.seed,
+                &mut out,
+                solver_clock(&stopwatch, deterministic),
+            )
             .with_context(|| format!("row {}", row_idx + 1))?;
         let time_us = stopwatch.elapsed_us();
         results.push(BenchResult {
@@ -198,7 +221,11 @@ fn run_oneshot(solver: Solver, rows: &[TargetRow], deterministic: bool) -> anyho
     Ok(results)
 }
 
-fn run_tracking(solver: TrackingSolver, rows: &[TargetRow], deterministic: bool) -> anyhow::Result<Vec<BenchResult>> {
+fn run_tracking(
+    solver: TrackingSolver,
+    rows: &[TargetRow],
+    deterministic: bool,
+) -> anyhow::Result<Vec<BenchResult>> {
     let mut out = vec![0.0; solver.chain().dof()];
     let mut results: Vec<BenchResult> = Vec::with_capacity(rows.len());
     for (row_idx, row) in rows.iter().enumerate() {
@@ -208,7 +235,12 @@ fn run_tracking(solver: TrackingSolver, rows: &[TargetRow], deterministic: bool)
         };
         let stopwatch = InstantStopwatch::start();
         let report = solver
-            .solve(&row.pose, &seed, &mut out, solver_clock(&stopwatch, deterministic))
+            .solve(
+                &row.pose,
+                &seed,
+                &mut out,
+                solver_clock(&stopwatch, deterministic),
+            )
             .with_context(|| format!("row {}", row_idx + 1))?;
         let time_us = stopwatch.elapsed_us();
         results.push(BenchResult {
@@ -232,10 +264,13 @@ pub fn parse_targets(text: &str, dof: usize) -> anyhow::Result<Vec<TargetRow>> {
             .split(',')
             .enumerate()
             .map(|(column, field)| {
-                field
-                    .trim()
-                    .parse::<f64>()
-                    .with_context(|| format!("line {line_no}, column {}: `{}` is not a number", column + 1, field.trim()))
+                field.trim().parse::<f64>().with_context(|| {
+                    format!(
+                        "line {line_no}, column {}: `{}` is not a number",
+                        column + 1,
+                        field.trim()
+                    )
+                })
             })
             .collect::<anyhow::Result<_>>()?;
         if values.len() != 7 + dof {
@@ -245,8 +280,11 @@ pub fn parse_targets(text: &str, dof: usize) -> anyhow::Result<Vec<TargetRow>> {
                 values.len()
             );
         }
-        let pose = ik::target_from_parts([values[0], values[1], values[2]], [values[3], values[4], values[5], values[6]])
-            .with_context(|| format!("line {line_no}"))?;
+        let pose = ik::target_from_parts(
+            [values[0], values[1], values[2]],
+            [values[3], values[4], values[5], values[6]],
+        )
+        .with_context(|| format!("line {line_no}"))?;
         let seed = values[7..].to_vec();
         if let Some(index) = seed.iter().position(|value| !value.is_finite()) {
             bail!("line {line_no}: seed value {} is not finite", index + 1);
@@ -272,7 +310,12 @@ fn sample_configuration(chain: &Chain, rng: &mut Rng) -> Vec<f64> {
 
 /// `count` targets from uniform random configurations within the limits; seeds at mid-limits,
 /// or independent uniform samples.
-pub fn generate_samples(chain: &Chain, count: usize, seed: u64, random_seeds: bool) -> Vec<(Vec<f64>, Vec<f64>)> {
+pub fn generate_samples(
+    chain: &Chain,
+    count: usize,
+    seed: u64,
+    random_seeds: bool,
+) -> Vec<(Vec<f64>, Vec<f64>)> {
     let mut rng = Rng::new(seed);
     let mid: Vec<f64> = chain.mid_limits().as_slice()[..chain.dof()].to_vec();
     (0..count)
@@ -307,7 +350,9 @@ pub fn generate_trajectory(chain: &Chain, count: usize, seed: u64) -> Vec<(Vec<f
             let t = step as f64 * 0.01;
             let q: Vec<f64> = waves
                 .iter()
-                .map(|(mid, range, frequency, phase)| mid + 0.4 * range * (std::f64::consts::TAU * frequency * t + phase).sin())
+                .map(|(mid, range, frequency, phase)| {
+                    mid + 0.4 * range * (std::f64::consts::TAU * frequency * t + phase).sin()
+                })
                 .collect();
             (q.clone(), q)
         })
@@ -322,7 +367,13 @@ fn write_targets(chain: &Chain, path: &Path, rows: &[(Vec<f64>, Vec<f64>)]) -> a
         let quaternion = pose.rotation.as_ref().coords;
         text.push_str(&format!(
             "{},{},{},{},{},{},{}",
-            position.x, position.y, position.z, quaternion.x, quaternion.y, quaternion.z, quaternion.w
+            position.x,
+            position.y,
+            position.z,
+            quaternion.x,
+            quaternion.y,
+            quaternion.z,
+            quaternion.w
         ));
         for value in seed {
             text.push_str(&format!(",{value}"));
@@ -336,7 +387,11 @@ fn write_results(path: &Path, results: &[BenchResult]) -> anyhow::Result<()> {
     let mut text = String::with_capacity(results.len() * 160);
     for result in results {
         let ok = u8::from(result.report.stage == Stage::Tight);
-        text.push_str(&format!("{ok},{:.3},{}", result.time_us, result.report.stage.as_u8()));
+        text.push_str(&format!(
+            "{ok},{:.3},{}",
+            result.time_us,
+            result.report.stage.as_u8()
+        ));
         for value in &result.q {
             text.push_str(&format!(",{value}"));
         }
@@ -360,7 +415,10 @@ pub fn verify(chain: &Chain, target: &Isometry3<f64>, q: &[f64], eps: f64) -> bo
         return false;
     };
     let error = ik::pose_error_target_frame(target, &pose);
-    let within_limits = q.iter().zip(chain.limits()).all(|(value, limits)| limits.contains(*value));
+    let within_limits = q
+        .iter()
+        .zip(chain.limits())
+        .all(|(value, limits)| limits.contains(*value));
     within_limits && error.iter().all(|component| component.abs() <= eps + 1e-12)
 }
 
@@ -373,12 +431,20 @@ fn summarize(
     max_jump: f64,
 ) -> serde_json::Value {
     let count = results.len() as f64;
-    let solved = results.iter().filter(|result| result.report.stage == Stage::Tight).count();
-    let loose = results.iter().filter(|result| result.report.stage == Stage::Loose).count();
+    let solved = results
+        .iter()
+        .filter(|result| result.report.stage == Stage::Tight)
+        .count();
+    let loose = results
+        .iter()
+        .filter(|result| result.report.stage == Stage::Loose)
+        .count();
     let verified = results
         .iter()
         .zip(rows)
-        .filter(|(result, row)| result.report.stage == Stage::Tight && verify(chain, &row.pose, &result.q, eps))
+        .filter(|(result, row)| {
+            result.report.stage == Stage::Tight && verify(chain, &row.pose, &result.q, eps)
+        })
         .count();
     let mut times: Vec<f64> = results.iter().map(|result| result.time_us).collect();
     times.sort_by(f64::total_cmp);
@@ -398,14 +464,23 @@ fn summarize(
             .fold(0.0, f64::max);
         jumps.push(jump);
     }
-    let over_limit = jumps.iter().filter(|jump| **jump > max_jump + 1e-12).count();
+    let over_limit = jumps
+        .iter()
+        .filter(|jump| **jump > max_jump + 1e-12)
+        .count();
     let smooth = results
         .iter()
         .zip(&jumps)
         .filter(|(result, jump)| result.report.stage == Stage::Tight && **jump <= max_jump + 1e-12)
         .count();
-    let restarts: u64 = results.iter().map(|result| u64::from(result.report.restarts)).sum();
-    let iterations: u64 = results.iter().map(|result| u64::from(result.report.iterations)).sum();
+    let restarts: u64 = results
+        .iter()
+        .map(|result| u64::from(result.report.restarts))
+        .sum();
+    let iterations: u64 = results
+        .iter()
+        .map(|result| u64::from(result.report.iterations))
+        .sum();
     let mut sorted_jumps = jumps.clone();
     sorted_jumps.sort_by(f64::total_cmp);
     serde_json::json!({

@@ -15,10 +15,12 @@ mod solver;
 mod tracking;
 
 pub use model::{
-    Chain, Jacobian, JointKind, JointLimits, JointVector, MAX_CHAIN_JOINTS, MAX_DOF, MimicRelation, ModelError,
-    RobotModel,
+    Chain, Jacobian, JointKind, JointLimits, JointVector, MAX_CHAIN_JOINTS, MAX_DOF, MimicRelation,
+    ModelError, RobotModel,
 };
-pub use retarget::{Calibration, NeutralPose, RetargetError, RetargetOutput, Retargeter, Workspace};
+pub use retarget::{
+    Calibration, NeutralPose, RetargetError, RetargetOutput, Retargeter, Workspace,
+};
 pub use solver::{
     IkError, NoClock, SolveReport, Solver, SolverConfig, Stage, Stopwatch, Tolerance, check_target,
     target_from_parts,
@@ -29,7 +31,10 @@ pub(crate) use solver::Rng;
 
 /// Per-axis pose error of `actual` against `target` in the target frame, as TRAC-IK measures it:
 /// `[x, y, z, rx, ry, rz]` (metres, radians).
-pub fn pose_error_target_frame(target: &nalgebra::Isometry3<f64>, actual: &nalgebra::Isometry3<f64>) -> [f64; 6] {
+pub fn pose_error_target_frame(
+    target: &nalgebra::Isometry3<f64>,
+    actual: &nalgebra::Isometry3<f64>,
+) -> [f64; 6] {
     let error = solver::Target::new(target).error(&model::Frame::from_isometry(actual));
     let mut components = [0.0; 6];
     components.copy_from_slice(error.target_frame.as_slice());

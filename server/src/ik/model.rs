@@ -10,7 +10,9 @@
 
 use std::collections::HashMap;
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3,
+};
 
 /// The largest number of independent joint variables a chain may have.
 ///
@@ -212,7 +214,8 @@ impl Frame {
     }
 
     pub(crate) fn to_isometry(self) -> Isometry3<f64> {
-        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.rotation));
+        let rotation =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.rotation));
         Isometry3::from_parts(Translation3::from(self.translation), rotation)
     }
 
@@ -250,7 +253,8 @@ pub struct RobotModel {
 impl RobotModel {
     /// Parses URDF text.
     pub fn from_urdf_str(urdf: &str) -> Result<RobotModel, ModelError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|error| ModelError::Parse(error.to_string()))?;
+        let robot = urdf_rs::read_from_string(urdf)
+            .map_err(|error| ModelError::Parse(error.to_string()))?;
         Ok(RobotModel { robot })
     }
 
@@ -272,7 +276,11 @@ impl RobotModel {
 
     /// Names of all links.
     pub fn link_names(&self) -> Vec<String> {
-        self.robot.links.iter().map(|link| link.name.clone()).collect()
+        self.robot
+            .links
+            .iter()
+            .map(|link| link.name.clone())
+            .collect()
     }
 
     /// The serial chain from link `base` to link `tip`.
@@ -344,7 +352,12 @@ fn urdf_limits(joint: &urdf_rs::Joint) -> Result<JointLimits, ModelError> {
         lower = lower.max(safety.soft_lower_limit);
         upper = upper.min(safety.soft_upper_limit);
     }
-    if lower.is_nan() || upper.is_nan() || lower > upper || lower == f64::INFINITY || upper == f64::NEG_INFINITY {
+    if lower.is_nan()
+        || upper.is_nan()
+        || lower > upper
+        || lower == f64::INFINITY
+        || upper == f64::NEG_INFINITY
+    {
         return Err(ModelError::InvalidLimits {
             joint: joint.name.clone(),
             lower,
@@ -360,7 +373,12 @@ impl Chain {
         RobotModel::from_urdf_str(urdf)?.chain(base, tip)
     }
 
-    fn from_path(robot: &urdf_rs::Robot, path: &[&urdf_rs::Joint], base: &str, tip: &str) -> Result<Chain, ModelError> {
+    fn from_path(
+        robot: &urdf_rs::Robot,
+        path: &[&urdf_rs::Joint],
+        base: &str,
+        tip: &str,
+    ) -> Result<Chain, ModelError> {
         use urdf_rs::JointType;
         let mut joints = Vec::new();
         let mut joint_names: Vec<String> = Vec::new();
@@ -580,7 +598,11 @@ impl Chain {
 
     /// Pose of the tip in the base frame and the geometric Jacobian (base frame, reference
     /// point at the tip origin).
-    pub fn fk_with_jacobian(&self, q: &[f64], jacobian: &mut Jacobian) -> Result<Isometry3<f64>, ModelError> {
+    pub fn fk_with_jacobian(
+        &self,
+        q: &[f64],
+        jacobian: &mut Jacobian,
+    ) -> Result<Isometry3<f64>, ModelError> {
         let vector = self.joint_vector(q)?;
         Ok(self.fk_jacobian_frame(&vector, jacobian).to_isometry())
     }
@@ -605,7 +627,9 @@ impl Chain {
         let mut frame = Frame::identity();
         for joint in &self.joints {
             let value = joint.multiplier * q[joint.variable] + joint.offset;
-            frame = frame.compose(&joint.origin).compose(&Self::joint_motion(joint, value));
+            frame = frame
+                .compose(&joint.origin)
+                .compose(&Self::joint_motion(joint, value));
         }
         frame.compose(&self.tip_offset)
     }
@@ -642,7 +666,10 @@ impl Chain {
 }
 
 /// Follows a chain of mimic relations to an independent joint.
-fn resolve_mimic(robot: &urdf_rs::Robot, joint: &urdf_rs::Joint) -> Result<(String, f64, f64), ModelError> {
+fn resolve_mimic(
+    robot: &urdf_rs::Robot,
+    joint: &urdf_rs::Joint,
+) -> Result<(String, f64, f64), ModelError> {
     let mut multiplier = 1.0;
     let mut offset = 0.0;
     let mut current = joint;
@@ -658,7 +685,11 @@ fn resolve_mimic(robot: &urdf_rs::Robot, joint: &urdf_rs::Joint) -> Result<(Stri
         // current = m * master + o, and the accumulated value = multiplier * current + offset.
         offset += multiplier * step_offset;
         multiplier *= step_multiplier;
-        let Some(master) = robot.joints.iter().find(|candidate| candidate.name == mimic.joint) else {
+        let Some(master) = robot
+            .joints
+            .iter()
+            .find(|candidate| candidate.name == mimic.joint)
+        else {
             return Err(ModelError::MimicMasterOutsideChain {
                 joint: joint.name.clone(),
                 master: mimic.joint.clone(),

@@ -129,7 +129,9 @@ impl Workspace {
         if let Some((low, high)) = &self.bounds {
             let finite = low.iter().chain(high.iter()).all(|value| value.is_finite());
             if !finite || low.iter().zip(high.iter()).any(|(a, b)| a > b) {
-                return Err(RetargetError::InvalidCalibration("workspace box must be finite with min <= max"));
+                return Err(RetargetError::InvalidCalibration(
+                    "workspace box must be finite with min <= max",
+                ));
             }
         }
         Ok(())
@@ -179,15 +181,18 @@ impl Calibration {
             .iter()
             .all(|length| length.is_finite() && *length > 0.0);
         if !lengths_ok {
-            return Err(RetargetError::InvalidCalibration("arm lengths must be finite and positive"));
+            return Err(RetargetError::InvalidCalibration(
+                "arm lengths must be finite and positive",
+            ));
         }
         neutral.workspace.validate()?;
         let scale = neutral.robot_arm_length_m / neutral.operator_arm_length_m;
         let mapped = neutral.robot_shoulder
-            + neutral.chest_to_torso * ((neutral.operator_wrist.translation.vector - neutral.operator_shoulder) * scale);
+            + neutral.chest_to_torso
+                * ((neutral.operator_wrist.translation.vector - neutral.operator_shoulder) * scale);
         let position_offset = neutral.robot_hand.translation.vector - mapped;
-        let wrist_to_hand =
-            (neutral.chest_to_torso * neutral.operator_wrist.rotation).inverse() * neutral.robot_hand.rotation;
+        let wrist_to_hand = (neutral.chest_to_torso * neutral.operator_wrist.rotation).inverse()
+            * neutral.robot_hand.rotation;
         Ok(Calibration {
             operator_shoulder: neutral.operator_shoulder,
             robot_shoulder: neutral.robot_shoulder,
@@ -206,7 +211,9 @@ impl Calibration {
         check_rotation("chest to torso", &self.chest_to_torso)?;
         check_rotation("wrist to hand", &self.wrist_to_hand)?;
         if !(self.scale.is_finite() && self.scale > 0.0) {
-            return Err(RetargetError::InvalidCalibration("scale must be finite and positive"));
+            return Err(RetargetError::InvalidCalibration(
+                "scale must be finite and positive",
+            ));
         }
         self.workspace.validate()
     }
@@ -231,15 +238,22 @@ impl Retargeter {
     }
 
     /// The robot hand target (torso frame) for the operator's wrist pose (chest-tracker frame).
-    pub fn retarget(&self, wrist_in_chest: &Isometry3<f64>) -> Result<RetargetOutput, RetargetError> {
+    pub fn retarget(
+        &self,
+        wrist_in_chest: &Isometry3<f64>,
+    ) -> Result<RetargetOutput, RetargetError> {
         check_pose("operator wrist", wrist_in_chest)?;
         let calibration = &self.calibration;
         let mut position = calibration.robot_shoulder
             + calibration.chest_to_torso
-                * ((wrist_in_chest.translation.vector - calibration.operator_shoulder) * calibration.scale)
+                * ((wrist_in_chest.translation.vector - calibration.operator_shoulder)
+                    * calibration.scale)
             + calibration.position_offset;
-        let clamped = calibration.workspace.clamp(&calibration.robot_shoulder, &mut position);
-        let rotation = calibration.chest_to_torso * wrist_in_chest.rotation * calibration.wrist_to_hand;
+        let clamped = calibration
+            .workspace
+            .clamp(&calibration.robot_shoulder, &mut position);
+        let rotation =
+            calibration.chest_to_torso * wrist_in_chest.rotation * calibration.wrist_to_hand;
         Ok(RetargetOutput {
             target: Isometry3::from_parts(Translation3::from(position), rotation),
             clamped,

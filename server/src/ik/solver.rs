@@ -104,10 +104,14 @@ impl Default for SolverConfig {
 impl SolverConfig {
     pub(crate) fn validate(&self) -> Result<(), IkError> {
         if !self.loose.is_valid() || !self.tight.is_valid() {
-            return Err(IkError::InvalidConfig("tolerances must be finite and positive"));
+            return Err(IkError::InvalidConfig(
+                "tolerances must be finite and positive",
+            ));
         }
         if !(self.budget_us.is_finite() && self.budget_us > 0.0) {
-            return Err(IkError::InvalidConfig("budget_us must be finite and positive"));
+            return Err(IkError::InvalidConfig(
+                "budget_us must be finite and positive",
+            ));
         }
         if self.max_iterations == 0 {
             return Err(IkError::InvalidConfig("max_iterations must be positive"));
@@ -191,7 +195,13 @@ pub enum IkError {
 /// Checks a target pose: finite, and a rotation quaternion of unit norm (within 1e-6).
 pub fn check_target(target: &Isometry3<f64>) -> Result<(), IkError> {
     let coords = target.rotation.as_ref().coords;
-    if !target.translation.vector.iter().chain(coords.iter()).all(|value| value.is_finite()) {
+    if !target
+        .translation
+        .vector
+        .iter()
+        .chain(coords.iter())
+        .all(|value| value.is_finite())
+    {
         return Err(IkError::NonFiniteTarget);
     }
     let norm = coords.norm();
@@ -203,9 +213,16 @@ pub fn check_target(target: &Isometry3<f64>) -> Result<(), IkError> {
 
 /// Builds a target from a position and a quaternion `(x, y, z, w)`, rejecting non-finite
 /// values and quaternions whose norm differs from 1 by more than 1e-6 (then renormalising).
-pub fn target_from_parts(position: [f64; 3], quaternion_xyzw: [f64; 4]) -> Result<Isometry3<f64>, IkError> {
+pub fn target_from_parts(
+    position: [f64; 3],
+    quaternion_xyzw: [f64; 4],
+) -> Result<Isometry3<f64>, IkError> {
     let [qx, qy, qz, qw] = quaternion_xyzw;
-    if !position.iter().chain(quaternion_xyzw.iter()).all(|value| value.is_finite()) {
+    if !position
+        .iter()
+        .chain(quaternion_xyzw.iter())
+        .all(|value| value.is_finite())
+    {
         return Err(IkError::NonFiniteTarget);
     }
     let quaternion = nalgebra::Quaternion::new(qw, qx, qy, qz);
@@ -276,8 +293,9 @@ impl PoseError {
 
 /// Rotation vector (log map) of a rotation matrix, robust near π.
 fn rotation_log(rotation: &Matrix3<f64>) -> Vector3<f64> {
-    let quaternion =
-        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*rotation));
+    let quaternion = nalgebra::UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(*rotation),
+    );
     let mut coords = quaternion.as_ref().coords;
     if coords.w < 0.0 {
         coords = -coords;
@@ -337,6 +355,8 @@ impl Target {
 /// `dq = W Jᵀ (J W Jᵀ + λ I)⁻¹ e` with `W = diag(weights)`, and an active set on the box
 /// `[lower, upper]` (a joint on a bound whose step points outward is frozen and the step
 /// re-solved). `None` when the normal matrix cannot be factored.
+// The hot-path kernel takes its inputs by reference on purpose (no struct to build per call).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn constrained_step(
     jacobian: &Jacobian,
     error: &Vector6<f64>,
@@ -368,7 +388,8 @@ pub(crate) fn constrained_step(
             if !free[joint_idx] {
                 continue;
             }
-            let delta = weights[joint_idx] * jacobian.fixed_view::<6, 1>(0, joint_idx).dot(&multipliers);
+            let delta =
+                weights[joint_idx] * jacobian.fixed_view::<6, 1>(0, joint_idx).dot(&multipliers);
             let at_lower = q[joint_idx] <= lower[joint_idx] && delta < 0.0;
             let at_upper = q[joint_idx] >= upper[joint_idx] && delta > 0.0;
             if at_lower || at_upper {
@@ -417,8 +438,9 @@ impl Budget<'_> {
             return true;
         }
         if self.iterations >= self.min_iterations
-            && self.iterations % 4 == 0
-            && self.stopwatch.elapsed_us() - self.start_us >= self.budget_us {
+            && self.iterations.is_multiple_of(4)
+            && self.stopwatch.elapsed_us() - self.start_us >= self.budget_us
+        {
             self.timed_out = true;
             return true;
         }
@@ -465,7 +487,12 @@ pub(crate) struct Descent<'a> {
 
 impl Descent<'_> {
     /// Runs from `q` (already inside the box); on return `q` holds the last accepted point.
-    pub(crate) fn run(&self, q: &mut JointVector, budget: &mut Budget<'_>, candidates: &mut Candidates) -> DescentEnd {
+    pub(crate) fn run(
+        &self,
+        q: &mut JointVector,
+        budget: &mut Budget<'_>,
+        candidates: &mut Candidates,
+    ) -> DescentEnd {
         let n_joints = self.chain.dof();
         let mut jacobian = Jacobian::zeros();
         let mut trial_jacobian = Jacobian::zeros();
@@ -483,7 +510,8 @@ impl Descent<'_> {
             if budget.exhausted() {
                 return DescentEnd::OutOfBudget;
             }
-            if local_iterations >= self.max_local_iterations || idle >= self.patience || scale > 1e7 {
+            if local_iterations >= self.max_local_iterations || idle >= self.patience || scale > 1e7
+            {
                 return DescentEnd::Stalled;
             }
             budget.iterations += 1;
@@ -506,7 +534,9 @@ impl Descent<'_> {
             };
             let mut trial = *q + step;
             for joint_idx in 0..n_joints {
-                trial[joint_idx] = trial[joint_idx].max(self.lower[joint_idx]).min(self.upper[joint_idx]);
+                trial[joint_idx] = trial[joint_idx]
+                    .max(self.lower[joint_idx])
+                    .min(self.upper[joint_idx]);
             }
             let trial_frame = self.chain.fk_jacobian_frame(&trial, &mut trial_jacobian);
             let trial_error = self.target.error(&trial_frame);
@@ -564,7 +594,10 @@ pub(crate) fn nearest_solution(
             let (lower, upper) = if limits.is_bounded() {
                 (limits.lower, limits.upper)
             } else {
-                (seed_q[joint_idx] - std::f64::consts::PI, seed_q[joint_idx] + std::f64::consts::PI)
+                (
+                    seed_q[joint_idx] - std::f64::consts::PI,
+                    seed_q[joint_idx] + std::f64::consts::PI,
+                )
             };
             q[joint_idx] = rng.uniform(lower, upper);
         }
@@ -613,7 +646,9 @@ pub(crate) fn prepare_seed(
     }
     let mut clamped = false;
     for joint_idx in 0..chain.dof() {
-        let value = q[joint_idx].max(chain.lower()[joint_idx]).min(chain.upper()[joint_idx]);
+        let value = q[joint_idx]
+            .max(chain.lower()[joint_idx])
+            .min(chain.upper()[joint_idx]);
         if value != q[joint_idx] {
             clamped = true;
             q[joint_idx] = value;
@@ -695,7 +730,10 @@ impl Solver {
                         let (lower, upper) = if limits.is_bounded() {
                             (limits.lower, limits.upper)
                         } else {
-                            (seed_q[joint_idx] - std::f64::consts::PI, seed_q[joint_idx] + std::f64::consts::PI)
+                            (
+                                seed_q[joint_idx] - std::f64::consts::PI,
+                                seed_q[joint_idx] + std::f64::consts::PI,
+                            )
                         };
                         q[joint_idx] = rng.uniform(lower, upper);
                     }

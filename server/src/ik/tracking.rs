@@ -12,8 +12,8 @@ use nalgebra::{Isometry3, Matrix6};
 
 use super::model::{Chain, Jacobian, JointVector};
 use super::solver::{
-    Budget, Candidates, Descent, DescentEnd, IkError, Rng, SolveReport, SolverConfig, Stage, Stopwatch, Target,
-    check_target, prepare_seed,
+    Budget, Candidates, Descent, DescentEnd, IkError, Rng, SolveReport, SolverConfig, Stage,
+    Stopwatch, Target, check_target, prepare_seed,
 };
 
 /// Configuration of the tracking solver.
@@ -75,7 +75,11 @@ pub struct TrackingSolver {
     preferred: JointVector,
 }
 
-fn per_joint(chain: &Chain, values: &Option<Vec<f64>>, default: JointVector) -> Result<JointVector, IkError> {
+fn per_joint(
+    chain: &Chain,
+    values: &Option<Vec<f64>>,
+    default: JointVector,
+) -> Result<JointVector, IkError> {
     match values {
         None => Ok(default),
         Some(values) => chain.joint_vector(values).map_err(IkError::Seed),
@@ -89,7 +93,9 @@ impl TrackingSolver {
         let positive = |value: f64| value.is_finite() && value > 0.0;
         let non_negative = |value: f64| value.is_finite() && value >= 0.0;
         if !positive(config.max_jump) {
-            return Err(IkError::InvalidConfig("max_jump must be finite and positive"));
+            return Err(IkError::InvalidConfig(
+                "max_jump must be finite and positive",
+            ));
         }
         let gains = [
             config.posture_gain,
@@ -98,7 +104,9 @@ impl TrackingSolver {
             config.limit_slowdown,
         ];
         if !gains.iter().all(|gain| non_negative(*gain)) {
-            return Err(IkError::InvalidConfig("posture gains must be finite and non-negative"));
+            return Err(IkError::InvalidConfig(
+                "posture gains must be finite and non-negative",
+            ));
         }
         let mut default_weights = JointVector::zeros();
         for joint_idx in 0..chain.dof() {
@@ -106,7 +114,9 @@ impl TrackingSolver {
         }
         let weights = per_joint(&chain, &config.posture_weights, default_weights)?;
         if weights.iter().any(|weight| *weight < 0.0) {
-            return Err(IkError::InvalidConfig("posture weights must be non-negative"));
+            return Err(IkError::InvalidConfig(
+                "posture weights must be non-negative",
+            ));
         }
         let preferred = per_joint(&chain, &config.preferred_posture, chain.mid_limits())?;
         Ok(TrackingSolver {
@@ -138,7 +148,8 @@ impl TrackingSolver {
         let mut direction = JointVector::zeros();
         for (joint_idx, limits) in self.chain.limits().iter().enumerate() {
             if !limits.is_bounded() {
-                direction[joint_idx] = -2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx]);
+                direction[joint_idx] =
+                    -2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx]);
                 continue;
             }
             let half_range = 0.5 * (limits.upper - limits.lower);
@@ -147,8 +158,10 @@ impl TrackingSolver {
             }
             let mid = 0.5 * (limits.upper + limits.lower);
             let u = ((q[joint_idx] - mid) / half_range).clamp(-0.999, 0.999);
-            let barrier = self.config.limit_weight * 2.0 * u / ((1.0 - u * u) * (1.0 - u * u)) / half_range;
-            let pull = 2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx]) / (half_range * half_range);
+            let barrier =
+                self.config.limit_weight * 2.0 * u / ((1.0 - u * u) * (1.0 - u * u)) / half_range;
+            let pull = 2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx])
+                / (half_range * half_range);
             direction[joint_idx] = -(barrier + pull);
         }
         direction
@@ -166,7 +179,8 @@ impl TrackingSolver {
             if half_range <= 0.0 {
                 continue;
             }
-            let u = ((q[joint_idx] - 0.5 * (limits.upper + limits.lower)) / half_range).clamp(-0.999, 0.999);
+            let u = ((q[joint_idx] - 0.5 * (limits.upper + limits.lower)) / half_range)
+                .clamp(-0.999, 0.999);
             if u * step[joint_idx] > 0.0 {
                 let slope = 2.0 * u.abs() / ((1.0 - u * u) * (1.0 - u * u));
                 weights[joint_idx] = 1.0 / (1.0 + self.config.limit_slowdown * slope);
@@ -176,7 +190,12 @@ impl TrackingSolver {
     }
 
     /// One null-space posture step from `q`, clamped into the box.
-    fn posture_step(&self, q: &JointVector, lower: &JointVector, upper: &JointVector) -> JointVector {
+    fn posture_step(
+        &self,
+        q: &JointVector,
+        lower: &JointVector,
+        upper: &JointVector,
+    ) -> JointVector {
         let n_joints = self.chain.dof();
         let mut jacobian = Jacobian::zeros();
         self.chain.fk_jacobian_frame(q, &mut jacobian);
@@ -204,7 +223,13 @@ impl TrackingSolver {
     }
 
     /// Weights for this solve, from the direction of a plain damped step at the seed.
-    fn initial_weights(&self, target: &Target, q: &JointVector, lower: &JointVector, upper: &JointVector) -> JointVector {
+    fn initial_weights(
+        &self,
+        target: &Target,
+        q: &JointVector,
+        lower: &JointVector,
+        upper: &JointVector,
+    ) -> JointVector {
         let n_joints = self.chain.dof();
         let ones = super::solver::ones(n_joints);
         if self.config.limit_slowdown == 0.0 {
@@ -246,8 +271,10 @@ impl TrackingSolver {
         let mut lower = JointVector::zeros();
         let mut upper = JointVector::zeros();
         for joint_idx in 0..n_joints {
-            lower[joint_idx] = self.chain.lower()[joint_idx].max(seed_q[joint_idx] - self.config.max_jump);
-            upper[joint_idx] = self.chain.upper()[joint_idx].min(seed_q[joint_idx] + self.config.max_jump);
+            lower[joint_idx] =
+                self.chain.lower()[joint_idx].max(seed_q[joint_idx] - self.config.max_jump);
+            upper[joint_idx] =
+                self.chain.upper()[joint_idx].min(seed_q[joint_idx] + self.config.max_jump);
         }
         let target = Target::new(target);
         let solver_config = &self.config.solver;
@@ -318,15 +345,19 @@ impl TrackingSolver {
             );
             if let Some(solution) = found {
                 for joint_idx in 0..n_joints {
-                    result[joint_idx] = solution[joint_idx].max(lower[joint_idx]).min(upper[joint_idx]);
+                    result[joint_idx] = solution[joint_idx]
+                        .max(lower[joint_idx])
+                        .min(upper[joint_idx]);
                 }
                 error = target.error(&self.chain.fk_frame(&result));
             }
         }
         let jump_limited = stage != Stage::Tight
             && (0..n_joints).any(|joint_idx| {
-                let on_lower = result[joint_idx] <= lower[joint_idx] && lower[joint_idx] > self.chain.lower()[joint_idx];
-                let on_upper = result[joint_idx] >= upper[joint_idx] && upper[joint_idx] < self.chain.upper()[joint_idx];
+                let on_lower = result[joint_idx] <= lower[joint_idx]
+                    && lower[joint_idx] > self.chain.lower()[joint_idx];
+                let on_upper = result[joint_idx] >= upper[joint_idx]
+                    && upper[joint_idx] < self.chain.upper()[joint_idx];
                 on_lower || on_upper
             });
         out.copy_from_slice(&result.as_slice()[..n_joints]);

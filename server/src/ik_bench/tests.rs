@@ -16,11 +16,26 @@ fn check_parse_error(text: &str, expected: expect_test::Expect) {
 
 #[test]
 fn bad_target_rows_give_clear_errors() {
-    check_parse_error("0,0,0,0,0,0,1,0\n", expect!["line 1: expected 9 values (x,y,z,qx,qy,qz,qw and 2 seed values), got 8"]);
-    check_parse_error("0,0,0,0,0,0,1,0,0\n0,0,x,0,0,0,1,0,0\n", expect!["line 2, column 3: `x` is not a number: invalid float literal"]);
-    check_parse_error("0,0,0,0,0,0,2,0,0\n", expect!["line 1: target quaternion is not unit length (norm 2)"]);
-    check_parse_error("NaN,0,0,0,0,0,1,0,0\n", expect!["line 1: target pose is not finite"]);
-    check_parse_error("0,0,0,0,0,0,1,0,inf\n", expect!["line 1: seed value 2 is not finite"]);
+    check_parse_error(
+        "0,0,0,0,0,0,1,0\n",
+        expect!["line 1: expected 9 values (x,y,z,qx,qy,qz,qw and 2 seed values), got 8"],
+    );
+    check_parse_error(
+        "0,0,0,0,0,0,1,0,0\n0,0,x,0,0,0,1,0,0\n",
+        expect!["line 2, column 3: `x` is not a number: invalid float literal"],
+    );
+    check_parse_error(
+        "0,0,0,0,0,0,2,0,0\n",
+        expect!["line 1: target quaternion is not unit length (norm 2)"],
+    );
+    check_parse_error(
+        "NaN,0,0,0,0,0,1,0,0\n",
+        expect!["line 1: target pose is not finite"],
+    );
+    check_parse_error(
+        "0,0,0,0,0,0,1,0,inf\n",
+        expect!["line 1: seed value 2 is not finite"],
+    );
     check_parse_error("\n", expect!["no target rows"]);
 }
 
@@ -28,7 +43,11 @@ fn bad_target_rows_give_clear_errors() {
 fn generated_targets_are_fk_of_samples_within_limits() {
     let chain = chain();
     for (q, seed) in generate_samples(&chain, 50, 1, true) {
-        assert!(q.iter().zip(chain.limits()).all(|(value, limits)| limits.contains(*value)));
+        assert!(
+            q.iter()
+                .zip(chain.limits())
+                .all(|(value, limits)| limits.contains(*value))
+        );
         assert_eq!(seed.len(), 7);
         assert!(verify(&chain, &chain.fk(&q).unwrap(), &q, 1e-9));
     }
@@ -83,7 +102,10 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
         }
         let text = std::fs::read_to_string(&results).unwrap();
         assert_eq!(text.lines().count(), 20);
-        assert!(text.lines().all(|line| line.starts_with("1,") && line.split(',').count() == 10));
+        assert!(
+            text.lines()
+                .all(|line| line.starts_with("1,") && line.split(',').count() == 10)
+        );
     }
     args.base = "nope".into();
     expect!["cannot build chain nope -> R_hand_palm_link: unknown link `nope`"]

@@ -35,9 +35,21 @@ fn planar_fk_matches_hand_computation() {
     let chain = Chain::from_urdf_str(PLANAR, "base", "tip").unwrap();
     check_position(&chain, &[0.0, 0.0, 0.0], [1.5, 0.0, 0.5]);
     // Elbow up at 90°, forearm back to horizontal: (0 + 0.5, 1, 0.5).
-    check_position(&chain, &[std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0], [0.5, 1.0, 0.5]);
+    check_position(
+        &chain,
+        &[
+            std::f64::consts::FRAC_PI_2,
+            -std::f64::consts::FRAC_PI_2,
+            0.0,
+        ],
+        [0.5, 1.0, 0.5],
+    );
     // The prismatic joint extends along the forearm.
-    check_position(&chain, &[std::f64::consts::FRAC_PI_2, 0.0, 0.2], [0.0, 1.7, 0.5]);
+    check_position(
+        &chain,
+        &[std::f64::consts::FRAC_PI_2, 0.0, 0.2],
+        [0.0, 1.7, 0.5],
+    );
     let pose = chain.fk(&[0.3, 0.4, 0.0]).unwrap();
     assert!((pose.rotation.angle() - 0.7).abs() < 1e-12);
 }
@@ -47,11 +59,27 @@ fn open_arms_zero_pose_matches_reference_positions() {
     // Reference values from kinematics.md §5 (yourdfpy), 0.1 mm precision.
     let model = RobotModel::from_urdf_str(OPEN_ARMS).unwrap();
     let zeros = [0.0; 9];
-    check_position(&model.chain("base_link", "R_hand_palm_link").unwrap(), &zeros, [0.0168, -0.1655, 0.7277]);
-    check_position(&model.chain("base_link", "R_wrist_center").unwrap(), &zeros, [0.0058, -0.1728, 0.8064]);
-    check_position(&model.chain("base_link", "L_wrist_center").unwrap(), &zeros, [0.0058, 0.1728, 0.8064]);
+    check_position(
+        &model.chain("base_link", "R_hand_palm_link").unwrap(),
+        &zeros,
+        [0.0168, -0.1655, 0.7277],
+    );
+    check_position(
+        &model.chain("base_link", "R_wrist_center").unwrap(),
+        &zeros,
+        [0.0058, -0.1728, 0.8064],
+    );
+    check_position(
+        &model.chain("base_link", "L_wrist_center").unwrap(),
+        &zeros,
+        [0.0058, 0.1728, 0.8064],
+    );
     // Through the index mimic joints (girdle 2 + arm 7 + index proximal 1 = 10 DoF).
-    check_position(&model.chain("base_link", "R_middle_tip").unwrap(), &[0.0; 10], [0.0125, -0.1628, 0.6356]);
+    check_position(
+        &model.chain("base_link", "R_middle_tip").unwrap(),
+        &[0.0; 10],
+        [0.0125, -0.1628, 0.6356],
+    );
 }
 
 #[test]
@@ -69,18 +97,33 @@ fn right_arm_chain_has_the_seven_arm_joints() {
         ]
     "#]]
     .assert_debug_eq(&chain.joint_names());
-    assert_eq!(chain.limits()[3], JointLimits { lower: 0.0, upper: 2.216568 });
+    assert_eq!(
+        chain.limits()[3],
+        JointLimits {
+            lower: 0.0,
+            upper: 2.216568
+        }
+    );
     assert!(chain.mimic_relations().is_empty());
 }
 
 /// Independent FK: walks the URDF joints with nalgebra isometries, mimic values from the
 /// relations.
-fn reference_fk(urdf: &str, base: &str, tip: &str, values: &HashMap<String, f64>) -> Isometry3<f64> {
+fn reference_fk(
+    urdf: &str,
+    base: &str,
+    tip: &str,
+    values: &HashMap<String, f64>,
+) -> Isometry3<f64> {
     let robot = urdf_rs::read_from_string(urdf).unwrap();
     let mut link = tip.to_owned();
     let mut transforms = Vec::new();
     while link != base {
-        let joint = robot.joints.iter().find(|joint| joint.child.link == link).unwrap();
+        let joint = robot
+            .joints
+            .iter()
+            .find(|joint| joint.child.link == link)
+            .unwrap();
         let [x, y, z] = joint.origin.xyz.0;
         let [roll, pitch, yaw] = joint.origin.rpy.0;
         let origin = Isometry3::from_parts(
@@ -90,19 +133,32 @@ fn reference_fk(urdf: &str, base: &str, tip: &str, values: &HashMap<String, f64>
         let value = values.get(&joint.name).copied().unwrap_or(0.0);
         let axis = nalgebra::Unit::new_normalize(Vector3::from(joint.axis.xyz.0));
         let motion = match joint.joint_type {
-            urdf_rs::JointType::Prismatic => Isometry3::translation(axis.x * value, axis.y * value, axis.z * value),
+            urdf_rs::JointType::Prismatic => {
+                Isometry3::translation(axis.x * value, axis.y * value, axis.z * value)
+            }
             urdf_rs::JointType::Fixed => Isometry3::identity(),
-            _ => Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, value)),
+            _ => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&axis, value),
+            ),
         };
         transforms.push(origin * motion);
         link = joint.parent.link.clone();
     }
-    transforms.iter().rev().fold(Isometry3::identity(), |acc, transform| acc * transform)
+    transforms
+        .iter()
+        .rev()
+        .fold(Isometry3::identity(), |acc, transform| acc * transform)
 }
 
 fn check_against_reference(urdf: &str, base: &str, tip: &str, q: &[f64]) {
     let chain = Chain::from_urdf_str(urdf, base, tip).unwrap();
-    let mut values: HashMap<String, f64> = chain.joint_names().iter().cloned().zip(q.iter().copied()).collect();
+    let mut values: HashMap<String, f64> = chain
+        .joint_names()
+        .iter()
+        .cloned()
+        .zip(q.iter().copied())
+        .collect();
     for mimic in chain.mimic_relations() {
         values.insert(mimic.joint.clone(), mimic.value(values[&mimic.master]));
     }
@@ -133,14 +189,34 @@ fn fingertip_chain_through_mimic_joints_matches_reference() {
         ]
     "#]]
     .assert_debug_eq(&chain.mimic_relations());
-    check_against_reference(OPEN_ARMS, "R_clavicle_link", "R_index_tip", &[0.3, 0.5, -0.2, 1.0, 0.4, 0.1, -0.2, 0.9]);
-    check_against_reference(OPEN_ARMS, "R_clavicle_link", "R_thumb_tip", &[0.3, 0.5, -0.2, 1.0, 0.4, 0.1, -0.2, 0.9, 0.7]);
+    check_against_reference(
+        OPEN_ARMS,
+        "R_clavicle_link",
+        "R_index_tip",
+        &[0.3, 0.5, -0.2, 1.0, 0.4, 0.1, -0.2, 0.9],
+    );
+    check_against_reference(
+        OPEN_ARMS,
+        "R_clavicle_link",
+        "R_thumb_tip",
+        &[0.3, 0.5, -0.2, 1.0, 0.4, 0.1, -0.2, 0.9, 0.7],
+    );
 }
 
 #[test]
 fn generic_arms_match_reference() {
-    check_against_reference(IIWA, "world", "tool0", &[0.1, -0.5, 0.7, 1.2, -0.3, 0.9, 2.0]);
-    check_against_reference(UR5, "base_link", "ee_link", &[0.1, -1.5, 0.7, 1.2, -0.3, 0.9]);
+    check_against_reference(
+        IIWA,
+        "world",
+        "tool0",
+        &[0.1, -0.5, 0.7, 1.2, -0.3, 0.9, 2.0],
+    );
+    check_against_reference(
+        UR5,
+        "base_link",
+        "ee_link",
+        &[0.1, -1.5, 0.7, 1.2, -0.3, 0.9],
+    );
     check_against_reference(PLANAR, "base", "tip", &[0.4, -0.2, 0.1]);
 }
 
@@ -149,7 +225,10 @@ fn robot_lists_all_mimic_relations() {
     let model = RobotModel::from_urdf_str(OPEN_ARMS).unwrap();
     let relations = model.mimic_relations();
     assert_eq!(relations.len(), 20);
-    let thumb = relations.iter().find(|relation| relation.joint == "R_thumb_distal_joint").unwrap();
+    let thumb = relations
+        .iter()
+        .find(|relation| relation.joint == "R_thumb_distal_joint")
+        .unwrap();
     assert_eq!(thumb.master, "R_thumb_proximal_joint");
     assert!((thumb.value(0.5) - 0.7285).abs() < 1e-12);
 }
@@ -157,8 +236,20 @@ fn robot_lists_all_mimic_relations() {
 #[test]
 fn soft_limits_narrow_hard_limits() {
     let chain = Chain::from_urdf_str(IIWA, "world", "tool0").unwrap();
-    assert_eq!(chain.limits()[0], JointLimits { lower: -2.93215, upper: 2.93215 });
-    assert_eq!(chain.limits()[1], JointLimits { lower: -2.094395, upper: 2.094395 });
+    assert_eq!(
+        chain.limits()[0],
+        JointLimits {
+            lower: -2.93215,
+            upper: 2.93215
+        }
+    );
+    assert_eq!(
+        chain.limits()[1],
+        JointLimits {
+            lower: -2.094395,
+            upper: 2.094395
+        }
+    );
 }
 
 fn check_jacobian(chain: &Chain, q: &[f64]) {
@@ -172,8 +263,14 @@ fn check_jacobian(chain: &Chain, q: &[f64]) {
         let linear = (moved.translation.vector - pose.translation.vector) / h;
         let angular = (moved.rotation * pose.rotation.inverse()).scaled_axis() / h;
         for row in 0..3 {
-            assert!((jacobian[(row, joint_idx)] - linear[row]).abs() < 1e-5, "linear {row},{joint_idx}");
-            assert!((jacobian[(row + 3, joint_idx)] - angular[row]).abs() < 1e-5, "angular {row},{joint_idx}");
+            assert!(
+                (jacobian[(row, joint_idx)] - linear[row]).abs() < 1e-5,
+                "linear {row},{joint_idx}"
+            );
+            assert!(
+                (jacobian[(row + 3, joint_idx)] - angular[row]).abs() < 1e-5,
+                "angular {row},{joint_idx}"
+            );
         }
     }
     for joint_idx in chain.dof()..MAX_DOF {
@@ -189,7 +286,10 @@ fn jacobian_matches_finite_differences() {
     check_jacobian(&finger, &[0.3, 0.5, -0.2, 1.0, 0.4, 0.1, -0.2, 0.6]);
     let planar = Chain::from_urdf_str(PLANAR, "base", "tip").unwrap();
     check_jacobian(&planar, &[0.3, 0.5, 0.1]);
-    check_jacobian(&Chain::from_urdf_str(UR5, "base_link", "ee_link").unwrap(), &[0.1, -1.5, 0.7, 1.2, -0.3, 0.9]);
+    check_jacobian(
+        &Chain::from_urdf_str(UR5, "base_link", "ee_link").unwrap(),
+        &[0.1, -1.5, 0.7, 1.2, -0.3, 0.9],
+    );
 }
 
 fn check_error(result: Result<Chain, ModelError>, expected: expect_test::Expect) {
@@ -198,10 +298,15 @@ fn check_error(result: Result<Chain, ModelError>, expected: expect_test::Expect)
 
 #[test]
 fn bad_chains_give_clear_errors() {
-    check_error(Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand"), expect!["unknown link `R_hand`"]);
+    check_error(
+        Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand"),
+        expect!["unknown link `R_hand`"],
+    );
     check_error(
         Chain::from_urdf_str(OPEN_ARMS, "R_hand_palm_link", "R_clavicle_link"),
-        expect!["link `R_clavicle_link` is not below link `R_hand_palm_link` in the kinematic tree"],
+        expect![
+            "link `R_clavicle_link` is not below link `R_hand_palm_link` in the kinematic tree"
+        ],
     );
     check_error(
         Chain::from_urdf_str(OPEN_ARMS, "R_wrist_pitch_link", "R_hand_palm_link"),
@@ -209,18 +314,31 @@ fn bad_chains_give_clear_errors() {
     );
     check_error(
         Chain::from_urdf_str(OPEN_ARMS, "R_index_proximal_link", "R_index_tip"),
-        expect!["mimic joint `R_index_intermediate_joint` follows `R_index_proximal_joint`, which is not a movable joint of this chain"],
+        expect![
+            "mimic joint `R_index_intermediate_joint` follows `R_index_proximal_joint`, which is not a movable joint of this chain"
+        ],
     );
-    assert!(matches!(Chain::from_urdf_str("<robot", "a", "b"), Err(ModelError::Parse(_))));
+    assert!(matches!(
+        Chain::from_urdf_str("<robot", "a", "b"),
+        Err(ModelError::Parse(_))
+    ));
     let zero_axis = PLANAR.replace("0 0 2", "0 0 0");
-    check_error(Chain::from_urdf_str(&zero_axis, "base", "tip"), expect!["joint `j2` has an invalid axis"]);
+    check_error(
+        Chain::from_urdf_str(&zero_axis, "base", "tip"),
+        expect!["joint `j2` has an invalid axis"],
+    );
     let inverted = PLANAR.replace(r#"lower="0" upper="0.2""#, r#"lower="0.3" upper="0.2""#);
-    check_error(Chain::from_urdf_str(&inverted, "base", "tip"), expect!["joint `slide` has invalid limits [0.3, 0.2]"]);
+    check_error(
+        Chain::from_urdf_str(&inverted, "base", "tip"),
+        expect!["joint `slide` has invalid limits [0.3, 0.2]"],
+    );
 }
 
 #[test]
 fn bad_joint_vectors_give_clear_errors() {
     let chain = Chain::from_urdf_str(PLANAR, "base", "tip").unwrap();
-    expect!["expected 3 joint values, got 2"].assert_eq(&chain.fk(&[0.0, 0.0]).unwrap_err().to_string());
-    expect!["joint value 1 is not finite"].assert_eq(&chain.fk(&[0.0, f64::NAN, 0.0]).unwrap_err().to_string());
+    expect!["expected 3 joint values, got 2"]
+        .assert_eq(&chain.fk(&[0.0, 0.0]).unwrap_err().to_string());
+    expect!["joint value 1 is not finite"]
+        .assert_eq(&chain.fk(&[0.0, f64::NAN, 0.0]).unwrap_err().to_string());
 }

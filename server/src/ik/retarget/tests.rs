@@ -15,7 +15,11 @@ fn neutral() -> NeutralPose {
         operator_arm_length_m: 0.55,
         robot_hand: Isometry3::from_parts(
             Translation3::new(0.0168, -0.1655, 0.7277 - 1.2914),
-            UnitQuaternion::from_euler_angles(0.0, 1.5707963, -1.5707963),
+            UnitQuaternion::from_euler_angles(
+                0.0,
+                std::f64::consts::FRAC_PI_2,
+                -std::f64::consts::FRAC_PI_2,
+            ),
         ),
         robot_shoulder: Vector3::new(0.0, -0.1728, 0.0),
         robot_arm_length_m: 0.485,
@@ -35,17 +39,28 @@ fn retargeter(neutral: &NeutralPose) -> Retargeter {
 #[test]
 fn neutral_wrist_maps_onto_neutral_hand() {
     let neutral = neutral();
-    let output = retargeter(&neutral).retarget(&neutral.operator_wrist).unwrap();
+    let output = retargeter(&neutral)
+        .retarget(&neutral.operator_wrist)
+        .unwrap();
     assert!(!output.clamped);
-    assert!((output.target.translation.vector - neutral.robot_hand.translation.vector).norm() < 1e-12);
-    assert!(output.target.rotation.angle_to(&neutral.robot_hand.rotation) < 1e-9);
+    assert!(
+        (output.target.translation.vector - neutral.robot_hand.translation.vector).norm() < 1e-12
+    );
+    assert!(
+        output
+            .target
+            .rotation
+            .angle_to(&neutral.robot_hand.rotation)
+            < 1e-9
+    );
 }
 
 #[test]
 fn motion_is_scaled_and_rotated_into_torso_axes() {
     let mut neutral = neutral();
     // The chest tracker is yawed 90° relative to the torso.
-    neutral.chest_to_torso = UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+    neutral.chest_to_torso =
+        UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2);
     let retargeter = retargeter(&neutral);
     let scale = 0.485 / 0.55;
     let mut moved = neutral.operator_wrist;
@@ -53,7 +68,10 @@ fn motion_is_scaled_and_rotated_into_torso_axes() {
     let output = retargeter.retarget(&moved).unwrap();
     let base = retargeter.retarget(&neutral.operator_wrist).unwrap();
     let delta = output.target.translation.vector - base.target.translation.vector;
-    assert!((delta - Vector3::new(0.0, 0.1 * scale, 0.0)).norm() < 1e-12, "{delta:?}");
+    assert!(
+        (delta - Vector3::new(0.0, 0.1 * scale, 0.0)).norm() < 1e-12,
+        "{delta:?}"
+    );
     // A wrist rotation about the chest x axis becomes a hand rotation about the torso y axis.
     let turn = UnitQuaternion::from_euler_angles(0.2, 0.0, 0.0);
     let mut turned = neutral.operator_wrist;
@@ -64,7 +82,11 @@ fn motion_is_scaled_and_rotated_into_torso_axes() {
     assert!(relative.angle_to(&expected) < 1e-9);
 }
 
-fn check_clamp(offset: Vector3<f64>, bounds: Option<(Vector3<f64>, Vector3<f64>)>, expected_distance: Option<f64>) {
+fn check_clamp(
+    offset: Vector3<f64>,
+    bounds: Option<(Vector3<f64>, Vector3<f64>)>,
+    expected_distance: Option<f64>,
+) {
     let mut neutral = neutral();
     neutral.workspace.bounds = bounds;
     let retargeter = retargeter(&neutral);
@@ -107,7 +129,8 @@ fn bad_inputs_give_clear_errors() {
     let neutral = neutral();
     let retargeter = retargeter(&neutral);
     let nan = Isometry3::translation(f64::NAN, 0.0, 0.0);
-    expect!["operator wrist pose is not finite"].assert_eq(&retargeter.retarget(&nan).unwrap_err().to_string());
+    expect!["operator wrist pose is not finite"]
+        .assert_eq(&retargeter.retarget(&nan).unwrap_err().to_string());
     let stretched = Isometry3::from_parts(
         Translation3::identity(),
         UnitQuaternion::new_unchecked(Quaternion::new(0.5, 0.0, 0.0, 0.0)),

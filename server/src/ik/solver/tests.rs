@@ -33,7 +33,10 @@ fn check_claims(chain: &Chain, target: &Isometry3<f64>, q: &[f64], report: &Solv
     }
     if report.stage == Stage::Tight {
         let error = pose_error_target_frame(target, &chain.fk(q).unwrap());
-        assert!(error.iter().all(|component| component.abs() <= eps), "{error:?}");
+        assert!(
+            error.iter().all(|component| component.abs() <= eps),
+            "{error:?}"
+        );
     }
 }
 
@@ -58,7 +61,12 @@ fn solves_random_reachable_targets_on_three_arms() {
     // Not a benchmark (see benches/ik.rs); a deterministic sanity check with the iteration cap.
     assert!(solve_rate(open_arms_right(), 300) >= 0.99);
     assert!(solve_rate(Chain::from_urdf_str(IIWA, "world", "tool0").unwrap(), 300) >= 0.99);
-    assert!(solve_rate(Chain::from_urdf_str(UR5, "base_link", "ee_link").unwrap(), 300) >= 0.99);
+    assert!(
+        solve_rate(
+            Chain::from_urdf_str(UR5, "base_link", "ee_link").unwrap(),
+            300
+        ) >= 0.99
+    );
 }
 
 proptest! {
@@ -103,10 +111,19 @@ fn solves_are_deterministic() {
 #[test]
 fn unreachable_target_returns_best_effort_within_limits() {
     let chain = open_arms_right();
-    let solver = Solver::new(chain.clone(), SolverConfig { max_iterations: 3000, ..SolverConfig::default() }).unwrap();
+    let solver = Solver::new(
+        chain.clone(),
+        SolverConfig {
+            max_iterations: 3000,
+            ..SolverConfig::default()
+        },
+    )
+    .unwrap();
     let target = Isometry3::translation(2.0, 0.0, 0.0);
     let mut out = vec![0.0; 7];
-    let report = solver.solve(&target, &mid(&chain), &mut out, &NoClock).unwrap();
+    let report = solver
+        .solve(&target, &mid(&chain), &mut out, &NoClock)
+        .unwrap();
     assert_eq!(report.stage, Stage::None);
     assert!(report.position_error_m > 1.0);
     assert_eq!(report.iterations, 3000);
@@ -152,7 +169,14 @@ fn time_budget_stops_the_solve_after_the_minimum_iterations() {
     let solver = Solver::new(chain.clone(), SolverConfig::default()).unwrap();
     let mut out = vec![0.0; 7];
     let clock = FastClock(std::cell::Cell::new(0.0));
-    let report = solver.solve(&Isometry3::translation(2.0, 0.0, 0.0), &mid(&chain), &mut out, &clock).unwrap();
+    let report = solver
+        .solve(
+            &Isometry3::translation(2.0, 0.0, 0.0),
+            &mid(&chain),
+            &mut out,
+            &clock,
+        )
+        .unwrap();
     assert!(report.timed_out);
     assert!(report.iterations <= SolverConfig::default().min_iterations + 4);
 }
@@ -163,12 +187,24 @@ fn seed_outside_limits_is_clamped_and_flagged() {
     let solver = Solver::new(chain.clone(), SolverConfig::default()).unwrap();
     let target = chain.fk(&mid(&chain)).unwrap();
     let mut out = vec![0.0; 7];
-    let report = solver.solve(&target, &[9.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0], &mut out, &NoClock).unwrap();
+    let report = solver
+        .solve(
+            &target,
+            &[9.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0],
+            &mut out,
+            &NoClock,
+        )
+        .unwrap();
     assert!(report.seed_clamped);
     assert_eq!(report.stage, Stage::Tight);
 }
 
-fn check_solve_error(target: Isometry3<f64>, seed: &[f64], out_len: usize, expected: expect_test::Expect) {
+fn check_solve_error(
+    target: Isometry3<f64>,
+    seed: &[f64],
+    out_len: usize,
+    expected: expect_test::Expect,
+) {
     let solver = Solver::new(open_arms_right(), SolverConfig::default()).unwrap();
     let mut out = vec![0.0; out_len];
     let error = solver.solve(&target, seed, &mut out, &NoClock).unwrap_err();
@@ -178,20 +214,54 @@ fn check_solve_error(target: Isometry3<f64>, seed: &[f64], out_len: usize, expec
 #[test]
 fn bad_inputs_give_clear_errors() {
     let seed = [0.0; 7];
-    check_solve_error(Isometry3::translation(f64::NAN, 0.0, 0.0), &seed, 7, expect!["target pose is not finite"]);
+    check_solve_error(
+        Isometry3::translation(f64::NAN, 0.0, 0.0),
+        &seed,
+        7,
+        expect!["target pose is not finite"],
+    );
     let stretched = Isometry3::from_parts(
         nalgebra::Translation3::identity(),
         nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(2.0, 0.0, 0.0, 0.0)),
     );
-    check_solve_error(stretched, &seed, 7, expect!["target quaternion is not unit length (norm 2)"]);
-    check_solve_error(Isometry3::identity(), &[0.0; 6], 7, expect!["invalid seed: expected 7 joint values, got 6"]);
-    check_solve_error(Isometry3::identity(), &seed, 5, expect!["output has 5 values, the chain has 7 joints"]);
+    check_solve_error(
+        stretched,
+        &seed,
+        7,
+        expect!["target quaternion is not unit length (norm 2)"],
+    );
+    check_solve_error(
+        Isometry3::identity(),
+        &[0.0; 6],
+        7,
+        expect!["invalid seed: expected 7 joint values, got 6"],
+    );
+    check_solve_error(
+        Isometry3::identity(),
+        &seed,
+        5,
+        expect!["output has 5 values, the chain has 7 joints"],
+    );
     let mut nan_seed = seed;
     nan_seed[2] = f64::NAN;
-    check_solve_error(Isometry3::identity(), &nan_seed, 7, expect!["invalid seed: joint value 2 is not finite"]);
-    expect!["target quaternion is not unit length (norm 1.4142135623730951)"]
-        .assert_eq(&target_from_parts([0.0; 3], [1.0, 0.0, 0.0, 1.0]).unwrap_err().to_string());
-    let bad_config = SolverConfig { budget_us: -1.0, ..SolverConfig::default() };
-    expect!["invalid solver configuration: budget_us must be finite and positive"]
-        .assert_eq(&Solver::new(open_arms_right(), bad_config).unwrap_err().to_string());
+    check_solve_error(
+        Isometry3::identity(),
+        &nan_seed,
+        7,
+        expect!["invalid seed: joint value 2 is not finite"],
+    );
+    expect!["target quaternion is not unit length (norm 1.4142135623730951)"].assert_eq(
+        &target_from_parts([0.0; 3], [1.0, 0.0, 0.0, 1.0])
+            .unwrap_err()
+            .to_string(),
+    );
+    let bad_config = SolverConfig {
+        budget_us: -1.0,
+        ..SolverConfig::default()
+    };
+    expect!["invalid solver configuration: budget_us must be finite and positive"].assert_eq(
+        &Solver::new(open_arms_right(), bad_config)
+            .unwrap_err()
+            .to_string(),
+    );
 }

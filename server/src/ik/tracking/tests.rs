@@ -12,11 +12,17 @@ fn right_arm() -> Chain {
 }
 
 fn unit_to_q(chain: &Chain, unit: &[f64]) -> Vec<f64> {
-    unit.iter().zip(chain.limits()).map(|(u, l)| l.lower + u * (l.upper - l.lower)).collect()
+    unit.iter()
+        .zip(chain.limits())
+        .map(|(u, l)| l.lower + u * (l.upper - l.lower))
+        .collect()
 }
 
 fn max_jump(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 proptest! {
@@ -78,7 +84,10 @@ fn unreachable_step_is_flagged_and_limited() {
     let mid = chain.mid_limits();
     let current: Vec<f64> = (0..7).map(|joint_idx| mid[joint_idx]).collect();
     // Without recovery the output is the best configuration inside the jump box.
-    let config = TrackingConfig { recovery_attempts: 0, ..TrackingConfig::default() };
+    let config = TrackingConfig {
+        recovery_attempts: 0,
+        ..TrackingConfig::default()
+    };
     let solver = TrackingSolver::new(chain.clone(), config).unwrap();
     // A reachable pose far from the current one: not reachable within one 0.1 rad step.
     let far = unit_to_q(&chain, &[0.9, 0.1, 0.9, 0.1, 0.9, 0.1, 0.9]);
@@ -119,19 +128,36 @@ fn recovery_steps_towards_a_solution_at_the_jump_limit() {
 #[test]
 fn bad_inputs_give_clear_errors() {
     let chain = right_arm();
-    let bad = TrackingConfig { max_jump: 0.0, ..TrackingConfig::default() };
-    expect!["invalid solver configuration: max_jump must be finite and positive"]
-        .assert_eq(&TrackingSolver::new(chain.clone(), bad).unwrap_err().to_string());
-    let short = TrackingConfig { posture_weights: Some(vec![1.0; 3]), ..TrackingConfig::default() };
-    expect!["invalid seed: expected 7 joint values, got 3"]
-        .assert_eq(&TrackingSolver::new(chain.clone(), short).unwrap_err().to_string());
+    let bad = TrackingConfig {
+        max_jump: 0.0,
+        ..TrackingConfig::default()
+    };
+    expect!["invalid solver configuration: max_jump must be finite and positive"].assert_eq(
+        &TrackingSolver::new(chain.clone(), bad)
+            .unwrap_err()
+            .to_string(),
+    );
+    let short = TrackingConfig {
+        posture_weights: Some(vec![1.0; 3]),
+        ..TrackingConfig::default()
+    };
+    expect!["invalid seed: expected 7 joint values, got 3"].assert_eq(
+        &TrackingSolver::new(chain.clone(), short)
+            .unwrap_err()
+            .to_string(),
+    );
     let mut solver = TrackingSolver::new(chain, TrackingConfig::default()).unwrap();
     assert!(solver.set_preferred_posture(&[0.0; 7]).is_ok());
     assert!(solver.set_preferred_posture(&[0.0; 8]).is_err());
     let mut out = vec![0.0; 7];
     expect!["target pose is not finite"].assert_eq(
         &solver
-            .solve(&Isometry3::translation(0.0, f64::INFINITY, 0.0), &[0.0; 7], &mut out, &NoClock)
+            .solve(
+                &Isometry3::translation(0.0, f64::INFINITY, 0.0),
+                &[0.0; 7],
+                &mut out,
+                &NoClock,
+            )
             .unwrap_err()
             .to_string(),
     );
