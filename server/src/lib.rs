@@ -5,6 +5,7 @@
 //! [`maestro`], through [`transmission`]) → telemetry back out through [`transport`].
 //! Without hardware, [`sim`] provides byte-exact emulators of the buses.
 
+pub mod app;
 pub mod base;
 pub mod clock;
 pub mod config;

@@ -118,6 +118,30 @@ pub struct BusReport {
     pub write_latency: LatencyWindow,
 }
 
+/// Reads bus statistics without touching the control thread.
+#[derive(Clone)]
+pub struct BusReportsHandle {
+    buses: Vec<(String, Arc<Shared>)>,
+}
+
+impl BusReportsHandle {
+    /// Per-bus statistics.
+    pub fn reports(&self) -> Vec<BusReport> {
+        self.buses
+            .iter()
+            .filter_map(|(name, shared)| {
+                shared.exchange.lock().ok().map(|exchange| BusReport {
+                    name: name.clone(),
+                    stats: exchange.stats.clone(),
+                    errors: exchange.errors,
+                    cycle_hz: exchange.cycle_hz,
+                    write_latency: exchange.write_latency.clone(),
+                })
+            })
+            .collect()
+    }
+}
+
 struct BusWorker {
     name: String,
     shared: Arc<Shared>,
@@ -519,20 +543,9 @@ impl RobotHardware {
         }
     }
 
-    /// Per-bus statistics.
-    pub fn bus_reports(&self) -> Vec<BusReport> {
-        self.buses
-            .iter()
-            .filter_map(|bus| {
-                bus.shared.exchange.lock().ok().map(|exchange| BusReport {
-                    name: bus.name.clone(),
-                    stats: exchange.stats.clone(),
-                    errors: exchange.errors,
-                    cycle_hz: exchange.cycle_hz,
-                    write_latency: exchange.write_latency.clone(),
-                })
-            })
-            .collect()
+    /// A handle that reads per-bus statistics from another thread.
+    pub fn reports_handle(&self) -> BusReportsHandle {
+        BusReportsHandle { buses: self.buses.iter().map(|bus| (bus.name.clone(), bus.shared.clone())).collect() }
     }
 
     /// Stops every worker; each leaves its devices safe (torque off, pulses off).

@@ -1,7 +1,8 @@
 //! The one home of configuration: `config/robot.toml` (plus the files it names) and flags.
 //!
-//! Loading has two stages: [`RawRobotConfig`] is deserialized and validated without touching any
-//! device or network; [`RobotConfig::resolve`] then builds typed settings (key space, paths).
+//! Loading has two stages: the raw TOML is deserialized and validated without touching any
+//! device or network ([`robot::RobotConfig::load`]); devices are opened later from the resolved
+//! settings ([`crate::hardware`], [`crate::robot`]).
 //! Every error names the file and the key.
 
 pub mod hardware;
@@ -9,7 +10,6 @@ pub mod robot;
 
 use std::path::{Path, PathBuf};
 
-use asha_protocol::{KeySpace, RobotId};
 use serde::{Deserialize, Serialize};
 
 /// A configuration error, naming the file and the key.
@@ -152,11 +152,6 @@ impl ZenohSettings {
 
 pub(crate) fn invalid(path: &Path, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
     ConfigError::Invalid { path: path.to_owned(), key: key.into(), message: message.into() }
-}
-
-pub(crate) fn read_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_owned(), source })?;
-    parse_toml(path, &text)
 }
 
 pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {

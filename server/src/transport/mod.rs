@@ -123,8 +123,7 @@ pub struct QueryReplies {
 pub struct Transport {
     /// The session.
     pub session: zenoh::Session,
-    /// Robot-side publishers.
-    pub publishers: RobotPublishers,
+    publishers: Option<RobotPublishers>,
     _token: zenoh::liveliness::LivelinessToken,
     _subscriber: zenoh::pubsub::Subscriber<()>,
     _liveliness: zenoh::pubsub::Subscriber<()>,
@@ -202,6 +201,11 @@ fn reply_to(request: &CommandRequest, outcome: CommandOutcome, seq: u64, stamp_u
 }
 
 impl Transport {
+    /// Hands the robot-stream publishers to the telemetry thread (once).
+    pub fn take_publishers(&mut self) -> Option<RobotPublishers> {
+        self.publishers.take()
+    }
+
     /// Opens the session and declares every subscriber, publisher, queryable and token.
     pub async fn open(
         settings: &ZenohSettings,
@@ -373,7 +377,7 @@ impl Transport {
         }
         Ok(Transport {
             session,
-            publishers,
+            publishers: Some(publishers),
             _token: token,
             _subscriber: subscriber,
             _liveliness: liveliness,
