@@ -1,1 +1,19 @@
 //! asha-operator: the operator station's bridge to the robot.
+//!
+//! Pure cores: [`script`] (scripted motions), [`haptics`] (pressure to glove intensity),
+//! [`calibration`] (body measurements), the bridge schema in [`bridge::schema`], [`clock`] (round trip
+//! and clock offset), [`link::monitor`] (link state), [`rate`], [`replay`] parsing and the views of
+//! [`tui`].
+//! I/O adapters: [`link`] (zenoh), [`bridge`] sockets, [`gamepad`] (gilrs) and [`station`] (the run
+//! loop that ties them together).
+
+pub mod bridge;
+pub mod calibration;
+pub mod clock;
+pub mod config;
+pub mod haptics;
+pub mod link;
+pub mod rate;
+pub mod replay;
+pub mod script;
+pub mod tui;

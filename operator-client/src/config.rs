@@ -1,0 +1,716 @@
+//! The operator client's configuration: `config/operator.toml` plus command-line overrides.
+//!
+//! Loading has two stages, as everywhere in asha.
+//! [`RawConfig`] is the file as written (unknown keys are refused); [`RawConfig::resolve`] checks
+//! every value without touching the network or any device and returns the typed [`OperatorConfig`]
+//! that the rest of the client receives explicitly.
+//! Every error names the key and the file.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use asha_protocol::operator_to_robot::Role;
+use asha_protocol::{ClientId, RobotId};
+use serde::Deserialize;
+
+use crate::haptics::{HapticCurve, HapticMapper};
+use crate::script::ScriptKind;
+
+/// The default configuration, as checked in at `config/operator.toml`.
+pub const DEFAULT_TOML: &str = include_str!("../../config/operator.toml");
+
+/// Environment variable that overrides the Zenoh password.
+pub const PASSWORD_ENV: &str = "ASHA_ZENOH_PASSWORD";
+
+/// Why the configuration was refused.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this schema (the message names the key and line).
+    #[error("config file {path}: {source}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser error.
+        source: Box<toml::de::Error>,
+    },
+    /// A value is out of range or malformed.
+    #[error("config file {path}: key {key}: {reason}")]
+    Invalid {
+        /// The file (or `<flags>` for command-line values).
+        path: PathBuf,
+        /// Dotted key.
+        key: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Where one operator stream comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum SourceKind {
+    /// A built-in scripted motion ([`crate::script`]).
+    Scripted,
+    /// The UDP JSON bridge ([`crate::bridge`]).
+    Bridge,
+    /// Joysticks and pedals through gilrs (pedals only).
+    Gamepad,
+    /// A JSON-lines recording of bridge input ([`crate::replay`]).
+    Replay,
+    /// Not sent.
+    Off,
+}
+
+impl SourceKind {
+    /// Parses a command-line or config name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name {
+            "scripted" => SourceKind::Scripted,
+            "bridge" => SourceKind::Bridge,
+            "gamepad" => SourceKind::Gamepad,
+            "replay" => SourceKind::Replay,
+            "off" => SourceKind::Off,
+            _ => return None,
+        })
+    }
+}
+
+/// The source of each operator stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sources {
+    /// Chest and wrist trackers.
+    pub trackers: SourceKind,
+    /// Headset pose.
+    pub hmd: SourceKind,
+    /// Glove flex.
+    pub gloves: SourceKind,
+    /// Pedals.
+    pub pedals: SourceKind,
+    /// Face weights.
+    pub face: SourceKind,
+}
+
+impl Sources {
+    /// Every stream from `kind`.
+    pub fn all(kind: SourceKind) -> Self {
+        Self {
+            trackers: kind,
+            hmd: kind,
+            gloves: kind,
+            pedals: kind,
+            face: kind,
+        }
+    }
+
+    /// `(stream name, source)` for each stream.
+    pub fn entries(&self) -> [(&'static str, SourceKind); 5] {
+        [
+            ("trackers", self.trackers),
+            ("hmd", self.hmd),
+            ("gloves", self.gloves),
+            ("pedals", self.pedals),
+            ("face", self.face),
+        ]
+    }
+
+    /// Whether any stream comes from `kind`.
+    pub fn uses(&self, kind: SourceKind) -> bool {
+        self.entries().iter().any(|(_, source)| *source == kind)
+    }
+}
+
+/// Zenoh session mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum ZenohMode {
+    /// Peer (default): connects to the robot directly, retries in the background.
+    Peer,
+    /// Client: connects through a router or to the robot's peer; fails at once when unreachable.
+    Client,
+}
+
+/// Coordinate convention of bridge poses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum BridgeFrame {
+    /// REP-103: x forward, y left, z up (the protocol's own frame).
+    Rep103,
+    /// OpenXR / SteamVR / WebXR: x right, y up, z backward.
+    Openxr,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    id: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawClient {
+    id: String,
+    role: Role,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawZenoh {
+    mode: ZenohMode,
+    connect: Vec<String>,
+    #[serde(default)]
+    listen: Vec<String>,
+    #[serde(default)]
+    user: String,
+    #[serde(default)]
+    password_file: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLink {
+    connect_timeout_ms: u64,
+    lost_after_ms: u64,
+    heartbeat_hz: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScript {
+    kind: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBridge {
+    listen: String,
+    #[serde(default)]
+    haptics_to: String,
+    frame: BridgeFrame,
+    max_stamp_skew_ms: u64,
+    #[serde(default)]
+    record: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawHaptics {
+    deadband_g: f64,
+    saturation_g: f64,
+    gamma: f64,
+    stale_ms: f64,
+    rate_hz: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPedalAxis {
+    axis: String,
+    released: f64,
+    pressed: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGamepad {
+    #[serde(default)]
+    device: String,
+    deadman: String,
+    left: RawPedalAxis,
+    middle: RawPedalAxis,
+    right: RawPedalAxis,
+    rate_hz: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawReplay {
+    #[serde(default)]
+    file: String,
+    #[serde(default, rename = "loop")]
+    repeat: bool,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCalibration {
+    #[serde(default)]
+    file: String,
+    tracker_thickness_m: f64,
+    capture_s: f64,
+    countdown_s: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTui {
+    enabled: bool,
+}
+
+/// The configuration file as written, before any value is checked.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawConfig {
+    robot: RawRobot,
+    client: RawClient,
+    zenoh: RawZenoh,
+    link: RawLink,
+    sources: Sources,
+    script: RawScript,
+    bridge: RawBridge,
+    haptics: RawHaptics,
+    gamepad: RawGamepad,
+    replay: RawReplay,
+    calibration: RawCalibration,
+    tui: RawTui,
+}
+
+/// Command-line values that replace the file's.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    /// `--robot`.
+    pub robot: Option<String>,
+    /// `--connect` (replaces `zenoh.connect` when not empty).
+    pub connect: Vec<String>,
+    /// `--source-all`.
+    pub source_all: Option<SourceKind>,
+    /// `--script`.
+    pub script: Option<ScriptKind>,
+    /// `--bridge-listen`.
+    pub bridge_listen: Option<String>,
+    /// `--haptics-to`.
+    pub haptics_to: Option<String>,
+    /// `--replay FILE`.
+    pub replay: Option<PathBuf>,
+    /// `--record-bridge FILE`.
+    pub record_bridge: Option<PathBuf>,
+    /// `--client-id`.
+    pub client_id: Option<String>,
+    /// `--no-tui`.
+    pub no_tui: bool,
+}
+
+/// Zenoh session settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ZenohSettings {
+    /// Peer or client.
+    pub mode: ZenohMode,
+    /// Endpoints to connect to (`tcp/host:port`, …).
+    pub connect: Vec<String>,
+    /// Endpoints to listen on (usually none).
+    pub listen: Vec<String>,
+    /// usrpwd credentials, when configured.
+    pub credentials: Option<Credentials>,
+}
+
+/// usrpwd credentials.
+#[derive(Clone, PartialEq)]
+pub struct Credentials {
+    /// User name.
+    pub user: String,
+    /// Password.
+    pub password: String,
+}
+
+impl std::fmt::Debug for Credentials {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Credentials")
+            .field("user", &self.user)
+            .field("password", &"<redacted>")
+            .finish()
+    }
+}
+
+/// Link timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkSettings {
+    /// How long to look for the robot before giving up.
+    pub connect_timeout: Duration,
+    /// The link counts as lost when no status arrived for this long.
+    pub lost_after: Duration,
+    /// Heartbeat period.
+    pub heartbeat_period: Duration,
+}
+
+/// UDP bridge settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BridgeSettings {
+    /// Where bridge datagrams arrive.
+    pub listen: SocketAddr,
+    /// Where haptic datagrams go; `None`: to the sender of the latest bridge datagram.
+    pub haptics_to: Option<SocketAddr>,
+    /// Pose convention of incoming poses.
+    pub frame: BridgeFrame,
+    /// Largest accepted difference between a datagram's `stamp_us` and the station clock.
+    pub max_stamp_skew_us: u64,
+    /// Append every accepted datagram to this JSON-lines file.
+    pub record: Option<PathBuf>,
+}
+
+/// One pedal's axis mapping.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PedalAxis {
+    /// gilrs axis name (`LeftZ`, `RightZ`, `LeftStickY`, …) or `code:N` for a raw axis code.
+    pub axis: String,
+    /// Raw value (−1..=1) when the pedal is released.
+    pub released: f64,
+    /// Raw value when the pedal is fully pressed.
+    pub pressed: f64,
+}
+
+/// Gamepad and pedal settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GamepadSettings {
+    /// Substring of the device name; empty: the first device.
+    pub device: String,
+    /// `always`, or a gilrs button name (`South`, `LeftTrigger`, …) or `code:N` held as deadman.
+    pub deadman: String,
+    /// `[left, middle, right]` pedals.
+    pub pedals: [PedalAxis; 3],
+    /// Publish rate of pedal frames.
+    pub rate_hz: f64,
+}
+
+/// Replay settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplaySettings {
+    /// The JSON-lines file.
+    pub file: PathBuf,
+    /// Start again at the end.
+    pub repeat: bool,
+}
+
+/// Calibration settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationSettings {
+    /// A saved calibration to send after each connect.
+    pub file: Option<PathBuf>,
+    /// Distance from the wrist tracker's origin to the wrist joint centre, metres.
+    pub tracker_thickness_m: f64,
+    /// How long each pose is captured.
+    pub capture: Duration,
+    /// Countdown before each capture.
+    pub countdown: Duration,
+}
+
+/// The resolved, checked configuration.
+#[derive(Debug, Clone)]
+pub struct OperatorConfig {
+    /// The robot.
+    pub robot: RobotId,
+    /// This station's client id.
+    pub client: ClientId,
+    /// Pilot or observer.
+    pub role: Role,
+    /// Zenoh session.
+    pub zenoh: ZenohSettings,
+    /// Link timing.
+    pub link: LinkSettings,
+    /// Source per stream.
+    pub sources: Sources,
+    /// Script for scripted streams.
+    pub script: ScriptKind,
+    /// UDP bridge.
+    pub bridge: BridgeSettings,
+    /// Haptic mapping.
+    pub haptics: HapticMapper,
+    /// Haptic output rate.
+    pub haptics_rate_hz: f64,
+    /// Gamepad and pedals.
+    pub gamepad: GamepadSettings,
+    /// Replay, when configured.
+    pub replay: Option<ReplaySettings>,
+    /// Calibration.
+    pub calibration: CalibrationSettings,
+    /// Whether the terminal view is shown.
+    pub tui: bool,
+}
+
+impl RawConfig {
+    /// Parses TOML text; `path` is only used in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: path.to_owned(),
+            source: Box::new(source),
+        })
+    }
+
+    /// Checks every value, applies `overrides` and resolves relative paths against the config
+    /// file's directory; `password_env` is the value of [`PASSWORD_ENV`], if set.
+    pub fn resolve(
+        self,
+        path: &Path,
+        overrides: &Overrides,
+        password_env: Option<String>,
+    ) -> Result<OperatorConfig, ConfigError> {
+        let invalid = |key: &'static str, reason: String| ConfigError::Invalid {
+            path: path.to_owned(),
+            key,
+            reason,
+        };
+        let base = path.parent().unwrap_or(Path::new("."));
+        let relative = |file: &str| -> PathBuf {
+            let file = Path::new(file);
+            if file.is_absolute() {
+                file.to_owned()
+            } else {
+                base.join(file)
+            }
+        };
+        let robot_id = overrides.robot.as_deref().unwrap_or(&self.robot.id);
+        let robot = RobotId::new(robot_id).map_err(|error| invalid("robot.id", error.to_string()))?;
+        let client_id = overrides.client_id.as_deref().unwrap_or(&self.client.id);
+        let client =
+            ClientId::new(client_id).map_err(|error| invalid("client.id", error.to_string()))?;
+
+        let connect = if overrides.connect.is_empty() {
+            self.zenoh.connect.clone()
+        } else {
+            overrides.connect.clone()
+        };
+        if connect.is_empty() {
+            return Err(invalid("zenoh.connect", "at least one endpoint is needed".into()));
+        }
+        for endpoint in &connect {
+            check_endpoint(endpoint).map_err(|reason| invalid("zenoh.connect", reason))?;
+        }
+        for endpoint in &self.zenoh.listen {
+            check_endpoint(endpoint).map_err(|reason| invalid("zenoh.listen", reason))?;
+        }
+        let password = match (password_env, self.zenoh.password_file.as_str()) {
+            (Some(password), _) => Some(password),
+            (None, "") => None,
+            (None, file) => {
+                let file = relative(file);
+                let text = std::fs::read_to_string(&file).map_err(|error| {
+                    invalid("zenoh.password_file", format!("cannot read {}: {error}", file.display()))
+                })?;
+                Some(text.trim_end_matches(['\r', '\n']).to_owned())
+            }
+        };
+        let credentials = match (self.zenoh.user.as_str(), password) {
+            ("", None) => None,
+            ("", Some(_)) => {
+                return Err(invalid("zenoh.user", "a password is set but no user".into()));
+            }
+            (_, None) => {
+                return Err(invalid(
+                    "zenoh.password_file",
+                    format!("user is set but no password (set zenoh.password_file or {PASSWORD_ENV})"),
+                ));
+            }
+            (user, Some(password)) => Some(Credentials {
+                user: user.to_owned(),
+                password,
+            }),
+        };
+
+        let link = LinkSettings {
+            connect_timeout: millis("link.connect_timeout_ms", self.link.connect_timeout_ms, 100, 60_000)
+                .map_err(|reason| invalid("link.connect_timeout_ms", reason))?,
+            lost_after: millis("link.lost_after_ms", self.link.lost_after_ms, 150, 60_000)
+                .map_err(|reason| invalid("link.lost_after_ms", reason))?,
+            heartbeat_period: rate_period(self.link.heartbeat_hz, 1.0, 100.0)
+                .map_err(|reason| invalid("link.heartbeat_hz", reason))?,
+        };
+
+        let sources = overrides.source_all.map(Sources::all).unwrap_or(self.sources);
+        let script = match overrides.script {
+            Some(kind) => kind,
+            None => self
+                .script
+                .kind
+                .parse()
+                .map_err(|error: crate::script::UnknownScript| invalid("script.kind", error.to_string()))?,
+        };
+
+        let listen = overrides.bridge_listen.as_deref().unwrap_or(&self.bridge.listen);
+        let listen: SocketAddr = listen
+            .parse()
+            .map_err(|error| invalid("bridge.listen", format!("{listen:?}: {error}")))?;
+        let haptics_to = overrides.haptics_to.as_deref().unwrap_or(&self.bridge.haptics_to);
+        let haptics_to = match haptics_to {
+            "" => None,
+            text => Some(
+                text.parse::<SocketAddr>()
+                    .map_err(|error| invalid("bridge.haptics_to", format!("{text:?}: {error}")))?,
+            ),
+        };
+        if !(1..=600_000).contains(&self.bridge.max_stamp_skew_ms) {
+            return Err(invalid("bridge.max_stamp_skew_ms", "must be 1..=600000".into()));
+        }
+        let record = match (&overrides.record_bridge, self.bridge.record.as_str()) {
+            (Some(file), _) => Some(file.clone()),
+            (None, "") => None,
+            (None, file) => Some(relative(file)),
+        };
+        let bridge = BridgeSettings {
+            listen,
+            haptics_to,
+            frame: self.bridge.frame,
+            max_stamp_skew_us: self.bridge.max_stamp_skew_ms * 1000,
+            record,
+        };
+
+        let curve = HapticCurve::new(self.haptics.deadband_g, self.haptics.saturation_g, self.haptics.gamma)
+            .map_err(|error| invalid("haptics", error.to_string()))?;
+        if !(1.0..=10_000.0).contains(&self.haptics.stale_ms) {
+            return Err(invalid("haptics.stale_ms", "must be 1..=10000".into()));
+        }
+        rate_period(self.haptics.rate_hz, 1.0, 1000.0)
+            .map_err(|reason| invalid("haptics.rate_hz", reason))?;
+
+        let pedals = [
+            ("gamepad.left", &self.gamepad.left),
+            ("gamepad.middle", &self.gamepad.middle),
+            ("gamepad.right", &self.gamepad.right),
+        ]
+        .map(|(key, raw)| (key, PedalAxis {
+            axis: raw.axis.clone(),
+            released: raw.released,
+            pressed: raw.pressed,
+        }));
+        for (key, pedal) in &pedals {
+            let ends_ok = [pedal.released, pedal.pressed]
+                .iter()
+                .all(|value| (-1.0..=1.0).contains(value));
+            if !ends_ok || (pedal.released - pedal.pressed).abs() < 0.05 {
+                return Err(invalid(key, "released and pressed must be in [-1, 1] and at least 0.05 apart".into()));
+            }
+            if pedal.axis.is_empty() {
+                return Err(invalid(key, "axis must name a gilrs axis or code:N".into()));
+            }
+        }
+        rate_period(self.gamepad.rate_hz, 1.0, 1000.0)
+            .map_err(|reason| invalid("gamepad.rate_hz", reason))?;
+        let gamepad = GamepadSettings {
+            device: self.gamepad.device,
+            deadman: self.gamepad.deadman,
+            pedals: pedals.map(|(_, pedal)| pedal),
+            rate_hz: self.gamepad.rate_hz,
+        };
+
+        let replay_file = match (&overrides.replay, self.replay.file.as_str()) {
+            (Some(file), _) => Some(file.clone()),
+            (None, "") => None,
+            (None, file) => Some(relative(file)),
+        };
+        let replay = replay_file.map(|file| ReplaySettings {
+            file,
+            repeat: self.replay.repeat,
+        });
+        if sources.uses(SourceKind::Replay) && replay.is_none() {
+            return Err(invalid("replay.file", "a stream comes from replay but no file is set".into()));
+        }
+
+        let calibration = CalibrationSettings {
+            file: match self.calibration.file.as_str() {
+                "" => None,
+                file => Some(relative(file)),
+            },
+            tracker_thickness_m: check_range(
+                self.calibration.tracker_thickness_m,
+                0.0,
+                0.1,
+            )
+            .map_err(|reason| invalid("calibration.tracker_thickness_m", reason))?,
+            capture: seconds(self.calibration.capture_s, 0.2, 30.0)
+                .map_err(|reason| invalid("calibration.capture_s", reason))?,
+            countdown: seconds(self.calibration.countdown_s, 0.0, 30.0)
+                .map_err(|reason| invalid("calibration.countdown_s", reason))?,
+        };
+
+        Ok(OperatorConfig {
+            robot,
+            client,
+            role: self.client.role,
+            zenoh: ZenohSettings {
+                mode: self.zenoh.mode,
+                connect,
+                listen: self.zenoh.listen,
+                credentials,
+            },
+            link,
+            sources,
+            script,
+            bridge,
+            haptics: HapticMapper {
+                curve,
+                stale_ms: self.haptics.stale_ms,
+            },
+            haptics_rate_hz: self.haptics.rate_hz,
+            gamepad,
+            replay,
+            calibration,
+            tui: self.tui.enabled && !overrides.no_tui,
+        })
+    }
+}
+
+/// Reads, parses and resolves the config file at `path`.
+pub fn load(path: &Path, overrides: &Overrides) -> Result<OperatorConfig, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    RawConfig::parse(&text, path)?.resolve(path, overrides, std::env::var(PASSWORD_ENV).ok())
+}
+
+/// Checks an endpoint's shape: `<protocol>/<address>` with a transport this build supports.
+fn check_endpoint(endpoint: &str) -> Result<(), String> {
+    let (protocol, address) = endpoint
+        .split_once('/')
+        .ok_or_else(|| format!("endpoint {endpoint:?} is not <protocol>/<address>"))?;
+    if !["tcp", "udp", "tls", "unixsock-stream"].contains(&protocol) {
+        return Err(format!(
+            "endpoint {endpoint:?}: protocol {protocol:?} is not one of tcp, udp, tls, unixsock-stream"
+        ));
+    }
+    if address.is_empty() {
+        return Err(format!("endpoint {endpoint:?} has no address"));
+    }
+    endpoint
+        .parse::<zenoh::config::EndPoint>()
+        .map(|_| ())
+        .map_err(|error| format!("endpoint {endpoint:?}: {error}"))
+}
+
+fn millis(_key: &str, value: u64, min: u64, max: u64) -> Result<Duration, String> {
+    if (min..=max).contains(&value) {
+        Ok(Duration::from_millis(value))
+    } else {
+        Err(format!("{value} is outside [{min}, {max}]"))
+    }
+}
+
+fn check_range(value: f64, min: f64, max: f64) -> Result<f64, String> {
+    if value.is_finite() && (min..=max).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("{value} is outside [{min}, {max}]"))
+    }
+}
+
+fn seconds(value: f64, min: f64, max: f64) -> Result<Duration, String> {
+    check_range(value, min, max).map(Duration::from_secs_f64)
+}
+
+fn rate_period(rate_hz: f64, min: f64, max: f64) -> Result<Duration, String> {
+    check_range(rate_hz, min, max).map(|rate_hz| Duration::from_secs_f64(1.0 / rate_hz))
+}
+
+#[cfg(test)]
+mod tests;

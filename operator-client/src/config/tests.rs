@@ -1,0 +1,147 @@
+//! Tests of config parsing and validation.
+
+use std::path::Path;
+
+use super::*;
+
+const PATH: &str = "/etc/asha/operator.toml";
+
+fn resolve(text: &str, overrides: &Overrides) -> Result<OperatorConfig, ConfigError> {
+    RawConfig::parse(text, Path::new(PATH))?.resolve(Path::new(PATH), overrides, None)
+}
+
+fn check_invalid(from: &str, to: &str, expected: expect_test::Expect) {
+    assert!(DEFAULT_TOML.contains(from), "{from:?} is not in the default config");
+    let text = DEFAULT_TOML.replacen(from, to, 1);
+    let error = resolve(&text, &Overrides::default()).unwrap_err();
+    expected.assert_eq(&error.to_string());
+}
+
+#[test]
+fn default_config_resolves() {
+    let config = resolve(DEFAULT_TOML, &Overrides::default()).unwrap();
+    assert_eq!(config.robot.as_str(), "asha");
+    assert_eq!(config.client.as_str(), "station-1");
+    assert_eq!(config.zenoh.connect, ["tcp/127.0.0.1:7447"]);
+    assert_eq!(config.sources, Sources::all(SourceKind::Scripted));
+    assert_eq!(config.script, ScriptKind::Demo);
+    assert!(config.tui);
+    assert!(config.zenoh.credentials.is_none());
+    assert_eq!(config.bridge.haptics_to, None);
+}
+
+#[test]
+fn overrides_replace_file_values() {
+    let overrides = Overrides {
+        robot: Some("r2".into()),
+        connect: vec!["tcp/127.0.0.1:9000".into()],
+        source_all: Some(SourceKind::Bridge),
+        script: Some(ScriptKind::Wave),
+        no_tui: true,
+        ..Overrides::default()
+    };
+    let config = resolve(DEFAULT_TOML, &overrides).unwrap();
+    assert_eq!(config.robot.as_str(), "r2");
+    assert_eq!(config.zenoh.connect, ["tcp/127.0.0.1:9000"]);
+    assert_eq!(config.sources, Sources::all(SourceKind::Bridge));
+    assert_eq!(config.script, ScriptKind::Wave);
+    assert!(!config.tui);
+}
+
+#[test]
+fn bad_robot_id_names_key_and_file() {
+    check_invalid(
+        r#"id = "asha""#,
+        r#"id = "a/b""#,
+        expect_test::expect![[r#"config file /etc/asha/operator.toml: key robot.id: robot id "a/b" is not an identifier (1-64 characters of A-Z a-z 0-9 _ -)"#]],
+    );
+}
+
+#[test]
+fn bad_endpoint_is_refused() {
+    check_invalid(
+        r#"connect = ["tcp/127.0.0.1:7447"]"#,
+        r#"connect = ["http://robot"]"#,
+        expect_test::expect![[r#"config file /etc/asha/operator.toml: key zenoh.connect: endpoint "http://robot": protocol "http:" is not one of tcp, udp, tls, unixsock-stream"#]],
+    );
+}
+
+#[test]
+fn empty_endpoints_are_refused() {
+    check_invalid(
+        r#"connect = ["tcp/127.0.0.1:7447"]"#,
+        "connect = []",
+        expect_test::expect!["config file /etc/asha/operator.toml: key zenoh.connect: at least one endpoint is needed"],
+    );
+}
+
+#[test]
+fn user_without_password_is_refused() {
+    check_invalid(
+        r#"user = """#,
+        r#"user = "operator""#,
+        expect_test::expect!["config file /etc/asha/operator.toml: key zenoh.password_file: user is set but no password (set zenoh.password_file or ASHA_ZENOH_PASSWORD)"],
+    );
+}
+
+#[test]
+fn password_from_environment_is_used() {
+    let text = DEFAULT_TOML.replacen(r#"user = """#, r#"user = "operator""#, 1);
+    let config = RawConfig::parse(&text, Path::new(PATH))
+        .unwrap()
+        .resolve(Path::new(PATH), &Overrides::default(), Some("secret".into()))
+        .unwrap();
+    let credentials = config.zenoh.credentials.unwrap();
+    assert_eq!((credentials.user.as_str(), credentials.password.as_str()), ("operator", "secret"));
+    assert!(!format!("{credentials:?}").contains("secret"));
+}
+
+#[test]
+fn bad_haptic_curve_is_refused() {
+    check_invalid(
+        "saturation_g = 800.0",
+        "saturation_g = 10.0",
+        expect_test::expect!["config file /etc/asha/operator.toml: key haptics: deadband 20 g and saturation 10 g must satisfy 0 <= deadband < saturation <= 5000"],
+    );
+}
+
+#[test]
+fn unknown_script_is_refused() {
+    check_invalid(
+        r#"kind = "demo""#,
+        r#"kind = "dance""#,
+        expect_test::expect![[r#"config file /etc/asha/operator.toml: key script.kind: unknown script "dance" (expected wave, reach, grasp, drive or demo)"#]],
+    );
+}
+
+#[test]
+fn replay_source_needs_a_file() {
+    check_invalid(
+        r#"face = "scripted""#,
+        r#"face = "replay""#,
+        expect_test::expect!["config file /etc/asha/operator.toml: key replay.file: a stream comes from replay but no file is set"],
+    );
+}
+
+#[test]
+fn unknown_keys_and_bad_types_name_the_key() {
+    let text = DEFAULT_TOML.replacen("[tui]", "[tui]\ncolour = true", 1);
+    let error = resolve(&text, &Overrides::default()).unwrap_err().to_string();
+    assert!(error.contains("/etc/asha/operator.toml") && error.contains("colour"), "{error}");
+    let text = DEFAULT_TOML.replacen("lost_after_ms = 500", "lost_after_ms = \"soon\"", 1);
+    let error = resolve(&text, &Overrides::default()).unwrap_err().to_string();
+    assert!(error.contains("lost_after_ms"), "{error}");
+}
+
+#[test]
+fn relative_paths_resolve_against_the_config_directory() {
+    let text = DEFAULT_TOML.replacen(r#"record = """#, r#"record = "rec.jsonl""#, 1);
+    let config = resolve(&text, &Overrides::default()).unwrap();
+    assert_eq!(config.bridge.record.as_deref(), Some(Path::new("/etc/asha/rec.jsonl")));
+}
+
+#[test]
+fn missing_file_is_a_read_error() {
+    let error = load(Path::new("/nonexistent/operator.toml"), &Overrides::default()).unwrap_err();
+    assert!(matches!(error, ConfigError::Read { .. }), "{error}");
+}

@@ -1,0 +1,52 @@
+//! Tests of the views, rendered to a string and to ratatui's test backend.
+
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+
+use super::*;
+
+fn view() -> StationView {
+    StationView {
+        robot: "asha".into(),
+        link: LinkState::Up,
+        mode: Some("teleop".into()),
+        pilot: Some("station-1".into()),
+        in_control: true,
+        refusal: None,
+        faults: vec!["overheat: R_elbow at 71 C".into()],
+        sent_hz: vec![("trackers", 120.0), ("pedals", 100.0)],
+        received_hz: vec![("status", 10.0)],
+        rtt_ms: Some(0.42),
+        offset_ms: Some(-3.0),
+        one_way_ms: None,
+        haptics: HapticFrame { left: [0.5; 5], right: [0.0; 5], fresh: true },
+        bridge: Some((10, 2)),
+        losses: 1,
+    }
+}
+
+#[test]
+fn summary_line_snapshot() {
+    expect_test::expect![[r#"link=up mode=teleop control=yes rtt=0.4ms offset=-3.0ms one_way=- sent[trackers=120 pedals=100] recv[status=10] losses=1 bridge_ok=10 bridge_rejected=2 faults=1"#]]
+        .assert_eq(&summary_line(&view()));
+}
+
+#[test]
+fn lost_link_shows_in_the_summary() {
+    let view = StationView { link: LinkState::RobotGone, ..view() };
+    assert!(summary_line(&view).starts_with("link=lost"));
+}
+
+#[test]
+fn live_view_shows_link_pressure_and_faults() {
+    let mut terminal = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    terminal.draw(|frame| draw(frame, &view())).unwrap();
+    let buffer = terminal.backend().buffer();
+    let text: String = (0..buffer.area.height)
+        .map(|y| (0..buffer.area.width).map(|x| buffer[(x, y)].symbol().to_owned()).collect::<String>() + "\n")
+        .collect();
+    assert!(text.contains("link up"), "{text}");
+    assert!(text.contains("index 50%"), "{text}");
+    assert!(text.contains("overheat"), "{text}");
+    assert!(text.contains("trackers 120 Hz"), "{text}");
+}
