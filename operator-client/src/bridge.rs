@@ -65,6 +65,7 @@ pub struct Bridge {
     last_sender: Arc<Mutex<Option<SocketAddr>>>,
     counters: Arc<Mutex<BridgeCounters>>,
     haptics_seq: Arc<std::sync::atomic::AtomicU64>,
+    task: Arc<Mutex<Option<tokio::task::AbortHandle>>>,
 }
 
 impl Bridge {
@@ -99,16 +100,29 @@ impl Bridge {
             last_sender: Arc::new(Mutex::new(None)),
             counters: Arc::new(Mutex::new(BridgeCounters::default())),
             haptics_seq: Arc::new(std::sync::atomic::AtomicU64::new(0)),
+            task: Arc::new(Mutex::new(None)),
         };
         let receiver = bridge.clone();
         let frame = settings.frame;
         let max_skew_us = settings.max_stamp_skew_us;
-        tokio::spawn(async move {
+        let task = tokio::spawn(async move {
             receiver
                 .receive(frame, max_skew_us, sources, samples, recorder)
                 .await;
         });
+        if let Ok(mut slot) = bridge.task.lock() {
+            *slot = Some(task.abort_handle());
+        }
         Ok(bridge)
+    }
+
+    /// Stops the receive task (the socket closes when the last handle drops).
+    pub fn stop(&self) {
+        if let Ok(mut slot) = self.task.lock() {
+            if let Some(task) = slot.take() {
+                task.abort();
+            }
+        }
     }
 
     /// The bound address (useful with port 0).
