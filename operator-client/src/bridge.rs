@@ -75,12 +75,13 @@ impl Bridge {
         sources: Sources,
         samples: mpsc::Sender<OperatorSample>,
     ) -> Result<Bridge, BridgeError> {
-        let socket = UdpSocket::bind(settings.listen)
-            .await
-            .map_err(|source| BridgeError::Bind {
-                addr: settings.listen,
-                source,
-            })?;
+        let socket =
+            UdpSocket::bind(settings.listen)
+                .await
+                .map_err(|source| BridgeError::Bind {
+                    addr: settings.listen,
+                    source,
+                })?;
         let recorder = match &settings.record {
             Some(path) => Some(
                 std::fs::OpenOptions::new()
@@ -118,10 +119,10 @@ impl Bridge {
 
     /// Stops the receive task (the socket closes when the last handle drops).
     pub fn stop(&self) {
-        if let Ok(mut slot) = self.task.lock() {
-            if let Some(task) = slot.take() {
-                task.abort();
-            }
+        if let Ok(mut slot) = self.task.lock()
+            && let Some(task) = slot.take()
+        {
+            task.abort();
         }
     }
 
@@ -140,12 +141,9 @@ impl Bridge {
 
     /// Sends haptics to the configured address, or to the latest bridge sender; returns whether sent.
     pub async fn send_haptics(&self, frame: &HapticFrame) -> bool {
-        let target = self.haptics_to.or_else(|| {
-            self.last_sender
-                .lock()
-                .ok()
-                .and_then(|sender| *sender)
-        });
+        let target = self
+            .haptics_to
+            .or_else(|| self.last_sender.lock().ok().and_then(|sender| *sender));
         let Some(target) = target else {
             return false;
         };
@@ -243,5 +241,12 @@ impl Bridge {
 
 /// The stream names the bridge accepts.
 pub fn stream_names() -> [&'static str; 5] {
-    [Stream::Trackers, Stream::Hmd, Stream::Gloves, Stream::Pedals, Stream::Face].map(stream_name)
+    [
+        Stream::Trackers,
+        Stream::Hmd,
+        Stream::Gloves,
+        Stream::Pedals,
+        Stream::Face,
+    ]
+    .map(stream_name)
 }

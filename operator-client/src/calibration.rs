@@ -54,7 +54,9 @@ impl std::fmt::Display for CapturePose {
 #[non_exhaustive]
 pub enum CalibrationError {
     /// Too few samples with every tracker valid.
-    #[error("{pose}: only {got} samples with all trackers tracked, at least {MIN_SAMPLES} are needed")]
+    #[error(
+        "{pose}: only {got} samples with all trackers tracked, at least {MIN_SAMPLES} are needed"
+    )]
     NotEnoughSamples {
         /// The pose.
         pose: CapturePose,
@@ -62,7 +64,9 @@ pub enum CalibrationError {
         got: usize,
     },
     /// The operator moved during the capture.
-    #[error("{pose}: the {tracker} tracker moved {spread_m:.3} m during the capture (hold still, at most {MAX_SPREAD_M} m)")]
+    #[error(
+        "{pose}: the {tracker} tracker moved {spread_m:.3} m during the capture (hold still, at most {MAX_SPREAD_M} m)"
+    )]
     Unsteady {
         /// The pose.
         pose: CapturePose,
@@ -72,7 +76,9 @@ pub enum CalibrationError {
         spread_m: f64,
     },
     /// The two poses do not fit straight arms.
-    #[error("{arm} arm: length {down_m:.3} m from the neutral pose but {side_m:.3} m from the T-pose (arms straight, T-pose at shoulder height?)")]
+    #[error(
+        "{arm} arm: length {down_m:.3} m from the neutral pose but {side_m:.3} m from the T-pose (arms straight, T-pose at shoulder height?)"
+    )]
     LengthMismatch {
         /// `left` or `right`.
         arm: &'static str,
@@ -82,7 +88,9 @@ pub enum CalibrationError {
         side_m: f64,
     },
     /// The wrist tracker turned on the wrist between the poses, or the palms faced the wrong way.
-    #[error("{arm} wrist tracker: the poses disagree by {angle_rad:.2} rad about where the wrist is (palms to the thighs, then palms down)")]
+    #[error(
+        "{arm} wrist tracker: the poses disagree by {angle_rad:.2} rad about where the wrist is (palms to the thighs, then palms down)"
+    )]
     StrapMismatch {
         /// `left` or `right`.
         arm: &'static str,
@@ -122,7 +130,11 @@ fn mean_rotation(rotations: &[UnitQuaternion<f64>]) -> UnitQuaternion<f64> {
     for rotation in rotations {
         let q = rotation.into_inner();
         // q and −q are the same rotation: align signs before summing.
-        sum += if q.dot(&first.into_inner()) < 0.0 { -q } else { q };
+        sum += if q.dot(&first.into_inner()) < 0.0 {
+            -q
+        } else {
+            q
+        };
     }
     UnitQuaternion::from_quaternion(sum)
 }
@@ -140,7 +152,10 @@ fn average(pose: CapturePose, samples: &[TrackerFrame]) -> Result<Averaged, Cali
     }
     let mut means = Vec::new();
     for (tracker, pick) in [
-        ("chest", (|frame: &TrackerFrame| frame.chest) as fn(&TrackerFrame) -> TrackerPose),
+        (
+            "chest",
+            (|frame: &TrackerFrame| frame.chest) as fn(&TrackerFrame) -> TrackerPose,
+        ),
         ("left wrist", |frame| frame.left_wrist),
         ("right wrist", |frame| frame.right_wrist),
     ] {

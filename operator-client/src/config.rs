@@ -471,7 +471,8 @@ impl RawConfig {
             }
         };
         let robot_id = overrides.robot.as_deref().unwrap_or(&self.robot.id);
-        let robot = RobotId::new(robot_id).map_err(|error| invalid("robot.id", error.to_string()))?;
+        let robot =
+            RobotId::new(robot_id).map_err(|error| invalid("robot.id", error.to_string()))?;
         let client_id = overrides.client_id.as_deref().unwrap_or(&self.client.id);
         let client =
             ClientId::new(client_id).map_err(|error| invalid("client.id", error.to_string()))?;
@@ -482,7 +483,10 @@ impl RawConfig {
             overrides.connect.clone()
         };
         if connect.is_empty() {
-            return Err(invalid("zenoh.connect", "at least one endpoint is needed".into()));
+            return Err(invalid(
+                "zenoh.connect",
+                "at least one endpoint is needed".into(),
+            ));
         }
         for endpoint in &connect {
             check_endpoint(endpoint).map_err(|reason| invalid("zenoh.connect", reason))?;
@@ -496,7 +500,10 @@ impl RawConfig {
             (None, file) => {
                 let file = relative(file);
                 let text = std::fs::read_to_string(&file).map_err(|error| {
-                    invalid("zenoh.password_file", format!("cannot read {}: {error}", file.display()))
+                    invalid(
+                        "zenoh.password_file",
+                        format!("cannot read {}: {error}", file.display()),
+                    )
                 })?;
                 Some(text.trim_end_matches(['\r', '\n']).to_owned())
             }
@@ -504,12 +511,17 @@ impl RawConfig {
         let credentials = match (self.zenoh.user.as_str(), password) {
             ("", None) => None,
             ("", Some(_)) => {
-                return Err(invalid("zenoh.user", "a password is set but no user".into()));
+                return Err(invalid(
+                    "zenoh.user",
+                    "a password is set but no user".into(),
+                ));
             }
             (_, None) => {
                 return Err(invalid(
                     "zenoh.password_file",
-                    format!("user is set but no password (set zenoh.password_file or {PASSWORD_ENV})"),
+                    format!(
+                        "user is set but no password (set zenoh.password_file or {PASSWORD_ENV})"
+                    ),
                 ));
             }
             (user, Some(password)) => Some(Credentials {
@@ -519,29 +531,45 @@ impl RawConfig {
         };
 
         let link = LinkSettings {
-            connect_timeout: millis("link.connect_timeout_ms", self.link.connect_timeout_ms, 100, 60_000)
-                .map_err(|reason| invalid("link.connect_timeout_ms", reason))?,
+            connect_timeout: millis(
+                "link.connect_timeout_ms",
+                self.link.connect_timeout_ms,
+                100,
+                60_000,
+            )
+            .map_err(|reason| invalid("link.connect_timeout_ms", reason))?,
             lost_after: millis("link.lost_after_ms", self.link.lost_after_ms, 150, 60_000)
                 .map_err(|reason| invalid("link.lost_after_ms", reason))?,
             heartbeat_period: rate_period(self.link.heartbeat_hz, 1.0, 100.0)
                 .map_err(|reason| invalid("link.heartbeat_hz", reason))?,
         };
 
-        let sources = overrides.source_all.map(Sources::all).unwrap_or(self.sources);
+        let sources = overrides
+            .source_all
+            .map(Sources::all)
+            .unwrap_or(self.sources);
         let script = match overrides.script {
             Some(kind) => kind,
             None => self
                 .script
                 .kind
                 .parse()
-                .map_err(|error: crate::script::UnknownScript| invalid("script.kind", error.to_string()))?,
+                .map_err(|error: crate::script::UnknownScript| {
+                    invalid("script.kind", error.to_string())
+                })?,
         };
 
-        let listen = overrides.bridge_listen.as_deref().unwrap_or(&self.bridge.listen);
+        let listen = overrides
+            .bridge_listen
+            .as_deref()
+            .unwrap_or(&self.bridge.listen);
         let listen: SocketAddr = listen
             .parse()
             .map_err(|error| invalid("bridge.listen", format!("{listen:?}: {error}")))?;
-        let haptics_to = overrides.haptics_to.as_deref().unwrap_or(&self.bridge.haptics_to);
+        let haptics_to = overrides
+            .haptics_to
+            .as_deref()
+            .unwrap_or(&self.bridge.haptics_to);
         let haptics_to = match haptics_to {
             "" => None,
             text => Some(
@@ -550,7 +578,10 @@ impl RawConfig {
             ),
         };
         if !(1..=600_000).contains(&self.bridge.max_stamp_skew_ms) {
-            return Err(invalid("bridge.max_stamp_skew_ms", "must be 1..=600000".into()));
+            return Err(invalid(
+                "bridge.max_stamp_skew_ms",
+                "must be 1..=600000".into(),
+            ));
         }
         let record = match (&overrides.record_bridge, self.bridge.record.as_str()) {
             (Some(file), _) => Some(file.clone()),
@@ -565,8 +596,12 @@ impl RawConfig {
             record,
         };
 
-        let curve = HapticCurve::new(self.haptics.deadband_g, self.haptics.saturation_g, self.haptics.gamma)
-            .map_err(|error| invalid("haptics", error.to_string()))?;
+        let curve = HapticCurve::new(
+            self.haptics.deadband_g,
+            self.haptics.saturation_g,
+            self.haptics.gamma,
+        )
+        .map_err(|error| invalid("haptics", error.to_string()))?;
         if !(1.0..=10_000.0).contains(&self.haptics.stale_ms) {
             return Err(invalid("haptics.stale_ms", "must be 1..=10000".into()));
         }
@@ -578,17 +613,25 @@ impl RawConfig {
             ("gamepad.middle", &self.gamepad.middle),
             ("gamepad.right", &self.gamepad.right),
         ]
-        .map(|(key, raw)| (key, PedalAxis {
-            axis: raw.axis.clone(),
-            released: raw.released,
-            pressed: raw.pressed,
-        }));
+        .map(|(key, raw)| {
+            (
+                key,
+                PedalAxis {
+                    axis: raw.axis.clone(),
+                    released: raw.released,
+                    pressed: raw.pressed,
+                },
+            )
+        });
         for (key, pedal) in &pedals {
             let ends_ok = [pedal.released, pedal.pressed]
                 .iter()
                 .all(|value| (-1.0..=1.0).contains(value));
             if !ends_ok || (pedal.released - pedal.pressed).abs() < 0.05 {
-                return Err(invalid(key, "released and pressed must be in [-1, 1] and at least 0.05 apart".into()));
+                return Err(invalid(
+                    key,
+                    "released and pressed must be in [-1, 1] and at least 0.05 apart".into(),
+                ));
             }
             if pedal.axis.is_empty() {
                 return Err(invalid(key, "axis must name a gilrs axis or code:N".into()));
@@ -613,7 +656,10 @@ impl RawConfig {
             repeat: self.replay.repeat,
         });
         if sources.uses(SourceKind::Replay) && replay.is_none() {
-            return Err(invalid("replay.file", "a stream comes from replay but no file is set".into()));
+            return Err(invalid(
+                "replay.file",
+                "a stream comes from replay but no file is set".into(),
+            ));
         }
 
         let calibration = CalibrationSettings {
@@ -621,12 +667,8 @@ impl RawConfig {
                 "" => None,
                 file => Some(relative(file)),
             },
-            tracker_thickness_m: check_range(
-                self.calibration.tracker_thickness_m,
-                0.0,
-                0.1,
-            )
-            .map_err(|reason| invalid("calibration.tracker_thickness_m", reason))?,
+            tracker_thickness_m: check_range(self.calibration.tracker_thickness_m, 0.0, 0.1)
+                .map_err(|reason| invalid("calibration.tracker_thickness_m", reason))?,
             capture: seconds(self.calibration.capture_s, 0.2, 30.0)
                 .map_err(|reason| invalid("calibration.capture_s", reason))?,
             countdown: seconds(self.calibration.countdown_s, 0.0, 30.0)

@@ -71,7 +71,10 @@ impl AxisRef {
         if let Some(index) = names.iter().position(|candidate| *candidate == name) {
             return Ok(AxisRef::Named(index));
         }
-        if let Some(code) = name.strip_prefix("code:").and_then(|code| code.parse().ok()) {
+        if let Some(code) = name
+            .strip_prefix("code:")
+            .and_then(|code| code.parse().ok())
+        {
             return Ok(AxisRef::Code(code));
         }
         Err(UnknownInput {
@@ -203,7 +206,10 @@ mod device {
                         .map(|(_, gamepad)| gamepad);
                     match gamepad {
                         None if !warned => {
-                            tracing::warn!(device = settings.device, "no joystick found; pedals not sent");
+                            tracing::warn!(
+                                device = settings.device,
+                                "no joystick found; pedals not sent"
+                            );
                             warned = true;
                         }
                         None => {}
@@ -221,10 +227,11 @@ mod device {
                             };
                             let pressed = |button: AxisRef| match button {
                                 AxisRef::Named(index) => gamepad.is_pressed(BUTTONS[index]),
-                                AxisRef::Code(code) => gamepad
-                                    .state()
-                                    .buttons()
-                                    .any(|(candidate, data)| candidate.into_u32() == code && data.is_pressed()),
+                                AxisRef::Code(code) => {
+                                    gamepad.state().buttons().any(|(candidate, data)| {
+                                        candidate.into_u32() == code && data.is_pressed()
+                                    })
+                                }
                             };
                             let buttons = BUTTONS
                                 .iter()
@@ -235,7 +242,8 @@ mod device {
                             let deadman = deadman.is_none_or(pressed);
                             let header = asha_protocol::Header::new(seq, now_us());
                             seq += 1;
-                            let frame = pedal_frame(&settings.pedals, raw, deadman, buttons, header);
+                            let frame =
+                                pedal_frame(&settings.pedals, raw, deadman, buttons, header);
                             if tx.blocking_send(OperatorSample::Pedals(frame)).is_err() {
                                 return;
                             }

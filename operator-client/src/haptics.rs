@@ -18,7 +18,9 @@ pub struct HapticCurve {
 #[non_exhaustive]
 pub enum CurveError {
     /// `0 <= deadband < saturation <= 5000` does not hold.
-    #[error("deadband {deadband_g} g and saturation {saturation_g} g must satisfy 0 <= deadband < saturation <= 5000")]
+    #[error(
+        "deadband {deadband_g} g and saturation {saturation_g} g must satisfy 0 <= deadband < saturation <= 5000"
+    )]
     BadRange {
         /// Deadband, grams.
         deadband_g: f64,

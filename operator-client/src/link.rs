@@ -218,7 +218,10 @@ pub fn zenoh_config(settings: &ZenohSettings) -> Result<zenoh::Config, LinkError
     )?;
     if let Some(credentials) = &settings.credentials {
         set("transport/auth/usrpwd/user", json_string(&credentials.user))?;
-        set("transport/auth/usrpwd/password", json_string(&credentials.password))?;
+        set(
+            "transport/auth/usrpwd/password",
+            json_string(&credentials.password),
+        )?;
     }
     Ok(config)
 }
@@ -347,7 +350,13 @@ impl Link {
         }
 
         let mut subscribers = vec![alive_subscriber];
-        for stream in [Stream::Status, Stream::Pressure, Stream::Ik, Stream::Base, Stream::Events] {
+        for stream in [
+            Stream::Status,
+            Stream::Pressure,
+            Stream::Ik,
+            Stream::Base,
+            Stream::Events,
+        ] {
             let forward = forward.clone();
             let subscriber = session
                 .declare_subscriber(keys.stream(stream))
@@ -438,10 +447,7 @@ impl Link {
                 operation: "publish",
                 reason: format!("no publisher for stream {}", M::STREAM),
             })?;
-        publisher
-            .put(bytes)
-            .await
-            .map_err(zenoh_error("publish"))
+        publisher.put(bytes).await.map_err(zenoh_error("publish"))
     }
 
     /// Sends a heartbeat stamped now; returns its sequence number and stamp.
@@ -473,7 +479,8 @@ impl Link {
                 query: query.clone(),
                 timeout_ms: timeout.as_millis(),
             })?;
-        let reply: CommandReply = decode(&reply).map_err(|source| self.version_or_bad(&query, source))?;
+        let reply: CommandReply =
+            decode(&reply).map_err(|source| self.version_or_bad(&query, source))?;
         match reply.outcome {
             CommandOutcome::Accepted => Ok(()),
             CommandOutcome::Rejected { code, reason } => Err(LinkError::Refused {
@@ -552,7 +559,9 @@ async fn get_once(
 ) -> Result<Option<Vec<u8>>, LinkError> {
     let mut builder = session.get(key).timeout(timeout);
     if let Some(payload) = payload {
-        builder = builder.payload(payload).encoding(Encoding::APPLICATION_JSON);
+        builder = builder
+            .payload(payload)
+            .encoding(Encoding::APPLICATION_JSON);
     }
     let replies = builder.await.map_err(zenoh_error("query"))?;
     let wait = tokio::time::timeout(timeout + Duration::from_millis(100), async {
@@ -617,7 +626,9 @@ pub fn decode_robot(stream: Stream, bytes: &[u8], rx_us: u64) -> RobotInput {
         Stream::Status => or_error(stream, bytes, |status: Status| {
             RobotInput::Status(Box::new(status), rx_us)
         }),
-        Stream::Pressure => or_error(stream, bytes, |pressure| RobotInput::Pressure(pressure, rx_us)),
+        Stream::Pressure => or_error(stream, bytes, |pressure| {
+            RobotInput::Pressure(pressure, rx_us)
+        }),
         Stream::Ik => or_error(stream, bytes, |ik| RobotInput::Ik(ik, rx_us)),
         Stream::Base => or_error(stream, bytes, |base| RobotInput::Base(base, rx_us)),
         Stream::Events => or_error(stream, bytes, |event| RobotInput::Event(event, rx_us)),

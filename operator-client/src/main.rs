@@ -144,7 +144,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let config = config::load(&common.config, &overrides(&common))?;
             runtime()?
-                .block_on(station::calibrate(config, CalibrateOptions { out, send: !no_send }))
+                .block_on(station::calibrate(
+                    config,
+                    CalibrateOptions {
+                        out,
+                        send: !no_send,
+                    },
+                ))
                 .context("calibration failed")?;
             Ok(())
         }

@@ -83,7 +83,10 @@ impl Replay {
             if line.trim().is_empty() {
                 continue;
             }
-            let bad = |reason: String| ReplayError::BadLine { line: line_no, reason };
+            let bad = |reason: String| ReplayError::BadLine {
+                line: line_no,
+                reason,
+            };
             let value: serde_json::Value =
                 serde_json::from_str(line).map_err(|error| bad(error.to_string()))?;
             let rx_us = value
@@ -103,8 +106,13 @@ impl Replay {
             }
             last_us = rx_us;
             let first = *first_us.get_or_insert(rx_us);
-            let sample = parse_value(datagram.clone(), &context(frame, rx_us))
-                .map_err(|source| ReplayError::Rejected { line: line_no, source })?;
+            let sample =
+                parse_value(datagram.clone(), &context(frame, rx_us)).map_err(|source| {
+                    ReplayError::Rejected {
+                        line: line_no,
+                        source,
+                    }
+                })?;
             entries.push(ReplayEntry {
                 offset: Duration::from_micros(rx_us - first),
                 stream: sample.stream(),
@@ -133,7 +141,10 @@ impl Replay {
 
     /// Time from the first to the last entry.
     pub fn duration(&self) -> Duration {
-        self.entries.last().map(|entry| entry.offset).unwrap_or_default()
+        self.entries
+            .last()
+            .map(|entry| entry.offset)
+            .unwrap_or_default()
     }
 
     /// Entry `index` as a sample stamped `stamp_us`.
@@ -156,10 +167,10 @@ impl Replay {
                     continue;
                 }
                 tokio::time::sleep_until(start + entry.offset).await;
-                if let Some(sample) = self.sample(index, now_us()) {
-                    if samples.send(sample).await.is_err() {
-                        return;
-                    }
+                if let Some(sample) = self.sample(index, now_us())
+                    && samples.send(sample).await.is_err()
+                {
+                    return;
                 }
             }
             if !repeat {

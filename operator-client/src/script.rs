@@ -191,8 +191,7 @@ impl Script {
     /// The headset at `t_s`.
     pub fn hmd_at(&self, t_s: f64, header: Header) -> HmdPose {
         let body = body(self.phase(t_s));
-        let position = body.chest_position
-            + body.chest_orientation * Vector3::from(HMD_IN_CHEST);
+        let position = body.chest_position + body.chest_orientation * Vector3::from(HMD_IN_CHEST);
         HmdPose {
             header,
             pose: Pose {
@@ -212,7 +211,10 @@ impl Script {
                 let open = envelope(phase.t_s, WAVE_S);
                 (relaxed, blend_hand(relaxed, hand(0.0, 0.1, 0.7), open))
             }
-            ScriptKind::Grasp => (relaxed, blend_hand(relaxed, hand(0.85, 0.8, 0.1), grip(phase.t_s))),
+            ScriptKind::Grasp => (
+                relaxed,
+                blend_hand(relaxed, hand(0.85, 0.8, 0.1), grip(phase.t_s)),
+            ),
             _ => (relaxed, relaxed),
         };
         GloveFrame {
@@ -350,7 +352,8 @@ fn body(phase: Phase) -> Body {
     let tau = std::f64::consts::TAU;
     let breathing = 0.003 * (tau * 0.25 * t).sin();
     let chest_position = Vector3::new(0.0, 0.0, CHEST_HEIGHT_M + breathing);
-    let chest_orientation = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.03 * (tau * 0.1 * t).sin());
+    let chest_orientation =
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 0.03 * (tau * 0.1 * t).sin());
     let mut left = Side::Left.neutral_wrist();
     let mut right = Side::Right.neutral_wrist();
     let mut left_rotation = UnitQuaternion::identity();
@@ -362,7 +365,8 @@ fn body(phase: Phase) -> Body {
             let sway = (tau * 1.5 * t).sin();
             let target = Vector3::new(0.18, -0.18 + 0.08 * sway, 0.30);
             right = reach_towards(Side::Right, target, weight);
-            right_rotation = UnitQuaternion::from_euler_angles(0.5 * sway * weight, -0.6 * weight, 0.0);
+            right_rotation =
+                UnitQuaternion::from_euler_angles(0.5 * sway * weight, -0.6 * weight, 0.0);
             head = UnitQuaternion::from_euler_angles(0.0, -0.1 * weight, -0.3 * weight);
         }
         ScriptKind::Reach => {

@@ -123,7 +123,13 @@ fn spawn_scripted(
 ) -> Vec<tokio::task::JoinHandle<()>> {
     let script = Script::new(kind);
     let mut tasks = Vec::new();
-    for stream in [Stream::Trackers, Stream::Hmd, Stream::Gloves, Stream::Pedals, Stream::Face] {
+    for stream in [
+        Stream::Trackers,
+        Stream::Hmd,
+        Stream::Gloves,
+        Stream::Pedals,
+        Stream::Face,
+    ] {
         if !wants(sources, SourceKind::Scripted, stream) {
             continue;
         }
@@ -273,7 +279,11 @@ pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSumma
     }
 
     let mut link = Link::connect(link_options(&config)).await?;
-    tracing::info!(robot = config.robot.as_str(), client = config.client.as_str(), "connected");
+    tracing::info!(
+        robot = config.robot.as_str(),
+        client = config.client.as_str(),
+        "connected"
+    );
     if let Some(calibration) = &calibration {
         send_calibration(&mut link, calibration).await?;
     }
@@ -295,7 +305,11 @@ pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSumma
         let tx = tx.clone();
         tasks.push(tokio::spawn(async move {
             replay
-                .play(repeat, move |stream| wants(&sources, SourceKind::Replay, stream), tx)
+                .play(
+                    repeat,
+                    move |stream| wants(&sources, SourceKind::Replay, stream),
+                    tx,
+                )
                 .await;
         }));
     }
@@ -307,7 +321,13 @@ pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSumma
     };
     drop(tx);
 
-    let operator_streams = [Stream::Trackers, Stream::Hmd, Stream::Gloves, Stream::Pedals, Stream::Face];
+    let operator_streams = [
+        Stream::Trackers,
+        Stream::Hmd,
+        Stream::Gloves,
+        Stream::Pedals,
+        Stream::Face,
+    ];
     let mut state = State {
         start,
         monitor: LinkMonitor::new(config.link.lost_after),
@@ -345,13 +365,15 @@ pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSumma
         None
     };
     let mut heartbeat = tokio::time::interval(config.link.heartbeat_period);
-    let mut haptics_tick = tokio::time::interval(Duration::from_secs_f64(1.0 / config.haptics_rate_hz));
+    let mut haptics_tick =
+        tokio::time::interval(Duration::from_secs_f64(1.0 / config.haptics_rate_hz));
     let view_period = if terminal.is_some() {
         Duration::from_millis(100)
     } else {
         Duration::from_secs(1)
     };
-    let mut view_tick = tokio::time::interval_at(tokio::time::Instant::now() + view_period, view_period);
+    let mut view_tick =
+        tokio::time::interval_at(tokio::time::Instant::now() + view_period, view_period);
     let mut link_tick = tokio::time::interval(Duration::from_millis(20));
     let end = async {
         match options.duration {
@@ -404,10 +426,10 @@ pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSumma
                     None => (None, f64::INFINITY),
                 };
                 state.haptics = config.haptics.map(pressure, age_ms);
-                if let Some(bridge) = &bridge {
-                    if bridge.send_haptics(&state.haptics).await {
-                        state.summary.haptics_sent += 1;
-                    }
+                if let Some(bridge) = &bridge
+                    && bridge.send_haptics(&state.haptics).await
+                {
+                    state.summary.haptics_sent += 1;
                 }
             }
             _ = link_tick.tick() => {
@@ -477,7 +499,10 @@ pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSumma
     if let Some(bridge) = &bridge {
         bridge.stop();
     }
-    state.summary.rtt_ms = state.clock.estimate().map(|estimate| estimate.rtt_us / 1000.0);
+    state.summary.rtt_ms = state
+        .clock
+        .estimate()
+        .map(|estimate| estimate.rtt_us / 1000.0);
     link.close().await;
     Ok(state.summary)
 }
@@ -507,15 +532,19 @@ async fn rejoin(link: &mut Link, state: &mut State, calibration: Option<&Calibra
     match link.rejoin().await {
         Ok(()) => state.refusal = None,
         Err(LinkError::Refused { code, reason, .. }) => {
-            tracing::warn!(code, reason, "robot refused control after the link came back");
+            tracing::warn!(
+                code,
+                reason,
+                "robot refused control after the link came back"
+            );
             state.refusal = Some(format!("{reason} ({code})"));
         }
         Err(error) => tracing::warn!(%error, "rejoin failed"),
     }
-    if let Some(calibration) = calibration {
-        if let Err(error) = send_calibration(link, calibration).await {
-            tracing::warn!(%error, "calibration resend failed");
-        }
+    if let Some(calibration) = calibration
+        && let Err(error) = send_calibration(link, calibration).await
+    {
+        tracing::warn!(%error, "calibration resend failed");
     }
 }
 
@@ -634,13 +663,17 @@ pub async fn calibrate(
 ) -> Result<Calibration, CalibrateError> {
     let (tx, mut samples) = mpsc::channel(SOURCE_CAPACITY);
     let _bridge = match config.sources.trackers {
-        SourceKind::Bridge => Some(Bridge::start(&config.bridge, config.sources, tx.clone()).await?),
+        SourceKind::Bridge => {
+            Some(Bridge::start(&config.bridge, config.sources, tx.clone()).await?)
+        }
         SourceKind::Replay => {
             let settings = config.replay.as_ref().ok_or(CalibrateError::NoTrackers)?;
             let replay = Replay::load(&settings.file, config.bridge.frame)?;
             let tx = tx.clone();
             tokio::spawn(async move {
-                replay.play(true, |stream| stream == Stream::Trackers, tx).await;
+                replay
+                    .play(true, |stream| stream == Stream::Trackers, tx)
+                    .await;
             });
             None
         }
@@ -667,7 +700,10 @@ pub async fn calibrate(
         }
         say(&format!("calibration: capturing {pose}; hold still"));
         let frames = capture(&mut samples, config.calibration.capture).await;
-        say(&format!("calibration: captured {} tracker frames", frames.len()));
+        say(&format!(
+            "calibration: captured {} tracker frames",
+            frames.len()
+        ));
         captures.push(frames);
     }
     let header = asha_protocol::Header::new(0, now_us());
@@ -695,7 +731,10 @@ pub async fn calibrate(
         let mut link = Link::connect(options).await?;
         send_calibration(&mut link, &calibration).await?;
         link.close().await;
-        say(&format!("calibration: sent to robot {}", config.robot.as_str()));
+        say(&format!(
+            "calibration: sent to robot {}",
+            config.robot.as_str()
+        ));
     }
     Ok(calibration)
 }

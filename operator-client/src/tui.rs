@@ -114,13 +114,19 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
         _ => Style::default().fg(Color::Red),
     };
     let header = vec![
-        Line::styled(format!("robot {}  link {}", view.robot, view.link.label()), link_style),
+        Line::styled(
+            format!("robot {}  link {}", view.robot, view.link.label()),
+            link_style,
+        ),
         Line::raw(format!(
             "mode {}  pilot {}  control {}{}",
             view.mode.as_deref().unwrap_or("-"),
             view.pilot.as_deref().unwrap_or("-"),
             if view.in_control { "yes" } else { "no" },
-            view.refusal.as_ref().map(|reason| format!("  refused: {reason}")).unwrap_or_default(),
+            view.refusal
+                .as_ref()
+                .map(|reason| format!("  refused: {reason}"))
+                .unwrap_or_default(),
         )),
         Line::raw(format!(
             "rtt {}  clock offset {}  one-way {}  losses {}",
@@ -131,7 +137,11 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
         )),
     ];
     frame.render_widget(
-        Paragraph::new(header).block(Block::default().borders(Borders::ALL).title("asha-operator (q quits)")),
+        Paragraph::new(header).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title("asha-operator (q quits)"),
+        ),
         rows[0],
     );
     let rates = |rates: &[(&str, f64)]| {
@@ -159,10 +169,10 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
         .direction(Direction::Horizontal)
         .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
         .split(rows[2]);
-    for (area, (title, values)) in hands
-        .iter()
-        .zip([("left glove", view.haptics.left), ("right glove", view.haptics.right)])
-    {
+    for (area, (title, values)) in hands.iter().zip([
+        ("left glove", view.haptics.left),
+        ("right glove", view.haptics.right),
+    ]) {
         let block = Block::default().borders(Borders::ALL).title(title);
         let inner = block.inner(*area);
         frame.render_widget(block, *area);
@@ -170,7 +180,11 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
             .direction(Direction::Vertical)
             .constraints([Constraint::Length(1); 5])
             .split(inner);
-        for ((bar, finger), value) in bars.iter().zip(["thumb", "index", "middle", "ring", "pinky"]).zip(values) {
+        for ((bar, finger), value) in bars
+            .iter()
+            .zip(["thumb", "index", "middle", "ring", "pinky"])
+            .zip(values)
+        {
             let gauge = Gauge::default()
                 .ratio(value.clamp(0.0, 1.0))
                 .label(format!("{finger} {:.0}%", value * 100.0))
@@ -181,7 +195,10 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
     let faults = if view.faults.is_empty() {
         vec![Line::raw("none")]
     } else {
-        view.faults.iter().map(|fault| Line::styled(fault.clone(), Style::default().fg(Color::Red))).collect()
+        view.faults
+            .iter()
+            .map(|fault| Line::styled(fault.clone(), Style::default().fg(Color::Red)))
+            .collect()
     };
     frame.render_widget(
         Paragraph::new(faults).block(Block::default().borders(Borders::ALL).title("faults")),
@@ -211,7 +228,8 @@ impl Terminal {
         use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
         while event::poll(std::time::Duration::ZERO).unwrap_or(false) {
             if let Ok(Event::Key(key)) = event::read() {
-                let ctrl_c = key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL);
+                let ctrl_c =
+                    key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL);
                 if ctrl_c || matches!(key.code, KeyCode::Char('q') | KeyCode::Esc) {
                     return true;
                 }

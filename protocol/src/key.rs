@@ -306,7 +306,10 @@ impl KeySpace {
             .and_then(|rest| rest.strip_prefix('/'))
             .ok_or_else(unknown)?;
         if let Some(stream) = Stream::from_suffix(rest).filter(|stream| *stream != Stream::Video) {
-            return Ok(KeyKind::Stream { stream, camera: None });
+            return Ok(KeyKind::Stream {
+                stream,
+                camera: None,
+            });
         }
         if let Some(camera) = rest.strip_prefix("robot/video/") {
             let camera = identifier("camera", camera)?;

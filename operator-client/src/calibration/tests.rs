@@ -23,7 +23,10 @@ impl Body {
         Body {
             chest_position: Vector3::new(0.4, -0.2, 1.32),
             yaw_rad: 0.5,
-            shoulder: [Vector3::new(-0.05, 0.19, 0.11), Vector3::new(-0.05, -0.19, 0.11)],
+            shoulder: [
+                Vector3::new(-0.05, 0.19, 0.11),
+                Vector3::new(-0.05, -0.19, 0.11),
+            ],
             arm_length_m: [0.58, 0.60],
             strap: [
                 UnitQuaternion::from_euler_angles(0.3, -0.2, 0.1),
@@ -73,7 +76,9 @@ impl Body {
     }
 
     fn capture(&self, pose: CapturePose, wobble_m: f64) -> Vec<TrackerFrame> {
-        (0..30).map(|index| self.frame(pose, index, wobble_m)).collect()
+        (0..30)
+            .map(|index| self.frame(pose, index, wobble_m))
+            .collect()
     }
 
     fn calibrate(&self) -> Result<Calibration, CalibrationError> {
@@ -95,20 +100,44 @@ fn check_body(body: Body) {
     let calibration = body.calibrate().unwrap();
     assert!((calibration.left_arm_length_m - body.arm_length_m[0]).abs() < 0.005);
     assert!((calibration.right_arm_length_m - body.arm_length_m[1]).abs() < 0.005);
-    assert!(close(calibration.left_shoulder_in_chest, body.shoulder[0], 0.005), "{calibration:?}");
-    assert!(close(calibration.right_shoulder_in_chest, body.shoulder[1], 0.005));
+    assert!(
+        close(calibration.left_shoulder_in_chest, body.shoulder[0], 0.005),
+        "{calibration:?}"
+    );
+    assert!(close(
+        calibration.right_shoulder_in_chest,
+        body.shoulder[1],
+        0.005
+    ));
     // The tracker-to-wrist offset points from the tracker to the wrist centre in the tracker frame.
     for arm in 0..2 {
         let side = if arm == 0 { 1.0 } else { -1.0 };
         let expected = body.strap[arm].inverse() * Vector3::new(0.0, -side, 0.0) * body.thickness_m;
-        let got = [calibration.left_tracker_to_wrist, calibration.right_tracker_to_wrist][arm];
-        assert!(close(got.position, expected, 0.002), "arm {arm}: {got:?} vs {expected:?}");
+        let got = [
+            calibration.left_tracker_to_wrist,
+            calibration.right_tracker_to_wrist,
+        ][arm];
+        assert!(
+            close(got.position, expected, 0.002),
+            "arm {arm}: {got:?} vs {expected:?}"
+        );
         // In the neutral pose, tracker orientation × tracker-to-wrist rotation is the chest frame.
-        let neutral = unit([calibration.left_wrist_neutral, calibration.right_wrist_neutral][arm]);
+        let neutral = unit(
+            [
+                calibration.left_wrist_neutral,
+                calibration.right_wrist_neutral,
+            ][arm],
+        );
         let aligned = neutral * unit(got.orientation);
         assert!(aligned.angle() < 1e-6);
     }
-    assert!(unit(calibration.chest_neutral).angle_to(&UnitQuaternion::from_euler_angles(0.0, 0.0, body.yaw_rad)) < 1e-6);
+    assert!(
+        unit(calibration.chest_neutral).angle_to(&UnitQuaternion::from_euler_angles(
+            0.0,
+            0.0,
+            body.yaw_rad
+        )) < 1e-6
+    );
 }
 
 #[test]
@@ -153,7 +182,17 @@ fn moving_operator_is_refused() {
         "station-1",
     )
     .unwrap_err();
-    assert!(matches!(error, CalibrationError::Unsteady { pose: CapturePose::Neutral, tracker: "chest", .. }), "{error}");
+    assert!(
+        matches!(
+            error,
+            CalibrationError::Unsteady {
+                pose: CapturePose::Neutral,
+                tracker: "chest",
+                ..
+            }
+        ),
+        "{error}"
+    );
 }
 
 #[test]
@@ -163,10 +202,18 @@ fn lost_trackers_leave_too_few_samples() {
     for frame in neutral.iter_mut().skip(5) {
         frame.left_wrist.valid = false;
     }
-    let error = compute(&neutral, &body.capture(CapturePose::TPose, 0.0), 0.03, Header::new(0, STAMP_US), "station-1")
-        .unwrap_err();
-    expect_test::expect!["neutral pose: only 5 samples with all trackers tracked, at least 10 are needed"]
-        .assert_eq(&error.to_string());
+    let error = compute(
+        &neutral,
+        &body.capture(CapturePose::TPose, 0.0),
+        0.03,
+        Header::new(0, STAMP_US),
+        "station-1",
+    )
+    .unwrap_err();
+    expect_test::expect![
+        "neutral pose: only 5 samples with all trackers tracked, at least 10 are needed"
+    ]
+    .assert_eq(&error.to_string());
 }
 
 #[test]
@@ -181,7 +228,10 @@ fn swapped_poses_are_refused() {
     )
     .unwrap_err();
     assert!(
-        matches!(error, CalibrationError::StrapMismatch { .. } | CalibrationError::LengthMismatch { .. }),
+        matches!(
+            error,
+            CalibrationError::StrapMismatch { .. } | CalibrationError::LengthMismatch { .. }
+        ),
         "{error}"
     );
 }
@@ -193,7 +243,16 @@ fn arms_raised_only_halfway_are_refused() {
     for frame in &mut tpose {
         frame.left_wrist.position[2] -= 0.25;
     }
-    let error = compute(&body.capture(CapturePose::Neutral, 0.0), &tpose, 0.03, Header::new(0, STAMP_US), "station-1")
-        .unwrap_err();
-    assert!(matches!(error, CalibrationError::LengthMismatch { arm: "left", .. }), "{error}");
+    let error = compute(
+        &body.capture(CapturePose::Neutral, 0.0),
+        &tpose,
+        0.03,
+        Header::new(0, STAMP_US),
+        "station-1",
+    )
+    .unwrap_err();
+    assert!(
+        matches!(error, CalibrationError::LengthMismatch { arm: "left", .. }),
+        "{error}"
+    );
 }

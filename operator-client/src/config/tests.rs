@@ -11,7 +11,10 @@ fn resolve(text: &str, overrides: &Overrides) -> Result<OperatorConfig, ConfigEr
 }
 
 fn check_invalid(from: &str, to: &str, expected: expect_test::Expect) {
-    assert!(DEFAULT_TOML.contains(from), "{from:?} is not in the default config");
+    assert!(
+        DEFAULT_TOML.contains(from),
+        "{from:?} is not in the default config"
+    );
     let text = DEFAULT_TOML.replacen(from, to, 1);
     let error = resolve(&text, &Overrides::default()).unwrap_err();
     expected.assert_eq(&error.to_string());
@@ -53,7 +56,9 @@ fn bad_robot_id_names_key_and_file() {
     check_invalid(
         r#"id = "asha""#,
         r#"id = "a/b""#,
-        expect_test::expect![[r#"config file /etc/asha/operator.toml: key robot.id: robot id "a/b" is not an identifier (1-64 characters of A-Z a-z 0-9 _ -)"#]],
+        expect_test::expect![[
+            r#"config file /etc/asha/operator.toml: key robot.id: robot id "a/b" is not an identifier (1-64 characters of A-Z a-z 0-9 _ -)"#
+        ]],
     );
 }
 
@@ -62,7 +67,9 @@ fn bad_endpoint_is_refused() {
     check_invalid(
         r#"connect = ["tcp/127.0.0.1:7447"]"#,
         r#"connect = ["http://robot"]"#,
-        expect_test::expect![[r#"config file /etc/asha/operator.toml: key zenoh.connect: endpoint "http://robot": protocol "http:" is not one of tcp, udp, tls, unixsock-stream"#]],
+        expect_test::expect![[
+            r#"config file /etc/asha/operator.toml: key zenoh.connect: endpoint "http://robot": protocol "http:" is not one of tcp, udp, tls, unixsock-stream"#
+        ]],
     );
 }
 
@@ -71,7 +78,9 @@ fn empty_endpoints_are_refused() {
     check_invalid(
         r#"connect = ["tcp/127.0.0.1:7447"]"#,
         "connect = []",
-        expect_test::expect!["config file /etc/asha/operator.toml: key zenoh.connect: at least one endpoint is needed"],
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key zenoh.connect: at least one endpoint is needed"
+        ],
     );
 }
 
@@ -80,7 +89,9 @@ fn user_without_password_is_refused() {
     check_invalid(
         r#"user = """#,
         r#"user = "operator""#,
-        expect_test::expect!["config file /etc/asha/operator.toml: key zenoh.password_file: user is set but no password (set zenoh.password_file or ASHA_ZENOH_PASSWORD)"],
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key zenoh.password_file: user is set but no password (set zenoh.password_file or ASHA_ZENOH_PASSWORD)"
+        ],
     );
 }
 
@@ -89,10 +100,17 @@ fn password_from_environment_is_used() {
     let text = DEFAULT_TOML.replacen(r#"user = """#, r#"user = "operator""#, 1);
     let config = RawConfig::parse(&text, Path::new(PATH))
         .unwrap()
-        .resolve(Path::new(PATH), &Overrides::default(), Some("secret".into()))
+        .resolve(
+            Path::new(PATH),
+            &Overrides::default(),
+            Some("secret".into()),
+        )
         .unwrap();
     let credentials = config.zenoh.credentials.unwrap();
-    assert_eq!((credentials.user.as_str(), credentials.password.as_str()), ("operator", "secret"));
+    assert_eq!(
+        (credentials.user.as_str(), credentials.password.as_str()),
+        ("operator", "secret")
+    );
     assert!(!format!("{credentials:?}").contains("secret"));
 }
 
@@ -101,7 +119,9 @@ fn bad_haptic_curve_is_refused() {
     check_invalid(
         "saturation_g = 800.0",
         "saturation_g = 10.0",
-        expect_test::expect!["config file /etc/asha/operator.toml: key haptics: deadband 20 g and saturation 10 g must satisfy 0 <= deadband < saturation <= 5000"],
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key haptics: deadband 20 g and saturation 10 g must satisfy 0 <= deadband < saturation <= 5000"
+        ],
     );
 }
 
@@ -110,7 +130,9 @@ fn unknown_script_is_refused() {
     check_invalid(
         r#"kind = "demo""#,
         r#"kind = "dance""#,
-        expect_test::expect![[r#"config file /etc/asha/operator.toml: key script.kind: unknown script "dance" (expected wave, reach, grasp, drive or demo)"#]],
+        expect_test::expect![[
+            r#"config file /etc/asha/operator.toml: key script.kind: unknown script "dance" (expected wave, reach, grasp, drive or demo)"#
+        ]],
     );
 }
 
@@ -119,17 +141,26 @@ fn replay_source_needs_a_file() {
     check_invalid(
         r#"face = "scripted""#,
         r#"face = "replay""#,
-        expect_test::expect!["config file /etc/asha/operator.toml: key replay.file: a stream comes from replay but no file is set"],
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key replay.file: a stream comes from replay but no file is set"
+        ],
     );
 }
 
 #[test]
 fn unknown_keys_and_bad_types_name_the_key() {
     let text = DEFAULT_TOML.replacen("[tui]", "[tui]\ncolour = true", 1);
-    let error = resolve(&text, &Overrides::default()).unwrap_err().to_string();
-    assert!(error.contains("/etc/asha/operator.toml") && error.contains("colour"), "{error}");
+    let error = resolve(&text, &Overrides::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("/etc/asha/operator.toml") && error.contains("colour"),
+        "{error}"
+    );
     let text = DEFAULT_TOML.replacen("lost_after_ms = 500", "lost_after_ms = \"soon\"", 1);
-    let error = resolve(&text, &Overrides::default()).unwrap_err().to_string();
+    let error = resolve(&text, &Overrides::default())
+        .unwrap_err()
+        .to_string();
     assert!(error.contains("lost_after_ms"), "{error}");
 }
 
@@ -137,11 +168,18 @@ fn unknown_keys_and_bad_types_name_the_key() {
 fn relative_paths_resolve_against_the_config_directory() {
     let text = DEFAULT_TOML.replacen(r#"record = """#, r#"record = "rec.jsonl""#, 1);
     let config = resolve(&text, &Overrides::default()).unwrap();
-    assert_eq!(config.bridge.record.as_deref(), Some(Path::new("/etc/asha/rec.jsonl")));
+    assert_eq!(
+        config.bridge.record.as_deref(),
+        Some(Path::new("/etc/asha/rec.jsonl"))
+    );
 }
 
 #[test]
 fn missing_file_is_a_read_error() {
-    let error = load(Path::new("/nonexistent/operator.toml"), &Overrides::default()).unwrap_err();
+    let error = load(
+        Path::new("/nonexistent/operator.toml"),
+        &Overrides::default(),
+    )
+    .unwrap_err();
     assert!(matches!(error, ConfigError::Read { .. }), "{error}");
 }

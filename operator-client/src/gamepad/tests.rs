@@ -3,12 +3,19 @@
 use super::*;
 
 fn pedal(released: f64, pressed: f64) -> PedalAxis {
-    PedalAxis { axis: "LeftZ".into(), released, pressed }
+    PedalAxis {
+        axis: "LeftZ".into(),
+        released,
+        pressed,
+    }
 }
 
 fn check(released: f64, pressed: f64, raw: f64, expected: f64) {
     let got = pedal_travel(&pedal(released, pressed), raw);
-    assert!((got - expected).abs() < 1e-9, "{raw}: got {got}, expected {expected}");
+    assert!(
+        (got - expected).abs() < 1e-9,
+        "{raw}: got {got}, expected {expected}"
+    );
 }
 
 #[test]
@@ -34,7 +41,13 @@ fn nan_is_released() {
 #[test]
 fn frame_maps_each_pedal_and_validates() {
     let pedals = [pedal(1.0, -1.0), pedal(1.0, -1.0), pedal(-1.0, 1.0)];
-    let frame = pedal_frame(&pedals, [1.0, 0.0, 1.0], true, 0b101, Header::new(1, 1_700_000_000_000_000));
+    let frame = pedal_frame(
+        &pedals,
+        [1.0, 0.0, 1.0],
+        true,
+        0b101,
+        Header::new(1, 1_700_000_000_000_000),
+    );
     assert_eq!(frame.axes, [0.0, 0.5, 1.0]);
     assert!(asha_protocol::encode(&frame).is_ok());
 }
@@ -42,8 +55,14 @@ fn frame_maps_each_pedal_and_validates() {
 #[test]
 fn axis_and_button_names_parse() {
     assert_eq!(AxisRef::parse("RightZ", false), Ok(AxisRef::Named(5)));
-    assert_eq!(AxisRef::parse("code:196610", false), Ok(AxisRef::Code(196_610)));
+    assert_eq!(
+        AxisRef::parse("code:196610", false),
+        Ok(AxisRef::Code(196_610))
+    );
     assert_eq!(AxisRef::parse("South", true), Ok(AxisRef::Named(0)));
     let error = AxisRef::parse("Throttle", false).unwrap_err();
-    assert!(error.to_string().starts_with("unknown axis \"Throttle\""), "{error}");
+    assert!(
+        error.to_string().starts_with("unknown axis \"Throttle\""),
+        "{error}"
+    );
 }

@@ -9,7 +9,10 @@ use super::*;
 fn check(grams: f64, expected: f64) {
     let curve = HapticCurve::new(20.0, 820.0, 1.0).unwrap();
     let got = curve.intensity(grams);
-    assert!((got - expected).abs() < 1e-9, "{grams} g: got {got}, expected {expected}");
+    assert!(
+        (got - expected).abs() < 1e-9,
+        "{grams} g: got {got}, expected {expected}"
+    );
 }
 
 #[test]
@@ -39,11 +42,26 @@ fn gamma_below_one_lifts_light_touches() {
 
 #[test]
 fn bad_parameters_are_refused() {
-    assert!(matches!(HapticCurve::new(100.0, 50.0, 1.0), Err(CurveError::BadRange { .. })));
-    assert!(matches!(HapticCurve::new(-1.0, 50.0, 1.0), Err(CurveError::BadRange { .. })));
-    assert!(matches!(HapticCurve::new(0.0, f64::NAN, 1.0), Err(CurveError::BadRange { .. })));
-    assert!(matches!(HapticCurve::new(0.0, 50.0, 0.0), Err(CurveError::BadGamma { .. })));
-    assert!(matches!(HapticCurve::new(0.0, 50.0, f64::NAN), Err(CurveError::BadGamma { .. })));
+    assert!(matches!(
+        HapticCurve::new(100.0, 50.0, 1.0),
+        Err(CurveError::BadRange { .. })
+    ));
+    assert!(matches!(
+        HapticCurve::new(-1.0, 50.0, 1.0),
+        Err(CurveError::BadRange { .. })
+    ));
+    assert!(matches!(
+        HapticCurve::new(0.0, f64::NAN, 1.0),
+        Err(CurveError::BadRange { .. })
+    ));
+    assert!(matches!(
+        HapticCurve::new(0.0, 50.0, 0.0),
+        Err(CurveError::BadGamma { .. })
+    ));
+    assert!(matches!(
+        HapticCurve::new(0.0, 50.0, f64::NAN),
+        Err(CurveError::BadGamma { .. })
+    ));
 }
 
 fn pressure(grams: f64) -> FingertipPressure {
@@ -57,7 +75,10 @@ fn pressure(grams: f64) -> FingertipPressure {
 
 #[test]
 fn fresh_pressure_maps_per_finger() {
-    let mapper = HapticMapper { curve: HapticCurve::default(), stale_ms: 200.0 };
+    let mapper = HapticMapper {
+        curve: HapticCurve::default(),
+        stale_ms: 200.0,
+    };
     let frame = mapper.map(Some(&pressure(800.0)), 10.0);
     assert!(frame.fresh);
     assert_eq!(frame.left, [1.0; 5]);
@@ -66,9 +87,15 @@ fn fresh_pressure_maps_per_finger() {
 
 #[test]
 fn stale_or_missing_pressure_turns_every_finger_off() {
-    let mapper = HapticMapper { curve: HapticCurve::default(), stale_ms: 200.0 };
+    let mapper = HapticMapper {
+        curve: HapticCurve::default(),
+        stale_ms: 200.0,
+    };
     assert_eq!(mapper.map(Some(&pressure(800.0)), 201.0), HapticFrame::OFF);
-    assert_eq!(mapper.map(Some(&pressure(800.0)), f64::NAN), HapticFrame::OFF);
+    assert_eq!(
+        mapper.map(Some(&pressure(800.0)), f64::NAN),
+        HapticFrame::OFF
+    );
     assert_eq!(mapper.map(None, 0.0), HapticFrame::OFF);
 }
 

@@ -25,7 +25,10 @@ fn zenoh_config_accepts_credentials_and_endpoints() {
         mode: ZenohMode::Client,
         connect: vec!["tcp/127.0.0.1:7447".into()],
         listen: vec![],
-        credentials: Some(Credentials { user: "op\"x".into(), password: "p\\w".into() }),
+        credentials: Some(Credentials {
+            user: "op\"x".into(),
+            password: "p\\w".into(),
+        }),
     };
     let config = zenoh_config(&settings).unwrap();
     let text = format!("{config}");
@@ -61,7 +64,10 @@ fn robot_status_decodes() {
 fn garbage_from_the_robot_is_reported_not_fatal() {
     assert!(matches!(
         decode_robot(Stream::Pressure, b"\xff\x00", 5),
-        RobotInput::Undecodable { stream: Stream::Pressure, .. }
+        RobotInput::Undecodable {
+            stream: Stream::Pressure,
+            ..
+        }
     ));
 }
 
@@ -69,5 +75,6 @@ fn garbage_from_the_robot_is_reported_not_fatal() {
 fn other_major_version_is_a_version_mismatch() {
     let error = decode::<Status>(&status_bytes(VERSION.major + 1)).unwrap_err();
     let error = version_or_bad("asha", "asha/asha/query/status", error);
-    expect_test::expect!["robot asha speaks protocol 2.0, this client speaks 1.0"].assert_eq(&error.to_string());
+    expect_test::expect!["robot asha speaks protocol 2.0, this client speaks 1.0"]
+        .assert_eq(&error.to_string());
 }

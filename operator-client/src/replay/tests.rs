@@ -2,7 +2,8 @@
 
 use super::*;
 
-const PEDALS: &str = r#"{"type":"pedals","stamp_us":1700000000000000,"axes":[0,0,0.5],"deadman":true}"#;
+const PEDALS: &str =
+    r#"{"type":"pedals","stamp_us":1700000000000000,"axes":[0,0,0.5],"deadman":true}"#;
 
 fn line(rx_us: u64, datagram: &str) -> String {
     format!(r#"{{"rx_us":{rx_us},"datagram":{datagram}}}"#)
@@ -10,7 +11,11 @@ fn line(rx_us: u64, datagram: &str) -> String {
 
 #[test]
 fn entries_keep_their_spacing_and_lose_their_stamp() {
-    let text = [line(1_700_000_000_000_000, PEDALS), line(1_700_000_000_010_000, PEDALS)].join("\n");
+    let text = [
+        line(1_700_000_000_000_000, PEDALS),
+        line(1_700_000_000_010_000, PEDALS),
+    ]
+    .join("\n");
     let replay = Replay::parse(&text, BridgeFrame::Rep103).unwrap();
     assert_eq!(replay.entries().len(), 2);
     assert_eq!(replay.duration(), Duration::from_millis(10));
@@ -26,7 +31,10 @@ fn entries_keep_their_spacing_and_lose_their_stamp() {
 fn bad_datagram_names_its_line() {
     let text = [
         line(1_700_000_000_000_000, PEDALS),
-        line(1_700_000_000_000_001, r#"{"type":"pedals","axes":[0,0,7],"deadman":true}"#),
+        line(
+            1_700_000_000_000_001,
+            r#"{"type":"pedals","axes":[0,0,7],"deadman":true}"#,
+        ),
     ]
     .join("\n");
     let error = Replay::parse(&text, BridgeFrame::Rep103).unwrap_err();
@@ -36,12 +44,25 @@ fn bad_datagram_names_its_line() {
 
 #[test]
 fn malformed_lines_and_backwards_time_are_refused() {
-    assert!(matches!(Replay::parse("{", BridgeFrame::Rep103), Err(ReplayError::BadLine { line: 1, .. })));
+    assert!(matches!(
+        Replay::parse("{", BridgeFrame::Rep103),
+        Err(ReplayError::BadLine { line: 1, .. })
+    ));
     assert!(matches!(
         Replay::parse(r#"{"datagram":{}}"#, BridgeFrame::Rep103),
         Err(ReplayError::BadLine { line: 1, .. })
     ));
-    let text = [line(1_700_000_000_000_010, PEDALS), line(1_700_000_000_000_000, PEDALS)].join("\n");
-    assert!(matches!(Replay::parse(&text, BridgeFrame::Rep103), Err(ReplayError::Backwards { line: 2 })));
-    assert!(matches!(Replay::parse("\n\n", BridgeFrame::Rep103), Err(ReplayError::Empty)));
+    let text = [
+        line(1_700_000_000_000_010, PEDALS),
+        line(1_700_000_000_000_000, PEDALS),
+    ]
+    .join("\n");
+    assert!(matches!(
+        Replay::parse(&text, BridgeFrame::Rep103),
+        Err(ReplayError::Backwards { line: 2 })
+    ));
+    assert!(matches!(
+        Replay::parse("\n\n", BridgeFrame::Rep103),
+        Err(ReplayError::Empty)
+    ));
 }

@@ -20,7 +20,10 @@ fn check_reachable(kind: ScriptKind, t_s: f64) {
     let frames = frames(kind, t_s);
     let [left_shoulder, right_shoulder] = Script::new(kind).shoulders_at(t_s);
     let chest = frames.trackers.chest.position;
-    assert!((chest[2] - CHEST_HEIGHT_M).abs() < 0.01, "chest at {chest:?}");
+    assert!(
+        (chest[2] - CHEST_HEIGHT_M).abs() < 0.01,
+        "chest at {chest:?}"
+    );
     for (wrist, shoulder) in [
         (frames.trackers.left_wrist.position, left_shoulder),
         (frames.trackers.right_wrist.position, right_shoulder),
@@ -30,7 +33,10 @@ fn check_reachable(kind: ScriptKind, t_s: f64) {
             (MIN_REACH_M..=MAX_REACH_M).contains(&reach),
             "{kind} at {t_s} s: reach {reach} m"
         );
-        assert!(wrist[0] > chest[0] + 0.05, "{kind} at {t_s} s: wrist {wrist:?} not in front");
+        assert!(
+            wrist[0] > chest[0] + 0.05,
+            "{kind} at {t_s} s: wrist {wrist:?} not in front"
+        );
     }
 }
 
@@ -89,14 +95,23 @@ fn scripts_repeat_after_their_period() {
     for kind in ScriptKind::ALL {
         let a = frames(kind, 1.3).trackers;
         let b = frames(kind, 1.3 + kind.period_s()).trackers;
-        assert!(distance(a.right_wrist.position, b.right_wrist.position) < 1e-9, "{kind}");
+        assert!(
+            distance(a.right_wrist.position, b.right_wrist.position) < 1e-9,
+            "{kind}"
+        );
     }
 }
 
 #[test]
 fn non_finite_time_counts_as_zero() {
-    assert_eq!(frames(ScriptKind::Wave, f64::NAN), frames(ScriptKind::Wave, 0.0));
-    assert_eq!(frames(ScriptKind::Wave, f64::INFINITY), frames(ScriptKind::Wave, 0.0));
+    assert_eq!(
+        frames(ScriptKind::Wave, f64::NAN),
+        frames(ScriptKind::Wave, 0.0)
+    );
+    assert_eq!(
+        frames(ScriptKind::Wave, f64::INFINITY),
+        frames(ScriptKind::Wave, 0.0)
+    );
 }
 
 #[test]
@@ -104,16 +119,25 @@ fn every_script_starts_in_the_neutral_pose() {
     let neutral = frames(ScriptKind::Drive, 0.0).trackers;
     for kind in ScriptKind::ALL {
         let start = frames(kind, 0.0).trackers;
-        assert!(distance(start.right_wrist.position, neutral.right_wrist.position) < 0.03, "{kind}");
+        assert!(
+            distance(start.right_wrist.position, neutral.right_wrist.position) < 0.03,
+            "{kind}"
+        );
     }
 }
 
 #[test]
 fn wave_raises_the_right_hand_above_the_shoulder() {
     let script = Script::new(ScriptKind::Wave);
-    let wrist = script.trackers_at(3.0, Header::new(0, STAMP_US)).right_wrist.position;
+    let wrist = script
+        .trackers_at(3.0, Header::new(0, STAMP_US))
+        .right_wrist
+        .position;
     let shoulder = script.shoulders_at(3.0)[1];
-    assert!(wrist[2] > shoulder[2] + 0.2, "wrist {wrist:?}, shoulder {shoulder:?}");
+    assert!(
+        wrist[2] > shoulder[2] + 0.2,
+        "wrist {wrist:?}, shoulder {shoulder:?}"
+    );
     let face = script.face_at(3.0, Header::new(0, STAMP_US));
     assert!(face.weights[&FaceChannel::LipCornerLeft] > 0.6);
 }
@@ -156,10 +180,22 @@ fn drive_presses_pedals_with_the_deadman_held() {
 fn demo_runs_the_four_motions_in_order() {
     let demo = Script::new(ScriptKind::Demo);
     let header = Header::new(0, STAMP_US);
-    assert_eq!(demo.trackers_at(3.0, header), Script::new(ScriptKind::Wave).trackers_at(3.0, header));
-    assert_eq!(demo.trackers_at(9.0, header), Script::new(ScriptKind::Reach).trackers_at(3.0, header));
-    assert_eq!(demo.gloves_at(15.0, header), Script::new(ScriptKind::Grasp).gloves_at(3.0, header));
-    assert_eq!(demo.pedals_at(20.0, header), Script::new(ScriptKind::Drive).pedals_at(2.0, header));
+    assert_eq!(
+        demo.trackers_at(3.0, header),
+        Script::new(ScriptKind::Wave).trackers_at(3.0, header)
+    );
+    assert_eq!(
+        demo.trackers_at(9.0, header),
+        Script::new(ScriptKind::Reach).trackers_at(3.0, header)
+    );
+    assert_eq!(
+        demo.gloves_at(15.0, header),
+        Script::new(ScriptKind::Grasp).gloves_at(3.0, header)
+    );
+    assert_eq!(
+        demo.pedals_at(20.0, header),
+        Script::new(ScriptKind::Drive).pedals_at(2.0, header)
+    );
 }
 
 #[test]
@@ -168,8 +204,10 @@ fn names_round_trip_and_unknown_names_are_refused() {
         assert_eq!(kind.name().parse::<ScriptKind>(), Ok(kind));
     }
     let error = "dance".parse::<ScriptKind>().unwrap_err();
-    expect_test::expect![[r#"unknown script "dance" (expected wave, reach, grasp, drive or demo)"#]]
-        .assert_eq(&error.to_string());
+    expect_test::expect![[
+        r#"unknown script "dance" (expected wave, reach, grasp, drive or demo)"#
+    ]]
+    .assert_eq(&error.to_string());
 }
 
 #[test]
@@ -185,5 +223,6 @@ fn neutral_pose_snapshot() {
     expect_test::expect![[r#"
         chest [0.0, 0.0, 1.3]
         left [0.26, 0.15, 1.16]
-        right [0.26, -0.15, 1.16]"#]].assert_eq(&text);
+        right [0.26, -0.15, 1.16]"#]]
+    .assert_eq(&text);
 }

@@ -19,7 +19,11 @@ fn view() -> StationView {
         rtt_ms: Some(0.42),
         offset_ms: Some(-3.0),
         one_way_ms: None,
-        haptics: HapticFrame { left: [0.5; 5], right: [0.0; 5], fresh: true },
+        haptics: HapticFrame {
+            left: [0.5; 5],
+            right: [0.0; 5],
+            fresh: true,
+        },
         bridge: Some((10, 2)),
         losses: 1,
     }
@@ -33,7 +37,10 @@ fn summary_line_snapshot() {
 
 #[test]
 fn lost_link_shows_in_the_summary() {
-    let view = StationView { link: LinkState::RobotGone, ..view() };
+    let view = StationView {
+        link: LinkState::RobotGone,
+        ..view()
+    };
     assert!(summary_line(&view).starts_with("link=lost"));
 }
 
@@ -43,7 +50,12 @@ fn live_view_shows_link_pressure_and_faults() {
     terminal.draw(|frame| draw(frame, &view())).unwrap();
     let buffer = terminal.backend().buffer();
     let text: String = (0..buffer.area.height)
-        .map(|y| (0..buffer.area.width).map(|x| buffer[(x, y)].symbol().to_owned()).collect::<String>() + "\n")
+        .map(|y| {
+            (0..buffer.area.width)
+                .map(|x| buffer[(x, y)].symbol().to_owned())
+                .collect::<String>()
+                + "\n"
+        })
         .collect();
     assert!(text.contains("link up"), "{text}");
     assert!(text.contains("index 50%"), "{text}");

@@ -43,11 +43,23 @@ async fn binary_streams_a_script_and_prints_summaries() {
     let robot = FakeRobot::start("bin-ok", port, Behaviour::default()).await;
     let config = temp_config("ok", &operator_toml("bin-ok", port));
     let (ok, stdout, stderr) = run_binary(&[
-        "run", "--config", config.to_str().unwrap(), "--script", "drive", "--no-tui", "--duration-s", "2.5",
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--script",
+        "drive",
+        "--no-tui",
+        "--duration-s",
+        "2.5",
     ])
     .await;
     assert!(ok, "stdout:\n{stdout}\nstderr:\n{stderr}");
-    assert!(stdout.lines().any(|line| line.starts_with("link=up") && line.contains("control=yes")), "{stdout}");
+    assert!(
+        stdout
+            .lines()
+            .any(|line| line.starts_with("link=up") && line.contains("control=yes")),
+        "{stdout}"
+    );
     robot.seen(|seen| {
         assert!(seen.trackers.len() > 100, "{}", seen.trackers.len());
         assert!(seen.samples.get("pedals").copied().unwrap_or(0) > 50);
@@ -59,17 +71,36 @@ async fn binary_streams_a_script_and_prints_summaries() {
 async fn binary_reports_an_absent_robot_and_fails() {
     let port = free_port();
     let config = temp_config("absent", &operator_toml("bin-absent", port));
-    let (ok, _stdout, stderr) =
-        run_binary(&["run", "--config", config.to_str().unwrap(), "--no-tui", "--duration-s", "1"]).await;
+    let (ok, _stdout, stderr) = run_binary(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--no-tui",
+        "--duration-s",
+        "1",
+    ])
+    .await;
     assert!(!ok);
-    assert!(stderr.contains(&format!("robot bin-absent not found at tcp/127.0.0.1:{port}")), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "robot bin-absent not found at tcp/127.0.0.1:{port}"
+        )),
+        "{stderr}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn binary_names_the_bad_key_and_file() {
-    let config = temp_config("bad", &operator_toml("bin-bad", 1).replacen("gamma = 0.6", "gamma = 99.0", 1));
-    let (ok, _stdout, stderr) = run_binary(&["run", "--config", config.to_str().unwrap(), "--no-tui"]).await;
+    let config = temp_config(
+        "bad",
+        &operator_toml("bin-bad", 1).replacen("gamma = 0.6", "gamma = 99.0", 1),
+    );
+    let (ok, _stdout, stderr) =
+        run_binary(&["run", "--config", config.to_str().unwrap(), "--no-tui"]).await;
     assert!(!ok);
-    assert!(stderr.contains("key haptics: gamma 99 is outside [0.1, 10]"), "{stderr}");
+    assert!(
+        stderr.contains("key haptics: gamma 99 is outside [0.1, 10]"),
+        "{stderr}"
+    );
     assert!(stderr.contains(config.to_str().unwrap()), "{stderr}");
 }

@@ -19,12 +19,20 @@ use zenoh::Wait;
 
 /// A port nothing listens on right now.
 pub(crate) fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A UDP port nothing listens on right now.
 pub(crate) fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// How the fake behaves.
@@ -40,7 +48,11 @@ pub(crate) struct Behaviour {
 
 impl Default for Behaviour {
     fn default() -> Self {
-        Self { refuse_control: None, major: asha_protocol::VERSION.major, left_grams: 800.0 }
+        Self {
+            refuse_control: None,
+            major: asha_protocol::VERSION.major,
+            left_grams: 800.0,
+        }
     }
 }
 
@@ -71,7 +83,11 @@ fn status(robot: &str, major: u16, seq: u64, seen: &Seen) -> Status {
     let mut status = Status {
         header: Header::new(seq, now_us()),
         robot_id: robot.to_owned(),
-        mode: if seen.pilot.is_some() { RobotMode::Teleop } else { RobotMode::Idle },
+        mode: if seen.pilot.is_some() {
+            RobotMode::Teleop
+        } else {
+            RobotMode::Idle
+        },
         pilot: seen.pilot.clone(),
         watchdogs: vec![],
         faults: vec![],
@@ -98,9 +114,15 @@ impl FakeRobot {
     pub(crate) async fn start(robot: &str, port: u16, behaviour: Behaviour) -> FakeRobot {
         let mut config = zenoh::Config::default();
         config.insert_json5("mode", r#""peer""#).unwrap();
-        config.insert_json5("scouting/multicast/enabled", "false").unwrap();
-        config.insert_json5("scouting/gossip/enabled", "false").unwrap();
-        config.insert_json5("listen/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#)).unwrap();
+        config
+            .insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
+        config
+            .insert_json5("scouting/gossip/enabled", "false")
+            .unwrap();
+        config
+            .insert_json5("listen/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
+            .unwrap();
         config.insert_json5("connect/endpoints", "[]").unwrap();
         let session = zenoh::open(config).await.unwrap();
         let keys = KeySpace::new(RobotId::new(robot).unwrap());
@@ -108,13 +130,19 @@ impl FakeRobot {
 
         let mut subscribers = Vec::new();
         let sink = seen.clone();
-        let operator_prefix = format!("{}/", keys.stream(Stream::Trackers).rsplit_once('/').unwrap().0);
+        let operator_prefix = format!(
+            "{}/",
+            keys.stream(Stream::Trackers).rsplit_once('/').unwrap().0
+        );
         subscribers.push(
             session
                 .declare_subscriber(keys.all_operator_streams())
                 .callback(move |sample| {
                     let key = sample.key_expr().as_str().to_owned();
-                    let name = key.strip_prefix(&operator_prefix).unwrap_or(&key).to_owned();
+                    let name = key
+                        .strip_prefix(&operator_prefix)
+                        .unwrap_or(&key)
+                        .to_owned();
                     let bytes = sample.payload().to_bytes();
                     let mut seen = sink.lock().unwrap();
                     *seen.samples.entry(name.clone()).or_default() += 1;
@@ -181,14 +209,19 @@ impl FakeRobot {
             session
                 .declare_queryable(keys.query(Query::Command))
                 .callback(move |query| {
-                    let Some(payload) = query.payload() else { return };
-                    let Ok(request) = decode::<CommandRequest>(&payload.to_bytes()) else { return };
+                    let Some(payload) = query.payload() else {
+                        return;
+                    };
+                    let Ok(request) = decode::<CommandRequest>(&payload.to_bytes()) else {
+                        return;
+                    };
                     let mut seen = state.lock().unwrap();
                     seen.commands.push(request.command.clone());
                     let outcome = match (&request.command, &refuse) {
-                        (Command::TakeControl, Some((code, reason))) => {
-                            CommandOutcome::Rejected { code: code.clone(), reason: reason.clone() }
-                        }
+                        (Command::TakeControl, Some((code, reason))) => CommandOutcome::Rejected {
+                            code: code.clone(),
+                            reason: reason.clone(),
+                        },
                         (Command::TakeControl, None) => {
                             seen.pilot = Some(request.client_id.clone());
                             CommandOutcome::Accepted
@@ -205,14 +238,19 @@ impl FakeRobot {
                         request_id: request.request_id,
                         outcome,
                     };
-                    let _ = query.reply(query.key_expr().clone(), encode(&reply).unwrap()).wait();
+                    let _ = query
+                        .reply(query.key_expr().clone(), encode(&reply).unwrap())
+                        .wait();
                 })
                 .await
                 .unwrap(),
         );
 
         let mut tasks = Vec::new();
-        let status_publisher = session.declare_publisher(keys.stream(Stream::Status)).await.unwrap();
+        let status_publisher = session
+            .declare_publisher(keys.stream(Stream::Status))
+            .await
+            .unwrap();
         let state = seen.clone();
         let robot_id = robot.to_owned();
         tasks.push(tokio::spawn(async move {
@@ -223,7 +261,10 @@ impl FakeRobot {
                 let _ = status_publisher.put(encode(&status).unwrap()).await;
             }
         }));
-        let pressure_publisher = session.declare_publisher(keys.stream(Stream::Pressure)).await.unwrap();
+        let pressure_publisher = session
+            .declare_publisher(keys.stream(Stream::Pressure))
+            .await
+            .unwrap();
         let left_grams = behaviour.left_grams;
         tasks.push(tokio::spawn(async move {
             let mut interval = tokio::time::interval(Duration::from_millis(10));
@@ -231,14 +272,28 @@ impl FakeRobot {
                 interval.tick().await;
                 let pressure = FingertipPressure {
                     header: Header::new(seq, now_us()),
-                    left: [PressurePad { grams: left_grams, raw: 500 }; 5],
+                    left: [PressurePad {
+                        grams: left_grams,
+                        raw: 500,
+                    }; 5],
                     right: [PressurePad { grams: 0.0, raw: 0 }; 5],
                 };
                 let _ = pressure_publisher.put(encode(&pressure).unwrap()).await;
             }
         }));
-        let token = session.liveliness().declare_token(keys.server_alive()).await.unwrap();
-        FakeRobot { session, seen, tasks, _token: token, _queryables: queryables, _subscribers: subscribers }
+        let token = session
+            .liveliness()
+            .declare_token(keys.server_alive())
+            .await
+            .unwrap();
+        FakeRobot {
+            session,
+            seen,
+            tasks,
+            _token: token,
+            _queryables: queryables,
+            _subscribers: subscribers,
+        }
     }
 
     /// Stops the fake robot as a crash would look from outside: the session closes.
@@ -254,7 +309,11 @@ impl FakeRobot {
     }
 
     /// Waits until `condition` holds on what the fake saw, at most `timeout`.
-    pub(crate) async fn wait_for(&self, timeout: Duration, condition: impl Fn(&Seen) -> bool) -> bool {
+    pub(crate) async fn wait_for(
+        &self,
+        timeout: Duration,
+        condition: impl Fn(&Seen) -> bool,
+    ) -> bool {
         let deadline = tokio::time::Instant::now() + timeout;
         while tokio::time::Instant::now() < deadline {
             if self.seen(&condition) {
@@ -276,7 +335,13 @@ pub(crate) fn operator_toml(robot: &str, port: u16) -> String {
 }
 
 /// Resolves an operator config from text.
-pub(crate) fn operator_config(text: &str, overrides: &asha_operator::config::Overrides) -> asha_operator::config::OperatorConfig {
+pub(crate) fn operator_config(
+    text: &str,
+    overrides: &asha_operator::config::Overrides,
+) -> asha_operator::config::OperatorConfig {
     let path = std::path::Path::new("/tmp/asha-operator-test.toml");
-    asha_operator::config::RawConfig::parse(text, path).unwrap().resolve(path, overrides, None).unwrap()
+    asha_operator::config::RawConfig::parse(text, path)
+        .unwrap()
+        .resolve(path, overrides, None)
+        .unwrap()
 }

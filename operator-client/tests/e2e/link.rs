@@ -45,7 +45,10 @@ async fn connect_announces_itself_and_takes_control() {
     link.close().await;
     assert!(
         robot
-            .wait_for(Duration::from_secs(3), |seen| seen.operators_alive.get("station-1") == Some(&false))
+            .wait_for(Duration::from_secs(3), |seen| seen
+                .operators_alive
+                .get("station-1")
+                == Some(&false))
             .await
     );
     robot.stop().await;
@@ -67,9 +70,20 @@ async fn absent_robot_is_reported_with_its_endpoints() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn robot_of_another_major_version_is_refused() {
     let port = free_port();
-    let robot = FakeRobot::start("link-v2", port, Behaviour { major: 2, ..Behaviour::default() }).await;
+    let robot = FakeRobot::start(
+        "link-v2",
+        port,
+        Behaviour {
+            major: 2,
+            ..Behaviour::default()
+        },
+    )
+    .await;
     let error = Link::connect(options("link-v2", port)).await.unwrap_err();
-    assert_eq!(error.to_string(), "robot link-v2 speaks protocol 2.0, this client speaks 1.0");
+    assert_eq!(
+        error.to_string(),
+        "robot link-v2 speaks protocol 2.0, this client speaks 1.0"
+    );
     // A robot we cannot speak to never sees our token or hello.
     robot.seen(|seen| assert!(seen.hellos.is_empty()));
     robot.stop().await;
@@ -84,8 +98,14 @@ async fn refused_control_is_reported_with_the_reason() {
     };
     let robot = FakeRobot::start("link-busy", port, behaviour).await;
     let error = Link::connect(options("link-busy", port)).await.unwrap_err();
-    assert!(matches!(&error, LinkError::Refused { code, .. } if code == "busy"), "{error}");
-    assert_eq!(error.to_string(), "robot link-busy refused take_control: station-9 is piloting (busy)");
+    assert!(
+        matches!(&error, LinkError::Refused { code, .. } if code == "busy"),
+        "{error}"
+    );
+    assert_eq!(
+        error.to_string(),
+        "robot link-busy refused take_control: station-9 is piloting (busy)"
+    );
     robot.stop().await;
 }
 
@@ -103,5 +123,10 @@ async fn client_mode_fails_fast_when_nothing_listens() {
         software: software(),
     };
     let error = Link::connect(options).await.unwrap_err();
-    assert!(error.to_string().starts_with(&format!("robot nobody not found at tcp/127.0.0.1:{port}")), "{error}");
+    assert!(
+        error
+            .to_string()
+            .starts_with(&format!("robot nobody not found at tcp/127.0.0.1:{port}")),
+        "{error}"
+    );
 }

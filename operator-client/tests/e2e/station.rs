@@ -9,7 +9,9 @@ use asha_operator::script::ScriptKind;
 use asha_operator::station::{RunOptions, RunSummary, run};
 use asha_protocol::operator_to_robot::Command;
 
-use crate::fake_robot::{Behaviour, FakeRobot, free_port, free_udp_port, operator_config, operator_toml};
+use crate::fake_robot::{
+    Behaviour, FakeRobot, free_port, free_udp_port, operator_config, operator_toml,
+};
 
 fn start_station(
     text: &str,
@@ -17,29 +19,59 @@ fn start_station(
     duration: Duration,
 ) -> tokio::task::JoinHandle<RunSummary> {
     let config = operator_config(text, &overrides);
-    tokio::spawn(async move { run(config, RunOptions { duration: Some(duration) }).await.unwrap() })
+    tokio::spawn(async move {
+        run(
+            config,
+            RunOptions {
+                duration: Some(duration),
+            },
+        )
+        .await
+        .unwrap()
+    })
 }
 
 async fn finish(station: tokio::task::JoinHandle<RunSummary>) -> RunSummary {
-    tokio::time::timeout(Duration::from_secs(15), station).await.expect("station did not stop").unwrap()
+    tokio::time::timeout(Duration::from_secs(15), station)
+        .await
+        .expect("station did not stop")
+        .unwrap()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn scripted_source_drives_the_robot() {
     let port = free_port();
     let robot = FakeRobot::start("st-script", port, Behaviour::default()).await;
-    let overrides = Overrides { script: Some(ScriptKind::Reach), ..Overrides::default() };
-    let station = start_station(&operator_toml("st-script", port), overrides, Duration::from_secs(3));
+    let overrides = Overrides {
+        script: Some(ScriptKind::Reach),
+        ..Overrides::default()
+    };
+    let station = start_station(
+        &operator_toml("st-script", port),
+        overrides,
+        Duration::from_secs(3),
+    );
     let summary = finish(station).await;
     robot.seen(|seen| {
         // 120 Hz for about 3 s; a loaded debug build on 2 cores gets well over half of it.
-        assert!(seen.trackers.len() > 150, "{} tracker frames", seen.trackers.len());
+        assert!(
+            seen.trackers.len() > 150,
+            "{} tracker frames",
+            seen.trackers.len()
+        );
         for name in ["hmd", "gloves", "pedals", "face", "heartbeat"] {
-            assert!(seen.samples.get(name).copied().unwrap_or(0) > 10, "{name}: {:?}", seen.samples);
+            assert!(
+                seen.samples.get(name).copied().unwrap_or(0) > 10,
+                "{name}: {:?}",
+                seen.samples
+            );
         }
         assert_eq!(seen.undecodable, 0);
         let seqs: Vec<u64> = seen.trackers.iter().map(|frame| frame.header.seq).collect();
-        assert!(seqs.windows(2).all(|pair| pair[1] > pair[0]), "sequence numbers must increase");
+        assert!(
+            seqs.windows(2).all(|pair| pair[1] > pair[0]),
+            "sequence numbers must increase"
+        );
         assert_eq!(seen.commands.first(), Some(&Command::TakeControl));
         assert_eq!(seen.commands.last(), Some(&Command::ReleaseControl));
     });
@@ -53,10 +85,16 @@ async fn scripted_source_drives_the_robot() {
 fn bridge_setup(robot: &str, port: u16) -> (String, UdpSocket, u16) {
     let bridge_port = free_udp_port();
     let gloves = UdpSocket::bind("127.0.0.1:0").unwrap();
-    gloves.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+    gloves
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
     let text = operator_toml(robot, port)
         .replacen("127.0.0.1:9870", &format!("127.0.0.1:{bridge_port}"), 1)
-        .replacen(r#"haptics_to = """#, &format!(r#"haptics_to = "{}""#, gloves.local_addr().unwrap()), 1);
+        .replacen(
+            r#"haptics_to = """#,
+            &format!(r#"haptics_to = "{}""#, gloves.local_addr().unwrap()),
+            1,
+        );
     (text, gloves, bridge_port)
 }
 
@@ -68,22 +106,38 @@ const TRACKERS: &str = r#"{"type":"trackers",
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bridge_input_round_trips_and_haptics_come_back() {
     let port = free_port();
-    let robot = FakeRobot::start("st-bridge", port, Behaviour { left_grams: 800.0, ..Behaviour::default() }).await;
+    let robot = FakeRobot::start(
+        "st-bridge",
+        port,
+        Behaviour {
+            left_grams: 800.0,
+            ..Behaviour::default()
+        },
+    )
+    .await;
     let (text, gloves, bridge_port) = bridge_setup("st-bridge", port);
-    let overrides = Overrides { source_all: Some(SourceKind::Bridge), ..Overrides::default() };
+    let overrides = Overrides {
+        source_all: Some(SourceKind::Bridge),
+        ..Overrides::default()
+    };
     let station = start_station(&text, overrides, Duration::from_secs(4));
     let sender = UdpSocket::bind("127.0.0.1:0").unwrap();
     // Send at 100 Hz until the robot has seen some frames (the station connects first).
     let deadline = std::time::Instant::now() + Duration::from_secs(3);
     while std::time::Instant::now() < deadline && robot.seen(|seen| seen.trackers.len()) < 20 {
-        sender.send_to(TRACKERS.as_bytes(), ("127.0.0.1", bridge_port)).unwrap();
+        sender
+            .send_to(TRACKERS.as_bytes(), ("127.0.0.1", bridge_port))
+            .unwrap();
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     robot.seen(|seen| {
         assert!(seen.trackers.len() >= 20, "{}", seen.trackers.len());
         let frame = &seen.trackers[0];
         assert_eq!(frame.right_wrist.position, [0.31, -0.2, 1.1]);
-        assert!(seen.samples.get("hmd").is_none(), "only what the bridge sent is forwarded");
+        assert!(
+            !seen.samples.contains_key("hmd"),
+            "only what the bridge sent is forwarded"
+        );
     });
     // Haptics: 800 g on every left pad saturates the curve.
     let mut buffer = [0u8; 2048];
@@ -99,10 +153,21 @@ async fn bridge_input_round_trips_and_haptics_come_back() {
     }
     let haptics = haptics.expect("no fresh haptics datagram");
     assert_eq!(haptics["type"], "haptics");
-    assert_eq!(haptics["left"], serde_json::json!([1.0, 1.0, 1.0, 1.0, 1.0]));
-    assert_eq!(haptics["right"], serde_json::json!([0.0, 0.0, 0.0, 0.0, 0.0]));
+    assert_eq!(
+        haptics["left"],
+        serde_json::json!([1.0, 1.0, 1.0, 1.0, 1.0])
+    );
+    assert_eq!(
+        haptics["right"],
+        serde_json::json!([0.0, 0.0, 0.0, 0.0, 0.0])
+    );
     let summary = finish(station).await;
-    assert!(summary.bridge.is_some_and(|(accepted, rejected)| accepted >= 20 && rejected == 0), "{summary:?}");
+    assert!(
+        summary
+            .bridge
+            .is_some_and(|(accepted, rejected)| accepted >= 20 && rejected == 0),
+        "{summary:?}"
+    );
     robot.stop().await;
 }
 
@@ -112,7 +177,9 @@ async fn bad_bridge_input_is_rejected_and_never_forwarded() {
     let robot = FakeRobot::start("st-bad", port, Behaviour::default()).await;
     let (text, _gloves, bridge_port) = bridge_setup("st-bad", port);
     let text = text.replacen(r#"trackers = "scripted""#, r#"trackers = "bridge""#, 1);
-    let overrides = Overrides { ..Overrides::default() };
+    let overrides = Overrides {
+        ..Overrides::default()
+    };
     // Only trackers from the bridge: pedals sent over the bridge are refused as not_from_bridge.
     let text = text
         .replacen(r#"hmd = "scripted""#, r#"hmd = "off""#, 1)
@@ -125,20 +192,33 @@ async fn bad_bridge_input_is_rejected_and_never_forwarded() {
         "{not json".to_owned(),
         r#"{"type":"jetpack"}"#.to_owned(),
         TRACKERS.replace("[0.31,-0.2,1.1]", "[0.31,-0.2,500]"),
-        TRACKERS.replace(r#""orientation":[0,0,0,1]}}"#, r#""orientation":[0,0,0,3]}}"#),
-        TRACKERS.replacen(r#"{"type":"trackers","#, r#"{"type":"trackers","extra":1,"#, 1),
+        TRACKERS.replace(
+            r#""orientation":[0,0,0,1]}}"#,
+            r#""orientation":[0,0,0,3]}}"#,
+        ),
+        TRACKERS.replacen(
+            r#"{"type":"trackers","#,
+            r#"{"type":"trackers","extra":1,"#,
+            1,
+        ),
         r#"{"type":"pedals","axes":[0,0,0],"deadman":true}"#.to_owned(),
     ];
     // Wait for the station to be connected (the robot sees its hello), then send the bad input.
-    assert!(robot.wait_for(Duration::from_secs(5), |seen| !seen.hellos.is_empty()).await);
+    assert!(
+        robot
+            .wait_for(Duration::from_secs(5), |seen| !seen.hellos.is_empty())
+            .await
+    );
     for datagram in &bad {
-        sender.send_to(datagram.as_bytes(), ("127.0.0.1", bridge_port)).unwrap();
+        sender
+            .send_to(datagram.as_bytes(), ("127.0.0.1", bridge_port))
+            .unwrap();
     }
     let summary = finish(station).await;
     assert_eq!(summary.bridge, Some((0, bad.len() as u64)), "{summary:?}");
     robot.seen(|seen| {
         assert!(seen.trackers.is_empty(), "bad trackers were forwarded");
-        assert!(seen.samples.get("pedals").is_none());
+        assert!(!seen.samples.contains_key("pedals"));
     });
     robot.stop().await;
 }
@@ -147,9 +227,20 @@ async fn bad_bridge_input_is_rejected_and_never_forwarded() {
 async fn lost_robot_shows_at_once_and_the_link_recovers() {
     let port = free_port();
     let robot = FakeRobot::start("st-lost", port, Behaviour::default()).await;
-    let overrides = Overrides { script: Some(ScriptKind::Wave), ..Overrides::default() };
-    let station = start_station(&operator_toml("st-lost", port), overrides, Duration::from_secs(9));
-    assert!(robot.wait_for(Duration::from_secs(5), |seen| seen.trackers.len() > 50).await);
+    let overrides = Overrides {
+        script: Some(ScriptKind::Wave),
+        ..Overrides::default()
+    };
+    let station = start_station(
+        &operator_toml("st-lost", port),
+        overrides,
+        Duration::from_secs(9),
+    );
+    assert!(
+        robot
+            .wait_for(Duration::from_secs(5), |seen| seen.trackers.len() > 50)
+            .await
+    );
     robot.stop().await;
     tokio::time::sleep(Duration::from_millis(1500)).await;
     let robot = FakeRobot::start("st-lost", port, Behaviour::default()).await;
@@ -157,7 +248,9 @@ async fn lost_robot_shows_at_once_and_the_link_recovers() {
     assert!(
         robot
             .wait_for(Duration::from_secs(6), |seen| {
-                !seen.hellos.is_empty() && seen.pilot.as_deref() == Some("station-1") && seen.trackers.len() > 50
+                !seen.hellos.is_empty()
+                    && seen.pilot.as_deref() == Some("station-1")
+                    && seen.trackers.len() > 50
             })
             .await,
         "{:?}",
