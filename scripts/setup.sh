@@ -9,6 +9,8 @@ asha_missing_packages() {
   command -v nasm >/dev/null 2>&1 || missing+=(nasm)
   command -v pkg-config >/dev/null 2>&1 || missing+=(pkg-config)
   command -v cc >/dev/null 2>&1 || missing+=(build-essential)
+  # asha-operator's gamepad support (gilrs) links libudev on Linux.
+  pkg-config --exists libudev 2>/dev/null || missing+=(libudev-dev)
   printf '%s\n' "${missing[@]}"
 }
 
