@@ -643,12 +643,16 @@ async fn capture(
     samples: &mut mpsc::Receiver<OperatorSample>,
     duration: Duration,
 ) -> Vec<asha_protocol::operator_to_robot::TrackerFrame> {
-    // Drop what arrived before the capture started.
+    // Drop what arrived before the capture started, and let the operator settle for a moment.
     while samples.try_recv().is_ok() {}
+    let start = tokio::time::Instant::now();
+    let settle = (duration / 4).min(Duration::from_millis(300));
     let mut frames = Vec::new();
-    let deadline = tokio::time::Instant::now() + duration;
+    let deadline = start + duration;
     while let Ok(Some(sample)) = tokio::time::timeout_at(deadline, samples.recv()).await {
-        if let OperatorSample::Trackers(frame) = sample {
+        if let OperatorSample::Trackers(frame) = sample
+            && start.elapsed() >= settle
+        {
             frames.push(frame);
         }
     }

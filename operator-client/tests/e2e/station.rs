@@ -261,3 +261,66 @@ async fn lost_robot_shows_at_once_and_the_link_recovers() {
     assert!(summary.rejoins >= 1, "{summary:?}");
     robot.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn recorded_bridge_input_replays_to_the_robot() {
+    let port = free_port();
+    let robot = FakeRobot::start("st-rec", port, Behaviour::default()).await;
+    let (text, _gloves, bridge_port) = bridge_setup("st-rec", port);
+    let record =
+        std::env::temp_dir().join(format!("asha-operator-record-{}.jsonl", std::process::id()));
+    let _ = std::fs::remove_file(&record);
+    let overrides = Overrides {
+        source_all: Some(SourceKind::Bridge),
+        record_bridge: Some(record.clone()),
+        ..Overrides::default()
+    };
+    let station = start_station(&text, overrides, Duration::from_secs(3));
+    assert!(
+        robot
+            .wait_for(Duration::from_secs(5), |seen| !seen.hellos.is_empty())
+            .await
+    );
+    let sender = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for step in 0..50 {
+        let datagram = format!(
+            r#"{{"type":"pedals","axes":[0,0,{}],"deadman":true}}"#,
+            f64::from(step) / 100.0
+        );
+        sender
+            .send_to(datagram.as_bytes(), ("127.0.0.1", bridge_port))
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    finish(station).await;
+    robot.stop().await;
+    let lines = std::fs::read_to_string(&record).unwrap().lines().count();
+    assert_eq!(lines, 50);
+
+    let robot = FakeRobot::start("st-rec", port, Behaviour::default()).await;
+    let overrides = Overrides {
+        source_all: Some(SourceKind::Replay),
+        replay: Some(record.clone()),
+        ..Overrides::default()
+    };
+    let station = start_station(
+        &operator_toml("st-rec", port),
+        overrides,
+        Duration::from_secs(2),
+    );
+    assert!(
+        robot
+            .wait_for(Duration::from_secs(5), |seen| seen
+                .samples
+                .get("pedals")
+                .copied()
+                .unwrap_or(0)
+                == 50)
+            .await,
+        "{:?}",
+        robot.seen(|seen| seen.samples.clone())
+    );
+    finish(station).await;
+    robot.stop().await;
+    let _ = std::fs::remove_file(&record);
+}
