@@ -103,15 +103,36 @@ pub struct Sources {
 }
 
 impl Sources {
-    /// Every stream from `kind`.
+    /// Every stream from `kind`; for [`SourceKind::Gamepad`], which only has pedals, the pedals
+    /// from the gamepad and every other stream off.
     pub fn all(kind: SourceKind) -> Self {
+        let others = if kind == SourceKind::Gamepad {
+            SourceKind::Off
+        } else {
+            kind
+        };
         Self {
-            trackers: kind,
-            hmd: kind,
-            gloves: kind,
+            trackers: others,
+            hmd: others,
+            gloves: others,
             pedals: kind,
-            face: kind,
+            face: others,
         }
+    }
+
+    /// Sets the source of the stream named `name` (`trackers`, `hmd`, `gloves`, `pedals`, `face`);
+    /// false if there is no such stream.
+    pub fn set(&mut self, name: &str, kind: SourceKind) -> bool {
+        let slot = match name {
+            "trackers" => &mut self.trackers,
+            "hmd" => &mut self.hmd,
+            "gloves" => &mut self.gloves,
+            "pedals" => &mut self.pedals,
+            "face" => &mut self.face,
+            _ => return false,
+        };
+        *slot = kind;
+        true
     }
 
     /// `(stream name, source)` for each stream.
@@ -287,6 +308,8 @@ pub struct Overrides {
     pub connect: Vec<String>,
     /// `--source-all`.
     pub source_all: Option<SourceKind>,
+    /// `--source STREAM=KIND`, applied after `--source-all`.
+    pub source: Vec<(String, SourceKind)>,
     /// `--script`.
     pub script: Option<ScriptKind>,
     /// `--bridge-listen`.
@@ -544,10 +567,28 @@ impl RawConfig {
                 .map_err(|reason| invalid("link.heartbeat_hz", reason))?,
         };
 
-        let sources = overrides
+        let mut sources = overrides
             .source_all
             .map(Sources::all)
             .unwrap_or(self.sources);
+        for (name, kind) in &overrides.source {
+            if !sources.set(name, *kind) {
+                return Err(invalid(
+                    "sources",
+                    format!(
+                        "--source names no stream {name:?} (trackers, hmd, gloves, pedals, face)"
+                    ),
+                ));
+            }
+        }
+        for (name, kind) in sources.entries() {
+            if kind == SourceKind::Gamepad && name != "pedals" {
+                return Err(invalid(
+                    "sources",
+                    format!("stream {name} cannot come from a gamepad (only pedals can)"),
+                ));
+            }
+        }
         let script = match overrides.script {
             Some(kind) => kind,
             None => self

@@ -54,6 +54,9 @@ enum Command {
         /// Every stream from this source: scripted, bridge, gamepad, replay or off.
         #[arg(long, value_parser = parse_source)]
         source_all: Option<SourceKind>,
+        /// One stream's source, e.g. `--source pedals=gamepad`; repeatable, applied after --source-all.
+        #[arg(long, value_parser = parse_stream_source)]
+        source: Vec<(String, SourceKind)>,
         /// Script for scripted streams: wave, reach, grasp, drive or demo.
         #[arg(long)]
         script: Option<ScriptKind>,
@@ -87,6 +90,13 @@ fn parse_source(name: &str) -> Result<SourceKind, String> {
         .ok_or_else(|| format!("unknown source {name:?} (scripted, bridge, gamepad, replay, off)"))
 }
 
+fn parse_stream_source(text: &str) -> Result<(String, SourceKind), String> {
+    let (stream, source) = text
+        .split_once('=')
+        .ok_or_else(|| format!("{text:?} is not STREAM=SOURCE (e.g. pedals=gamepad)"))?;
+    Ok((stream.to_owned(), parse_source(source)?))
+}
+
 fn overrides(common: &Common) -> Overrides {
     Overrides {
         robot: common.robot.clone(),
@@ -111,6 +121,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Run {
             common,
             source_all,
+            source,
             script,
             no_tui,
             duration_s,
@@ -118,6 +129,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let overrides = Overrides {
                 source_all,
+                source,
                 script,
                 no_tui,
                 record_bridge,
@@ -165,7 +177,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 
 fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
+        .with_writer(asha_operator::tui::log_writer)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),

@@ -251,6 +251,7 @@ impl State {
                 (counters.total_accepted(), counters.total_rejected())
             }),
             losses: self.summary.losses,
+            log: tui::recent_log(4),
         }
     }
 }
@@ -269,13 +270,6 @@ pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSumma
         return Err(StationError::Unavailable(
             "this build has no gamepad support (build with the `gamepad` feature)".into(),
         ));
-    }
-    for (name, source) in config.sources.entries() {
-        if source == SourceKind::Gamepad && name != "pedals" {
-            return Err(StationError::Unavailable(format!(
-                "stream {name} cannot come from a gamepad (only pedals can)"
-            )));
-        }
     }
 
     let mut link = Link::connect(link_options(&config)).await?;

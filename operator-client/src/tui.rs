@@ -2,8 +2,13 @@
 //! `--no-tui`, as one summary line per second.
 //!
 //! Both renderings are pure functions of the snapshot; only [`Terminal`] touches the terminal.
+//! While the live view owns the terminal, log lines written through [`log_writer`] are kept for
+//! the view's log panel instead of being printed over the screen.
 
+use std::collections::VecDeque;
 use std::io::Write;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Direction, Layout};
@@ -47,6 +52,87 @@ pub struct StationView {
     pub bridge: Option<(u64, u64)>,
     /// Times the link was lost since the start.
     pub losses: u64,
+    /// The latest log lines (shown by the live view only).
+    pub log: Vec<String>,
+}
+
+/// Log lines kept for the live view.
+pub const LOG_LINES: usize = 50;
+
+static LIVE_VIEW: AtomicBool = AtomicBool::new(false);
+static LOG: Mutex<VecDeque<String>> = Mutex::new(VecDeque::new());
+
+/// A log sink: standard error, or the live view's log panel while the live view runs.
+#[derive(Debug, Default)]
+pub struct LogWriter {
+    pending: Vec<u8>,
+}
+
+/// Makes a [`LogWriter`] (a `tracing_subscriber` `MakeWriter`).
+pub fn log_writer() -> LogWriter {
+    LogWriter::default()
+}
+
+/// The latest `n` log lines kept while the live view ran.
+pub fn recent_log(n: usize) -> Vec<String> {
+    let log = LOG.lock().map(|log| log.clone()).unwrap_or_default();
+    log.iter()
+        .skip(log.len().saturating_sub(n))
+        .cloned()
+        .collect()
+}
+
+/// Removes ANSI escape sequences (colours) from a log line.
+pub fn strip_ansi(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            // CSI: ESC [ parameters final-byte.
+            for c in chars.by_ref() {
+                if c.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+impl Write for LogWriter {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+        self.pending.extend_from_slice(bytes);
+        Ok(bytes.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let bytes = std::mem::take(&mut self.pending);
+        if LIVE_VIEW.load(Ordering::Relaxed) {
+            let text = String::from_utf8_lossy(&bytes);
+            if let Ok(mut log) = LOG.lock() {
+                for line in text.lines().filter(|line| !line.trim().is_empty()) {
+                    if log.len() == LOG_LINES {
+                        log.pop_front();
+                    }
+                    log.push_back(strip_ansi(line));
+                }
+            }
+            Ok(())
+        } else {
+            std::io::stderr().write_all(&bytes)
+        }
+    }
+}
+
+impl Drop for LogWriter {
+    fn drop(&mut self) {
+        let _ = self.flush();
+    }
 }
 
 fn format_ms(value: Option<f64>) -> String {
@@ -106,6 +192,7 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
             Constraint::Length(4),
             Constraint::Min(7),
             Constraint::Length(4),
+            Constraint::Length(6),
         ])
         .split(frame.area());
     let link_style = match view.link {
@@ -204,6 +291,15 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
         Paragraph::new(faults).block(Block::default().borders(Borders::ALL).title("faults")),
         rows[3],
     );
+    let log: Vec<Line> = view
+        .log
+        .iter()
+        .map(|line| Line::raw(line.clone()))
+        .collect();
+    frame.render_widget(
+        Paragraph::new(log).block(Block::default().borders(Borders::ALL).title("log")),
+        rows[4],
+    );
 }
 
 /// The terminal in raw mode while the live view runs; restored on drop.
@@ -215,6 +311,7 @@ impl Terminal {
     /// Enters the alternate screen and raw mode.
     pub fn start() -> std::io::Result<Terminal> {
         let terminal = ratatui::try_init()?;
+        LIVE_VIEW.store(true, Ordering::Relaxed);
         Ok(Terminal { terminal })
     }
 
@@ -242,6 +339,12 @@ impl Terminal {
 impl Drop for Terminal {
     fn drop(&mut self) {
         ratatui::restore();
+        LIVE_VIEW.store(false, Ordering::Relaxed);
+        // Print what was logged while the screen was taken, so nothing is lost.
+        let mut stderr = std::io::stderr().lock();
+        for line in recent_log(LOG_LINES) {
+            let _ = writeln!(stderr, "{line}");
+        }
     }
 }
 

@@ -183,3 +183,56 @@ fn missing_file_is_a_read_error() {
     .unwrap_err();
     assert!(matches!(error, ConfigError::Read { .. }), "{error}");
 }
+
+#[test]
+fn per_stream_sources_apply_after_source_all() {
+    let overrides = Overrides {
+        source_all: Some(SourceKind::Bridge),
+        source: vec![
+            ("pedals".into(), SourceKind::Gamepad),
+            ("face".into(), SourceKind::Off),
+        ],
+        ..Overrides::default()
+    };
+    let config = resolve(DEFAULT_TOML, &overrides).unwrap();
+    assert_eq!(config.sources.trackers, SourceKind::Bridge);
+    assert_eq!(config.sources.pedals, SourceKind::Gamepad);
+    assert_eq!(config.sources.face, SourceKind::Off);
+}
+
+#[test]
+fn source_all_gamepad_means_pedals_only() {
+    let overrides = Overrides {
+        source_all: Some(SourceKind::Gamepad),
+        ..Overrides::default()
+    };
+    let config = resolve(DEFAULT_TOML, &overrides).unwrap();
+    assert_eq!(config.sources.pedals, SourceKind::Gamepad);
+    assert_eq!(config.sources.trackers, SourceKind::Off);
+}
+
+#[test]
+fn trackers_from_a_gamepad_are_refused() {
+    check_invalid(
+        r#"trackers = "scripted""#,
+        r#"trackers = "gamepad""#,
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key sources: stream trackers cannot come from a gamepad (only pedals can)"
+        ],
+    );
+}
+
+#[test]
+fn unknown_stream_in_source_flag_is_refused() {
+    let overrides = Overrides {
+        source: vec![("tail".into(), SourceKind::Off)],
+        ..Overrides::default()
+    };
+    let error = resolve(DEFAULT_TOML, &overrides).unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains(r#"--source names no stream "tail""#),
+        "{error}"
+    );
+}

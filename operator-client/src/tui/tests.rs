@@ -26,6 +26,7 @@ fn view() -> StationView {
         },
         bridge: Some((10, 2)),
         losses: 1,
+        log: vec!["WARN link to robot asha lost".into()],
     }
 }
 
@@ -46,7 +47,7 @@ fn lost_link_shows_in_the_summary() {
 
 #[test]
 fn live_view_shows_link_pressure_and_faults() {
-    let mut terminal = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    let mut terminal = Terminal::new(TestBackend::new(80, 30)).unwrap();
     terminal.draw(|frame| draw(frame, &view())).unwrap();
     let buffer = terminal.backend().buffer();
     let text: String = (0..buffer.area.height)
@@ -61,4 +62,10 @@ fn live_view_shows_link_pressure_and_faults() {
     assert!(text.contains("index 50%"), "{text}");
     assert!(text.contains("overheat"), "{text}");
     assert!(text.contains("trackers 120 Hz"), "{text}");
+    assert!(text.contains("link to robot asha lost"), "{text}");
+}
+
+#[test]
+fn ansi_colours_are_stripped_from_log_lines() {
+    assert_eq!(strip_ansi("\u{1b}[33m WARN\u{1b}[0m lost"), " WARN lost");
 }
