@@ -257,7 +257,14 @@ impl State {
 }
 
 /// Connects to the robot and runs until the duration ends, Ctrl-C, SIGTERM or `q`.
-pub async fn run(config: OperatorConfig, options: RunOptions) -> Result<RunSummary, StationError> {
+/// An observer watches only: every source is off whatever the config says.
+pub async fn run(
+    mut config: OperatorConfig,
+    options: RunOptions,
+) -> Result<RunSummary, StationError> {
+    if config.role == Role::Observer {
+        config.sources = Sources::all(SourceKind::Off);
+    }
     let calibration = match &config.calibration.file {
         Some(path) => Some(load_calibration(path)?),
         None => None,

@@ -324,3 +324,24 @@ async fn recorded_bridge_input_replays_to_the_robot() {
     robot.stop().await;
     let _ = std::fs::remove_file(&record);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn observer_watches_without_streaming_or_taking_control() {
+    let port = free_port();
+    let robot = FakeRobot::start("st-obs", port, Behaviour::default()).await;
+    let text =
+        operator_toml("st-obs", port).replacen(r#"role = "pilot""#, r#"role = "observer""#, 1);
+    let station = start_station(&text, Overrides::default(), Duration::from_secs(2));
+    let summary = finish(station).await;
+    assert!(summary.statuses >= 10, "{summary:?}");
+    robot.seen(|seen| {
+        assert_eq!(seen.hellos.len(), 1);
+        assert!(seen.commands.is_empty(), "{:?}", seen.commands);
+        assert!(seen.trackers.is_empty());
+        assert!(
+            seen.samples.get("heartbeat").copied().unwrap_or(0) >= 10,
+            "observers still send heartbeats"
+        );
+    });
+    robot.stop().await;
+}
