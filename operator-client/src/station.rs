@@ -246,6 +246,11 @@ impl State {
             offset_ms: estimate.map(|estimate| estimate.offset_us / 1000.0),
             one_way_ms: self.one_way_ms,
             haptics: self.haptics,
+            pressure_g: self.pressure.as_ref().filter(|_| self.haptics.fresh).map(
+                |(pressure, _)| {
+                    [pressure.left, pressure.right].map(|hand| hand.map(|pad| pad.grams))
+                },
+            ),
             bridge: bridge.map(|bridge| {
                 let counters = bridge.counters();
                 (counters.total_accepted(), counters.total_rejected())

@@ -48,6 +48,8 @@ pub struct StationView {
     pub one_way_ms: Option<f64>,
     /// Latest haptic intensities.
     pub haptics: HapticFrame,
+    /// Latest fingertip pressure, grams, `[left, right]` (absent when stale or lost).
+    pub pressure_g: Option<[[f64; 5]; 2]>,
     /// Bridge datagrams accepted and rejected.
     pub bridge: Option<(u64, u64)>,
     /// Times the link was lost since the start.
@@ -256,10 +258,14 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
         .direction(Direction::Horizontal)
         .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
         .split(rows[2]);
-    for (area, (title, values)) in hands.iter().zip([
+    let grams = view
+        .pressure_g
+        .map_or([[None; 5]; 2], |hands| hands.map(|hand| hand.map(Some)));
+    let gloves = [
         ("left glove", view.haptics.left),
         ("right glove", view.haptics.right),
-    ]) {
+    ];
+    for ((area, (title, values)), grams) in hands.iter().zip(gloves).zip(grams) {
         let block = Block::default().borders(Borders::ALL).title(title);
         let inner = block.inner(*area);
         frame.render_widget(block, *area);
@@ -267,14 +273,16 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
             .direction(Direction::Vertical)
             .constraints([Constraint::Length(1); 5])
             .split(inner);
-        for ((bar, finger), value) in bars
+        for (((bar, finger), value), grams) in bars
             .iter()
             .zip(["thumb", "index", "middle", "ring", "pinky"])
             .zip(values)
+            .zip(grams)
         {
+            let grams = grams.map_or_else(|| "-".to_owned(), |grams| format!("{grams:.0} g"));
             let gauge = Gauge::default()
                 .ratio(value.clamp(0.0, 1.0))
-                .label(format!("{finger} {:.0}%", value * 100.0))
+                .label(format!("{finger} {:.0}% {grams}", value * 100.0))
                 .gauge_style(Style::default().fg(Color::Cyan));
             frame.render_widget(gauge, *bar);
         }

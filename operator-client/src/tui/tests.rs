@@ -24,6 +24,7 @@ fn view() -> StationView {
             right: [0.0; 5],
             fresh: true,
         },
+        pressure_g: Some([[410.0; 5], [0.0; 5]]),
         bridge: Some((10, 2)),
         losses: 1,
         log: vec!["WARN link to robot asha lost".into()],
@@ -59,7 +60,7 @@ fn live_view_shows_link_pressure_and_faults() {
         })
         .collect();
     assert!(text.contains("link up"), "{text}");
-    assert!(text.contains("index 50%"), "{text}");
+    assert!(text.contains("index 50% 410 g"), "{text}");
     assert!(text.contains("overheat"), "{text}");
     assert!(text.contains("trackers 120 Hz"), "{text}");
     assert!(text.contains("link to robot asha lost"), "{text}");
