@@ -447,7 +447,12 @@ impl Link {
                 operation: "publish",
                 reason: format!("no publisher for stream {}", M::STREAM),
             })?;
-        publisher.put(bytes).await.map_err(zenoh_error("publish"))
+        // The robot accepts operator samples only when the attachment names the pilot.
+        publisher
+            .put(bytes)
+            .attachment(self.options.client.as_str().as_bytes().to_vec())
+            .await
+            .map_err(zenoh_error("publish"))
     }
 
     /// Sends a heartbeat stamped now; returns its sequence number and stamp.

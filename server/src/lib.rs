@@ -10,6 +10,7 @@ pub mod base;
 pub mod clock;
 pub mod config;
 pub mod control;
+pub mod demo;
 pub mod hardware;
 pub mod ik;
 pub mod ik_bench;

@@ -19,6 +19,33 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run a robot from a configuration file (real or emulated buses, per the hardware file).
+    Run {
+        /// Robot configuration.
+        #[arg(long, value_name = "FILE", default_value = "config/robot.toml")]
+        config: std::path::PathBuf,
+        /// Replace the Zenoh listen endpoints.
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Vec<String>,
+        /// Run every bus and Maestro on the in-process emulators.
+        #[arg(long)]
+        emulate: bool,
+    },
+    /// Run the whole system on this machine: emulated robot plus a scripted operator.
+    Demo {
+        /// Zenoh endpoint the robot listens on.
+        #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
+        listen: String,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Scripted motion: wave, reach, grasp, drive or demo.
+        #[arg(long, default_value = "demo")]
+        script: String,
+        /// Robot only: drive it with an external operator.
+        #[arg(long)]
+        no_operator: bool,
+    },
     /// Time one control-law step on a 43-joint example robot.
     LawBench {
         /// Number of steps to time.
@@ -75,8 +102,44 @@ fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> 
     Ok(stop)
 }
 
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Run { config, listen, emulate } => {
+            init_logging();
+            let mut robot = asha_server::config::robot::RobotConfig::load(&config)?;
+            if !listen.is_empty() {
+                robot.zenoh.listen = listen;
+            }
+            if emulate {
+                robot.hardware = robot.hardware.with_all_emulated();
+            }
+            runtime()?.block_on(asha_server::app::run(robot))
+        }
+        Command::Demo { listen, duration_s, script, no_operator } => {
+            init_logging();
+            let duration = match duration_s {
+                Some(seconds) if seconds.is_finite() && seconds > 0.0 => Some(std::time::Duration::from_secs_f64(seconds)),
+                Some(seconds) => anyhow::bail!("--duration-s must be a positive number of seconds, not {seconds}"),
+                None => None,
+            };
+            let script = script.parse().map_err(|error| anyhow::anyhow!("--script: {error}"))?;
+            let options = asha_server::demo::DemoOptions { listen, duration, script, no_operator };
+            runtime()?.block_on(asha_server::demo::run(options, &mut std::io::stdout()))
+        }
         Command::LawBench { steps } => {
             let report = asha_server::control::bench::run_law_bench(steps)
                 .context("control-law bench failed")?;

@@ -47,6 +47,7 @@ pub struct TelemetryParts {
 
 struct Rate {
     interval_us: u64,
+    /// When the next sample is due.
     last_us: Option<u64>,
 }
 
@@ -57,10 +58,15 @@ impl Rate {
 
     fn due(&mut self, now_us: u64) -> bool {
         match self.last_us {
-            Some(last) if now_us < last + self.interval_us => false,
-            _ => {
-                // Keep the cadence instead of drifting by the frame interval.
-                self.last_us = Some(self.last_us.map_or(now_us, |last| (last + self.interval_us).max(now_us - self.interval_us.min(now_us))));
+            Some(next) if now_us < next => false,
+            Some(next) => {
+                // Keep the cadence; after a long gap, restart it instead of bursting.
+                let following = next + self.interval_us;
+                self.last_us = Some(if following <= now_us { now_us + self.interval_us } else { following });
+                true
+            }
+            None => {
+                self.last_us = Some(now_us + self.interval_us);
                 true
             }
         }

@@ -1,0 +1,92 @@
+//! `asha-server demo`: the whole system on one machine, with no hardware and no arguments.
+//!
+//! It runs the Open Arms robot on the in-process emulators (every bus and Maestro emulated,
+//! a virtual object between the fingers so the pads feel a grasp), and an operator station from
+//! `asha-operator` playing the built-in scripted operator (reach, wave, grasp, drive) over Zenoh
+//! on loopback, exactly as a remote station would.
+
+use std::time::Duration;
+
+use anyhow::Context as _;
+use asha_operator::config::{Overrides, RawConfig, SourceKind};
+use asha_operator::script::ScriptKind;
+use asha_operator::station::{self, RunOptions};
+
+use crate::app::{RobotServer, shutdown_signal};
+use crate::config::robot::RobotConfig;
+use crate::sim::world::VirtualObject;
+
+/// Demo options.
+#[derive(Debug, Clone)]
+pub struct DemoOptions {
+    /// Zenoh endpoint the robot listens on.
+    pub listen: String,
+    /// Stop after this long (otherwise on Ctrl-C or SIGTERM).
+    pub duration: Option<Duration>,
+    /// Which scripted motion the operator plays.
+    pub script: ScriptKind,
+    /// Run the robot only (an external operator drives it).
+    pub no_operator: bool,
+}
+
+/// Where the demo tells the user things: stdout of the binary.
+pub type Announce<'a> = &'a mut dyn std::io::Write;
+
+/// Runs the demo until the duration elapses or a shutdown signal arrives.
+pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> {
+    let mut config = RobotConfig::builtin_demo().context("built-in demo configuration")?;
+    config.zenoh.listen = vec![options.listen.clone()];
+    config.zenoh.connect.clear();
+    let robot_id = config.robot_id.as_str().to_owned();
+    let n_joints = config.law.joints.len();
+    let n_buses = config.hardware.buses.len();
+    let n_boards = config.hardware.maestros.len();
+    let server = RobotServer::start(config).await.context("starting the robot")?;
+    if let Some(world) = &server.world {
+        // A ball between the fingers: contact once a finger flexes past 0.6 rad.
+        world.set_object(Some(VirtualObject { contact_rad: 0.6, full_scale_rad: 0.5 }));
+    }
+    writeln!(out, "asha demo: robot {robot_id} ({n_joints} joints) on {n_buses} emulated Feetech buses and {n_boards} emulated Maestro boards")?;
+    writeln!(out, "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)", options.listen)?;
+
+    let operator = if options.no_operator {
+        writeln!(out, "asha demo: no built-in operator; connect one with: asha-operator run --connect {}", options.listen)?;
+        None
+    } else {
+        let path = std::path::Path::new("<builtin>/operator.toml");
+        let overrides = Overrides {
+            robot: Some(robot_id.clone()),
+            connect: vec![options.listen.clone()],
+            source_all: Some(SourceKind::Scripted),
+            script: Some(options.script),
+            client_id: Some("demo-operator".to_owned()),
+            no_tui: true,
+            ..Overrides::default()
+        };
+        let operator_config = RawConfig::parse(asha_operator::config::DEFAULT_TOML, path)
+            .and_then(|raw| raw.resolve(path, &overrides, None))
+            .context("built-in operator configuration")?;
+        writeln!(out, "asha demo: scripted operator `demo-operator` playing `{}`", options.script.name())?;
+        Some(tokio::spawn(station::run(operator_config, RunOptions { duration: options.duration })))
+    };
+    writeln!(out, "asha demo: running; Ctrl-C stops (the arms park and torque goes off)")?;
+    out.flush()?;
+
+    match options.duration {
+        Some(duration) => {
+            tokio::select! {
+                () = tokio::time::sleep(duration) => {},
+                () = shutdown_signal() => {},
+            }
+        }
+        None => shutdown_signal().await,
+    }
+    if let Some(operator) = operator {
+        // The station stops by itself (same duration, same signals); give it a moment to release
+        // control cleanly before the robot goes down.
+        let _ = tokio::time::timeout(Duration::from_secs(2), operator).await;
+    }
+    server.shutdown();
+    writeln!(out, "asha demo: stopped; actuators left safe")?;
+    Ok(())
+}
