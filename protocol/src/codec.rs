@@ -136,7 +136,9 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     // even when its shape has changed.
     if let Ok(probe) = serde_json::from_slice::<VersionProbe>(bytes) {
         if !VERSION.accepts(probe.header.version) {
-            return Err(DecodeError::UnsupportedVersion { got: probe.header.version });
+            return Err(DecodeError::UnsupportedVersion {
+                got: probe.header.version,
+            });
         }
     }
     let message: M = serde_json::from_slice(bytes).map_err(|source| DecodeError::Malformed {

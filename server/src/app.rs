@@ -90,11 +90,21 @@ impl RobotServer {
             config: config_json(&config, &law_config),
         });
         let keys = KeySpace::new(config.robot_id.clone());
-        let mut transport = Transport::open(&config.zenoh, keys, hub.clone(), replies.clone(), clock.clone())
-            .await
-            .context("opening the zenoh transport")?;
+        let mut transport = Transport::open(
+            &config.zenoh,
+            keys,
+            hub.clone(),
+            replies.clone(),
+            clock.clone(),
+        )
+        .await
+        .context("opening the zenoh transport")?;
 
-        let joint_names: Vec<String> = law_config.joints().iter().map(|joint| joint.name.clone()).collect();
+        let joint_names: Vec<String> = law_config
+            .joints()
+            .iter()
+            .map(|joint| joint.name.clone())
+            .collect();
         let robot = RobotHardware::open(
             &config.hardware,
             &joint_names,
@@ -119,7 +129,8 @@ impl RobotServer {
         let bus_reports = {
             // The publisher asks the workers for statistics through a shared handle.
             let handle = robot.reports_handle();
-            Box::new(move || handle.reports()) as Box<dyn Fn() -> Vec<crate::robot::BusReport> + Send>
+            Box::new(move || handle.reports())
+                as Box<dyn Fn() -> Vec<crate::robot::BusReport> + Send>
         };
 
         let (telemetry_tx, telemetry_rx) = sync_channel(TELEMETRY_QUEUE);
@@ -142,7 +153,11 @@ impl RobotServer {
             .name("control".to_owned())
             .spawn(move || controller.run())
             .context("spawning the control thread")?;
-        let publishers = Arc::new(transport.take_publishers().context("publishers already taken")?);
+        let publishers = Arc::new(
+            transport
+                .take_publishers()
+                .context("publishers already taken")?,
+        );
         let telemetry_parts = TelemetryParts {
             config: config.clone(),
             law_config,
@@ -158,7 +173,14 @@ impl RobotServer {
             .spawn(move || telemetry::run(telemetry_parts, telemetry_rx, recycle_tx))
             .context("spawning the telemetry thread")?;
         tracing::info!(robot = config.robot_id.as_str(), listen = ?config.zenoh.listen, "robot server running");
-        Ok(RobotServer { hub, transport, world, stop, control: Some(control), publisher: Some(publisher) })
+        Ok(RobotServer {
+            hub,
+            transport,
+            world,
+            stop,
+            control: Some(control),
+            publisher: Some(publisher),
+        })
     }
 
     /// Stops the control thread (devices left safe), then the publisher.

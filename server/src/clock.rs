@@ -22,7 +22,9 @@ pub struct SystemClock {
 impl SystemClock {
     /// A clock whose monotonic origin is now.
     pub fn new() -> Self {
-        Self { origin: Instant::now() }
+        Self {
+            origin: Instant::now(),
+        }
     }
 }
 
@@ -38,7 +40,10 @@ impl Clock for SystemClock {
     }
 
     fn wall_us(&self) -> u64 {
-        SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0)
+        SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_micros() as u64)
+            .unwrap_or(0)
     }
 }
 
@@ -52,7 +57,10 @@ pub struct ManualClock {
 impl ManualClock {
     /// A manual clock at monotonic zero whose wall time starts at `wall_origin_us`.
     pub fn new(wall_origin_us: u64) -> Self {
-        Self { now_us: AtomicU64::new(0), wall_origin_us }
+        Self {
+            now_us: AtomicU64::new(0),
+            wall_origin_us,
+        }
     }
 
     /// Moves time forward by `delta_us`.

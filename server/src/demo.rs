@@ -41,16 +41,32 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let n_joints = config.law.joints.len();
     let n_buses = config.hardware.buses.len();
     let n_boards = config.hardware.maestros.len();
-    let server = RobotServer::start(config).await.context("starting the robot")?;
+    let server = RobotServer::start(config)
+        .await
+        .context("starting the robot")?;
     if let Some(world) = &server.world {
         // A ball between the fingers: contact once a finger flexes past 0.6 rad.
-        world.set_object(Some(VirtualObject { contact_rad: 0.6, full_scale_rad: 0.5 }));
+        world.set_object(Some(VirtualObject {
+            contact_rad: 0.6,
+            full_scale_rad: 0.5,
+        }));
     }
-    writeln!(out, "asha demo: robot {robot_id} ({n_joints} joints) on {n_buses} emulated Feetech buses and {n_boards} emulated Maestro boards")?;
-    writeln!(out, "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)", options.listen)?;
+    writeln!(
+        out,
+        "asha demo: robot {robot_id} ({n_joints} joints) on {n_buses} emulated Feetech buses and {n_boards} emulated Maestro boards"
+    )?;
+    writeln!(
+        out,
+        "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)",
+        options.listen
+    )?;
 
     let operator = if options.no_operator {
-        writeln!(out, "asha demo: no built-in operator; connect one with: asha-operator run --connect {}", options.listen)?;
+        writeln!(
+            out,
+            "asha demo: no built-in operator; connect one with: asha-operator run --connect {}",
+            options.listen
+        )?;
         None
     } else {
         let path = std::path::Path::new("<builtin>/operator.toml");
@@ -66,10 +82,22 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         let operator_config = RawConfig::parse(asha_operator::config::DEFAULT_TOML, path)
             .and_then(|raw| raw.resolve(path, &overrides, None))
             .context("built-in operator configuration")?;
-        writeln!(out, "asha demo: scripted operator `demo-operator` playing `{}`", options.script.name())?;
-        Some(tokio::spawn(station::run(operator_config, RunOptions { duration: options.duration })))
+        writeln!(
+            out,
+            "asha demo: scripted operator `demo-operator` playing `{}`",
+            options.script.name()
+        )?;
+        Some(tokio::spawn(station::run(
+            operator_config,
+            RunOptions {
+                duration: options.duration,
+            },
+        )))
     };
-    writeln!(out, "asha demo: running; Ctrl-C stops (the arms park and torque goes off)")?;
+    writeln!(
+        out,
+        "asha demo: running; Ctrl-C stops (the arms park and torque goes off)"
+    )?;
     out.flush()?;
 
     match options.duration {

@@ -36,7 +36,12 @@ impl Default for LatencyWindow {
 impl LatencyWindow {
     /// An empty window.
     pub fn new() -> Self {
-        Self { samples: Box::new([0.0; WINDOW]), len: 0, next: 0, max_ever_us: 0.0 }
+        Self {
+            samples: Box::new([0.0; WINDOW]),
+            len: 0,
+            next: 0,
+            max_ever_us: 0.0,
+        }
     }
 
     /// Records one sample; non-finite or negative samples are ignored.
@@ -64,7 +69,12 @@ impl LatencyWindow {
         }
         scratch.sort_by(f64::total_cmp);
         let at = |q: f64| scratch[((scratch.len() - 1) as f64 * q).round() as usize];
-        Percentiles { p50_us: at(0.5), p99_us: at(0.99), max_us: at(1.0), count: scratch.len() }
+        Percentiles {
+            p50_us: at(0.5),
+            p99_us: at(0.99),
+            max_us: at(1.0),
+            count: scratch.len(),
+        }
     }
 }
 
@@ -80,7 +90,10 @@ mod tests {
         }
         window.record(f64::NAN);
         let p = window.percentiles(&mut Vec::new());
-        assert_eq!((p.p50_us, p.p99_us, p.max_us, p.count), (51.0, 99.0, 100.0, 100));
+        assert_eq!(
+            (p.p50_us, p.p99_us, p.max_us, p.count),
+            (51.0, 99.0, 100.0, 100)
+        );
     }
 
     #[test]

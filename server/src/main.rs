@@ -113,12 +113,19 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Run { config, listen, emulate } => {
+        Command::Run {
+            config,
+            listen,
+            emulate,
+        } => {
             init_logging();
             let mut robot = asha_server::config::robot::RobotConfig::load(&config)?;
             if !listen.is_empty() {
@@ -129,15 +136,31 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             runtime()?.block_on(asha_server::app::run(robot))
         }
-        Command::Demo { listen, duration_s, script, no_operator } => {
+        Command::Demo {
+            listen,
+            duration_s,
+            script,
+            no_operator,
+        } => {
             init_logging();
             let duration = match duration_s {
-                Some(seconds) if seconds.is_finite() && seconds > 0.0 => Some(std::time::Duration::from_secs_f64(seconds)),
-                Some(seconds) => anyhow::bail!("--duration-s must be a positive number of seconds, not {seconds}"),
+                Some(seconds) if seconds.is_finite() && seconds > 0.0 => {
+                    Some(std::time::Duration::from_secs_f64(seconds))
+                }
+                Some(seconds) => anyhow::bail!(
+                    "--duration-s must be a positive number of seconds, not {seconds}"
+                ),
                 None => None,
             };
-            let script = script.parse().map_err(|error| anyhow::anyhow!("--script: {error}"))?;
-            let options = asha_server::demo::DemoOptions { listen, duration, script, no_operator };
+            let script = script
+                .parse()
+                .map_err(|error| anyhow::anyhow!("--script: {error}"))?;
+            let options = asha_server::demo::DemoOptions {
+                listen,
+                duration,
+                script,
+                no_operator,
+            };
             runtime()?.block_on(asha_server::demo::run(options, &mut std::io::stdout()))
         }
         Command::LawBench { steps } => {

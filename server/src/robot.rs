@@ -30,13 +30,21 @@ use crate::transmission::{CoupledWrist, GirdleTransmission, JointTransmission};
 #[derive(Debug, Clone)]
 enum Actuator {
     /// A servo through a geared or tendon transmission.
-    Servo { bus: usize, slot: usize, transmission: JointTransmission },
+    Servo {
+        bus: usize,
+        slot: usize,
+        transmission: JointTransmission,
+    },
     /// One of the two joints of a coupled wrist (both written together).
     WristRoll { wrist: usize },
     /// See `WristRoll`.
     WristPitch { wrist: usize },
     /// A linear actuator on a Maestro output.
-    Girdle { board: usize, slot: usize, transmission: GirdleTransmission },
+    Girdle {
+        board: usize,
+        slot: usize,
+        transmission: GirdleTransmission,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -232,7 +240,9 @@ fn pad_index(finger_joint: &str) -> Option<usize> {
     } else {
         return None;
     };
-    let finger = PAD_FINGERS.iter().position(|finger| finger_joint[2..].starts_with(finger))?;
+    let finger = PAD_FINGERS
+        .iter()
+        .position(|finger| finger_joint[2..].starts_with(finger))?;
     Some(side + finger)
 }
 
@@ -249,10 +259,13 @@ impl RobotHardware {
     ) -> Result<RobotHardware, RobotError> {
         let world = World::new();
         let joint_idx = |name: &str| -> Result<usize, RobotError> {
-            joint_names.iter().position(|joint| joint == name).ok_or_else(|| RobotError::Mapping {
-                joint: name.to_owned(),
-                message: "is in the hardware description but not a controlled joint".to_owned(),
-            })
+            joint_names
+                .iter()
+                .position(|joint| joint == name)
+                .ok_or_else(|| RobotError::Mapping {
+                    joint: name.to_owned(),
+                    message: "is in the hardware description but not a controlled joint".to_owned(),
+                })
         };
         let mut actuators: Vec<Option<Actuator>> = vec![None; joint_names.len()];
         let mut opened_buses: Vec<OpenedBus> = Vec::new();
@@ -260,11 +273,17 @@ impl RobotHardware {
         for bus in &hardware.buses {
             let mut opened = open_bus(hardware, bus, sim_clock.clone())?;
             emulated |= opened.emulator.is_some();
-            opened.driver.start().map_err(|source| RobotError::Start { bus: bus.name.clone(), source })?;
+            opened.driver.start().map_err(|source| RobotError::Start {
+                bus: bus.name.clone(),
+                source,
+            })?;
             opened_buses.push(opened);
         }
         let slot_of = |bus_idx: usize, id: ServoId, buses: &[OpenedBus]| -> Option<usize> {
-            buses[bus_idx].driver.servos().position(|spec| spec.id == id)
+            buses[bus_idx]
+                .driver
+                .servos()
+                .position(|spec| spec.id == id)
         };
         let bus_idx = |name: &str| hardware.buses.iter().position(|bus| bus.name == name);
         for joint in &hardware.joints {
@@ -273,11 +292,17 @@ impl RobotHardware {
                 joint: joint.name.clone(),
                 message: format!("unknown bus {}", joint.servo.bus),
             })?;
-            let slot = slot_of(bus, joint.servo.spec.id, &opened_buses).ok_or_else(|| RobotError::Mapping {
-                joint: joint.name.clone(),
-                message: "servo not on its bus".to_owned(),
+            let slot = slot_of(bus, joint.servo.spec.id, &opened_buses).ok_or_else(|| {
+                RobotError::Mapping {
+                    joint: joint.name.clone(),
+                    message: "servo not on its bus".to_owned(),
+                }
             })?;
-            actuators[idx] = Some(Actuator::Servo { bus, slot, transmission: joint.transmission.clone() });
+            actuators[idx] = Some(Actuator::Servo {
+                bus,
+                slot,
+                transmission: joint.transmission.clone(),
+            });
         }
         let mut wrists = Vec::new();
         for wrist in &hardware.wrists {
@@ -287,11 +312,21 @@ impl RobotHardware {
                 joint: wrist.name.clone(),
                 message: format!("unknown bus {}", wrist.a.bus),
             })?;
-            let missing = || RobotError::Mapping { joint: wrist.name.clone(), message: "servo not on its bus".to_owned() };
+            let missing = || RobotError::Mapping {
+                joint: wrist.name.clone(),
+                message: "servo not on its bus".to_owned(),
+            };
             let slot_a = slot_of(bus, wrist.a.spec.id, &opened_buses).ok_or_else(missing)?;
             let slot_b = slot_of(bus, wrist.b.spec.id, &opened_buses).ok_or_else(missing)?;
             let index = wrists.len();
-            wrists.push(Wrist { bus, slot_a, slot_b, roll_joint, pitch_joint, transmission: wrist.transmission.clone() });
+            wrists.push(Wrist {
+                bus,
+                slot_a,
+                slot_b,
+                roll_joint,
+                pitch_joint,
+                transmission: wrist.transmission.clone(),
+            });
             actuators[roll_joint] = Some(Actuator::WristRoll { wrist: index });
             actuators[pitch_joint] = Some(Actuator::WristPitch { wrist: index });
         }
@@ -301,10 +336,18 @@ impl RobotHardware {
             opened
                 .driver
                 .start()
-                .map_err(|source| RobotError::StartMaestro { board: board.name.clone(), source })?;
+                .map_err(|source| RobotError::StartMaestro {
+                    board: board.name.clone(),
+                    source,
+                })?;
             boards.push(opened);
         }
-        let board_idx = |name: &str| hardware.maestros.iter().position(|board| board.name == name);
+        let board_idx = |name: &str| {
+            hardware
+                .maestros
+                .iter()
+                .position(|board| board.name == name)
+        };
         let mut girdle_outputs: Vec<Vec<Channel>> = vec![Vec::new(); boards.len()];
         for girdle in &hardware.girdles {
             let idx = joint_idx(&girdle.joint)?;
@@ -314,12 +357,18 @@ impl RobotHardware {
             })?;
             let slot = girdle_outputs[board].len();
             girdle_outputs[board].push(girdle.channel);
-            actuators[idx] = Some(Actuator::Girdle { board, slot, transmission: girdle.transmission.clone() });
+            actuators[idx] = Some(Actuator::Girdle {
+                board,
+                slot,
+                transmission: girdle.transmission.clone(),
+            });
         }
         let mut analog_channels: Vec<Vec<Channel>> = vec![Vec::new(); boards.len()];
         let mut pads: [Option<Pad>; 10] = Default::default();
         for analog in &hardware.analogs {
-            let Some(board) = board_idx(&analog.maestro) else { continue };
+            let Some(board) = board_idx(&analog.maestro) else {
+                continue;
+            };
             let slot = analog_channels[board].len();
             analog_channels[board].push(analog.channel);
             if let AnalogModel::Pressure { finger_joint } = &analog.model {
@@ -336,13 +385,25 @@ impl RobotHardware {
         let aux = Arc::new(AuxShared::default());
         if let Ok(mut exchange) = aux.exchange.lock() {
             exchange.targets = vec![Vec::new(); boards.len()];
-            exchange.analog = analog_channels.iter().map(|channels| vec![0; channels.len()]).collect();
+            exchange.analog = analog_channels
+                .iter()
+                .map(|channels| vec![0; channels.len()])
+                .collect();
         }
         let aux_thread = spawn_aux_worker(boards, analog_channels, aux.clone());
-        let goal_scratch = buses.iter().map(|bus| Vec::with_capacity(bus.ids.len())).collect();
-        let torque_scratch = buses.iter().map(|bus| Vec::with_capacity(bus.ids.len())).collect();
+        let goal_scratch = buses
+            .iter()
+            .map(|bus| Vec::with_capacity(bus.ids.len()))
+            .collect();
+        let torque_scratch = buses
+            .iter()
+            .map(|bus| Vec::with_capacity(bus.ids.len()))
+            .collect();
         let ticks_scratch = buses.iter().map(|bus| vec![None; bus.ids.len()]).collect();
-        let girdle_scratch = girdle_outputs.iter().map(|outputs| Vec::with_capacity(outputs.len())).collect();
+        let girdle_scratch = girdle_outputs
+            .iter()
+            .map(|outputs| Vec::with_capacity(outputs.len()))
+            .collect();
         Ok(RobotHardware {
             joint_names: joint_names.to_vec(),
             actuators,
@@ -376,7 +437,9 @@ impl RobotHardware {
     pub fn has_feedback(&self, joint_idx: usize) -> bool {
         matches!(
             self.actuators.get(joint_idx),
-            Some(Some(Actuator::Servo { .. } | Actuator::WristRoll { .. } | Actuator::WristPitch { .. }))
+            Some(Some(
+                Actuator::Servo { .. } | Actuator::WristRoll { .. } | Actuator::WristPitch { .. }
+            ))
         )
     }
 
@@ -403,7 +466,11 @@ impl RobotHardware {
             let position = positions_rad.get(joint_idx).copied().unwrap_or(f64::NAN);
             let torque_on = torque.get(joint_idx).copied().unwrap_or(false);
             match actuator {
-                Actuator::Servo { bus, slot, transmission } => {
+                Actuator::Servo {
+                    bus,
+                    slot,
+                    transmission,
+                } => {
                     let id = self.buses[*bus].ids[*slot];
                     if !torque_on {
                         self.torque_scratch[*bus].push(id);
@@ -412,10 +479,15 @@ impl RobotHardware {
                     }
                 }
                 Actuator::WristRoll { .. } | Actuator::WristPitch { .. } => {}
-                Actuator::Girdle { board, slot, transmission } => {
+                Actuator::Girdle {
+                    board,
+                    slot,
+                    transmission,
+                } => {
                     if torque_on {
                         if let Ok(pulse) = transmission.to_pulse(position) {
-                            self.girdle_scratch[*board].push((self.girdle_outputs[*board][*slot], pulse));
+                            self.girdle_scratch[*board]
+                                .push((self.girdle_outputs[*board][*slot], pulse));
                         }
                     }
                 }
@@ -426,8 +498,14 @@ impl RobotHardware {
             let (id_a, id_b) = (ids[wrist.slot_a], ids[wrist.slot_b]);
             let torque_on = torque.get(wrist.roll_joint).copied().unwrap_or(false)
                 && torque.get(wrist.pitch_joint).copied().unwrap_or(false);
-            let roll = positions_rad.get(wrist.roll_joint).copied().unwrap_or(f64::NAN);
-            let pitch = positions_rad.get(wrist.pitch_joint).copied().unwrap_or(f64::NAN);
+            let roll = positions_rad
+                .get(wrist.roll_joint)
+                .copied()
+                .unwrap_or(f64::NAN);
+            let pitch = positions_rad
+                .get(wrist.pitch_joint)
+                .copied()
+                .unwrap_or(f64::NAN);
             match (torque_on, wrist.transmission.to_ticks(roll, pitch)) {
                 (true, Ok((a, b))) => {
                     self.goal_scratch[wrist.bus].push((id_a, a));
@@ -444,9 +522,13 @@ impl RobotHardware {
         for (bus_idx, bus) in self.buses.iter().enumerate() {
             if let Ok(mut exchange) = bus.shared.exchange.lock() {
                 exchange.goals.clear();
-                exchange.goals.extend_from_slice(&self.goal_scratch[bus_idx]);
+                exchange
+                    .goals
+                    .extend_from_slice(&self.goal_scratch[bus_idx]);
                 exchange.torque_off.clear();
-                exchange.torque_off.extend_from_slice(&self.torque_scratch[bus_idx]);
+                exchange
+                    .torque_off
+                    .extend_from_slice(&self.torque_scratch[bus_idx]);
                 exchange.generation += 1;
                 exchange.input_stamp_us = input_stamp_us;
             }
@@ -465,7 +547,12 @@ impl RobotHardware {
     }
 
     /// Reads the latest measured state of every joint (law order) and the fingertip pads.
-    pub fn read(&mut self, joints: &mut [JointReading], pads: &mut [PadReading; 10], commanded_rad: &[f64]) {
+    pub fn read(
+        &mut self,
+        joints: &mut [JointReading],
+        pads: &mut [PadReading; 10],
+        commanded_rad: &[f64],
+    ) {
         for (bus_idx, bus) in self.buses.iter().enumerate() {
             let scratch = &mut self.ticks_scratch[bus_idx];
             if let Ok(exchange) = bus.shared.exchange.lock() {
@@ -485,10 +572,15 @@ impl RobotHardware {
         for (joint_idx, reading) in joints.iter_mut().enumerate() {
             *reading = JointReading::default();
             match self.actuators.get(joint_idx).and_then(Option::as_ref) {
-                Some(Actuator::Servo { bus, slot, transmission }) => {
+                Some(Actuator::Servo {
+                    bus,
+                    slot,
+                    transmission,
+                }) => {
                     if let Some(state) = self.ticks_scratch[*bus][*slot] {
                         fill_reading(reading, &state, transmission.to_angle(state.position));
-                        reading.velocity_rad_s = transmission.to_angular_speed(state.speed_ticks_per_s);
+                        reading.velocity_rad_s =
+                            transmission.to_angular_speed(state.speed_ticks_per_s);
                     } else {
                         reading.offline = true;
                         reading.fault = true;
@@ -499,9 +591,18 @@ impl RobotHardware {
                     let a = self.ticks_scratch[wrist_cfg.bus][wrist_cfg.slot_a];
                     let b = self.ticks_scratch[wrist_cfg.bus][wrist_cfg.slot_b];
                     if let (Some(a), Some(b)) = (a, b) {
-                        let (roll, pitch) = wrist_cfg.transmission.to_angles(a.position, b.position);
-                        let angle = if wrist_cfg.roll_joint == joint_idx { roll } else { pitch };
-                        let worse = if a.temperature_c >= b.temperature_c { a } else { b };
+                        let (roll, pitch) =
+                            wrist_cfg.transmission.to_angles(a.position, b.position);
+                        let angle = if wrist_cfg.roll_joint == joint_idx {
+                            roll
+                        } else {
+                            pitch
+                        };
+                        let worse = if a.temperature_c >= b.temperature_c {
+                            a
+                        } else {
+                            b
+                        };
                         fill_reading(reading, &worse, angle);
                         reading.stale = !(a.fresh && b.fresh);
                         reading.fault = reading.fault || !a.error.is_empty() || !b.error.is_empty();
@@ -513,11 +614,17 @@ impl RobotHardware {
                 Some(Actuator::Girdle { .. }) => {
                     // The L12-R has no position output: the commanded stroke is the best estimate.
                     reading.open_loop = true;
-                    reading.position_rad = commanded_rad.get(joint_idx).copied().filter(|value| value.is_finite());
+                    reading.position_rad = commanded_rad
+                        .get(joint_idx)
+                        .copied()
+                        .filter(|value| value.is_finite());
                 }
                 None => {
                     reading.open_loop = true;
-                    reading.position_rad = commanded_rad.get(joint_idx).copied().filter(|value| value.is_finite());
+                    reading.position_rad = commanded_rad
+                        .get(joint_idx)
+                        .copied()
+                        .filter(|value| value.is_finite());
                 }
             }
         }
@@ -532,20 +639,35 @@ impl RobotHardware {
             for (pad, reading) in self.pads.iter().zip(pads.iter_mut()) {
                 let raw = pad
                     .as_ref()
-                    .and_then(|pad| exchange.analog.get(pad.board).and_then(|values| values.get(pad.slot)))
+                    .and_then(|pad| {
+                        exchange
+                            .analog
+                            .get(pad.board)
+                            .and_then(|values| values.get(pad.slot))
+                    })
                     .copied()
                     .unwrap_or(0);
                 let span = f64::from(1023 - PAD_REST_RAW);
-                let grams = (f64::from(raw.saturating_sub(PAD_REST_RAW)) / span * self.pad_full_scale_g)
+                let grams = (f64::from(raw.saturating_sub(PAD_REST_RAW)) / span
+                    * self.pad_full_scale_g)
                     .clamp(0.0, self.pad_full_scale_g);
-                *reading = PadReading { raw: raw.min(1023), grams };
+                *reading = PadReading {
+                    raw: raw.min(1023),
+                    grams,
+                };
             }
         }
     }
 
     /// A handle that reads per-bus statistics from another thread.
     pub fn reports_handle(&self) -> BusReportsHandle {
-        BusReportsHandle { buses: self.buses.iter().map(|bus| (bus.name.clone(), bus.shared.clone())).collect() }
+        BusReportsHandle {
+            buses: self
+                .buses
+                .iter()
+                .map(|bus| (bus.name.clone(), bus.shared.clone()))
+                .collect(),
+        }
     }
 
     /// Stops every worker; each leaves its devices safe (torque off, pulses off).
@@ -572,11 +694,16 @@ impl Drop for RobotHardware {
 }
 
 fn fill_reading(reading: &mut JointReading, state: &ServoState, angle_rad: f64) {
-    reading.position_rad = state.fresh.then_some(angle_rad).or(Some(angle_rad).filter(|_| state.age_cycles < 5));
+    reading.position_rad = state
+        .fresh
+        .then_some(angle_rad)
+        .or(Some(angle_rad).filter(|_| state.age_cycles < 5));
     reading.load = Some((f64::from(state.load_permille) / 1000.0).clamp(-1.0, 1.0));
     reading.temperature_c = Some(f64::from(state.temperature_c));
     reading.fault = !state.error.is_empty();
-    reading.overheated = state.error.contains(crate::servo::packet::ErrorFlags::OVERHEAT);
+    reading.overheated = state
+        .error
+        .contains(crate::servo::packet::ErrorFlags::OVERHEAT);
     reading.stale = !state.fresh;
 }
 
@@ -594,7 +721,12 @@ fn spawn_bus_worker(opened: OpenedBus, clock: Arc<dyn Clock>) -> BusWorker {
         .name(format!("bus-{name}"))
         .spawn(move || bus_worker(&mut driver, &worker_shared, clock.as_ref()))
         .expect("spawning a bus worker thread");
-    BusWorker { name, shared, thread: Some(thread), ids }
+    BusWorker {
+        name,
+        shared,
+        thread: Some(thread),
+        ids,
+    }
 }
 
 fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
@@ -630,7 +762,11 @@ fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
         let mut errors = 0;
         if fresh_goals {
             for id in &torque_off {
-                if !torque_is_off.contains(id) && driver.write_register(*id, crate::servo::reg::TORQUE_ENABLE, &[0]).is_ok() {
+                if !torque_is_off.contains(id)
+                    && driver
+                        .write_register(*id, crate::servo::reg::TORQUE_ENABLE, &[0])
+                        .is_ok()
+                {
                     torque_is_off.push(*id);
                 }
             }
@@ -640,7 +776,10 @@ fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
                 let id = torque_is_off[index];
                 if !torque_off.contains(&id) && goals.iter().any(|(goal_id, _)| *goal_id == id) {
                     let _ = driver.write_goals(&goals);
-                    if driver.write_register(id, crate::servo::reg::TORQUE_ENABLE, &[1]).is_ok() {
+                    if driver
+                        .write_register(id, crate::servo::reg::TORQUE_ENABLE, &[1])
+                        .is_ok()
+                    {
                         torque_is_off.swap_remove(index);
                         continue;
                     }
@@ -657,7 +796,9 @@ fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
         }
         if let Ok(mut exchange) = shared.exchange.lock() {
             if let Some(stamp_us) = input_stamp_us {
-                exchange.write_latency.record(written_us.saturating_sub(stamp_us) as f64);
+                exchange
+                    .write_latency
+                    .record(written_us.saturating_sub(stamp_us) as f64);
             }
             exchange.states.clear();
             exchange.states.extend_from_slice(driver.states());
@@ -673,7 +814,8 @@ fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
             window_cycles += 1;
             let now_us = clock.monotonic_us();
             if now_us.saturating_sub(window_start_us) >= 500_000 {
-                exchange.cycle_hz = f64::from(window_cycles) * 1e6 / (now_us - window_start_us) as f64;
+                exchange.cycle_hz =
+                    f64::from(window_cycles) * 1e6 / (now_us - window_start_us) as f64;
                 window_start_us = now_us;
                 window_cycles = 0;
             }
@@ -698,7 +840,8 @@ fn spawn_aux_worker(
     std::thread::Builder::new()
         .name("maestro".to_owned())
         .spawn(move || {
-            let mut drivers: Vec<MaestroBoard> = boards.into_iter().map(|board| board.driver).collect();
+            let mut drivers: Vec<MaestroBoard> =
+                boards.into_iter().map(|board| board.driver).collect();
             aux_worker(&mut drivers, &analog_channels, &shared);
         })
         .expect("spawning the maestro worker thread")
@@ -706,7 +849,10 @@ fn spawn_aux_worker(
 
 fn aux_worker(drivers: &mut [MaestroBoard], analog_channels: &[Vec<Channel>], shared: &AuxShared) {
     let mut targets: Vec<Vec<(Channel, QuarterMicros)>> = vec![Vec::new(); drivers.len()];
-    let mut values: Vec<Vec<u16>> = analog_channels.iter().map(|channels| vec![0; channels.len()]).collect();
+    let mut values: Vec<Vec<u16>> = analog_channels
+        .iter()
+        .map(|channels| vec![0; channels.len()])
+        .collect();
     let mut seen_generation = 0;
     while !shared.stop.load(Ordering::SeqCst) {
         let mut fresh = false;
@@ -728,11 +874,18 @@ fn aux_worker(drivers: &mut [MaestroBoard], analog_channels: &[Vec<Channel>], sh
         }
         let mut errors = 0;
         for (board_idx, driver) in drivers.iter_mut().enumerate() {
-            if fresh && !targets[board_idx].is_empty() && driver.set_targets(&targets[board_idx]).is_err() {
+            if fresh
+                && !targets[board_idx].is_empty()
+                && driver.set_targets(&targets[board_idx]).is_err()
+            {
                 errors += 1;
             }
             let channels = &analog_channels[board_idx];
-            if !channels.is_empty() && driver.read_analog(channels, &mut values[board_idx]).is_err() {
+            if !channels.is_empty()
+                && driver
+                    .read_analog(channels, &mut values[board_idx])
+                    .is_err()
+            {
                 errors += 1;
             }
         }
@@ -748,4 +901,3 @@ fn aux_worker(drivers: &mut [MaestroBoard], analog_channels: &[Vec<Channel>], sh
         let _ = driver.stop();
     }
 }
-

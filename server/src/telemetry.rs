@@ -11,14 +11,16 @@ use std::sync::mpsc::{Receiver, SyncSender};
 
 use asha_protocol::Header;
 use asha_protocol::robot_to_operator::{
-    BaseCommand, BaseMode, BaseState, BusStatistics, Event, EventLevel, Fault as WireFault, FingertipPressure,
-    HealthFlag, IkArmStatus, IkStatus, JointSample, JointState, PressurePad, RobotMode, StageLatency, Status,
-    StreamHealth, WatchdogState as WireWatchdog,
+    BaseCommand, BaseMode, BaseState, BusStatistics, Event, EventLevel, Fault as WireFault,
+    FingertipPressure, HealthFlag, IkArmStatus, IkStatus, JointSample, JointState, PressurePad,
+    RobotMode, StageLatency, Status, StreamHealth, WatchdogState as WireWatchdog,
 };
 
 use crate::clock::Clock;
 use crate::config::robot::RobotConfig;
-use crate::control::law::{FaultKind, JointActivity, JointHealth, LawConfig, Mode, Stream, WatchdogState};
+use crate::control::law::{
+    FaultKind, JointActivity, JointHealth, LawConfig, Mode, Stream, WatchdogState,
+};
 use crate::control::runner::{ArmTelemetry, ControlCounters, TelemetryFrame};
 use crate::latency::{LatencyWindow, Percentiles};
 use crate::robot::BusReport;
@@ -53,7 +55,10 @@ struct Rate {
 
 impl Rate {
     fn new(hz: f64) -> Self {
-        Self { interval_us: (1e6 / hz).round() as u64, last_us: None }
+        Self {
+            interval_us: (1e6 / hz).round() as u64,
+            last_us: None,
+        }
     }
 
     fn due(&mut self, now_us: u64) -> bool {
@@ -62,7 +67,11 @@ impl Rate {
             Some(next) => {
                 // Keep the cadence; after a long gap, restart it instead of bursting.
                 let following = next + self.interval_us;
-                self.last_us = Some(if following <= now_us { now_us + self.interval_us } else { following });
+                self.last_us = Some(if following <= now_us {
+                    now_us + self.interval_us
+                } else {
+                    following
+                });
                 true
             }
             None => {
@@ -98,18 +107,34 @@ fn wire_watchdog(state: WatchdogState) -> WireWatchdog {
 
 fn fault_code(kind: FaultKind) -> (&'static str, &'static str) {
     match kind {
-        FaultKind::TemperatureWarning => ("temperature_warning", "temperature at the warning level: speed reduced"),
+        FaultKind::TemperatureWarning => (
+            "temperature_warning",
+            "temperature at the warning level: speed reduced",
+        ),
         FaultKind::OverTemperature => ("overheat", "over temperature: joint disabled"),
         FaultKind::LoadWarning => ("load_warning", "sustained high load: speed reduced"),
         FaultKind::Overload => ("overload", "sustained overload: joint disabled"),
-        FaultKind::DriverFault => ("driver_fault", "the servo reports an error or does not answer: joint disabled"),
+        FaultKind::DriverFault => (
+            "driver_fault",
+            "the servo reports an error or does not answer: joint disabled",
+        ),
         FaultKind::NoFeedback => ("no_feedback", "no valid measured position"),
     }
 }
 
 fn percentiles_entry(stage: &str, window: &LatencyWindow, scratch: &mut Vec<f64>) -> StageLatency {
-    let Percentiles { p50_us, p99_us, max_us, .. } = window.percentiles(scratch);
-    StageLatency { stage: stage.to_owned(), p50_us, p99_us, max_us }
+    let Percentiles {
+        p50_us,
+        p99_us,
+        max_us,
+        ..
+    } = window.percentiles(scratch);
+    StageLatency {
+        stage: stage.to_owned(),
+        p50_us,
+        p99_us,
+        max_us,
+    }
 }
 
 fn ik_arm(arm: &ArmTelemetry) -> IkArmStatus {
@@ -152,7 +177,11 @@ impl Publisher {
         seq
     }
 
-    fn publish<M: asha_protocol::Message>(&self, publisher: &crate::transport::StreamPublisher, message: &M) {
+    fn publish<M: asha_protocol::Message>(
+        &self,
+        publisher: &crate::transport::StreamPublisher,
+        message: &M,
+    ) {
         match asha_protocol::encode(message) {
             Ok(bytes) => {
                 if let Err(error) = publisher.put(bytes) {
@@ -165,7 +194,12 @@ impl Publisher {
 
     fn event(&mut self, level: EventLevel, source: &str, message: String) {
         let header = Header::new(self.next_seq(7), self.parts.clock.wall_us());
-        let event = Event { header, level, source: source.to_owned(), message };
+        let event = Event {
+            header,
+            level,
+            source: source.to_owned(),
+            message,
+        };
         match level {
             EventLevel::Error => tracing::error!(source, "{}", event.message),
             EventLevel::Warn => tracing::warn!(source, "{}", event.message),
@@ -212,23 +246,52 @@ impl Publisher {
                     position: finite_or(reading.position_rad.unwrap_or(commanded), commanded),
                     velocity: finite_or(reading.velocity_rad_s, 0.0),
                     effort: finite_or(reading.load.unwrap_or(0.0), 0.0).clamp(-1.0, 1.0),
-                    temperature_c: finite_or(reading.temperature_c.unwrap_or(25.0), 25.0).clamp(-40.0, 200.0),
+                    temperature_c: finite_or(reading.temperature_c.unwrap_or(25.0), 25.0)
+                        .clamp(-40.0, 200.0),
                     health,
                     commanded: finite_or(commanded, joint.rest_rad),
                 }
             })
             .collect();
-        JointState { header: Header::new(self.next_seq(0), frame.stamp_us), joints }
+        JointState {
+            header: Header::new(self.next_seq(0), frame.stamp_us),
+            joints,
+        }
     }
 
     fn stream_health(&mut self, frame: &TelemetryFrame, now_us: u64) -> Vec<StreamHealth> {
         let hub = self.parts.hub.clone();
         let slots: [(&str, Stream, &StreamCounters, Option<u64>); 5] = [
-            ("trackers", Stream::Trackers, &hub.trackers.counters, hub.trackers.latest().map(|s| s.rx_us)),
-            ("hmd", Stream::Hmd, &hub.hmd.counters, hub.hmd.latest().map(|s| s.rx_us)),
-            ("gloves", Stream::Gloves, &hub.gloves.counters, hub.gloves.latest().map(|s| s.rx_us)),
-            ("pedals", Stream::Pedals, &hub.pedals.counters, hub.pedals.latest().map(|s| s.rx_us)),
-            ("face", Stream::Face, &hub.face.counters, hub.face.latest().map(|s| s.rx_us)),
+            (
+                "trackers",
+                Stream::Trackers,
+                &hub.trackers.counters,
+                hub.trackers.latest().map(|s| s.rx_us),
+            ),
+            (
+                "hmd",
+                Stream::Hmd,
+                &hub.hmd.counters,
+                hub.hmd.latest().map(|s| s.rx_us),
+            ),
+            (
+                "gloves",
+                Stream::Gloves,
+                &hub.gloves.counters,
+                hub.gloves.latest().map(|s| s.rx_us),
+            ),
+            (
+                "pedals",
+                Stream::Pedals,
+                &hub.pedals.counters,
+                hub.pedals.latest().map(|s| s.rx_us),
+            ),
+            (
+                "face",
+                Stream::Face,
+                &hub.face.counters,
+                hub.face.latest().map(|s| s.rx_us),
+            ),
         ];
         let monotonic = self.parts.clock.monotonic_us();
         let elapsed_s = (now_us.saturating_sub(self.last_rate_us)) as f64 / 1e6;
@@ -242,7 +305,8 @@ impl Publisher {
                     + counters.not_pilot.load(Ordering::Relaxed)
                     + frame.outputs.rejected.per_stream[stream.index()];
                 if update_rates {
-                    self.rates_hz[idx] = accepted.saturating_sub(self.last_accepted[idx]) as f64 / elapsed_s;
+                    self.rates_hz[idx] =
+                        accepted.saturating_sub(self.last_accepted[idx]) as f64 / elapsed_s;
                     self.last_accepted[idx] = accepted;
                 }
                 StreamHealth {
@@ -272,7 +336,12 @@ impl Publisher {
                 let (code, message) = fault_code(fault.kind);
                 WireFault {
                     code: code.to_owned(),
-                    source: self.parts.law_config.joints().get(fault.joint_idx).map(|joint| joint.name.clone()),
+                    source: self
+                        .parts
+                        .law_config
+                        .joints()
+                        .get(fault.joint_idx)
+                        .map(|joint| joint.name.clone()),
                     message: message.to_owned(),
                 }
             })
@@ -290,14 +359,23 @@ impl Publisher {
                 retries: report.stats.retries,
                 cycle_hz: report.cycle_hz,
             });
-            if write_latency.percentiles(&mut self.scratch).count < report.write_latency.percentiles(&mut self.scratch).count
+            if write_latency.percentiles(&mut self.scratch).count
+                < report.write_latency.percentiles(&mut self.scratch).count
             {
                 write_latency = report.write_latency.clone();
             }
         }
-        latency.push(percentiles_entry("input_to_write", &write_latency, &mut self.scratch));
+        latency.push(percentiles_entry(
+            "input_to_write",
+            &write_latency,
+            &mut self.scratch,
+        ));
         let hub = self.parts.hub.clone();
-        let echoes = hub.operators().into_values().filter_map(|info| info.echo).collect();
+        let echoes = hub
+            .operators()
+            .into_values()
+            .filter_map(|info| info.echo)
+            .collect();
         Status {
             header: Header::new(self.next_seq(4), now_us),
             robot_id: self.parts.config.robot_id.as_str().to_owned(),
@@ -329,17 +407,49 @@ impl Publisher {
                 Mode::EStop => EventLevel::Warn,
                 _ => EventLevel::Info,
             };
-            self.event(level, "safety", format!("mode {:?} -> {:?}", previous.map(wire_mode), wire_mode(frame.outputs.mode)));
+            self.event(
+                level,
+                "safety",
+                format!(
+                    "mode {:?} -> {:?}",
+                    previous.map(wire_mode),
+                    wire_mode(frame.outputs.mode)
+                ),
+            );
         }
-        let current: BTreeSet<(usize, &'static str)> =
-            frame.outputs.faults.iter().map(|fault| (fault.joint_idx, fault_code(fault.kind).0)).collect();
+        let current: BTreeSet<(usize, &'static str)> = frame
+            .outputs
+            .faults
+            .iter()
+            .map(|fault| (fault.joint_idx, fault_code(fault.kind).0))
+            .collect();
         for (joint_idx, code) in current.difference(&self.active_faults.clone()) {
-            let joint = self.parts.law_config.joints().get(*joint_idx).map_or("?", |joint| joint.name.as_str()).to_owned();
-            self.event(EventLevel::Warn, "safety", format!("fault {code} on {joint}"));
+            let joint = self
+                .parts
+                .law_config
+                .joints()
+                .get(*joint_idx)
+                .map_or("?", |joint| joint.name.as_str())
+                .to_owned();
+            self.event(
+                EventLevel::Warn,
+                "safety",
+                format!("fault {code} on {joint}"),
+            );
         }
         for (joint_idx, code) in self.active_faults.clone().difference(&current) {
-            let joint = self.parts.law_config.joints().get(*joint_idx).map_or("?", |joint| joint.name.as_str()).to_owned();
-            self.event(EventLevel::Info, "safety", format!("fault {code} cleared on {joint}"));
+            let joint = self
+                .parts
+                .law_config
+                .joints()
+                .get(*joint_idx)
+                .map_or("?", |joint| joint.name.as_str())
+                .to_owned();
+            self.event(
+                EventLevel::Info,
+                "safety",
+                format!("fault {code} cleared on {joint}"),
+            );
         }
         self.active_faults = current;
 
@@ -360,18 +470,27 @@ impl Publisher {
             self.publish(&publishers.pressure, &pressure);
         }
         if self.ik_rate.due(now_us) {
-            let ik = IkStatus { header: Header::new(self.next_seq(2), now_us), left: ik_arm(&frame.arms[0]), right: ik_arm(&frame.arms[1]) };
+            let ik = IkStatus {
+                header: Header::new(self.next_seq(2), now_us),
+                left: ik_arm(&frame.arms[0]),
+                right: ik_arm(&frame.arms[1]),
+            };
             self.publish(&publishers.ik, &ik);
         }
         if self.base_rate.due(now_us) {
             let odometry = frame.odometry;
-            let moving = odometry.velocity.linear_m_s.abs() > 1e-4 || odometry.velocity.angular_rad_s.abs() > 1e-4;
+            let moving = odometry.velocity.linear_m_s.abs() > 1e-4
+                || odometry.velocity.angular_rad_s.abs() > 1e-4;
             let mode = match (frame.outputs.base_active, moving) {
                 (true, _) => BaseMode::Driving,
                 (false, true) => BaseMode::Braking,
                 (false, false) => BaseMode::Stopped,
             };
-            let theta = odometry.pose.theta_rad.sin().atan2(odometry.pose.theta_rad.cos());
+            let theta = odometry
+                .pose
+                .theta_rad
+                .sin()
+                .atan2(odometry.pose.theta_rad.cos());
             let base = BaseState {
                 header: Header::new(self.next_seq(3), now_us),
                 x_m: finite_or(odometry.pose.x_m, 0.0).clamp(-1e6, 1e6),
@@ -403,7 +522,11 @@ impl Publisher {
 }
 
 /// Runs the publisher until the frame channel closes.
-pub fn run(parts: TelemetryParts, frames: Receiver<Box<TelemetryFrame>>, recycle: SyncSender<Box<TelemetryFrame>>) {
+pub fn run(
+    parts: TelemetryParts,
+    frames: Receiver<Box<TelemetryFrame>>,
+    recycle: SyncSender<Box<TelemetryFrame>>,
+) {
     let telemetry = parts.config.telemetry;
     let mut publisher = Publisher {
         joint_rate: Rate::new(telemetry.joint_state_hz),

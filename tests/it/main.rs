@@ -1,1 +1,7 @@
 //! End-to-end tests: spawn the real binaries on loopback, plus the tidy checks.
+//!
+//! Build the binaries first: `cargo build --workspace --bins` (./test.sh does).
+
+mod operator;
+mod runtime;
+mod tidy;

@@ -1,1 +1,336 @@
-//! Test-support library for the end-to-end crate (binary location, temp configs).
+//! Test support for the end-to-end tests: locating the built binaries, free loopback ports,
+//! spawning processes that die with the test, and a Zenoh client speaking the protocol.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use asha_protocol::operator_to_robot::{Command as RobotCommand, CommandRequest};
+use asha_protocol::robot_to_operator::CommandReply;
+use asha_protocol::{ClientId, Header, KeySpace, Message, RobotId, Stream, key::Query};
+use zenoh::Wait as _;
+
+/// The robot id of the built-in demo robot.
+pub const DEMO_ROBOT: &str = "asha-1";
+
+/// Path of a workspace binary built by `cargo build --workspace --bins`.
+pub fn binary(name: &str) -> PathBuf {
+    let mut dir = std::env::current_exe().expect("test executable path");
+    dir.pop();
+    if dir.ends_with("deps") {
+        dir.pop();
+    }
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: run `cargo build --workspace --bins` first",
+        path.display()
+    );
+    path
+}
+
+/// A free TCP port on 127.0.0.1, as a Zenoh endpoint.
+pub fn free_endpoint() -> String {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("binding 127.0.0.1:0");
+    format!(
+        "tcp/127.0.0.1:{}",
+        listener.local_addr().expect("local address").port()
+    )
+}
+
+/// A child process killed when dropped.
+pub struct Proc {
+    /// The child.
+    pub child: Child,
+}
+
+impl Proc {
+    /// Spawns `binary args…` with stdout and stderr captured to files in the temp dir.
+    pub fn spawn(name: &str, args: &[&str]) -> Proc {
+        let log = std::env::temp_dir().join(format!("asha-it-{name}-{}.log", std::process::id()));
+        let file = std::fs::File::create(&log).expect("log file");
+        let child = Command::new(binary(name))
+            .args(args)
+            .env("RUST_LOG", "info,zenoh=warn")
+            .stdin(Stdio::null())
+            .stdout(file.try_clone().expect("log file"))
+            .stderr(file)
+            .spawn()
+            .expect("spawning the binary");
+        Proc { child }
+    }
+
+    /// Sends SIGKILL: the process cannot clean up (a crashed or unplugged operator station).
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Sends SIGTERM and waits up to `timeout` for a clean exit; returns the exit status.
+    pub fn terminate(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let _ = Command::new("kill")
+            .arg("-TERM")
+            .arg(self.child.id().to_string())
+            .status();
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+
+    /// Waits up to `timeout` for the process to exit by itself.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// A Zenoh client of one robot.
+pub struct Client {
+    /// The session.
+    pub session: zenoh::Session,
+    /// The robot's keys.
+    pub keys: KeySpace,
+    /// This client's id (sent as the attachment of every operator sample).
+    pub client_id: String,
+    seq: u64,
+    _token: Option<zenoh::liveliness::LivelinessToken>,
+}
+
+impl Client {
+    /// Connects to `endpoint` as `client_id` and declares the liveliness token.
+    pub async fn connect(endpoint: &str, client_id: &str) -> anyhow::Result<Client> {
+        let mut config = zenoh::Config::default();
+        let set = |config: &mut zenoh::Config, key: &str, value: &str| {
+            config
+                .insert_json5(key, value)
+                .map_err(|error| anyhow::anyhow!("{key}: {error}"))
+        };
+        set(&mut config, "mode", "\"peer\"")?;
+        set(
+            &mut config,
+            "connect/endpoints",
+            &format!("[\"{endpoint}\"]"),
+        )?;
+        set(&mut config, "listen/endpoints", "[]")?;
+        set(&mut config, "scouting/multicast/enabled", "false")?;
+        set(&mut config, "scouting/gossip/enabled", "false")?;
+        let session = zenoh::open(config)
+            .await
+            .map_err(|error| anyhow::anyhow!("open: {error}"))?;
+        let keys = KeySpace::new(RobotId::new(DEMO_ROBOT)?);
+        let token = session
+            .liveliness()
+            .declare_token(keys.operator_alive(&ClientId::new(client_id)?))
+            .await
+            .map_err(|error| anyhow::anyhow!("token: {error}"))?;
+        Ok(Client {
+            session,
+            keys,
+            client_id: client_id.to_owned(),
+            seq: 0,
+            _token: Some(token),
+        })
+    }
+
+    /// A header stamped now with the next sequence number.
+    pub fn header(&mut self) -> Header {
+        self.seq += 1;
+        let stamp = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_micros() as u64)
+            .unwrap_or(0);
+        Header::new(self.seq, stamp)
+    }
+
+    /// Publishes raw bytes on an operator stream with this client's attachment.
+    pub fn put_raw(&self, stream: Stream, bytes: Vec<u8>) {
+        let _ = self
+            .session
+            .put(self.keys.stream(stream), bytes)
+            .attachment(self.client_id.clone().into_bytes())
+            .wait();
+    }
+
+    /// Encodes and publishes a message on its stream.
+    pub fn put<M: Message>(&self, message: &M) {
+        self.put_raw(
+            M::STREAM,
+            asha_protocol::encode(message).expect("test messages are valid"),
+        );
+    }
+
+    /// Sends a command through the command query and returns the reply.
+    pub async fn command(&mut self, command: RobotCommand) -> anyhow::Result<CommandReply> {
+        let request = CommandRequest {
+            header: self.header(),
+            client_id: self.client_id.clone(),
+            request_id: self.seq,
+            command,
+        };
+        let replies = self
+            .session
+            .get(self.keys.query(Query::Command))
+            .payload(asha_protocol::encode(&request)?)
+            .timeout(Duration::from_secs(5))
+            .await
+            .map_err(|error| anyhow::anyhow!("get: {error}"))?;
+        let reply = replies
+            .recv_async()
+            .await
+            .map_err(|error| anyhow::anyhow!("no reply: {error}"))?;
+        let sample = reply
+            .result()
+            .map_err(|error| anyhow::anyhow!("error reply: {error:?}"))?;
+        Ok(asha_protocol::decode(&sample.payload().to_bytes())?)
+    }
+
+    /// Subscribes to a robot stream, decoding into a channel.
+    pub async fn subscribe<M: Message + Send + 'static>(&self) -> anyhow::Result<Subscription<M>> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let subscriber = self
+            .session
+            .declare_subscriber(self.keys.stream(M::STREAM))
+            .callback(move |sample| {
+                if let Ok(message) = asha_protocol::decode::<M>(&sample.payload().to_bytes()) {
+                    let _ = tx.send(message);
+                }
+            })
+            .await
+            .map_err(|error| anyhow::anyhow!("subscribe: {error}"))?;
+        Ok(Subscription {
+            rx,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// Drops the liveliness token (the robot sees the operator leave).
+    pub fn leave(&mut self) {
+        self._token = None;
+    }
+}
+
+/// Decoded samples of one stream.
+pub struct Subscription<M> {
+    rx: std::sync::mpsc::Receiver<M>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl<M> Subscription<M> {
+    /// The newest sample received so far (draining older ones), waiting up to `timeout` for one.
+    pub fn latest(&self, timeout: Duration) -> Option<M> {
+        let mut latest = self.rx.recv_timeout(timeout).ok()?;
+        while let Ok(next) = self.rx.try_recv() {
+            latest = next;
+        }
+        Some(latest)
+    }
+
+    /// Waits up to `timeout` for a sample satisfying `check`.
+    pub fn wait_for(&self, timeout: Duration, mut check: impl FnMut(&M) -> bool) -> Option<M> {
+        let deadline = Instant::now() + timeout;
+        while let Some(remaining) = deadline.checked_duration_since(Instant::now()) {
+            match self.rx.recv_timeout(remaining) {
+                Ok(message) if check(&message) => return Some(message),
+                Ok(_) => {}
+                Err(_) => return None,
+            }
+        }
+        None
+    }
+}
+
+/// Publishes tracker frames at 100 Hz from a thread, following whatever pose is set.
+pub struct TrackerStreamer {
+    pose: std::sync::Arc<std::sync::Mutex<Option<asha_protocol::operator_to_robot::TrackerPose>>>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl TrackerStreamer {
+    /// Starts streaming for `client` (chest at the origin, left wrist invalid); nothing is sent
+    /// until a pose is set.
+    pub fn start(client: &Client) -> TrackerStreamer {
+        use asha_protocol::operator_to_robot::{TrackerFrame, TrackerPose};
+        let pose = std::sync::Arc::new(std::sync::Mutex::new(None::<TrackerPose>));
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let session = client.session.clone();
+        let key = client.keys.stream(Stream::Trackers);
+        let attachment = client.client_id.clone().into_bytes();
+        let (thread_pose, thread_stop) = (pose.clone(), stop.clone());
+        let thread = std::thread::spawn(move || {
+            let mut seq = 1_000_000u64;
+            while !thread_stop.load(std::sync::atomic::Ordering::SeqCst) {
+                let current = thread_pose.lock().map(|pose| *pose).unwrap_or(None);
+                if let Some(right) = current {
+                    seq += 1;
+                    let stamp = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map(|d| d.as_micros() as u64)
+                        .unwrap_or(0);
+                    let identity = TrackerPose {
+                        position: [0.0; 3],
+                        orientation: [0.0, 0.0, 0.0, 1.0],
+                        valid: true,
+                    };
+                    let frame = TrackerFrame {
+                        header: Header::new(seq, stamp),
+                        chest: identity,
+                        left_wrist: TrackerPose {
+                            valid: false,
+                            ..identity
+                        },
+                        right_wrist: right,
+                    };
+                    if let Ok(bytes) = asha_protocol::encode(&frame) {
+                        let _ = session
+                            .put(key.clone(), bytes)
+                            .attachment(attachment.clone())
+                            .wait();
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        });
+        TrackerStreamer {
+            pose,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// Follows `pose` from now on (`None` stops sending).
+    pub fn set(&self, pose: Option<asha_protocol::operator_to_robot::TrackerPose>) {
+        if let Ok(mut current) = self.pose.lock() {
+            *current = pose;
+        }
+    }
+}
+
+impl Drop for TrackerStreamer {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}

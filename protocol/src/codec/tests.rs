@@ -441,7 +441,10 @@ fn decode_rejects_unknown_major_version() {
 #[test]
 fn decode_reports_version_before_shape() {
     let json = r#"{"header":{"version":{"major":2,"minor":0},"seq":1,"stamp_us":1},"totally":"different"}"#;
-    assert!(matches!(decode_err::<TrackerFrame>(json), DecodeError::UnsupportedVersion { .. }));
+    assert!(matches!(
+        decode_err::<TrackerFrame>(json),
+        DecodeError::UnsupportedVersion { .. }
+    ));
 }
 
 #[test]

@@ -117,7 +117,8 @@ impl Default for ZenohSettings {
 
 fn check_endpoint(path: &Path, key: &str, endpoint: &str) -> Result<(), ConfigError> {
     let valid = endpoint.split_once('/').is_some_and(|(proto, address)| {
-        ["tcp", "udp", "tls", "unixsock-stream", "quic", "ws"].contains(&proto) && !address.is_empty()
+        ["tcp", "udp", "tls", "unixsock-stream", "quic", "ws"].contains(&proto)
+            && !address.is_empty()
     });
     if valid {
         Ok(())
@@ -150,10 +151,24 @@ impl ZenohSettings {
     }
 }
 
-pub(crate) fn invalid(path: &Path, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid { path: path.to_owned(), key: key.into(), message: message.into() }
+pub(crate) fn invalid(
+    path: &Path,
+    key: impl Into<String>,
+    message: impl Into<String>,
+) -> ConfigError {
+    ConfigError::Invalid {
+        path: path.to_owned(),
+        key: key.into(),
+        message: message.into(),
+    }
 }
 
-pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|error| ConfigError::Parse { path: path.to_owned(), message: error.to_string() })
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|error| ConfigError::Parse {
+        path: path.to_owned(),
+        message: error.to_string(),
+    })
 }

@@ -13,7 +13,8 @@ use serde::Deserialize;
 use super::hardware::HardwareConfig;
 use super::{ConfigError, ZenohSettings, invalid, parse_toml};
 use crate::control::law::{
-    self, FaceTerm, HandChannel, JointConfig, JointGroup, JointSource, LawSettings, NeckAxis, Side, TorquePolicy,
+    self, FaceTerm, HandChannel, JointConfig, JointGroup, JointSource, LawSettings, NeckAxis, Side,
+    TorquePolicy,
 };
 
 /// The default robot configuration, compiled in for `asha-server demo`.
@@ -69,7 +70,11 @@ pub struct ControlSettings {
 
 impl Default for ControlSettings {
     fn default() -> Self {
-        Self { rate_hz: 200.0, wake_on_input: true, min_step_interval_us: 1500 }
+        Self {
+            rate_hz: 200.0,
+            wake_on_input: true,
+            min_step_interval_us: 1500,
+        }
     }
 }
 
@@ -91,7 +96,13 @@ pub struct TelemetrySettings {
 
 impl Default for TelemetrySettings {
     fn default() -> Self {
-        Self { joint_state_hz: 100.0, pressure_hz: 100.0, ik_hz: 50.0, base_hz: 50.0, status_hz: 10.0 }
+        Self {
+            joint_state_hz: 100.0,
+            pressure_hz: 100.0,
+            ik_hz: 50.0,
+            base_hz: 50.0,
+            status_hz: 10.0,
+        }
     }
 }
 
@@ -232,7 +243,9 @@ pub struct HandSettings {
 
 impl Default for HandSettings {
     fn default() -> Self {
-        Self { pad_full_scale_g: 500.0 }
+        Self {
+            pad_full_scale_g: 500.0,
+        }
     }
 }
 
@@ -348,7 +361,11 @@ fn side(path: &Path, key: &str, text: &str) -> Result<Side, ConfigError> {
     match text {
         "left" => Ok(Side::Left),
         "right" => Ok(Side::Right),
-        other => Err(invalid(path, key, format!("{other:?} is not left or right"))),
+        other => Err(invalid(
+            path,
+            key,
+            format!("{other:?} is not left or right"),
+        )),
     }
 }
 
@@ -390,14 +407,21 @@ fn positive(path: &Path, key: &str, value: f64) -> Result<f64, ConfigError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(invalid(path, key, format!("{value} must be a positive number")))
+        Err(invalid(
+            path,
+            key,
+            format!("{value} must be a positive number"),
+        ))
     }
 }
 
 impl RobotConfig {
     /// Loads `file` and the files it names (relative to its folder).
     pub fn load(file: &Path) -> Result<RobotConfig, ConfigError> {
-        let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read { path: file.to_owned(), source })?;
+        let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+            path: file.to_owned(),
+            source,
+        })?;
         let folder = file.parent().unwrap_or(Path::new("."));
         Self::from_parts(file, &text, |name| {
             let path = folder.join(name);
@@ -407,16 +431,18 @@ impl RobotConfig {
 
     /// The compiled-in Open Arms configuration with every device emulated (`asha-server demo`).
     pub fn builtin_demo() -> Result<RobotConfig, ConfigError> {
-        let mut config = Self::from_parts(Path::new("<builtin>/robot.toml"), DEFAULT_ROBOT_TOML, |name| {
-            match name.to_str() {
+        let mut config = Self::from_parts(
+            Path::new("<builtin>/robot.toml"),
+            DEFAULT_ROBOT_TOML,
+            |name| match name.to_str() {
                 Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
                 Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
                 _ => Err(ConfigError::Read {
                     path: name.to_owned(),
                     source: std::io::Error::new(std::io::ErrorKind::NotFound, "not compiled in"),
                 }),
-            }
-        })?;
+            },
+        )?;
         config.hardware = config.hardware.with_all_emulated();
         Ok(config)
     }
@@ -428,7 +454,8 @@ impl RobotConfig {
         read: impl Fn(&Path) -> Result<String, ConfigError>,
     ) -> Result<RobotConfig, ConfigError> {
         let raw: RawRobot = parse_toml(file, text)?;
-        let robot_id = asha_protocol::RobotId::new(&raw.robot_id).map_err(|error| invalid(file, "robot_id", error.to_string()))?;
+        let robot_id = asha_protocol::RobotId::new(&raw.robot_id)
+            .map_err(|error| invalid(file, "robot_id", error.to_string()))?;
         raw.zenoh.validate(file)?;
         positive(file, "control.rate_hz", raw.control.rate_hz)?;
         if raw.control.rate_hz > 2000.0 {
@@ -446,10 +473,18 @@ impl RobotConfig {
         positive(file, "ik.budget_us", raw.ik.budget_us)?;
         positive(file, "ik.eps", raw.ik.eps)?;
         positive(file, "ik.max_jump_rad", raw.ik.max_jump_rad)?;
-        positive(file, "retarget.operator_arm_length_m", raw.retarget.operator_arm_length_m)?;
+        positive(
+            file,
+            "retarget.operator_arm_length_m",
+            raw.retarget.operator_arm_length_m,
+        )?;
         positive(file, "hands.pad_full_scale_g", raw.hands.pad_full_scale_g)?;
         if !["sim", "external"].contains(&raw.base.driver.as_str()) {
-            return Err(invalid(file, "base.driver", format!("{:?} is not sim or external", raw.base.driver)));
+            return Err(invalid(
+                file,
+                "base.driver",
+                format!("{:?} is not sim or external", raw.base.driver),
+            ));
         }
         let hardware_text = read(&raw.hardware)?;
         let hardware_path = file.parent().unwrap_or(Path::new(".")).join(&raw.hardware);
@@ -457,8 +492,12 @@ impl RobotConfig {
             .map_err(|error| invalid(file, "hardware", error.to_string()))?;
         if let Some(calibration) = &raw.calibration {
             if let Ok(calibration_text) = read(calibration) {
-                hardware = super::hardware::apply_calibration_text(&hardware, &calibration_text, calibration)
-                    .map_err(|error| invalid(file, "calibration", error.to_string()))?;
+                hardware = super::hardware::apply_calibration_text(
+                    &hardware,
+                    &calibration_text,
+                    calibration,
+                )
+                .map_err(|error| invalid(file, "calibration", error.to_string()))?;
             }
         }
         let urdf = read(&raw.urdf)?;
@@ -483,9 +522,14 @@ impl RobotConfig {
         }
 
         let safety = &raw.safety;
-        let max_velocity = positive(file, "safety.max_velocity_deg_s", safety.max_velocity_deg_s)?.to_radians();
-        let max_acceleration =
-            positive(file, "safety.max_acceleration_deg_s2", safety.max_acceleration_deg_s2)?.to_radians();
+        let max_velocity =
+            positive(file, "safety.max_velocity_deg_s", safety.max_velocity_deg_s)?.to_radians();
+        let max_acceleration = positive(
+            file,
+            "safety.max_acceleration_deg_s2",
+            safety.max_acceleration_deg_s2,
+        )?
+        .to_radians();
 
         // The actuated joints, in hardware order, with their limits.
         let mut actuated: Vec<(String, f64, f64)> = Vec::new();
@@ -506,15 +550,35 @@ impl RobotConfig {
 
         let mut joints = Vec::new();
         for (name, lower, upper) in actuated {
-            let ik = chains
-                .iter()
-                .find_map(|(side, chain)| chain.joint_names().iter().position(|joint| *joint == name).map(|index| (*side, index)));
+            let ik = chains.iter().find_map(|(side, chain)| {
+                chain
+                    .joint_names()
+                    .iter()
+                    .position(|joint| *joint == name)
+                    .map(|index| (*side, index))
+            });
             let (group, source) = if let Some((side, index)) = ik {
-                let group = if side == Side::Left { JointGroup::LeftArm } else { JointGroup::RightArm };
+                let group = if side == Side::Left {
+                    JointGroup::LeftArm
+                } else {
+                    JointGroup::RightArm
+                };
                 (group, JointSource::Ik { side, index })
             } else if let (Some(channel), Some(side)) = (hand_channel(&name), side_of(&name)) {
-                let group = if side == Side::Left { JointGroup::LeftHand } else { JointGroup::RightHand };
-                (group, JointSource::Hand { side, channel, open_rad: lower.max(0.0).min(upper), closed_rad: upper })
+                let group = if side == Side::Left {
+                    JointGroup::LeftHand
+                } else {
+                    JointGroup::RightHand
+                };
+                (
+                    group,
+                    JointSource::Hand {
+                        side,
+                        channel,
+                        open_rad: lower.max(0.0).min(upper),
+                        closed_rad: upper,
+                    },
+                )
             } else if name.contains("shoulder_elevation") || name.contains("shoulder_protraction") {
                 (JointGroup::Girdle, JointSource::Fixed)
             } else {
@@ -540,7 +604,11 @@ impl RobotConfig {
         for (side, chain) in &chains {
             for name in chain.joint_names() {
                 if !joints.iter().any(|joint| &joint.name == name) {
-                    return Err(invalid(file, "ik.arm", format!("{side:?} chain joint {name} has no actuator in the hardware file")));
+                    return Err(invalid(
+                        file,
+                        "ik.arm",
+                        format!("{side:?} chain joint {name} has no actuator in the hardware file"),
+                    ));
                 }
             }
         }
@@ -550,21 +618,37 @@ impl RobotConfig {
                 "yaw" => NeckAxis::Yaw,
                 "pitch" => NeckAxis::Pitch,
                 "roll" => NeckAxis::Roll,
-                other => return Err(invalid(file, format!("{key}.axis"), format!("{other:?} is not yaw, pitch or roll"))),
+                other => {
+                    return Err(invalid(
+                        file,
+                        format!("{key}.axis"),
+                        format!("{other:?} is not yaw, pitch or roll"),
+                    ));
+                }
             };
             joints.push(JointConfig {
                 name: neck.name.clone(),
                 group: JointGroup::Head,
-                source: JointSource::Neck { axis, gain: neck.gain, offset_rad: neck.offset_deg.to_radians() },
+                source: JointSource::Neck {
+                    axis,
+                    gain: neck.gain,
+                    offset_rad: neck.offset_deg.to_radians(),
+                },
                 lower_rad: neck.limits_deg[0].to_radians(),
                 upper_rad: neck.limits_deg[1].to_radians(),
                 max_velocity_rad_s: max_velocity,
                 max_acceleration_rad_s2: max_acceleration,
-                rest_rad: 0.0_f64.clamp(neck.limits_deg[0].to_radians(), neck.limits_deg[1].to_radians()),
+                rest_rad: 0.0_f64.clamp(
+                    neck.limits_deg[0].to_radians(),
+                    neck.limits_deg[1].to_radians(),
+                ),
                 has_feedback: false,
             });
         }
-        let face_weight_names: Vec<String> = law::DEFAULT_FACE_WEIGHT_NAMES.iter().map(|name| (*name).to_owned()).collect();
+        let face_weight_names: Vec<String> = law::DEFAULT_FACE_WEIGHT_NAMES
+            .iter()
+            .map(|name| (*name).to_owned())
+            .collect();
         for (face_idx, face) in raw.face.iter().enumerate() {
             let key = format!("face[{face_idx}]");
             let mut terms = Vec::new();
@@ -572,14 +656,25 @@ impl RobotConfig {
                 let weight_idx = face_weight_names
                     .iter()
                     .position(|name| name == weight)
-                    .ok_or_else(|| invalid(file, format!("{key}.terms.{weight}"), "unknown face weight"))?;
-                terms.push(FaceTerm { weight_idx, gain_rad: gain_deg.to_radians() });
+                    .ok_or_else(|| {
+                        invalid(file, format!("{key}.terms.{weight}"), "unknown face weight")
+                    })?;
+                terms.push(FaceTerm {
+                    weight_idx,
+                    gain_rad: gain_deg.to_radians(),
+                });
             }
-            let (lower, upper) = (face.limits_deg[0].to_radians(), face.limits_deg[1].to_radians());
+            let (lower, upper) = (
+                face.limits_deg[0].to_radians(),
+                face.limits_deg[1].to_radians(),
+            );
             joints.push(JointConfig {
                 name: face.name.clone(),
                 group: JointGroup::Face,
-                source: JointSource::Face { terms, offset_rad: face.offset_deg.to_radians() },
+                source: JointSource::Face {
+                    terms,
+                    offset_rad: face.offset_deg.to_radians(),
+                },
                 lower_rad: lower,
                 upper_rad: upper,
                 max_velocity_rad_s: 4.0 * max_velocity,
@@ -593,17 +688,29 @@ impl RobotConfig {
             let joint = joints
                 .iter_mut()
                 .find(|joint| joint.name == entry.name)
-                .ok_or_else(|| invalid(file, format!("{key}.name"), format!("no joint named {}", entry.name)))?;
+                .ok_or_else(|| {
+                    invalid(
+                        file,
+                        format!("{key}.name"),
+                        format!("no joint named {}", entry.name),
+                    )
+                })?;
             if let Some(value) = entry.max_velocity_deg_s {
-                joint.max_velocity_rad_s = positive(file, &format!("{key}.max_velocity_deg_s"), value)?.to_radians();
+                joint.max_velocity_rad_s =
+                    positive(file, &format!("{key}.max_velocity_deg_s"), value)?.to_radians();
             }
             if let Some(value) = entry.max_acceleration_deg_s2 {
-                joint.max_acceleration_rad_s2 = positive(file, &format!("{key}.max_acceleration_deg_s2"), value)?.to_radians();
+                joint.max_acceleration_rad_s2 =
+                    positive(file, &format!("{key}.max_acceleration_deg_s2"), value)?.to_radians();
             }
             if let Some(value) = entry.rest_deg {
                 let rest = value.to_radians();
                 if !(joint.lower_rad..=joint.upper_rad).contains(&rest) {
-                    return Err(invalid(file, format!("{key}.rest_deg"), "outside the joint limits"));
+                    return Err(invalid(
+                        file,
+                        format!("{key}.rest_deg"),
+                        "outside the joint limits",
+                    ));
                 }
                 joint.rest_rad = rest;
             }
@@ -611,16 +718,23 @@ impl RobotConfig {
 
         let mut law = LawSettings::with_joints(joints, face_weight_names);
         for watchdog in &mut law.watchdogs {
-            watchdog.hold_after_us = (positive(file, "safety.hold_after_ms", safety.hold_after_ms)? * 1000.0) as u64;
-            watchdog.park_after_us = (positive(file, "safety.park_after_ms", safety.park_after_ms)? * 1000.0) as u64;
+            watchdog.hold_after_us =
+                (positive(file, "safety.hold_after_ms", safety.hold_after_ms)? * 1000.0) as u64;
+            watchdog.park_after_us =
+                (positive(file, "safety.park_after_ms", safety.park_after_ms)? * 1000.0) as u64;
         }
-        law.soft_start.duration_us = (positive(file, "safety.soft_start_ms", safety.soft_start_ms)? * 1000.0) as u64;
+        law.soft_start.duration_us =
+            (positive(file, "safety.soft_start_ms", safety.soft_start_ms)? * 1000.0) as u64;
         law.soft_start.initial_velocity_scale = safety.soft_start_initial_velocity_scale;
         law.park.velocity_scale = safety.park_velocity_scale;
         law.torque.idle = torque_policy(file, "safety.torque_idle", &safety.torque_idle)?;
         law.torque.estop = torque_policy(file, "safety.torque_estop", &safety.torque_estop)?;
         law.torque.parked = torque_policy(file, "safety.torque_parked", &safety.torque_parked)?;
-        law.torque.disabled_joint = torque_policy(file, "safety.torque_disabled_joint", &safety.torque_disabled_joint)?;
+        law.torque.disabled_joint = torque_policy(
+            file,
+            "safety.torque_disabled_joint",
+            &safety.torque_disabled_joint,
+        )?;
         law.derate.temp_warn_c = safety.temperature_warn_c;
         law.derate.temp_critical_c = safety.temperature_critical_c;
         law.derate.load_warn = safety.load_warn;
@@ -631,10 +745,16 @@ impl RobotConfig {
         law.base.axes[1].linear_m_s = -base.reverse_m_s.abs();
         law.base.axes[1].deadband = base.deadband;
         law.base.axes[2].angular_rad_s = base.turn_rad_s;
-        law.base.max_linear_acc_m_s2 = positive(file, "base.max_linear_acc_m_s2", base.max_linear_acc_m_s2)?;
-        law.base.max_angular_acc_rad_s2 = positive(file, "base.max_angular_acc_rad_s2", base.max_angular_acc_rad_s2)?;
+        law.base.max_linear_acc_m_s2 =
+            positive(file, "base.max_linear_acc_m_s2", base.max_linear_acc_m_s2)?;
+        law.base.max_angular_acc_rad_s2 = positive(
+            file,
+            "base.max_angular_acc_rad_s2",
+            base.max_angular_acc_rad_s2,
+        )?;
         // The control law validates the whole set (limits, rests, sources) once more.
-        law::LawConfig::new(law.clone()).map_err(|error| invalid(file, "safety", error.to_string()))?;
+        law::LawConfig::new(law.clone())
+            .map_err(|error| invalid(file, "safety", error.to_string()))?;
 
         Ok(RobotConfig {
             file: file.to_owned(),
@@ -644,7 +764,12 @@ impl RobotConfig {
             zenoh: raw.zenoh,
             control: raw.control,
             telemetry: raw.telemetry,
-            ik: IkSettings { budget_us: raw.ik.budget_us, eps: raw.ik.eps, max_jump_rad: raw.ik.max_jump_rad, arms },
+            ik: IkSettings {
+                budget_us: raw.ik.budget_us,
+                eps: raw.ik.eps,
+                max_jump_rad: raw.ik.max_jump_rad,
+                arms,
+            },
             retarget: raw.retarget,
             hands: raw.hands,
             base: raw.base,

@@ -9,8 +9,8 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use crate::config::robot::{ArmSettings, IkSettings, RetargetSettings};
 use crate::control::law::Side;
 use crate::ik::{
-    Calibration, Chain, IkError, NeutralPose, RetargetError, Retargeter, SolveReport, Stopwatch, TrackingConfig,
-    TrackingSolver, Workspace,
+    Calibration, Chain, IkError, NeutralPose, RetargetError, Retargeter, SolveReport, Stopwatch,
+    TrackingConfig, TrackingSolver, Workspace,
 };
 
 /// Why an arm could not be set up.
@@ -58,21 +58,35 @@ fn quaternion(xyzw: [f64; 4]) -> UnitQuaternion<f64> {
 
 /// A wire pose as an isometry.
 pub fn isometry(position: [f64; 3], orientation_xyzw: [f64; 4]) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(position[0], position[1], position[2]), quaternion(orientation_xyzw))
+    Isometry3::from_parts(
+        Translation3::new(position[0], position[1], position[2]),
+        quaternion(orientation_xyzw),
+    )
 }
 
 impl ArmController {
     /// Builds the arm from the URDF and settings, with the default (uncalibrated) retargeting.
-    pub fn new(urdf: &str, arm: &ArmSettings, ik: &IkSettings, retarget: &RetargetSettings) -> Result<Self, ArmError> {
+    pub fn new(
+        urdf: &str,
+        arm: &ArmSettings,
+        ik: &IkSettings,
+        retarget: &RetargetSettings,
+    ) -> Result<Self, ArmError> {
         let chain = Chain::from_urdf_str(urdf, &arm.base, &arm.tip)?;
         let torso_to_base = Chain::from_urdf_str(urdf, &arm.torso, &arm.base)?;
         let zeros = vec![0.0; torso_to_base.dof()];
         let torso_to_base = torso_to_base.fk(&zeros)?;
         let torso_to_shoulder = Chain::from_urdf_str(urdf, &arm.torso, &arm.shoulder)?;
-        let robot_shoulder = torso_to_shoulder.fk(&vec![0.0; torso_to_shoulder.dof()])?.translation.vector;
+        let robot_shoulder = torso_to_shoulder
+            .fk(&vec![0.0; torso_to_shoulder.dof()])?
+            .translation
+            .vector;
         let robot_hand_neutral = torso_to_base * chain.fk(&vec![0.0; chain.dof()])?;
         let robot_arm_length_m = (robot_hand_neutral.translation.vector - robot_shoulder).norm();
-        let mut config = TrackingConfig { max_jump: ik.max_jump_rad, ..TrackingConfig::default() };
+        let mut config = TrackingConfig {
+            max_jump: ik.max_jump_rad,
+            ..TrackingConfig::default()
+        };
         config.solver.budget_us = ik.budget_us;
         config.solver.tight = crate::ik::Tolerance::uniform(ik.eps);
         let solver = TrackingSolver::new(chain, config)?;
@@ -86,7 +100,11 @@ impl ArmController {
                 scale: 1.0,
                 position_offset: Vector3::zeros(),
                 wrist_to_hand: UnitQuaternion::identity(),
-                workspace: Workspace { max_reach_m: robot_arm_length_m, min_reach_m: 0.0, bounds: None },
+                workspace: Workspace {
+                    max_reach_m: robot_arm_length_m,
+                    min_reach_m: 0.0,
+                    bounds: None,
+                },
             })?,
             torso_to_base,
             robot_shoulder,
@@ -125,10 +143,17 @@ impl ArmController {
         }
     }
 
-    fn neutral(&self, operator_shoulder: Vector3<f64>, arm_length_m: f64, wrist_neutral: UnitQuaternion<f64>) -> NeutralPose {
+    fn neutral(
+        &self,
+        operator_shoulder: Vector3<f64>,
+        arm_length_m: f64,
+        wrist_neutral: UnitQuaternion<f64>,
+    ) -> NeutralPose {
         // Neutral: arms hanging, so the operator's wrist is one arm length below the shoulder.
-        let operator_wrist =
-            Isometry3::from_parts(Translation3::from(operator_shoulder - Vector3::z() * arm_length_m), wrist_neutral);
+        let operator_wrist = Isometry3::from_parts(
+            Translation3::from(operator_shoulder - Vector3::z() * arm_length_m),
+            wrist_neutral,
+        );
         NeutralPose {
             operator_wrist,
             operator_shoulder,
@@ -148,7 +173,11 @@ impl ArmController {
     /// Retargeting from the configured operator dimensions, tracker orientation identity at neutral.
     pub fn calibrate_default(&mut self) -> Result<(), ArmError> {
         let shoulder = self.mirror(self.settings.operator_left_shoulder_in_chest_m);
-        let neutral = self.neutral(shoulder, self.settings.operator_arm_length_m, UnitQuaternion::identity());
+        let neutral = self.neutral(
+            shoulder,
+            self.settings.operator_arm_length_m,
+            UnitQuaternion::identity(),
+        );
         self.retargeter = Retargeter::new(Calibration::from_neutral(&neutral)?)?;
         Ok(())
     }
@@ -156,10 +185,16 @@ impl ArmController {
     /// Retargeting from an operator station's calibration.
     pub fn calibrate(&mut self, calibration: &WireCalibration) -> Result<(), ArmError> {
         let (shoulder, length, neutral) = match self.side {
-            Side::Left => (calibration.left_shoulder_in_chest, calibration.left_arm_length_m, calibration.left_wrist_neutral),
-            Side::Right => {
-                (calibration.right_shoulder_in_chest, calibration.right_arm_length_m, calibration.right_wrist_neutral)
-            }
+            Side::Left => (
+                calibration.left_shoulder_in_chest,
+                calibration.left_arm_length_m,
+                calibration.left_wrist_neutral,
+            ),
+            Side::Right => (
+                calibration.right_shoulder_in_chest,
+                calibration.right_arm_length_m,
+                calibration.right_wrist_neutral,
+            ),
         };
         let shoulder = Vector3::new(shoulder[0], shoulder[1], shoulder[2]);
         let neutral = self.neutral(shoulder, length, quaternion(neutral));
@@ -178,8 +213,14 @@ impl ArmController {
     ) -> Result<ArmStep, ArmError> {
         let retargeted = self.retargeter.retarget(wrist_in_chest)?;
         let target_in_base = self.torso_to_base.inverse() * retargeted.target;
-        let report = self.solver.solve(&target_in_base, current, out, stopwatch)?;
-        Ok(ArmStep { report, clamped: retargeted.clamped, target_in_torso: retargeted.target })
+        let report = self
+            .solver
+            .solve(&target_in_base, current, out, stopwatch)?;
+        Ok(ArmStep {
+            report,
+            clamped: retargeted.clamped,
+            target_in_torso: retargeted.target,
+        })
     }
 
     /// Forward kinematics of the hand in the torso frame.
@@ -187,3 +228,6 @@ impl ArmController {
         Ok(self.torso_to_base * self.solver.chain().fk(q)?)
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -17,8 +17,8 @@ use nalgebra::Isometry3;
 
 use super::arm::{ArmController, ArmStep, isometry};
 use super::law::{
-    self, GloveInput, IkTarget, JointActivity, JointFeedback, LawConfig, LawState, Side, StepInputs, StepOutputs,
-    Stream, TorqueRequest,
+    self, GloveInput, IkTarget, JointActivity, JointFeedback, LawConfig, LawState, Side,
+    StepInputs, StepOutputs, Stream, TorqueRequest,
 };
 use crate::base::{BaseDriver, BaseVelocity, Odometry};
 use crate::clock::Clock;
@@ -189,17 +189,30 @@ impl Controller {
     /// Builds the control state; nothing moves until [`Controller::run`].
     pub fn new(parts: ControlParts) -> Result<Controller, ControlError> {
         let law_config = LawConfig::new(parts.config.law.clone())?;
-        let commands = parts.hub.take_command_receiver().ok_or(ControlError::CommandQueue)?;
+        let commands = parts
+            .hub
+            .take_command_receiver()
+            .ok_or(ControlError::CommandQueue)?;
         let mut arms = Vec::new();
         for arm in &parts.config.ik.arms {
-            let controller = ArmController::new(&parts.config.urdf, arm, &parts.config.ik, &parts.config.retarget)?;
+            let controller = ArmController::new(
+                &parts.config.urdf,
+                arm,
+                &parts.config.ik,
+                &parts.config.retarget,
+            )?;
             let law_joints = controller
                 .joint_names()
                 .iter()
                 .map(|name| law_config.joint_idx(name).unwrap_or(usize::MAX))
                 .collect();
             let dof = controller.dof();
-            arms.push(ArmSlot { controller, law_joints, seed: vec![0.0; dof], solution: vec![0.0; dof] });
+            arms.push(ArmSlot {
+                controller,
+                law_joints,
+                seed: vec![0.0; dof],
+                solution: vec![0.0; dof],
+            });
         }
         let n_joints = law_config.n_joints();
         let face_map = face_weight_map(&law_config);
@@ -207,7 +220,11 @@ impl Controller {
             law_state: LawState::new(&law_config),
             inputs: StepInputs::new(&law_config),
             readings: vec![JointReading::default(); n_joints],
-            positions: law_config.joints().iter().map(|joint| joint.rest_rad).collect(),
+            positions: law_config
+                .joints()
+                .iter()
+                .map(|joint| joint.rest_rad)
+                .collect(),
             torque: vec![false; n_joints],
             law_config,
             arms,
@@ -239,7 +256,12 @@ impl Controller {
     /// Runs until the stop flag is set, then stops every device.
     pub fn run(mut self) {
         let period_us = (1e6 / self.parts.config.control.rate_hz).round() as u64;
-        let min_interval_us = self.parts.config.control.min_step_interval_us.min(period_us);
+        let min_interval_us = self
+            .parts
+            .config
+            .control
+            .min_step_interval_us
+            .min(period_us);
         let wake_on_input = self.parts.config.control.wake_on_input;
         self.parts.hub.set_waker(std::thread::current());
         let clock = self.parts.clock.clone();
@@ -257,7 +279,9 @@ impl Controller {
                 if woke < next_us {
                     // Woken early: step now if this is a fresh operator sample and the bus can
                     // take it, otherwise go back to sleep.
-                    let since_last = self.last_step_us.map_or(u64::MAX, |last| woke.saturating_sub(last));
+                    let since_last = self
+                        .last_step_us
+                        .map_or(u64::MAX, |last| woke.saturating_sub(last));
                     if !(self.has_fresh_input() && since_last >= min_interval_us) {
                         continue;
                     }
@@ -267,11 +291,13 @@ impl Controller {
             let periodic = start_us >= next_us;
             if periodic {
                 // Jitter: how late the periodic step starts against its deadline.
-                self.period_jitter.record(start_us.saturating_sub(next_us) as f64);
+                self.period_jitter
+                    .record(start_us.saturating_sub(next_us) as f64);
             }
             self.step(start_us);
             self.last_step_us = Some(start_us);
-            self.step_latency.record(clock.monotonic_us().saturating_sub(start_us) as f64);
+            self.step_latency
+                .record(clock.monotonic_us().saturating_sub(start_us) as f64);
             if periodic {
                 next_us += period_us;
                 if next_us <= start_us {
@@ -306,8 +332,12 @@ impl Controller {
                 Command::Release => commands.release = true,
                 Command::TorqueOn => commands.torque = Some(TorqueRequest::On),
                 Command::TorqueOff => commands.torque = Some(TorqueRequest::Off),
-                Command::SetMode { mode: RequestedMode::Park } => commands.park = true,
-                Command::SetMode { mode: RequestedMode::Teleop } => commands.resume = true,
+                Command::SetMode {
+                    mode: RequestedMode::Park,
+                } => commands.park = true,
+                Command::SetMode {
+                    mode: RequestedMode::Teleop,
+                } => commands.resume = true,
                 Command::Calibrate => self.apply_calibration(),
                 _ => self.rejected_commands += 1,
             }
@@ -342,18 +372,28 @@ impl Controller {
                 telemetry.active = false;
                 continue;
             }
-            let wrist_in_chest: Isometry3<f64> = chest.inverse() * isometry(wrist.position, wrist.orientation);
+            let wrist_in_chest: Isometry3<f64> =
+                chest.inverse() * isometry(wrist.position, wrist.orientation);
             for (seed, law_idx) in arm.seed.iter_mut().zip(&arm.law_joints) {
-                let measured = self.readings.get(*law_idx).and_then(|reading| reading.position_rad);
-                *seed = measured.or_else(|| self.positions.get(*law_idx).copied()).unwrap_or(0.0);
+                let measured = self
+                    .readings
+                    .get(*law_idx)
+                    .and_then(|reading| reading.position_rad);
+                *seed = measured
+                    .or_else(|| self.positions.get(*law_idx).copied())
+                    .unwrap_or(0.0);
             }
             let started = stopwatch.elapsed_us();
-            let result: Result<ArmStep, _> = arm.controller.step(&wrist_in_chest, &arm.seed, &mut arm.solution, stopwatch);
+            let result: Result<ArmStep, _> =
+                arm.controller
+                    .step(&wrist_in_chest, &arm.seed, &mut arm.solution, stopwatch);
             let solve_time_us = stopwatch.elapsed_us() - started;
             self.ik_latency.record(solve_time_us);
             match result {
                 Ok(step) => {
-                    target.valid = step.report.stage != Stage::None;
+                    // A jump-limited step is the tracking solver's best bounded move towards
+                    // a far target: follow it (flagged), as the paper's loose-stage fallback.
+                    target.valid = step.report.stage != Stage::None || step.report.jump_limited;
                     for (index, value) in arm.solution.iter().enumerate() {
                         target.positions_rad[index] = *value;
                     }
@@ -369,19 +409,27 @@ impl Controller {
                 }
                 Err(_) => {
                     target.valid = false;
-                    *telemetry = ArmTelemetry { active: false, solve_time_us, ..ArmTelemetry::default() };
+                    *telemetry = ArmTelemetry {
+                        active: false,
+                        solve_time_us,
+                        ..ArmTelemetry::default()
+                    };
                 }
             }
         }
     }
 
     fn step(&mut self, now_us: u64) {
-        let stopwatch = WallStopwatch { start: Instant::now() };
+        let stopwatch = WallStopwatch {
+            start: Instant::now(),
+        };
         let hub = self.parts.hub.clone();
         self.step += 1;
         self.parts.counters.steps.fetch_add(1, Ordering::Relaxed);
         // Feedback first: it seeds IK.
-        self.parts.robot.read(&mut self.readings, &mut self.pads, &self.positions);
+        self.parts
+            .robot
+            .read(&mut self.readings, &mut self.pads, &self.positions);
         for (feedback, reading) in self.inputs.feedback.iter_mut().zip(&self.readings) {
             *feedback = JointFeedback {
                 position_rad: reading.position_rad,
@@ -424,7 +472,10 @@ impl Controller {
         self.inputs.sample_us[Stream::Gloves.index()] = None;
         if let Some(latest) = hub.gloves.latest() {
             let mut any_valid = false;
-            for (side, hand) in [(Side::Left, &latest.value.left), (Side::Right, &latest.value.right)] {
+            for (side, hand) in [
+                (Side::Left, &latest.value.left),
+                (Side::Right, &latest.value.right),
+            ] {
                 if hand.valid {
                     any_valid = true;
                     self.inputs.gloves[side.index()] = GloveInput { raw: hand.values() };
@@ -437,7 +488,10 @@ impl Controller {
         self.inputs.sample_us[Stream::Hmd.index()] = None;
         if let (Some(hmd), Some(trackers)) = (hub.hmd.latest(), hub.trackers.latest()) {
             if hmd.value.valid && trackers.value.chest.valid {
-                let chest = isometry(trackers.value.chest.position, trackers.value.chest.orientation);
+                let chest = isometry(
+                    trackers.value.chest.position,
+                    trackers.value.chest.orientation,
+                );
                 let head = isometry(hmd.value.pose.position, hmd.value.pose.orientation);
                 let relative = (chest.inverse() * head).rotation;
                 let q = relative.quaternion();
@@ -454,7 +508,10 @@ impl Controller {
         self.inputs.sample_us[Stream::Face.index()] = None;
         if let Some(face) = hub.face.latest() {
             for (channel, weight_idx) in &self.face_map {
-                if let (Some(weight), Some(slot)) = (face.value.weights.get(channel), self.inputs.face_weights.get_mut(*weight_idx)) {
+                if let (Some(weight), Some(slot)) = (
+                    face.value.weights.get(channel),
+                    self.inputs.face_weights.get_mut(*weight_idx),
+                ) {
                     *slot = *weight;
                 }
             }
@@ -462,18 +519,34 @@ impl Controller {
         }
 
         let mut outputs = self.take_frame();
-        law::step(&mut self.law_state, &self.inputs, &self.law_config, now_us, &mut outputs.outputs);
+        law::step(
+            &mut self.law_state,
+            &self.inputs,
+            &self.law_config,
+            now_us,
+            &mut outputs.outputs,
+        );
         for (joint_idx, command) in outputs.outputs.joints.iter().enumerate() {
             self.positions[joint_idx] = command.position_rad;
-            self.torque[joint_idx] = command.torque_enabled && command.activity != JointActivity::Limp;
+            self.torque[joint_idx] =
+                command.torque_enabled && command.activity != JointActivity::Limp;
         }
-        self.parts.robot.write(&self.positions, &self.torque, input_stamp_us);
+        self.parts
+            .robot
+            .write(&self.positions, &self.torque, input_stamp_us);
         if let Some(rx_us) = input_rx_us {
-            self.input_to_goal.record(self.parts.clock.monotonic_us().saturating_sub(rx_us) as f64);
+            self.input_to_goal
+                .record(self.parts.clock.monotonic_us().saturating_sub(rx_us) as f64);
         }
 
-        let dt = self.last_step_us.map_or(Duration::ZERO, |last| Duration::from_micros(now_us.saturating_sub(last)));
-        let command = if outputs.outputs.base_active { outputs.outputs.base } else { BaseVelocity::default() };
+        let dt = self.last_step_us.map_or(Duration::ZERO, |last| {
+            Duration::from_micros(now_us.saturating_sub(last))
+        });
+        let command = if outputs.outputs.base_active {
+            outputs.outputs.base
+        } else {
+            BaseVelocity::default()
+        };
         if let Some(base) = self.parts.base.as_mut() {
             if let Ok(odometry) = base.step(command, dt.min(Duration::from_millis(100))) {
                 self.odometry = odometry;
@@ -517,7 +590,11 @@ impl Controller {
         frame.arms = self.arm_telemetry;
         frame.odometry = self.odometry;
         frame.rejected_commands = self.rejected_commands;
-        frame.telemetry_dropped = self.parts.counters.telemetry_dropped.load(Ordering::Relaxed);
+        frame.telemetry_dropped = self
+            .parts
+            .counters
+            .telemetry_dropped
+            .load(Ordering::Relaxed);
         frame.with_latency = self.step % LATENCY_EVERY == 0;
         if frame.with_latency {
             frame.ik_latency.clone_from(&self.ik_latency);
@@ -528,7 +605,10 @@ impl Controller {
         match self.parts.telemetry.try_send(frame) {
             Ok(()) => {}
             Err(TrySendError::Full(frame) | TrySendError::Disconnected(frame)) => {
-                self.parts.counters.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
+                self.parts
+                    .counters
+                    .telemetry_dropped
+                    .fetch_add(1, Ordering::Relaxed);
                 self.spare.push(frame);
             }
         }

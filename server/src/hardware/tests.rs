@@ -1,3 +1,5 @@
+//! Tests of the `hardware` module.
+
 use std::sync::atomic::AtomicBool;
 
 use super::*;

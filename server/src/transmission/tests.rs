@@ -1,3 +1,5 @@
+//! Tests of the `transmission` module.
+
 use super::*;
 use proptest::prelude::*;
 use std::f64::consts::PI;

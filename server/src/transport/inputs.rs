@@ -16,8 +16,8 @@ use std::thread::Thread;
 use arc_swap::ArcSwapOption;
 use asha_protocol::codec::{DecodeError, Message};
 use asha_protocol::operator_to_robot::{
-    Calibration, CommandRequest, FaceFrame, GloveFrame, Heartbeat, HmdPose, OperatorHello, PedalFrame,
-    TrackerFrame,
+    Calibration, CommandRequest, FaceFrame, GloveFrame, Heartbeat, HmdPose, OperatorHello,
+    PedalFrame, TrackerFrame,
 };
 use asha_protocol::robot_to_operator::HeartbeatEcho;
 
@@ -79,7 +79,10 @@ pub struct Slot<T> {
 
 impl<T> Default for Slot<T> {
     fn default() -> Self {
-        Self { latest: ArcSwapOption::empty(), counters: StreamCounters::default() }
+        Self {
+            latest: ArcSwapOption::empty(),
+            counters: StreamCounters::default(),
+        }
     }
 }
 
@@ -181,7 +184,10 @@ impl InputHub {
 
     /// Takes the receiving end of the command queue (once, by the control thread).
     pub fn take_command_receiver(&self) -> Option<Receiver<QueuedCommand>> {
-        self.commands_rx.lock().ok().and_then(|mut guard| guard.take())
+        self.commands_rx
+            .lock()
+            .ok()
+            .and_then(|mut guard| guard.take())
     }
 
     fn wake(&self) {
@@ -202,13 +208,21 @@ impl InputHub {
 
     /// Whether the pilot's liveliness token is present.
     pub fn pilot_alive(&self) -> bool {
-        let Some(pilot) = self.pilot() else { return false };
-        self.operators.lock().map(|ops| ops.get(&pilot).is_some_and(|info| info.alive)).unwrap_or(false)
+        let Some(pilot) = self.pilot() else {
+            return false;
+        };
+        self.operators
+            .lock()
+            .map(|ops| ops.get(&pilot).is_some_and(|info| info.alive))
+            .unwrap_or(false)
     }
 
     /// Snapshot of the known clients.
     pub fn operators(&self) -> BTreeMap<String, OperatorInfo> {
-        self.operators.lock().map(|ops| ops.clone()).unwrap_or_default()
+        self.operators
+            .lock()
+            .map(|ops| ops.clone())
+            .unwrap_or_default()
     }
 
     fn set_pilot(&self, pilot: Option<String>) {
@@ -260,13 +274,19 @@ impl InputHub {
         self.wake();
     }
 
-    fn check_pilot(&self, counters: &StreamCounters, sender: Option<&str>) -> Result<(), IngestError> {
+    fn check_pilot(
+        &self,
+        counters: &StreamCounters,
+        sender: Option<&str>,
+    ) -> Result<(), IngestError> {
         let pilot = self.pilot();
         if sender.is_some() && pilot.as_deref() == sender {
             Ok(())
         } else {
             counters.not_pilot.fetch_add(1, Ordering::Relaxed);
-            Err(IngestError::NotPilot { sender: sender.map(str::to_owned) })
+            Err(IngestError::NotPilot {
+                sender: sender.map(str::to_owned),
+            })
         }
     }
 
@@ -277,10 +297,16 @@ impl InputHub {
             // A much smaller sequence number means the sender restarted; accept it.
             if seq <= latest_seq && latest_seq - seq < 1_000 {
                 slot.counters.out_of_order.fetch_add(1, Ordering::Relaxed);
-                return Err(IngestError::OutOfOrder { seq, latest: latest_seq });
+                return Err(IngestError::OutOfOrder {
+                    seq,
+                    latest: latest_seq,
+                });
             }
         }
-        slot.latest.store(Some(Arc::new(Received { value: message, rx_us })));
+        slot.latest.store(Some(Arc::new(Received {
+            value: message,
+            rx_us,
+        })));
         slot.counters.accepted.fetch_add(1, Ordering::Relaxed);
         self.wake();
         Ok(())
@@ -302,7 +328,9 @@ impl InputHub {
     /// Handles a hello sample from any client.
     pub fn ingest_hello(&self, payload: &[u8]) -> Result<OperatorHello, IngestError> {
         let hello = decode_counted::<OperatorHello>(&self.session_counters, payload)?;
-        self.session_counters.accepted.fetch_add(1, Ordering::Relaxed);
+        self.session_counters
+            .accepted
+            .fetch_add(1, Ordering::Relaxed);
         if let Ok(mut ops) = self.operators.lock() {
             ops.entry(hello.client_id.clone()).or_default().hello = Some(hello.clone());
         }
@@ -312,7 +340,9 @@ impl InputHub {
     /// Handles a heartbeat from any client: remembered for the status echo.
     pub fn ingest_heartbeat(&self, payload: &[u8], rx_wall_us: u64) -> Result<(), IngestError> {
         let heartbeat = decode_counted::<Heartbeat>(&self.session_counters, payload)?;
-        self.session_counters.accepted.fetch_add(1, Ordering::Relaxed);
+        self.session_counters
+            .accepted
+            .fetch_add(1, Ordering::Relaxed);
         if let Ok(mut ops) = self.operators.lock() {
             ops.entry(heartbeat.client_id.clone()).or_default().echo = Some(HeartbeatEcho {
                 client_id: heartbeat.client_id.clone(),
@@ -325,7 +355,11 @@ impl InputHub {
     }
 
     /// Queues a command for the control thread.
-    pub fn queue_command(&self, request: CommandRequest, rx_us: u64) -> Result<(), CommandQueueFull> {
+    pub fn queue_command(
+        &self,
+        request: CommandRequest,
+        rx_us: u64,
+    ) -> Result<(), CommandQueueFull> {
         match self.commands_tx.try_send(QueuedCommand { request, rx_us }) {
             Ok(()) => {
                 self.wake();

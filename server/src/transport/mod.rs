@@ -36,17 +36,26 @@ pub fn zenoh_config(settings: &ZenohSettings) -> anyhow::Result<zenoh::Config> {
         .insert_json5("connect/endpoints", &json5(&settings.connect))
         .map_err(|error| anyhow::anyhow!("zenoh connect endpoints: {error}"))?;
     config
-        .insert_json5("scouting/multicast/enabled", &json5(&settings.multicast_scouting))
+        .insert_json5(
+            "scouting/multicast/enabled",
+            &json5(&settings.multicast_scouting),
+        )
         .map_err(|error| anyhow::anyhow!("zenoh multicast scouting: {error}"))?;
     config
-        .insert_json5("scouting/gossip/enabled", &json5(&settings.multicast_scouting))
+        .insert_json5(
+            "scouting/gossip/enabled",
+            &json5(&settings.multicast_scouting),
+        )
         .map_err(|error| anyhow::anyhow!("zenoh gossip scouting: {error}"))?;
     if let Some(credentials) = &settings.credentials {
         config
             .insert_json5("transport/auth/usrpwd/user", &json5(&credentials.user))
             .map_err(|error| anyhow::anyhow!("zenoh user: {error}"))?;
         config
-            .insert_json5("transport/auth/usrpwd/password", &json5(&credentials.password))
+            .insert_json5(
+                "transport/auth/usrpwd/password",
+                &json5(&credentials.password),
+            )
             .map_err(|error| anyhow::anyhow!("zenoh password: {error}"))?;
     }
     Ok(config)
@@ -83,7 +92,10 @@ pub struct StreamPublisher {
 impl StreamPublisher {
     /// Publishes encoded bytes.
     pub fn put(&self, bytes: Vec<u8>) -> anyhow::Result<()> {
-        self.publisher.put(bytes).wait().map_err(|error| anyhow::anyhow!("zenoh put: {error}"))
+        self.publisher
+            .put(bytes)
+            .wait()
+            .map_err(|error| anyhow::anyhow!("zenoh put: {error}"))
     }
 }
 
@@ -94,7 +106,10 @@ pub async fn declare_publisher(
     stream: Stream,
 ) -> anyhow::Result<StreamPublisher> {
     let qos = qos::qos(stream);
-    let encoding = if matches!(stream, Stream::Video | Stream::RobotAudio | Stream::OperatorAudio) {
+    let encoding = if matches!(
+        stream,
+        Stream::Video | Stream::RobotAudio | Stream::OperatorAudio
+    ) {
         Encoding::APPLICATION_OCTET_STREAM
     } else {
         Encoding::APPLICATION_JSON
@@ -158,7 +173,10 @@ fn attachment_client(sample_attachment: Option<&zenoh::bytes::ZBytes>) -> Option
 
 /// Decides a command's fate: control arbitration here, everything else queued for the control thread.
 pub fn handle_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> CommandOutcome {
-    let rejected = |code: &str, reason: String| CommandOutcome::Rejected { code: code.to_owned(), reason };
+    let rejected = |code: &str, reason: String| CommandOutcome::Rejected {
+        code: code.to_owned(),
+        reason,
+    };
     let client = request.client_id.clone();
     match &request.command {
         Command::TakeControl => {
@@ -175,13 +193,19 @@ pub fn handle_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Co
             };
         }
         Command::StartRecording { .. } | Command::StopRecording => {
-            return rejected("unsupported", "this server build has no session recorder".to_owned());
+            return rejected(
+                "unsupported",
+                "this server build has no session recorder".to_owned(),
+            );
         }
         // Anyone may stop the robot.
         Command::EStop => {}
         _ => {
             if hub.pilot().as_deref() != Some(client.as_str()) {
-                return rejected("not_pilot", format!("{client} does not hold control; send take_control first"));
+                return rejected(
+                    "not_pilot",
+                    format!("{client} does not hold control; send take_control first"),
+                );
             }
         }
     }
@@ -191,7 +215,12 @@ pub fn handle_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Co
     }
 }
 
-fn reply_to(request: &CommandRequest, outcome: CommandOutcome, seq: u64, stamp_us: u64) -> CommandReply {
+fn reply_to(
+    request: &CommandRequest,
+    outcome: CommandOutcome,
+    seq: u64,
+    stamp_us: u64,
+) -> CommandReply {
     CommandReply {
         header: Header::new(seq, stamp_us),
         client_id: request.client_id.clone(),
@@ -215,7 +244,9 @@ impl Transport {
         clock: Arc<dyn Clock>,
     ) -> anyhow::Result<Transport> {
         let config = zenoh_config(settings)?;
-        let session = zenoh::open(config).await.map_err(|error| anyhow::anyhow!("opening zenoh: {error}"))?;
+        let session = zenoh::open(config)
+            .await
+            .map_err(|error| anyhow::anyhow!("opening zenoh: {error}"))?;
         let token = session
             .liveliness()
             .declare_token(keys.server_alive())
@@ -224,19 +255,39 @@ impl Transport {
 
         let reply_seq = Arc::new(std::sync::atomic::AtomicU64::new(0));
         let publishers = RobotPublishers {
-            joint_state: declare_publisher(&session, keys.stream(Stream::JointState), Stream::JointState).await?,
-            pressure: declare_publisher(&session, keys.stream(Stream::Pressure), Stream::Pressure).await?,
+            joint_state: declare_publisher(
+                &session,
+                keys.stream(Stream::JointState),
+                Stream::JointState,
+            )
+            .await?,
+            pressure: declare_publisher(&session, keys.stream(Stream::Pressure), Stream::Pressure)
+                .await?,
             ik: declare_publisher(&session, keys.stream(Stream::Ik), Stream::Ik).await?,
             base: declare_publisher(&session, keys.stream(Stream::Base), Stream::Base).await?,
-            base_command: declare_publisher(&session, keys.stream(Stream::BaseCommand), Stream::BaseCommand)
+            base_command: declare_publisher(
+                &session,
+                keys.stream(Stream::BaseCommand),
+                Stream::BaseCommand,
+            )
+            .await?,
+            status: declare_publisher(&session, keys.stream(Stream::Status), Stream::Status)
                 .await?,
-            status: declare_publisher(&session, keys.stream(Stream::Status), Stream::Status).await?,
-            events: declare_publisher(&session, keys.stream(Stream::Events), Stream::Events).await?,
-            command_reply: declare_publisher(&session, keys.stream(Stream::CommandReply), Stream::CommandReply)
+            events: declare_publisher(&session, keys.stream(Stream::Events), Stream::Events)
                 .await?,
+            command_reply: declare_publisher(
+                &session,
+                keys.stream(Stream::CommandReply),
+                Stream::CommandReply,
+            )
+            .await?,
         };
-        let reply_publisher =
-            declare_publisher(&session, keys.stream(Stream::CommandReply), Stream::CommandReply).await?;
+        let reply_publisher = declare_publisher(
+            &session,
+            keys.stream(Stream::CommandReply),
+            Stream::CommandReply,
+        )
+        .await?;
 
         let subscriber = {
             let hub = hub.clone();
@@ -249,8 +300,11 @@ impl Transport {
                     let rx_us = clock.monotonic_us();
                     let payload = sample.payload().to_bytes();
                     let sender = attachment_client(sample.attachment());
-                    let Ok(KeyKind::Stream { stream, .. }) = keys.parse(sample.key_expr().as_str()) else {
-                        hub.session_counters.rejected.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Ok(KeyKind::Stream { stream, .. }) = keys.parse(sample.key_expr().as_str())
+                    else {
+                        hub.session_counters
+                            .rejected
+                            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                         return;
                     };
                     let sender = sender.as_deref();
@@ -260,21 +314,26 @@ impl Transport {
                         Stream::Gloves => hub.ingest(&hub.gloves, &payload, sender, rx_us),
                         Stream::Pedals => hub.ingest(&hub.pedals, &payload, sender, rx_us),
                         Stream::Face => hub.ingest(&hub.face, &payload, sender, rx_us),
-                        Stream::Calibration => hub.ingest(&hub.calibration, &payload, sender, rx_us),
+                        Stream::Calibration => {
+                            hub.ingest(&hub.calibration, &payload, sender, rx_us)
+                        }
                         Stream::Hello => hub.ingest_hello(&payload).map(|_| ()),
                         Stream::Heartbeat => hub.ingest_heartbeat(&payload, clock.wall_us()),
                         Stream::Command => {
                             match asha_protocol::decode::<CommandRequest>(&payload) {
                                 Ok(request) => {
                                     let outcome = handle_command(&hub, request.clone(), rx_us);
-                                    let seq = reply_seq.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                    let seq = reply_seq
+                                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                                     let reply = reply_to(&request, outcome, seq, clock.wall_us());
                                     if let Ok(bytes) = asha_protocol::encode(&reply) {
                                         let _ = reply_publisher.put(bytes);
                                     }
                                 }
                                 Err(error) => {
-                                    hub.session_counters.rejected.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                    hub.session_counters
+                                        .rejected
+                                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                                     tracing::debug!(%error, "rejected command sample");
                                 }
                             }
@@ -299,7 +358,9 @@ impl Transport {
                 .declare_subscriber(keys.all_operators_alive())
                 .history(true)
                 .callback(move |sample| {
-                    if let Ok(KeyKind::OperatorAlive(client)) = keys.parse(sample.key_expr().as_str()) {
+                    if let Ok(KeyKind::OperatorAlive(client)) =
+                        keys.parse(sample.key_expr().as_str())
+                    {
                         let alive = sample.kind() == SampleKind::Put;
                         tracing::info!(client = client.as_str(), alive, "operator liveliness");
                         hub.operator_liveliness(client.as_str(), alive);
@@ -318,7 +379,10 @@ impl Transport {
                     .declare_queryable(key.clone())
                     .callback(move |query| {
                         let bytes: Vec<u8> = replies.status.load().as_ref().clone();
-                        let _ = query.reply(query.key_expr().clone(), bytes).encoding(Encoding::APPLICATION_JSON).wait();
+                        let _ = query
+                            .reply(query.key_expr().clone(), bytes)
+                            .encoding(Encoding::APPLICATION_JSON)
+                            .wait();
                     })
                     .await
                     .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))?,
@@ -348,12 +412,16 @@ impl Transport {
                 session
                     .declare_queryable(key.clone())
                     .callback(move |query| {
-                        let payload = query.payload().map(|payload| payload.to_bytes().into_owned()).unwrap_or_default();
+                        let payload = query
+                            .payload()
+                            .map(|payload| payload.to_bytes().into_owned())
+                            .unwrap_or_default();
                         let rx_us = clock.monotonic_us();
                         match asha_protocol::decode::<CommandRequest>(&payload) {
                             Ok(request) => {
                                 let outcome = handle_command(&hub, request.clone(), rx_us);
-                                let seq = reply_seq.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                let seq =
+                                    reply_seq.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                                 let reply = reply_to(&request, outcome, seq, clock.wall_us());
                                 match asha_protocol::encode(&reply) {
                                     Ok(bytes) => {
@@ -362,11 +430,15 @@ impl Transport {
                                             .encoding(Encoding::APPLICATION_JSON)
                                             .wait();
                                     }
-                                    Err(error) => tracing::warn!(%error, "cannot encode command reply"),
+                                    Err(error) => {
+                                        tracing::warn!(%error, "cannot encode command reply")
+                                    }
                                 }
                             }
                             Err(error) => {
-                                hub.session_counters.rejected.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                hub.session_counters
+                                    .rejected
+                                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                                 let _ = query.reply_err(error.to_string()).wait();
                             }
                         }

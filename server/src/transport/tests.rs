@@ -30,15 +30,38 @@ async fn rig() -> Rig {
     let endpoint = free_endpoint();
     let keys = KeySpace::new(RobotId::new("test-bot").unwrap());
     let hub = Arc::new(InputHub::new());
-    let replies = Arc::new(QueryReplies { status: ArcSwap::from_pointee(b"{}".to_vec()), config: b"{}".to_vec() });
-    let settings = ZenohSettings { listen: vec![endpoint.clone()], ..ZenohSettings::default() };
-    let transport = Transport::open(&settings, keys.clone(), hub.clone(), replies, Arc::new(SystemClock::new()))
+    let replies = Arc::new(QueryReplies {
+        status: ArcSwap::from_pointee(b"{}".to_vec()),
+        config: b"{}".to_vec(),
+    });
+    let settings = ZenohSettings {
+        listen: vec![endpoint.clone()],
+        ..ZenohSettings::default()
+    };
+    let transport = Transport::open(
+        &settings,
+        keys.clone(),
+        hub.clone(),
+        replies,
+        Arc::new(SystemClock::new()),
+    )
+    .await
+    .unwrap();
+    let client_settings = ZenohSettings {
+        mode: ZenohMode::Peer,
+        listen: vec![],
+        connect: vec![endpoint],
+        ..ZenohSettings::default()
+    };
+    let client = zenoh::open(zenoh_config(&client_settings).unwrap())
         .await
         .unwrap();
-    let client_settings =
-        ZenohSettings { mode: ZenohMode::Peer, listen: vec![], connect: vec![endpoint], ..ZenohSettings::default() };
-    let client = zenoh::open(zenoh_config(&client_settings).unwrap()).await.unwrap();
-    Rig { hub, keys, client, _transport: transport }
+    Rig {
+        hub,
+        keys,
+        client,
+        _transport: transport,
+    }
 }
 
 async fn eventually(what: &str, mut check: impl FnMut() -> bool) {
@@ -52,7 +75,12 @@ async fn eventually(what: &str, mut check: impl FnMut() -> bool) {
 }
 
 async fn command(rig: &Rig, client: &str, command: Command) -> CommandReply {
-    let request = CommandRequest { header: Header::new(1, 1_765_000_000_000_000), client_id: client.into(), request_id: 42, command };
+    let request = CommandRequest {
+        header: Header::new(1, 1_765_000_000_000_000),
+        client_id: client.into(),
+        request_id: 42,
+        command,
+    };
     let replies = rig
         .client
         .get(rig.keys.query(Query::Command))
@@ -69,24 +97,68 @@ async fn command(rig: &Rig, client: &str, command: Command) -> CommandReply {
 async fn pilot_streams_reach_the_hub_and_others_are_refused() {
     let rig = rig().await;
     let client = ClientId::new("station-1").unwrap();
-    let _token = rig.client.liveliness().declare_token(rig.keys.operator_alive(&client)).await.unwrap();
-    eventually("liveliness", || rig.hub.operators().get("station-1").is_some_and(|info| info.alive)).await;
+    let _token = rig
+        .client
+        .liveliness()
+        .declare_token(rig.keys.operator_alive(&client))
+        .await
+        .unwrap();
+    eventually("liveliness", || {
+        rig.hub
+            .operators()
+            .get("station-1")
+            .is_some_and(|info| info.alive)
+    })
+    .await;
 
     let reply = command(&rig, "station-1", Command::TakeControl).await;
     assert_eq!(reply.outcome, CommandOutcome::Accepted);
     assert_eq!(reply.request_id, 42);
     let reply = command(&rig, "station-2", Command::TorqueOff).await;
-    assert!(matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "not_pilot"));
+    assert!(
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "not_pilot")
+    );
 
-    let frame = PedalFrame { header: Header::new(1, 1_765_000_000_000_000), axes: [0.3, 0.0, 0.0], deadman: true, buttons: 0 };
+    let frame = PedalFrame {
+        header: Header::new(1, 1_765_000_000_000_000),
+        axes: [0.3, 0.0, 0.0],
+        deadman: true,
+        buttons: 0,
+    };
     let bytes = asha_protocol::encode(&frame).unwrap();
     let key = rig.keys.stream(Stream::Pedals);
-    rig.client.put(key.clone(), bytes.clone()).attachment("station-2").wait().unwrap();
-    rig.client.put(key.clone(), b"garbage".to_vec()).attachment("station-1").wait().unwrap();
-    rig.client.put(key, bytes).attachment("station-1").wait().unwrap();
+    rig.client
+        .put(key.clone(), bytes.clone())
+        .attachment("station-2")
+        .wait()
+        .unwrap();
+    rig.client
+        .put(key.clone(), b"garbage".to_vec())
+        .attachment("station-1")
+        .wait()
+        .unwrap();
+    rig.client
+        .put(key, bytes)
+        .attachment("station-1")
+        .wait()
+        .unwrap();
     eventually("pedal sample", || rig.hub.pedals.latest().is_some()).await;
-    assert_eq!(rig.hub.pedals.counters.not_pilot.load(std::sync::atomic::Ordering::Relaxed), 1);
-    assert_eq!(rig.hub.pedals.counters.rejected.load(std::sync::atomic::Ordering::Relaxed), 1);
+    assert_eq!(
+        rig.hub
+            .pedals
+            .counters
+            .not_pilot
+            .load(std::sync::atomic::Ordering::Relaxed),
+        1
+    );
+    assert_eq!(
+        rig.hub
+            .pedals
+            .counters
+            .rejected
+            .load(std::sync::atomic::Ordering::Relaxed),
+        1
+    );
 
     drop(_token);
     eventually("pilot loss", || rig.hub.pilot().is_none()).await;
@@ -101,5 +173,7 @@ async fn estop_is_accepted_from_anyone_and_queued() {
     let queued = receiver.try_recv().unwrap();
     assert_eq!(queued.request.command, Command::EStop);
     let reply = command(&rig, "bystander", Command::StartRecording { name: None }).await;
-    assert!(matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "unsupported"));
+    assert!(
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "unsupported")
+    );
 }

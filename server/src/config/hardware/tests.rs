@@ -1,3 +1,5 @@
+//! Tests of the `hardware` module.
+
 use super::*;
 
 fn repo_file(name: &str) -> PathBuf {

@@ -1,3 +1,5 @@
+//! Tests of the `driver` module.
+
 use std::sync::{Arc, Mutex};
 
 use super::*;

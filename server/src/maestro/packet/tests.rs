@@ -1,3 +1,5 @@
+//! Tests of the `packet` module.
+
 use super::*;
 use crate::servo::packet::tests::hex;
 use proptest::prelude::*;

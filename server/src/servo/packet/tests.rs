@@ -1,3 +1,5 @@
+//! Tests of the `packet` module.
+
 use super::*;
 use proptest::prelude::*;
 

@@ -1,3 +1,5 @@
+//! Tests of the `reg` module.
+
 use super::*;
 use proptest::prelude::*;
 

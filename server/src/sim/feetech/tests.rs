@@ -1,3 +1,5 @@
+//! Tests of the `feetech` module.
+
 use super::*;
 use crate::servo::packet::tests::hex;
 

@@ -1,3 +1,5 @@
+//! Tests of the `maestro` module.
+
 use super::*;
 use crate::servo::packet::tests::hex;
 use crate::sim::world::FixedInputs;

@@ -1,3 +1,5 @@
+//! Tests of the `pty` module.
+
 use super::*;
 
 #[test]

@@ -1,3 +1,5 @@
+//! Tests of the `world` module.
+
 use super::*;
 
 fn pad() -> AnalogModel {

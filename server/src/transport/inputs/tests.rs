@@ -8,7 +8,12 @@ use super::*;
 const STAMP: u64 = 1_765_000_000_000_000;
 
 fn pedals(seq: u64) -> Vec<u8> {
-    let frame = PedalFrame { header: Header::new(seq, STAMP), axes: [0.5, 0.0, 0.0], deadman: true, buttons: 0 };
+    let frame = PedalFrame {
+        header: Header::new(seq, STAMP),
+        axes: [0.5, 0.0, 0.0],
+        deadman: true,
+        buttons: 0,
+    };
     asha_protocol::encode(&frame).unwrap()
 }
 
@@ -22,7 +27,8 @@ fn hub_with_pilot(pilot: &str) -> InputHub {
 #[test]
 fn pilot_samples_are_accepted() {
     let hub = hub_with_pilot("station-1");
-    hub.ingest(&hub.pedals, &pedals(1), Some("station-1"), 10).unwrap();
+    hub.ingest(&hub.pedals, &pedals(1), Some("station-1"), 10)
+        .unwrap();
     let latest = hub.pedals.latest().unwrap();
     assert_eq!(latest.value.axes[0], 0.5);
     assert_eq!(latest.rx_us, 10);
@@ -32,8 +38,14 @@ fn pilot_samples_are_accepted() {
 #[test]
 fn samples_from_others_are_counted_and_dropped() {
     let hub = hub_with_pilot("station-1");
-    assert!(matches!(hub.ingest(&hub.pedals, &pedals(1), Some("intruder"), 0), Err(IngestError::NotPilot { .. })));
-    assert!(matches!(hub.ingest(&hub.pedals, &pedals(1), None, 0), Err(IngestError::NotPilot { .. })));
+    assert!(matches!(
+        hub.ingest(&hub.pedals, &pedals(1), Some("intruder"), 0),
+        Err(IngestError::NotPilot { .. })
+    ));
+    assert!(matches!(
+        hub.ingest(&hub.pedals, &pedals(1), None, 0),
+        Err(IngestError::NotPilot { .. })
+    ));
     assert!(hub.pedals.latest().is_none());
     assert_eq!(hub.pedals.counters.not_pilot.load(Ordering::Relaxed), 2);
 }
@@ -41,9 +53,15 @@ fn samples_from_others_are_counted_and_dropped() {
 #[test]
 fn malformed_samples_are_counted_as_rejected() {
     let hub = hub_with_pilot("station-1");
-    assert!(matches!(hub.ingest(&hub.pedals, b"{nope", Some("station-1"), 0), Err(IngestError::Decode(_))));
+    assert!(matches!(
+        hub.ingest(&hub.pedals, b"{nope", Some("station-1"), 0),
+        Err(IngestError::Decode(_))
+    ));
     let bad = String::from_utf8(pedals(1)).unwrap().replace("0.5", "7.0");
-    assert!(hub.ingest(&hub.pedals, bad.as_bytes(), Some("station-1"), 0).is_err());
+    assert!(
+        hub.ingest(&hub.pedals, bad.as_bytes(), Some("station-1"), 0)
+            .is_err()
+    );
     assert_eq!(hub.pedals.counters.rejected.load(Ordering::Relaxed), 2);
     assert!(hub.pedals.latest().is_none());
 }
@@ -51,12 +69,17 @@ fn malformed_samples_are_counted_as_rejected() {
 #[test]
 fn older_samples_are_dropped_but_a_restart_is_accepted() {
     let hub = hub_with_pilot("station-1");
-    hub.ingest(&hub.pedals, &pedals(5_000), Some("station-1"), 0).unwrap();
+    hub.ingest(&hub.pedals, &pedals(5_000), Some("station-1"), 0)
+        .unwrap();
     assert!(matches!(
         hub.ingest(&hub.pedals, &pedals(4_999), Some("station-1"), 1),
-        Err(IngestError::OutOfOrder { seq: 4_999, latest: 5_000 })
+        Err(IngestError::OutOfOrder {
+            seq: 4_999,
+            latest: 5_000
+        })
     ));
-    hub.ingest(&hub.pedals, &pedals(0), Some("station-1"), 2).unwrap();
+    hub.ingest(&hub.pedals, &pedals(0), Some("station-1"), 2)
+        .unwrap();
     assert_eq!(hub.pedals.latest().unwrap().value.header.seq, 0);
 }
 
@@ -75,7 +98,8 @@ fn control_is_exclusive_while_the_pilot_is_alive() {
 #[test]
 fn losing_the_pilot_clears_its_setpoints() {
     let hub = hub_with_pilot("station-1");
-    hub.ingest(&hub.pedals, &pedals(1), Some("station-1"), 0).unwrap();
+    hub.ingest(&hub.pedals, &pedals(1), Some("station-1"), 0)
+        .unwrap();
     let generation = hub.pilot_generation();
     hub.operator_liveliness("station-1", false);
     assert!(hub.pedals.latest().is_none());

@@ -1,0 +1,325 @@
+//! The robot server end to end: `asha-server demo --no-operator` driven by a Zenoh client.
+
+use std::time::{Duration, Instant};
+
+use asha_protocol::operator_to_robot::{Command, TrackerFrame, TrackerPose};
+use asha_protocol::robot_to_operator::{CommandOutcome, IkStatus, JointState, RobotMode, Status};
+use asha_server::config::robot::RobotConfig;
+use asha_server::control::arm::ArmController;
+use asha_server::control::law::Side;
+use asha_tests::{Client, Proc, TrackerStreamer, free_endpoint};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+const WAIT: Duration = Duration::from_secs(20);
+
+fn start_robot() -> (Proc, String) {
+    let endpoint = free_endpoint();
+    let robot = Proc::spawn(
+        "asha-server",
+        &[
+            "demo",
+            "--no-operator",
+            "--listen",
+            &endpoint,
+            "--duration-s",
+            "120",
+        ],
+    );
+    (robot, endpoint)
+}
+
+async fn pilot(endpoint: &str, client_id: &str) -> Client {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        if let Ok(mut client) = Client::connect(endpoint, client_id).await {
+            if let Ok(reply) = client.command(Command::TakeControl).await {
+                assert_eq!(reply.outcome, CommandOutcome::Accepted, "take_control");
+                return client;
+            }
+        }
+        assert!(
+            Instant::now() < deadline,
+            "robot did not come up at {endpoint}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+fn right_arm() -> ArmController {
+    let config = RobotConfig::builtin_demo().unwrap();
+    let arm = config
+        .ik
+        .arms
+        .iter()
+        .find(|arm| arm.side == Side::Right)
+        .unwrap()
+        .clone();
+    ArmController::new(&config.urdf, &arm, &config.ik, &config.retarget).unwrap()
+}
+
+fn pose(position: Vector3<f64>, rotation: UnitQuaternion<f64>) -> TrackerPose {
+    let q = rotation.quaternion();
+    TrackerPose {
+        position: [position.x, position.y, position.z],
+        orientation: [q.i, q.j, q.k, q.w],
+        valid: true,
+    }
+}
+
+/// An operator wrist pose (chest at the origin, identity) whose retargeted hand target is the
+/// robot's hand at joint values `q`: the retargeting inverted.
+fn wrist_for(arm: &ArmController, q: &[f64]) -> (TrackerPose, Isometry3<f64>) {
+    let target = arm.hand_in_torso(q).unwrap();
+    let calibration = arm.retargeter().calibration();
+    let rotation = calibration.chest_to_torso.inverse()
+        * target.rotation
+        * calibration.wrist_to_hand.inverse();
+    let position = calibration.operator_shoulder
+        + calibration.chest_to_torso.inverse()
+            * (target.translation.vector
+                - calibration.robot_shoulder
+                - calibration.position_offset)
+            / calibration.scale;
+    (pose(position, rotation), target)
+}
+
+fn joint_values(state: &JointState, names: &[String]) -> Vec<f64> {
+    names
+        .iter()
+        .map(|name| {
+            state
+                .joints
+                .iter()
+                .find(|joint| &joint.name == name)
+                .map(|joint| joint.position)
+                .unwrap()
+        })
+        .collect()
+}
+
+fn commanded(state: &JointState, names: &[String]) -> Vec<f64> {
+    names
+        .iter()
+        .map(|name| {
+            state
+                .joints
+                .iter()
+                .find(|joint| &joint.name == name)
+                .map(|joint| joint.commanded)
+                .unwrap()
+        })
+        .collect()
+}
+
+fn mode_of(status: &Status) -> RobotMode {
+    status.mode
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tracker_poses_drive_the_arm_onto_the_retargeted_target_then_loss_holds_and_parks() {
+    let (_robot, endpoint) = start_robot();
+    let mut client = pilot(&endpoint, "e2e-pilot").await;
+    let joints = client.subscribe::<JointState>().await.unwrap();
+    let statuses = client.subscribe::<Status>().await.unwrap();
+    let ik = client.subscribe::<IkStatus>().await.unwrap();
+    let arm = right_arm();
+    // Hand forward and up, elbow bent: well inside the workspace and the joint limits.
+    let q_target = [0.6, 0.2, 0.1, 1.0, 0.2, 0.05, -0.05];
+    let (wrist, target) = wrist_for(&arm, &q_target);
+
+    let streamer = TrackerStreamer::start(&client);
+    streamer.set(Some(wrist));
+    std::thread::sleep(Duration::from_secs(6));
+    let status = statuses.latest(WAIT).expect("status");
+    assert_eq!(mode_of(&status), RobotMode::Teleop, "{status:?}");
+    let state = joints.latest(WAIT).expect("joint state");
+    let q = joint_values(&state, arm.joint_names());
+    let hand = arm.hand_in_torso(&q).unwrap();
+    let position_error = (hand.translation.vector - target.translation.vector).norm();
+    let orientation_error = hand.rotation.angle_to(&target.rotation);
+    let ik_status = ik.latest(WAIT);
+    assert!(
+        position_error < 0.005,
+        "hand {position_error} m from the target; q = {q:?}; ik {ik_status:?}; {state:?}"
+    );
+    assert!(
+        orientation_error < 0.05,
+        "hand {orientation_error} rad off the target; q = {q:?}"
+    );
+
+    // The pilot vanishes (its token goes, no more samples): the arm holds at once...
+    streamer.set(None);
+    client.leave();
+    let left_at = Instant::now();
+    let hold = statuses
+        .wait_for(Duration::from_secs(2), |status| {
+            status.mode != RobotMode::Teleop
+        })
+        .expect("a mode change after the pilot left");
+    assert!(
+        matches!(hold.mode, RobotMode::Hold | RobotMode::Idle),
+        "{hold:?}"
+    );
+    assert!(
+        left_at.elapsed() < Duration::from_millis(400),
+        "hold took {:?}",
+        left_at.elapsed()
+    );
+    let held = commanded(&joints.latest(WAIT).unwrap(), arm.joint_names());
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let later = commanded(&joints.latest(WAIT).unwrap(), arm.joint_names());
+    for (a, b) in held.iter().zip(&later) {
+        assert!(
+            (a - b).abs() < 0.02,
+            "holding arm moved: {held:?} -> {later:?}"
+        );
+    }
+    // ... and parks after the park threshold (2 s by default).
+    let parked = statuses
+        .wait_for(Duration::from_secs(15), |status| {
+            matches!(status.mode, RobotMode::Parking | RobotMode::Parked)
+        })
+        .expect("park after a long loss");
+    assert!(
+        left_at.elapsed() >= Duration::from_millis(1900),
+        "parked after only {:?}",
+        left_at.elapsed()
+    );
+    let _ = parked;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invalid_input_is_rejected_counted_and_moves_nothing() {
+    let (_robot, endpoint) = start_robot();
+    let mut client = pilot(&endpoint, "e2e-fuzzer").await;
+    let joints = client.subscribe::<JointState>().await.unwrap();
+    let statuses = client.subscribe::<Status>().await.unwrap();
+    let before = joints.latest(WAIT).expect("joint state");
+    let identity = TrackerPose {
+        position: [0.0; 3],
+        orientation: [0.0, 0.0, 0.0, 1.0],
+        valid: true,
+    };
+    let valid = TrackerFrame {
+        header: client.header(),
+        chest: identity,
+        left_wrist: identity,
+        right_wrist: TrackerPose {
+            position: [0.3, -0.2, -0.2],
+            ..identity
+        },
+    };
+    let json = String::from_utf8(asha_protocol::encode(&valid).unwrap()).unwrap();
+    let bad = [
+        json.replacen("0.3", "NaN", 1),
+        json.replacen("0.3", "1e999", 1),
+        json.replacen("0.3", "500.0", 1),
+        json.replacen("[0.0,0.0,0.0,1.0]", "[0.0,0.0,0.0,3.0]", 1),
+        "garbage".to_owned(),
+    ];
+    for _ in 0..20 {
+        for payload in &bad {
+            client.put_raw(
+                asha_protocol::Stream::Trackers,
+                payload.clone().into_bytes(),
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let status = statuses
+        .wait_for(WAIT, |status| {
+            status
+                .watchdogs
+                .iter()
+                .any(|w| w.stream == "trackers" && w.rejected >= 100)
+        })
+        .expect("rejections counted in status");
+    let trackers_health = status
+        .watchdogs
+        .iter()
+        .find(|w| w.stream == "trackers")
+        .unwrap();
+    assert_eq!(trackers_health.accepted, 0);
+    let after = joints.latest(WAIT).unwrap();
+    for (a, b) in before.joints.iter().zip(&after.joints) {
+        assert!(
+            (a.commanded - b.commanded).abs() < 1e-6,
+            "{} moved: {} -> {}",
+            a.name,
+            a.commanded,
+            b.commanded
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn estop_latches_and_release_ramps_back_without_a_restart() {
+    let (_robot, endpoint) = start_robot();
+    let mut client = pilot(&endpoint, "e2e-safety").await;
+    let statuses = client.subscribe::<Status>().await.unwrap();
+    let joints = client.subscribe::<JointState>().await.unwrap();
+    let arm = right_arm();
+    let (wrist, _) = wrist_for(&arm, &[0.5, 0.2, 0.0, 0.9, 0.0, 0.0, 0.0]);
+    let streamer = TrackerStreamer::start(&client);
+    streamer.set(Some(wrist));
+    std::thread::sleep(Duration::from_secs(4));
+    assert_eq!(statuses.latest(WAIT).unwrap().mode, RobotMode::Teleop);
+
+    // E-stop from another client (anyone may stop the robot), while the pilot keeps streaming
+    // a far-away target.
+    let mut bystander = asha_tests::Client::connect(&endpoint, "e2e-bystander")
+        .await
+        .unwrap();
+    let reply = bystander.command(Command::EStop).await.unwrap();
+    assert_eq!(reply.outcome, CommandOutcome::Accepted);
+    let (wrist_far, _) = wrist_for(&arm, &[1.2, 0.4, 0.3, 1.5, 0.0, 0.0, 0.0]);
+    streamer.set(Some(wrist_far));
+    assert!(
+        statuses
+            .wait_for(Duration::from_secs(2), |status| status.mode
+                == RobotMode::EStop)
+            .is_some(),
+        "no e-stop"
+    );
+    let frozen = commanded(&joints.latest(WAIT).unwrap(), arm.joint_names());
+    std::thread::sleep(Duration::from_millis(500));
+    let still = commanded(&joints.latest(WAIT).unwrap(), arm.joint_names());
+    for (a, b) in frozen.iter().zip(&still) {
+        assert!(
+            (a - b).abs() < 1e-3,
+            "moved during e-stop: {frozen:?} -> {still:?}"
+        );
+    }
+    assert_eq!(
+        statuses.latest(WAIT).unwrap().mode,
+        RobotMode::EStop,
+        "the e-stop must latch"
+    );
+
+    // Only the pilot may release; then the robot soft-starts from where it stopped and follows.
+    let reply = bystander.command(Command::Release).await.unwrap();
+    assert!(matches!(reply.outcome, CommandOutcome::Rejected { .. }));
+    let reply = client.command(Command::Release).await.unwrap();
+    assert_eq!(reply.outcome, CommandOutcome::Accepted);
+    assert!(
+        statuses
+            .wait_for(Duration::from_secs(3), |status| status.mode
+                == RobotMode::SoftStart)
+            .is_some(),
+        "no soft start after release"
+    );
+    let first = commanded(&joints.latest(WAIT).unwrap(), arm.joint_names());
+    for (a, b) in frozen.iter().zip(&first) {
+        assert!(
+            (a - b).abs() < 0.1,
+            "jump after release: {frozen:?} -> {first:?}"
+        );
+    }
+    assert!(
+        statuses
+            .wait_for(Duration::from_secs(8), |status| status.mode
+                == RobotMode::Teleop)
+            .is_some(),
+        "no teleop after the ramp"
+    );
+}

@@ -1,0 +1,93 @@
+//! Tidy checks: every source file documents what it owns, and the pure cores stay pure.
+
+use std::path::{Path, PathBuf};
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap().flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            if !path.ends_with("target") {
+                rust_files(&path, out);
+            }
+        } else if path.extension().is_some_and(|ext| ext == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_owned()
+}
+
+#[test]
+fn every_rust_file_starts_with_a_module_doc() {
+    let mut files = Vec::new();
+    for crate_dir in ["protocol", "server", "operator-client", "tests"] {
+        rust_files(&workspace().join(crate_dir), &mut files);
+    }
+    let missing: Vec<_> = files
+        .iter()
+        .filter(|file| {
+            !std::fs::read_to_string(file)
+                .unwrap()
+                .trim_start()
+                .starts_with("//!")
+        })
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "files without a leading //! doc: {missing:?}"
+    );
+}
+
+#[test]
+fn pure_modules_do_no_io() {
+    let forbidden = [
+        "tokio",
+        "std::fs",
+        "std::net",
+        "serialport",
+        "zenoh",
+        "Instant::now",
+        "SystemTime",
+    ];
+    let mut files = Vec::new();
+    for dir in [
+        "protocol/src",
+        "server/src/ik",
+        "server/src/control/law",
+        "server/src/servo/packet",
+        "server/src/maestro/packet",
+    ] {
+        rust_files(&workspace().join(dir), &mut files);
+    }
+    for file in [
+        "server/src/ik.rs",
+        "server/src/servo/packet.rs",
+        "server/src/maestro/packet.rs",
+        "server/src/control/law.rs",
+        "server/src/control/arm.rs",
+        "server/src/transmission.rs",
+    ] {
+        let path = workspace().join(file);
+        if path.exists() {
+            files.push(path);
+        }
+    }
+    let mut offenders = Vec::new();
+    for file in &files {
+        let text = std::fs::read_to_string(file).unwrap();
+        for word in forbidden {
+            if text
+                .lines()
+                .any(|line| !line.trim_start().starts_with("//") && line.contains(word))
+            {
+                offenders.push(format!("{}: {word}", file.display()));
+            }
+        }
+    }
+    assert!(offenders.is_empty(), "I/O in pure modules: {offenders:?}");
+}
