@@ -34,6 +34,7 @@ pub struct RobotServer {
     pub transport: Transport,
     /// The simulated world of an emulated robot.
     pub world: Option<Arc<crate::sim::world::World>>,
+    replies: Arc<QueryReplies>,
     stop: Arc<AtomicBool>,
     control: Option<std::thread::JoinHandle<()>>,
     publisher: Option<std::thread::JoinHandle<()>>,
@@ -158,6 +159,7 @@ impl RobotServer {
                 .take_publishers()
                 .context("publishers already taken")?,
         );
+        let status_replies = replies.clone();
         let telemetry_parts = TelemetryParts {
             config: config.clone(),
             law_config,
@@ -177,10 +179,16 @@ impl RobotServer {
             hub,
             transport,
             world,
+            replies: status_replies,
             stop,
             control: Some(control),
             publisher: Some(publisher),
         })
+    }
+
+    /// The latest encoded status (as served by the status queryable).
+    pub fn replies_status(&self) -> Vec<u8> {
+        self.replies.status.load().as_ref().clone()
     }
 
     /// Stops the control thread (devices left safe), then the publisher.

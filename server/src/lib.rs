@@ -7,6 +7,7 @@
 
 pub mod app;
 pub mod base;
+pub mod bench_runtime;
 pub mod clock;
 pub mod config;
 pub mod control;

@@ -31,6 +31,15 @@ enum Command {
         #[arg(long)]
         emulate: bool,
     },
+    /// Measure operator-publish-to-servo-write latency, loop jitter, CPU and RSS (release build).
+    BenchRuntime {
+        /// Measurement time, seconds (after a 4 s warm-up).
+        #[arg(long, default_value_t = 20.0)]
+        duration_s: f64,
+        /// The asha-operator binary (default: next to this one).
+        #[arg(long, value_name = "FILE")]
+        operator: Option<std::path::PathBuf>,
+    },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
         /// Zenoh endpoint the robot listens on.
@@ -135,6 +144,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 robot.hardware = robot.hardware.with_all_emulated();
             }
             runtime()?.block_on(asha_server::app::run(robot))
+        }
+        Command::BenchRuntime {
+            duration_s,
+            operator,
+        } => {
+            if !(duration_s.is_finite() && duration_s > 0.0) {
+                anyhow::bail!("--duration-s must be a positive number of seconds");
+            }
+            let options = asha_server::bench_runtime::RuntimeBenchOptions {
+                duration: std::time::Duration::from_secs_f64(duration_s),
+                operator,
+            };
+            let report = runtime()?.block_on(asha_server::bench_runtime::run(options))?;
+            writeln!(
+                std::io::stdout().lock(),
+                "{}",
+                serde_json::to_string_pretty(&report)?
+            )
+            .context("writing the report")?;
+            Ok(())
         }
         Command::Demo {
             listen,

@@ -1,0 +1,183 @@
+//! `asha-server bench-runtime`: the end-to-end latency benchmark of the robot server.
+//!
+//! Runs the emulated Open Arms robot in this process and a separate `asha-operator` process
+//! publishing the scripted operator at 120 Hz over Zenoh on loopback, then reports, from the
+//! server's own windows: operator publish → sync-write bytes written for the bus (wall clock,
+//! same machine), control-period jitter, step and IK times, and this process's CPU and RSS.
+//! CPU is split by thread: the bus and Maestro workers also run the in-process emulators (their
+//! wire-time pacing spins), so their share is reported apart from the server proper.
+//! A measuring tool: it reads clocks and `/proc`, and is not part of the control path.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use asha_protocol::robot_to_operator::Status;
+
+use crate::app::RobotServer;
+use crate::config::robot::RobotConfig;
+
+/// Benchmark options.
+#[derive(Debug, Clone)]
+pub struct RuntimeBenchOptions {
+    /// Measurement time after the warm-up.
+    pub duration: Duration,
+    /// The operator binary (default: `asha-operator` next to this executable).
+    pub operator: Option<PathBuf>,
+}
+
+fn clock_ticks_per_s() -> f64 {
+    100.0
+}
+
+/// CPU seconds per thread name of this process.
+fn thread_cpu() -> BTreeMap<String, f64> {
+    let mut totals = BTreeMap::new();
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return totals;
+    };
+    for task in tasks.flatten() {
+        let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else {
+            continue;
+        };
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let name = stat[open + 1..close].to_owned();
+        let fields: Vec<&str> = stat[close + 1..].split_whitespace().collect();
+        // Fields after the name: state is index 0, utime 11, stime 12.
+        let ticks: f64 = [11, 12]
+            .iter()
+            .filter_map(|index| fields.get(*index)?.parse::<f64>().ok())
+            .sum();
+        let group = if name.starts_with("bus-") || name == "maestro" {
+            "bus workers + emulators".to_owned()
+        } else if name == "control" || name == "telemetry" {
+            name
+        } else {
+            "zenoh + tokio + other".to_owned()
+        };
+        *totals.entry(group).or_insert(0.0) += ticks / clock_ticks_per_s();
+    }
+    totals
+}
+
+fn rss_mb() -> (f64, f64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|line| line.starts_with(name))
+            .and_then(|line| line.split_whitespace().nth(1))
+            .and_then(|kb| kb.parse::<f64>().ok())
+            .map_or(0.0, |kb| kb / 1024.0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+fn free_endpoint() -> anyhow::Result<String> {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("binding a loopback port")?;
+    Ok(format!("tcp/127.0.0.1:{}", listener.local_addr()?.port()))
+}
+
+/// Runs the benchmark and returns its JSON report.
+pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Value> {
+    let endpoint = free_endpoint()?;
+    let mut config = RobotConfig::builtin_demo()?;
+    config.zenoh.listen = vec![endpoint.clone()];
+    let server = RobotServer::start(config).await?;
+    let operator = match options.operator {
+        Some(path) => path,
+        None => std::env::current_exe()?.with_file_name("asha-operator"),
+    };
+    let operator_config =
+        std::env::temp_dir().join(format!("asha-bench-operator-{}.toml", std::process::id()));
+    std::fs::write(&operator_config, asha_operator::config::DEFAULT_TOML)
+        .context("writing the operator config")?;
+    let total_s = (options.duration + Duration::from_secs(5)).as_secs_f64();
+    let mut child = std::process::Command::new(&operator)
+        .args(["run", "--config"])
+        .arg(&operator_config)
+        .args([
+            "--connect",
+            &endpoint,
+            "--robot",
+            "asha-1",
+            "--client-id",
+            "bench-operator",
+        ])
+        .args([
+            "--source-all",
+            "scripted",
+            "--script",
+            "demo",
+            "--no-tui",
+            "--duration-s",
+            &format!("{total_s}"),
+        ])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .with_context(|| {
+            format!(
+                "starting {} (build it with cargo build --release -p asha-operator)",
+                operator.display()
+            )
+        })?;
+
+    // Warm-up: connect, take control, soft start (2 s).
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let cpu_start = thread_cpu();
+    let wall_start = Instant::now();
+    tokio::time::sleep(options.duration).await;
+    let wall_s = wall_start.elapsed().as_secs_f64();
+    let cpu_end = thread_cpu();
+    let (rss, peak) = rss_mb();
+    let status_bytes = server.replies_status();
+    let _ = child.kill();
+    let _ = child.wait();
+    let _ = std::fs::remove_file(&operator_config);
+    server.shutdown();
+
+    let status: Status =
+        asha_protocol::decode(&status_bytes).context("decoding the final status")?;
+    let mut cpu = serde_json::Map::new();
+    let mut total = 0.0;
+    for (group, end) in &cpu_end {
+        let used = end - cpu_start.get(group).copied().unwrap_or(0.0);
+        total += used;
+        cpu.insert(group.clone(), serde_json::json!(100.0 * used / wall_s));
+    }
+    let server_only = total
+        - cpu
+            .get("bus workers + emulators")
+            .and_then(|v| v.as_f64())
+            .unwrap_or(0.0)
+            * wall_s
+            / 100.0;
+    let latency: serde_json::Map<String, serde_json::Value> = status
+        .latency
+        .iter()
+        .map(|stage| {
+            (stage.stage.clone(), serde_json::json!({ "p50_us": stage.p50_us, "p99_us": stage.p99_us, "max_us": stage.max_us }))
+        })
+        .collect();
+    let trackers = status.watchdogs.iter().find(|w| w.stream == "trackers");
+    Ok(serde_json::json!({
+        "measured_s": wall_s,
+        "mode": status.mode,
+        "tracker_rate_hz": trackers.map(|w| w.rate_hz),
+        "trackers_accepted": trackers.map(|w| w.accepted),
+        "latency": latency,
+        "cpu_percent_of_one_core": {
+            "total": 100.0 * total / wall_s,
+            "server_without_bus_workers": 100.0 * server_only / wall_s,
+            "by_thread_group": cpu,
+        },
+        "rss_mb": rss,
+        "peak_rss_mb": peak,
+        "buses": status.buses.iter().map(|bus| serde_json::json!({"name": bus.name, "cycle_hz": bus.cycle_hz, "timeouts": bus.timeouts, "retries": bus.retries})).collect::<Vec<_>>(),
+    }))
+}
