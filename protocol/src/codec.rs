@@ -134,12 +134,12 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     }
     // The version is read first, so that a message of another major version is reported as such
     // even when its shape has changed.
-    if let Ok(probe) = serde_json::from_slice::<VersionProbe>(bytes) {
-        if !VERSION.accepts(probe.header.version) {
-            return Err(DecodeError::UnsupportedVersion {
-                got: probe.header.version,
-            });
-        }
+    if let Ok(probe) = serde_json::from_slice::<VersionProbe>(bytes)
+        && !VERSION.accepts(probe.header.version)
+    {
+        return Err(DecodeError::UnsupportedVersion {
+            got: probe.header.version,
+        });
     }
     let message: M = serde_json::from_slice(bytes).map_err(|source| DecodeError::Malformed {
         stream: M::STREAM,

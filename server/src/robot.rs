@@ -140,7 +140,7 @@ impl BusReportsHandle {
             .filter_map(|(name, shared)| {
                 shared.exchange.lock().ok().map(|exchange| BusReport {
                     name: name.clone(),
-                    stats: exchange.stats.clone(),
+                    stats: exchange.stats,
                     errors: exchange.errors,
                     cycle_hz: exchange.cycle_hz,
                     write_latency: exchange.write_latency.clone(),
@@ -301,7 +301,7 @@ impl RobotHardware {
             actuators[idx] = Some(Actuator::Servo {
                 bus,
                 slot,
-                transmission: joint.transmission.clone(),
+                transmission: joint.transmission,
             });
         }
         let mut wrists = Vec::new();
@@ -325,7 +325,7 @@ impl RobotHardware {
                 slot_b,
                 roll_joint,
                 pitch_joint,
-                transmission: wrist.transmission.clone(),
+                transmission: wrist.transmission,
             });
             actuators[roll_joint] = Some(Actuator::WristRoll { wrist: index });
             actuators[pitch_joint] = Some(Actuator::WristPitch { wrist: index });
@@ -360,7 +360,7 @@ impl RobotHardware {
             actuators[idx] = Some(Actuator::Girdle {
                 board,
                 slot,
-                transmission: girdle.transmission.clone(),
+                transmission: girdle.transmission,
             });
         }
         let mut analog_channels: Vec<Vec<Channel>> = vec![Vec::new(); boards.len()];
@@ -371,10 +371,10 @@ impl RobotHardware {
             };
             let slot = analog_channels[board].len();
             analog_channels[board].push(analog.channel);
-            if let AnalogModel::Pressure { finger_joint } = &analog.model {
-                if let Some(pad) = pad_index(finger_joint) {
-                    pads[pad] = Some(Pad { board, slot });
-                }
+            if let AnalogModel::Pressure { finger_joint } = &analog.model
+                && let Some(pad) = pad_index(finger_joint)
+            {
+                pads[pad] = Some(Pad { board, slot });
             }
         }
 
@@ -484,11 +484,9 @@ impl RobotHardware {
                     slot,
                     transmission,
                 } => {
-                    if torque_on {
-                        if let Ok(pulse) = transmission.to_pulse(position) {
-                            self.girdle_scratch[*board]
-                                .push((self.girdle_outputs[*board][*slot], pulse));
-                        }
+                    if torque_on && let Ok(pulse) = transmission.to_pulse(position) {
+                        self.girdle_scratch[*board]
+                            .push((self.girdle_outputs[*board][*slot], pulse));
                     }
                 }
             }
@@ -560,11 +558,11 @@ impl RobotHardware {
                     *slot = Some(*state);
                 }
                 for (slot, (_, health)) in scratch.iter_mut().zip(exchange.health.iter()) {
-                    if !health.online {
-                        if let Some(state) = slot.as_mut() {
-                            state.fresh = false;
-                            state.age_cycles = state.age_cycles.max(u32::MAX / 2);
-                        }
+                    if !health.online
+                        && let Some(state) = slot.as_mut()
+                    {
+                        state.fresh = false;
+                        state.age_cycles = state.age_cycles.max(u32::MAX / 2);
                     }
                 }
             }
@@ -806,10 +804,10 @@ fn bus_worker(driver: &mut FeetechBus, shared: &Shared, clock: &dyn Clock) {
             let ids: Vec<ServoId> = driver.servos().map(|spec| spec.id).collect();
             for id in ids {
                 if let Some(health) = driver.health(id) {
-                    exchange.health.push((id, health.clone()));
+                    exchange.health.push((id, *health));
                 }
             }
-            exchange.stats = driver.stats().clone();
+            exchange.stats = *driver.stats();
             exchange.errors += errors;
             window_cycles += 1;
             let now_us = clock.monotonic_us();

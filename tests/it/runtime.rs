@@ -31,11 +31,11 @@ fn start_robot() -> (Proc, String) {
 async fn pilot(endpoint: &str, client_id: &str) -> Client {
     let deadline = Instant::now() + WAIT;
     loop {
-        if let Ok(mut client) = Client::connect(endpoint, client_id).await {
-            if let Ok(reply) = client.command(Command::TakeControl).await {
-                assert_eq!(reply.outcome, CommandOutcome::Accepted, "take_control");
-                return client;
-            }
+        if let Ok(mut client) = Client::connect(endpoint, client_id).await
+            && let Ok(reply) = client.command(Command::TakeControl).await
+        {
+            assert_eq!(reply.outcome, CommandOutcome::Accepted, "take_control");
+            return client;
         }
         assert!(
             Instant::now() < deadline,

@@ -490,15 +490,12 @@ impl RobotConfig {
         let hardware_path = file.parent().unwrap_or(Path::new(".")).join(&raw.hardware);
         let mut hardware = HardwareConfig::parse(&hardware_text, &hardware_path)
             .map_err(|error| invalid(file, "hardware", error.to_string()))?;
-        if let Some(calibration) = &raw.calibration {
-            if let Ok(calibration_text) = read(calibration) {
-                hardware = super::hardware::apply_calibration_text(
-                    &hardware,
-                    &calibration_text,
-                    calibration,
-                )
-                .map_err(|error| invalid(file, "calibration", error.to_string()))?;
-            }
+        if let Some(calibration) = &raw.calibration
+            && let Ok(calibration_text) = read(calibration)
+        {
+            hardware =
+                super::hardware::apply_calibration_text(&hardware, &calibration_text, calibration)
+                    .map_err(|error| invalid(file, "calibration", error.to_string()))?;
         }
         let urdf = read(&raw.urdf)?;
 

@@ -175,6 +175,8 @@ pub struct Controller {
     last_tracker_seq: Option<u64>,
     last_pilot_generation: u64,
     last_calibration_seq: Option<u64>,
+    // Boxed frames move through the channels as one pointer.
+    #[allow(clippy::vec_box)]
     spare: Vec<Box<TelemetryFrame>>,
     ik_latency: LatencyWindow,
     step_latency: LatencyWindow,
@@ -486,18 +488,19 @@ impl Controller {
             }
         }
         self.inputs.sample_us[Stream::Hmd.index()] = None;
-        if let (Some(hmd), Some(trackers)) = (hub.hmd.latest(), hub.trackers.latest()) {
-            if hmd.value.valid && trackers.value.chest.valid {
-                let chest = isometry(
-                    trackers.value.chest.position,
-                    trackers.value.chest.orientation,
-                );
-                let head = isometry(hmd.value.pose.position, hmd.value.pose.orientation);
-                let relative = (chest.inverse() * head).rotation;
-                let q = relative.quaternion();
-                self.inputs.hmd.orientation_wxyz = [q.w, q.i, q.j, q.k];
-                self.inputs.sample_us[Stream::Hmd.index()] = Some(hmd.rx_us);
-            }
+        if let (Some(hmd), Some(trackers)) = (hub.hmd.latest(), hub.trackers.latest())
+            && hmd.value.valid
+            && trackers.value.chest.valid
+        {
+            let chest = isometry(
+                trackers.value.chest.position,
+                trackers.value.chest.orientation,
+            );
+            let head = isometry(hmd.value.pose.position, hmd.value.pose.orientation);
+            let relative = (chest.inverse() * head).rotation;
+            let q = relative.quaternion();
+            self.inputs.hmd.orientation_wxyz = [q.w, q.i, q.j, q.k];
+            self.inputs.sample_us[Stream::Hmd.index()] = Some(hmd.rx_us);
         }
         self.inputs.sample_us[Stream::Pedals.index()] = None;
         if let Some(pedals) = hub.pedals.latest() {
@@ -595,7 +598,7 @@ impl Controller {
             .counters
             .telemetry_dropped
             .load(Ordering::Relaxed);
-        frame.with_latency = self.step % LATENCY_EVERY == 0;
+        frame.with_latency = self.step.is_multiple_of(LATENCY_EVERY);
         if frame.with_latency {
             frame.ik_latency.clone_from(&self.ik_latency);
             frame.step_latency.clone_from(&self.step_latency);

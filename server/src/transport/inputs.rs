@@ -226,16 +226,16 @@ impl InputHub {
     }
 
     fn set_pilot(&self, pilot: Option<String>) {
-        if let Ok(mut guard) = self.pilot.lock() {
-            if *guard != pilot {
-                *guard = pilot;
-                self.pilot_generation.fetch_add(1, Ordering::AcqRel);
-                self.trackers.clear();
-                self.hmd.clear();
-                self.gloves.clear();
-                self.pedals.clear();
-                self.face.clear();
-            }
+        if let Ok(mut guard) = self.pilot.lock()
+            && *guard != pilot
+        {
+            *guard = pilot;
+            self.pilot_generation.fetch_add(1, Ordering::AcqRel);
+            self.trackers.clear();
+            self.hmd.clear();
+            self.gloves.clear();
+            self.pedals.clear();
+            self.face.clear();
         }
         self.wake();
     }
