@@ -64,6 +64,23 @@ pub struct IkBenchArgs {
     /// Tracking: largest change of any joint per step.
     #[arg(long, default_value_t = 0.1)]
     pub max_jump: f64,
+    /// Tracking: global descents when a step cannot be met inside the jump box.
+    #[arg(long, default_value_t = TrackingConfig::default().recovery_attempts)]
+    pub recovery_attempts: u32,
+    /// Tracking: weight of the limit margin when ranking recovery solutions.
+    #[arg(long, default_value_t = TrackingConfig::default().recovery_margin_weight)]
+    pub recovery_margin_weight: f64,
+    /// Tracking: before each step, pass the row's seed values to
+    /// `TrackingSolver::set_preferred_posture`, as the runtime does with a posture derived from
+    /// the operator's measured arm. On `--trajectory` files the seed is the generating
+    /// configuration, so this measures tracking with a perfect operator-posture hint (an upper
+    /// bound, not the headline tracking number).
+    #[arg(long)]
+    pub posture_hint: bool,
+    /// Tracking: weight of the pull towards the preferred posture, the same for every joint
+    /// (default: the solver's default).
+    #[arg(long)]
+    pub posture_weight: Option<f64>,
     /// Write a targets file of N samples instead of solving.
     #[arg(long, conflicts_with_all = ["targets", "mode"])]
     pub generate: Option<usize>,
@@ -168,12 +185,16 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
             let config = TrackingConfig {
                 solver: solver_config,
                 max_jump: args.max_jump,
+                recovery_attempts: args.recovery_attempts,
+                recovery_margin_weight: args.recovery_margin_weight,
+                posture_weights: args.posture_weight.map(|weight| vec![weight; chain.dof()]),
                 ..TrackingConfig::default()
             };
             run_tracking(
                 TrackingSolver::new(chain.clone(), config)?,
                 &rows,
                 args.deterministic,
+                args.posture_hint,
             )?
         }
     };
@@ -222,9 +243,10 @@ fn run_oneshot(
 }
 
 fn run_tracking(
-    solver: TrackingSolver,
+    mut solver: TrackingSolver,
     rows: &[TargetRow],
     deterministic: bool,
+    posture_hint: bool,
 ) -> anyhow::Result<Vec<BenchResult>> {
     let mut out = vec![0.0; solver.chain().dof()];
     let mut results: Vec<BenchResult> = Vec::with_capacity(rows.len());
@@ -233,6 +255,11 @@ fn run_tracking(
             Some(previous) => previous.q.clone(),
             None => row.seed.clone(),
         };
+        if posture_hint {
+            solver
+                .set_preferred_posture(&row.seed)
+                .with_context(|| format!("row {}", row_idx + 1))?;
+        }
         let stopwatch = InstantStopwatch::start();
         let report = solver
             .solve(

@@ -559,8 +559,37 @@ impl Descent<'_> {
     }
 }
 
-/// Global search for the tight solution nearest (max-norm) to `seed_q`: up to `attempts`
-/// descents from uniform random starts within the limits, keeping the nearest converged one.
+/// Smallest normalised distance of any bounded joint of `q` to its nearer limit: 1 at the middle
+/// of every range, 0 on a limit (unbounded joints do not count).
+pub(crate) fn limit_margin(chain: &Chain, q: &JointVector) -> f64 {
+    let mut margin: f64 = 1.0;
+    for (joint_idx, limits) in chain.limits().iter().enumerate() {
+        if !limits.is_bounded() || limits.upper <= limits.lower {
+            continue;
+        }
+        let half_range = 0.5 * (limits.upper - limits.lower);
+        let u = (q[joint_idx] - 0.5 * (limits.upper + limits.lower)) / half_range;
+        margin = margin.min(1.0 - u.abs());
+    }
+    margin
+}
+
+/// How [`nearest_solution`] searches and ranks.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NearestSearch {
+    /// Descents in all.
+    pub(crate) attempts: u32,
+    /// Every other descent starts from `seed_q` plus a uniform offset of this radius times
+    /// (1 + attempt / 2) per joint (clamped into the limits), so nearby solutions are found
+    /// first; the others start uniformly within the limits.
+    pub(crate) local_radius: f64,
+    /// A solution's rank is its max-norm distance from `seed_q` minus this weight times its
+    /// [`limit_margin`]: a solution deeper inside the limits is worth a slightly longer way.
+    pub(crate) margin_weight: f64,
+}
+
+/// Global search for the tight solution nearest (max-norm) to `seed_q`, preferring solutions
+/// with room to the joint limits (see [`NearestSearch`]).
 pub(crate) fn nearest_solution(
     chain: &Chain,
     target: &Target,
@@ -568,7 +597,7 @@ pub(crate) fn nearest_solution(
     tight: &Tolerance,
     budget: &mut Budget<'_>,
     rng: &mut Rng,
-    attempts: u32,
+    search: &NearestSearch,
 ) -> Option<JointVector> {
     let n_joints = chain.dof();
     let descent = Descent {
@@ -587,8 +616,9 @@ pub(crate) fn nearest_solution(
         best: (*seed_q, target.error(&chain.fk_frame(seed_q))),
     };
     let mut nearest: Option<(JointVector, f64)> = None;
-    for _attempt in 0..attempts {
+    for attempt in 0..search.attempts {
         let mut q = JointVector::zeros();
+        let radius = search.local_radius * f64::from(1 + attempt / 2);
         for joint_idx in 0..n_joints {
             let limits = chain.limits()[joint_idx];
             let (lower, upper) = if limits.is_bounded() {
@@ -599,13 +629,19 @@ pub(crate) fn nearest_solution(
                     seed_q[joint_idx] + std::f64::consts::PI,
                 )
             };
-            q[joint_idx] = rng.uniform(lower, upper);
+            q[joint_idx] = if attempt % 2 == 0 && search.local_radius > 0.0 {
+                (seed_q[joint_idx] + rng.uniform(-radius, radius))
+                    .max(lower)
+                    .min(upper)
+            } else {
+                rng.uniform(lower, upper)
+            };
         }
         match descent.run(&mut q, budget, &mut candidates) {
             DescentEnd::Converged => {
-                let distance = (q - seed_q).amax();
-                if nearest.is_none_or(|(_, best)| distance < best) {
-                    nearest = Some((q, distance));
+                let rank = (q - seed_q).amax() - search.margin_weight * limit_margin(chain, &q);
+                if nearest.is_none_or(|(_, best)| rank < best) {
+                    nearest = Some((q, rank));
                 }
             }
             DescentEnd::OutOfBudget => break,

@@ -47,6 +47,10 @@ pub struct TrackingConfig {
     /// limit, so the arm regains exact tracking after the feasible self-motion set it was in has
     /// vanished; 0 disables it (then the output is the best configuration inside the box).
     pub recovery_attempts: u32,
+    /// Recovery ranks the solutions it finds by max-norm distance from the current state minus
+    /// this weight times their normalised limit margin (0 on a limit, 1 mid-range), so it
+    /// prefers a solution with room to the limits to one that is marginally nearer; default 0.5.
+    pub recovery_margin_weight: f64,
 }
 
 impl Default for TrackingConfig {
@@ -61,7 +65,8 @@ impl Default for TrackingConfig {
             preferred_posture: None,
             local_restarts: 2,
             limit_slowdown: 1.0,
-            recovery_attempts: 16,
+            recovery_attempts: 24,
+            recovery_margin_weight: 0.5,
         }
     }
 }
@@ -102,6 +107,7 @@ impl TrackingSolver {
             config.max_posture_step,
             config.limit_weight,
             config.limit_slowdown,
+            config.recovery_margin_weight,
         ];
         if !gains.iter().all(|gain| non_negative(*gain)) {
             return Err(IkError::InvalidConfig(
@@ -333,7 +339,13 @@ impl TrackingSolver {
         } else {
             (Stage::None, candidates.best.0, candidates.best.1)
         };
-        if stage == Stage::None && self.config.recovery_attempts > 0 {
+        let mut stage = stage;
+        if stage != Stage::Tight && self.config.recovery_attempts > 0 {
+            let search = super::solver::NearestSearch {
+                attempts: self.config.recovery_attempts,
+                local_radius: 0.25,
+                margin_weight: self.config.recovery_margin_weight,
+            };
             let found = super::solver::nearest_solution(
                 &self.chain,
                 &target,
@@ -341,15 +353,28 @@ impl TrackingSolver {
                 &solver_config.tight,
                 &mut budget,
                 &mut rng,
-                self.config.recovery_attempts,
+                &search,
             );
             if let Some(solution) = found {
+                let mut inside = true;
                 for joint_idx in 0..n_joints {
-                    result[joint_idx] = solution[joint_idx]
+                    let clamped = solution[joint_idx]
                         .max(lower[joint_idx])
                         .min(upper[joint_idx]);
+                    inside &= clamped == solution[joint_idx];
+                    result[joint_idx] = clamped;
                 }
                 error = target.error(&self.chain.fk_frame(&result));
+                if inside && error.within(&solver_config.tight.as_vector()) {
+                    stage = Stage::Tight;
+                } else if stage == Stage::Loose {
+                    // Migrating towards the exact solution leaves the loose tolerance.
+                    stage = if error.within(&solver_config.loose.as_vector()) {
+                        Stage::Loose
+                    } else {
+                        Stage::None
+                    };
+                }
             }
         }
         let jump_limited = stage != Stage::Tight

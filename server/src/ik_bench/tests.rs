@@ -78,6 +78,10 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
         max_iterations: 20_000,
         deterministic: true,
         max_jump: 0.1,
+        recovery_attempts: 24,
+        recovery_margin_weight: 0.5,
+        posture_hint: false,
+        posture_weight: None,
         generate: Some(20),
         seed: 3,
         trajectory: true,
@@ -111,4 +115,44 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
     expect!["cannot build chain nope -> R_hand_palm_link: unknown link `nope`"]
         .assert_eq(&format!("{:#}", run(&args, &mut summary).unwrap_err()));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Regression on a recorded failure of the benchmark path (seed 7, rows 1594–1609): near the
+/// shoulder gimbal (roll ≈ 90°) the exact solution sweeps the shoulder pitch by 1.6 rad, faster
+/// than the jump limit allows. The tracker must stay within the jump limit on every step,
+/// regain the tight stage right after, and keep its misses on the first 1700 rows bounded
+/// (62 with this solver, 62 before the recovery rework as well, so the bound guards against
+/// a regression, not a claim of improvement on this segment).
+#[test]
+fn recorded_gimbal_segment_stays_jump_limited_and_recovers() {
+    let chain = chain();
+    let rows = generate_trajectory(&chain, 1700, 7);
+    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mut current = rows[0].1.clone();
+    let mut out = vec![0.0; chain.dof()];
+    let mut misses = Vec::new();
+    for (row_idx, (truth, _)) in rows.iter().enumerate() {
+        let target = chain.fk(truth).unwrap();
+        let report = solver
+            .solve(&target, &current, &mut out, &ik::NoClock)
+            .unwrap();
+        let jump = out
+            .iter()
+            .zip(&current)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(jump <= 0.1 + 1e-12, "row {row_idx}: jump {jump}");
+        if report.stage == Stage::Tight {
+            assert!(verify(&chain, &target, &out, 1e-5), "row {row_idx}");
+        } else {
+            misses.push(row_idx);
+        }
+        current.copy_from_slice(&out);
+    }
+    assert!(misses.contains(&1600), "the recorded miss is reproduced");
+    assert!(
+        misses.iter().all(|row| !(1612..1630).contains(row)),
+        "tight again after the sweep: {misses:?}"
+    );
+    assert!(misses.len() <= 70, "{} misses: {misses:?}", misses.len());
 }

@@ -265,3 +265,77 @@ fn bad_inputs_give_clear_errors() {
             .to_string(),
     );
 }
+
+#[test]
+fn limit_margin_is_one_mid_range_and_zero_on_a_limit() {
+    let chain = Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand_palm_link").unwrap();
+    let mid = chain.mid_limits();
+    assert!((limit_margin(&chain, &mid) - 1.0).abs() < 1e-12);
+    let mut on_limit = mid;
+    on_limit[5] = chain.limits()[5].upper;
+    assert!(limit_margin(&chain, &on_limit).abs() < 1e-12);
+    let mut quarter = mid;
+    quarter[6] = 0.5 * (mid[6] + chain.limits()[6].lower);
+    assert!((limit_margin(&chain, &quarter) - 0.5).abs() < 1e-12);
+}
+
+#[test]
+fn nearest_solution_prefers_nearby_solutions_to_global_ones() {
+    let chain = Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand_palm_link").unwrap();
+    let mut rng = Rng::new(9);
+    let tight = Tolerance::uniform(1e-5);
+    let mut total = [0.0; 2];
+    for _ in 0..20 {
+        let truth = chain.joint_vector(&sample(&chain, &mut rng)).unwrap();
+        let target = Target::new(&chain.fk_frame(&truth).to_isometry());
+        // Start 0.2 rad away from a known solution.
+        let mut start = truth;
+        for joint_idx in 0..7 {
+            let sign = if joint_idx % 2 == 0 { 1.0 } else { -1.0 };
+            start[joint_idx] = chain.limits()[joint_idx].clamp(truth[joint_idx] + 0.2 * sign);
+        }
+        for (slot, local_radius) in [0.25, 0.0].into_iter().enumerate() {
+            let mut budget = Budget {
+                stopwatch: &NoClock,
+                start_us: 0.0,
+                budget_us: 1.0,
+                iterations: 0,
+                max_iterations: 100_000,
+                min_iterations: 0,
+                timed_out: false,
+            };
+            let search = NearestSearch {
+                attempts: 8,
+                local_radius,
+                margin_weight: 0.0,
+            };
+            let found = nearest_solution(
+                &chain,
+                &target,
+                &start,
+                &tight,
+                &mut budget,
+                &mut rng,
+                &search,
+            )
+            .expect("a solution exists");
+            assert!(
+                target
+                    .error(&chain.fk_frame(&found))
+                    .within(&tight.as_vector())
+            );
+            assert!(limit_margin(&chain, &found) >= 0.0);
+            let distance = (found - start).amax();
+            if local_radius > 0.0 {
+                assert!(distance <= 0.5, "local-first search went far: {distance}");
+            }
+            total[slot] += distance;
+        }
+    }
+    assert!(
+        total[0] < total[1],
+        "local {} vs global {}",
+        total[0],
+        total[1]
+    );
+}
