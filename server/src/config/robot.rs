@@ -73,7 +73,7 @@ impl Default for ControlSettings {
         Self {
             rate_hz: 200.0,
             wake_on_input: true,
-            min_step_interval_us: 1500,
+            min_step_interval_us: 500,
         }
     }
 }
@@ -115,6 +115,10 @@ struct RawIk {
     eps: f64,
     #[serde(default = "default_max_jump")]
     max_jump_rad: f64,
+    #[serde(default = "default_local_restarts")]
+    local_restarts: u32,
+    #[serde(default = "default_recovery_attempts")]
+    recovery_attempts: u32,
     arm: Vec<RawArm>,
 }
 
@@ -126,6 +130,12 @@ fn default_eps() -> f64 {
 }
 fn default_max_jump() -> f64 {
     0.1
+}
+fn default_local_restarts() -> u32 {
+    2
+}
+fn default_recovery_attempts() -> u32 {
+    4
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -162,6 +172,10 @@ pub struct IkSettings {
     pub eps: f64,
     /// Largest joint change per step (rad).
     pub max_jump_rad: f64,
+    /// Random restarts inside the jump box before a step gives up.
+    pub local_restarts: u32,
+    /// Global descents searched when the target is out of reach of the current branch.
+    pub recovery_attempts: u32,
     /// Both arms.
     pub arms: Vec<ArmSettings>,
 }
@@ -174,6 +188,12 @@ pub struct RetargetSettings {
     pub operator_arm_length_m: f64,
     /// Left shoulder in the chest tracker's frame (m); the right one is its mirror.
     pub operator_left_shoulder_in_chest_m: [f64; 3],
+    /// The operator's left wrist in the chest tracker's frame in the neutral teleoperation pose
+    /// (elbows bent, forearms forward), metres; the right one is its mirror.
+    pub operator_left_wrist_neutral_in_chest_m: [f64; 3],
+    /// The robot arm's posture that the operator's neutral pose maps to, degrees, in IK chain
+    /// order (shoulder pitch, roll, yaw, elbow, wrist yaw, roll, pitch); default elbow at 90°.
+    pub robot_neutral_deg: [f64; 7],
     /// Reach limit as a fraction of the robot's arm length; default 0.98.
     pub max_reach_fraction: f64,
     /// Smallest reach (m); default 0.08.
@@ -185,6 +205,8 @@ impl Default for RetargetSettings {
         Self {
             operator_arm_length_m: 0.55,
             operator_left_shoulder_in_chest_m: [0.0, 0.18, 0.0],
+            operator_left_wrist_neutral_in_chest_m: [0.26, 0.15, -0.14],
+            robot_neutral_deg: [0.0, 0.0, 0.0, 90.0, 0.0, 0.0, 0.0],
             max_reach_fraction: 0.98,
             min_reach_m: 0.08,
         }
@@ -765,6 +787,8 @@ impl RobotConfig {
                 budget_us: raw.ik.budget_us,
                 eps: raw.ik.eps,
                 max_jump_rad: raw.ik.max_jump_rad,
+                local_restarts: raw.ik.local_restarts,
+                recovery_attempts: raw.ik.recovery_attempts,
                 arms,
             },
             retarget: raw.retarget,

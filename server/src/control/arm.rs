@@ -81,8 +81,18 @@ impl ArmController {
             .fk(&vec![0.0; torso_to_shoulder.dof()])?
             .translation
             .vector;
-        let robot_hand_neutral = torso_to_base * chain.fk(&vec![0.0; chain.dof()])?;
-        let robot_arm_length_m = (robot_hand_neutral.translation.vector - robot_shoulder).norm();
+        let stretched = torso_to_base * chain.fk(&vec![0.0; chain.dof()])?;
+        let robot_arm_length_m = (stretched.translation.vector - robot_shoulder).norm();
+        let mut neutral_q: Vec<f64> = retarget
+            .robot_neutral_deg
+            .iter()
+            .map(|deg| deg.to_radians())
+            .collect();
+        neutral_q.resize(chain.dof(), 0.0);
+        for (value, limits) in neutral_q.iter_mut().zip(chain.limits()) {
+            *value = limits.clamp(*value);
+        }
+        let robot_hand_neutral = torso_to_base * chain.fk(&neutral_q)?;
         let mut config = TrackingConfig {
             max_jump: ik.max_jump_rad,
             ..TrackingConfig::default()
@@ -149,9 +159,10 @@ impl ArmController {
         arm_length_m: f64,
         wrist_neutral: UnitQuaternion<f64>,
     ) -> NeutralPose {
-        // Neutral: arms hanging, so the operator's wrist is one arm length below the shoulder.
+        // Neutral: elbows bent, forearms forward; the operator's wrist there maps onto the robot
+        // hand in its neutral posture, and motion away from it maps scaled by the arm lengths.
         let operator_wrist = Isometry3::from_parts(
-            Translation3::from(operator_shoulder - Vector3::z() * arm_length_m),
+            Translation3::from(self.mirror(self.settings.operator_left_wrist_neutral_in_chest_m)),
             wrist_neutral,
         );
         NeutralPose {
@@ -170,7 +181,8 @@ impl ArmController {
         }
     }
 
-    /// Retargeting from the configured operator dimensions, tracker orientation identity at neutral.
+    /// Retargeting from the configured operator dimensions, tracker orientation identity at neutral
+    /// (the neutral wrist position comes from `[retarget]`).
     pub fn calibrate_default(&mut self) -> Result<(), ArmError> {
         let shoulder = self.mirror(self.settings.operator_left_shoulder_in_chest_m);
         let neutral = self.neutral(
@@ -182,7 +194,8 @@ impl ArmController {
         Ok(())
     }
 
-    /// Retargeting from an operator station's calibration.
+    /// Retargeting from an operator station's calibration: its shoulders, arm lengths and neutral
+    /// wrist orientations (the neutral wrist position stays the configured one).
     pub fn calibrate(&mut self, calibration: &WireCalibration) -> Result<(), ArmError> {
         let (shoulder, length, neutral) = match self.side {
             Side::Left => (

@@ -271,22 +271,22 @@ impl Controller {
         while !self.parts.stop.load(Ordering::SeqCst) {
             let now = clock.monotonic_us();
             if now < next_us {
-                let remaining = Duration::from_micros(next_us - now);
-                if wake_on_input {
-                    std::thread::park_timeout(remaining);
+                // A fresh operator sample is served at once, but no sooner than the minimum step
+                // interval after the previous step; otherwise wait for the periodic deadline.
+                let earliest = self.last_step_us.map_or(now, |last| last + min_interval_us);
+                let wake_at = if wake_on_input && self.has_fresh_input() {
+                    earliest.min(next_us)
                 } else {
-                    std::thread::sleep(remaining);
-                }
-                let woke = clock.monotonic_us();
-                if woke < next_us {
-                    // Woken early: step now if this is a fresh operator sample and the bus can
-                    // take it, otherwise go back to sleep.
-                    let since_last = self
-                        .last_step_us
-                        .map_or(u64::MAX, |last| woke.saturating_sub(last));
-                    if !(self.has_fresh_input() && since_last >= min_interval_us) {
-                        continue;
+                    next_us
+                };
+                if now < wake_at {
+                    let remaining = Duration::from_micros(wake_at - now);
+                    if wake_on_input {
+                        std::thread::park_timeout(remaining);
+                    } else {
+                        std::thread::sleep(remaining);
                     }
+                    continue;
                 }
             }
             let start_us = clock.monotonic_us();
@@ -458,8 +458,12 @@ impl Controller {
                     input_stamp_us = Some(latest.value.header.stamp_us);
                     input_rx_us = Some(latest.rx_us);
                 }
-                let frame = latest.value.clone();
-                self.tracker_inputs(&frame, &stopwatch);
+                // IK runs once per tracker sample (seeded with the measured joints); between
+                // samples the law keeps ramping towards the last solution.
+                if input_rx_us.is_some() {
+                    let frame = latest.value.clone();
+                    self.tracker_inputs(&frame, &stopwatch);
+                }
             }
             None => {
                 self.inputs.sample_us[Stream::Trackers.index()] = None;
