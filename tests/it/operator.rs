@@ -19,6 +19,7 @@ fn free_udp() -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn scripted_station_drives_the_robot() {
+    let _serial = asha_tests::serial().await;
     let endpoint = free_endpoint();
     let _robot = Proc::spawn(
         "asha-server",
@@ -82,6 +83,7 @@ async fn scripted_station_drives_the_robot() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bridge_input_reaches_the_robot_and_bad_input_does_not() {
+    let _serial = asha_tests::serial().await;
     let endpoint = free_endpoint();
     let _robot = Proc::spawn(
         "asha-server",

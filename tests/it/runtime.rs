@@ -117,6 +117,7 @@ fn mode_of(status: &Status) -> RobotMode {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tracker_poses_drive_the_arm_onto_the_retargeted_target_then_loss_holds_and_parks() {
+    let _serial = asha_tests::serial().await;
     let (_robot, endpoint) = start_robot();
     let mut client = pilot(&endpoint, "e2e-pilot").await;
     let joints = client.subscribe::<JointState>().await.unwrap();
@@ -132,19 +133,25 @@ async fn tracker_poses_drive_the_arm_onto_the_retargeted_target_then_loss_holds_
     std::thread::sleep(Duration::from_secs(6));
     let status = statuses.latest(WAIT).expect("status");
     assert_eq!(mode_of(&status), RobotMode::Teleop, "{status:?}");
-    let state = joints.latest(WAIT).expect("joint state");
-    let q = joint_values(&state, arm.joint_names());
-    let hand = arm.hand_in_torso(&q).unwrap();
-    let position_error = (hand.translation.vector - target.translation.vector).norm();
-    let orientation_error = hand.rotation.angle_to(&target.rotation);
+    // The measured joints' forward kinematics converge onto the target (the servos lag the
+    // commands and the redundant elbow may still settle through the null space).
+    let error_of = |state: &JointState| {
+        let q = joint_values(state, arm.joint_names());
+        let hand = arm.hand_in_torso(&q).unwrap();
+        (
+            (hand.translation.vector - target.translation.vector).norm(),
+            hand.rotation.angle_to(&target.rotation),
+        )
+    };
+    let converged = joints.wait_for(Duration::from_secs(15), |state| {
+        let (position, orientation) = error_of(state);
+        position < 0.005 && orientation < 0.05
+    });
     let ik_status = ik.latest(WAIT);
     assert!(
-        position_error < 0.005,
-        "hand {position_error} m from the target; q = {q:?}; ik {ik_status:?}; {state:?}"
-    );
-    assert!(
-        orientation_error < 0.05,
-        "hand {orientation_error} rad off the target; q = {q:?}"
+        converged.is_some(),
+        "the hand never came within 5 mm / 0.05 rad of the target; last {:?}; ik {ik_status:?}",
+        joints.latest(WAIT).map(|state| error_of(&state))
     );
 
     // The pilot vanishes (its token goes, no more samples): the arm holds at once...
@@ -190,6 +197,7 @@ async fn tracker_poses_drive_the_arm_onto_the_retargeted_target_then_loss_holds_
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invalid_input_is_rejected_counted_and_moves_nothing() {
+    let _serial = asha_tests::serial().await;
     let (_robot, endpoint) = start_robot();
     let mut client = pilot(&endpoint, "e2e-fuzzer").await;
     let joints = client.subscribe::<JointState>().await.unwrap();
@@ -254,6 +262,7 @@ async fn invalid_input_is_rejected_counted_and_moves_nothing() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn estop_latches_and_release_ramps_back_without_a_restart() {
+    let _serial = asha_tests::serial().await;
     let (_robot, endpoint) = start_robot();
     let mut client = pilot(&endpoint, "e2e-safety").await;
     let statuses = client.subscribe::<Status>().await.unwrap();

@@ -334,3 +334,11 @@ impl Drop for TrackerStreamer {
         }
     }
 }
+
+static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+/// Runs end-to-end tests one at a time: each starts a whole robot (emulated buses pace their
+/// wire time on the CPU), and timing assertions need the machine's two cores to themselves.
+pub async fn serial() -> tokio::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().await
+}
