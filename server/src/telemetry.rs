@@ -24,7 +24,7 @@ use crate::control::law::{
 use crate::control::runner::{ArmTelemetry, ControlCounters, TelemetryFrame};
 use crate::latency::{LatencyWindow, Percentiles};
 use crate::robot::BusReport;
-use crate::transport::inputs::{InputHub, StreamCounters};
+use crate::transport::inputs::{InputHub, Slot, StreamCounters};
 use crate::transport::{QueryReplies, RobotPublishers};
 
 /// What the publisher needs besides the frames.
@@ -261,37 +261,24 @@ impl Publisher {
 
     fn stream_health(&mut self, frame: &TelemetryFrame, now_us: u64) -> Vec<StreamHealth> {
         let hub = self.parts.hub.clone();
-        let slots: [(&str, Stream, &StreamCounters, Option<u64>); 5] = [
+        fn slot<'a, T>(
+            name: &'static str,
+            stream: Stream,
+            slot: &'a Slot<T>,
+        ) -> (&'static str, Stream, &'a StreamCounters, Option<u64>) {
             (
-                "trackers",
-                Stream::Trackers,
-                &hub.trackers.counters,
-                hub.trackers.latest().map(|s| s.rx_us),
-            ),
-            (
-                "hmd",
-                Stream::Hmd,
-                &hub.hmd.counters,
-                hub.hmd.latest().map(|s| s.rx_us),
-            ),
-            (
-                "gloves",
-                Stream::Gloves,
-                &hub.gloves.counters,
-                hub.gloves.latest().map(|s| s.rx_us),
-            ),
-            (
-                "pedals",
-                Stream::Pedals,
-                &hub.pedals.counters,
-                hub.pedals.latest().map(|s| s.rx_us),
-            ),
-            (
-                "face",
-                Stream::Face,
-                &hub.face.counters,
-                hub.face.latest().map(|s| s.rx_us),
-            ),
+                name,
+                stream,
+                &slot.counters,
+                slot.latest().map(|sample| sample.rx_us),
+            )
+        }
+        let slots = [
+            slot("trackers", Stream::Trackers, &hub.trackers),
+            slot("hmd", Stream::Hmd, &hub.hmd),
+            slot("gloves", Stream::Gloves, &hub.gloves),
+            slot("pedals", Stream::Pedals, &hub.pedals),
+            slot("face", Stream::Face, &hub.face),
         ];
         let monotonic = self.parts.clock.monotonic_us();
         let elapsed_s = (now_us.saturating_sub(self.last_rate_us)) as f64 / 1e6;
@@ -423,33 +410,29 @@ impl Publisher {
             .iter()
             .map(|fault| (fault.joint_idx, fault_code(fault.kind).0))
             .collect();
-        for (joint_idx, code) in current.difference(&self.active_faults.clone()) {
+        let raised: Vec<_> = current
+            .difference(&self.active_faults)
+            .map(|fault| (*fault, true))
+            .collect();
+        let cleared: Vec<_> = self
+            .active_faults
+            .difference(&current)
+            .map(|fault| (*fault, false))
+            .collect();
+        for ((joint_idx, code), is_raised) in raised.into_iter().chain(cleared) {
             let joint = self
                 .parts
                 .law_config
                 .joints()
-                .get(*joint_idx)
+                .get(joint_idx)
                 .map_or("?", |joint| joint.name.as_str())
                 .to_owned();
-            self.event(
-                EventLevel::Warn,
-                "safety",
-                format!("fault {code} on {joint}"),
-            );
-        }
-        for (joint_idx, code) in self.active_faults.clone().difference(&current) {
-            let joint = self
-                .parts
-                .law_config
-                .joints()
-                .get(*joint_idx)
-                .map_or("?", |joint| joint.name.as_str())
-                .to_owned();
-            self.event(
-                EventLevel::Info,
-                "safety",
-                format!("fault {code} cleared on {joint}"),
-            );
+            let (level, verb) = if is_raised {
+                (EventLevel::Warn, "on")
+            } else {
+                (EventLevel::Info, "cleared on")
+            };
+            self.event(level, "safety", format!("fault {code} {verb} {joint}"));
         }
         self.active_faults = current;
 

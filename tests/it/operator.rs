@@ -4,7 +4,7 @@ use std::net::UdpSocket;
 use std::time::Duration;
 
 use asha_protocol::robot_to_operator::{RobotMode, Status};
-use asha_tests::{Client, Proc, free_endpoint};
+use asha_tests::{Client, Proc, Subscription, free_endpoint};
 
 const WAIT: Duration = Duration::from_secs(20);
 
@@ -17,11 +17,10 @@ fn free_udp() -> String {
     socket.local_addr().unwrap().to_string()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn scripted_station_drives_the_robot() {
-    let _serial = asha_tests::serial().await;
+/// An emulated robot without operator, and an observer watching its status.
+async fn robot_with_observer(observer_id: &str) -> (Proc, String, Client, Subscription<Status>) {
     let endpoint = free_endpoint();
-    let _robot = Proc::spawn(
+    let robot = Proc::spawn(
         "asha-server",
         &[
             "demo",
@@ -32,9 +31,16 @@ async fn scripted_station_drives_the_robot() {
             "60",
         ],
     );
-    let observer = Client::connect(&endpoint, "e2e-observer").await.unwrap();
+    let observer = Client::connect(&endpoint, observer_id).await.unwrap();
     let statuses = observer.subscribe::<Status>().await.unwrap();
     assert!(statuses.latest(WAIT).is_some(), "robot status");
+    (robot, endpoint, observer, statuses)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn scripted_station_drives_the_robot() {
+    let _serial = asha_tests::serial().await;
+    let (_robot, endpoint, _observer, statuses) = robot_with_observer("e2e-observer").await;
     let config = config_path();
     let mut station = Proc::spawn(
         "asha-operator",
@@ -84,21 +90,7 @@ async fn scripted_station_drives_the_robot() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bridge_input_reaches_the_robot_and_bad_input_does_not() {
     let _serial = asha_tests::serial().await;
-    let endpoint = free_endpoint();
-    let _robot = Proc::spawn(
-        "asha-server",
-        &[
-            "demo",
-            "--no-operator",
-            "--listen",
-            &endpoint,
-            "--duration-s",
-            "60",
-        ],
-    );
-    let observer = Client::connect(&endpoint, "e2e-observer2").await.unwrap();
-    let statuses = observer.subscribe::<Status>().await.unwrap();
-    assert!(statuses.latest(WAIT).is_some(), "robot status");
+    let (_robot, endpoint, _observer, statuses) = robot_with_observer("e2e-observer2").await;
     let bridge = free_udp();
     let haptics = UdpSocket::bind("127.0.0.1:0").unwrap();
     haptics

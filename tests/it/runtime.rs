@@ -3,7 +3,9 @@
 use std::time::{Duration, Instant};
 
 use asha_protocol::operator_to_robot::{Command, TrackerFrame, TrackerPose};
-use asha_protocol::robot_to_operator::{CommandOutcome, IkStatus, JointState, RobotMode, Status};
+use asha_protocol::robot_to_operator::{
+    CommandOutcome, IkStatus, JointSample, JointState, RobotMode, Status,
+};
 use asha_server::config::robot::RobotConfig;
 use asha_server::control::arm::ArmController;
 use asha_server::control::law::Side;
@@ -83,7 +85,7 @@ fn wrist_for(arm: &ArmController, q: &[f64]) -> (TrackerPose, Isometry3<f64>) {
     (pose(position, rotation), target)
 }
 
-fn joint_values(state: &JointState, names: &[String]) -> Vec<f64> {
+fn field(state: &JointState, names: &[String], pick: fn(&JointSample) -> f64) -> Vec<f64> {
     names
         .iter()
         .map(|name| {
@@ -91,24 +93,18 @@ fn joint_values(state: &JointState, names: &[String]) -> Vec<f64> {
                 .joints
                 .iter()
                 .find(|joint| &joint.name == name)
-                .map(|joint| joint.position)
+                .map(pick)
                 .unwrap()
         })
         .collect()
 }
 
+fn joint_values(state: &JointState, names: &[String]) -> Vec<f64> {
+    field(state, names, |joint| joint.position)
+}
+
 fn commanded(state: &JointState, names: &[String]) -> Vec<f64> {
-    names
-        .iter()
-        .map(|name| {
-            state
-                .joints
-                .iter()
-                .find(|joint| &joint.name == name)
-                .map(|joint| joint.commanded)
-                .unwrap()
-        })
-        .collect()
+    field(state, names, |joint| joint.commanded)
 }
 
 fn mode_of(status: &Status) -> RobotMode {
