@@ -39,6 +39,12 @@ enum Actuator {
     WristRoll { wrist: usize },
     /// See `WristRoll`.
     WristPitch { wrist: usize },
+    /// A hobby servo on a Maestro output (neck, face).
+    Pwm {
+        board: usize,
+        slot: usize,
+        output: crate::config::hardware::PwmConfig,
+    },
     /// A linear actuator on a Maestro output.
     Girdle {
         board: usize,
@@ -363,6 +369,20 @@ impl RobotHardware {
                 transmission: girdle.transmission,
             });
         }
+        for pwm in &hardware.pwms {
+            let idx = joint_idx(&pwm.joint)?;
+            let board = board_idx(&pwm.maestro).ok_or_else(|| RobotError::Mapping {
+                joint: pwm.joint.clone(),
+                message: format!("unknown maestro {}", pwm.maestro),
+            })?;
+            let slot = girdle_outputs[board].len();
+            girdle_outputs[board].push(pwm.channel);
+            actuators[idx] = Some(Actuator::Pwm {
+                board,
+                slot,
+                output: pwm.clone(),
+            });
+        }
         let mut analog_channels: Vec<Vec<Channel>> = vec![Vec::new(); boards.len()];
         let mut pads: [Option<Pad>; 10] = Default::default();
         for analog in &hardware.analogs {
@@ -489,6 +509,22 @@ impl RobotHardware {
                             .push((self.girdle_outputs[*board][*slot], pulse));
                     }
                 }
+                Actuator::Pwm {
+                    board,
+                    slot,
+                    output,
+                } => {
+                    // A hobby servo without torque control: "off" stops its pulses.
+                    let pulse = if torque_on {
+                        output.to_pulse(position)
+                    } else {
+                        QuarterMicros::new(0).ok()
+                    };
+                    if let Some(pulse) = pulse {
+                        self.girdle_scratch[*board]
+                            .push((self.girdle_outputs[*board][*slot], pulse));
+                    }
+                }
             }
         }
         for wrist in &self.wrists {
@@ -609,8 +645,9 @@ impl RobotHardware {
                         reading.fault = true;
                     }
                 }
-                Some(Actuator::Girdle { .. }) => {
-                    // The L12-R has no position output: the commanded stroke is the best estimate.
+                Some(Actuator::Girdle { .. } | Actuator::Pwm { .. }) => {
+                    // The L12-R and hobby servos have no position output: the command is the
+                    // best estimate.
                     reading.open_loop = true;
                     reading.position_rad = commanded_rad
                         .get(joint_idx)

@@ -328,3 +328,90 @@ async fn estop_latches_and_release_ramps_back_without_a_restart() {
         "no teleop after the ramp"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn headset_face_and_pedals_drive_the_neck_the_face_motors_and_the_base() {
+    use asha_protocol::geometry::Pose;
+    use asha_protocol::operator_to_robot::{FaceChannel, FaceFrame, HmdPose, PedalFrame};
+    use asha_protocol::robot_to_operator::BaseState;
+    let _serial = asha_tests::serial().await;
+    let (_robot, endpoint) = start_robot();
+    let mut client = pilot(&endpoint, "e2e-head").await;
+    let joints = client.subscribe::<JointState>().await.unwrap();
+    let bases = client.subscribe::<BaseState>().await.unwrap();
+    let streamer = TrackerStreamer::start(&client);
+    let arm = right_arm();
+    let (wrist, _) = wrist_for(&arm, &[0.3, 0.1, 0.0, 1.4, 0.0, 0.0, 0.0]);
+    streamer.set(Some(wrist));
+    // Head turned 30° to the left, mouth open, throttle pedal half down with the deadman held.
+    let yaw = 30f64.to_radians();
+    let hmd_orientation = [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()];
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(5) {
+        let hmd = HmdPose {
+            header: client.header(),
+            pose: Pose {
+                position: [0.0, 0.0, 0.3],
+                orientation: hmd_orientation,
+            },
+            valid: true,
+        };
+        client.put(&hmd);
+        let face = FaceFrame {
+            header: client.header(),
+            weights: [(FaceChannel::JawOpen, 1.0), (FaceChannel::BlinkLeft, 0.5)]
+                .into_iter()
+                .collect(),
+        };
+        client.put(&face);
+        let pedals = PedalFrame {
+            header: client.header(),
+            axes: [0.0, 0.0, 0.5],
+            deadman: true,
+            buttons: 0,
+        };
+        client.put(&pedals);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let state = joints.latest(WAIT).unwrap();
+    let commanded = |name: &str| {
+        state
+            .joints
+            .iter()
+            .find(|joint| joint.name == name)
+            .map(|joint| joint.commanded)
+            .unwrap()
+    };
+    assert!(
+        (commanded("neck_yaw_joint") - yaw).abs() < 0.02,
+        "neck yaw {}",
+        commanded("neck_yaw_joint")
+    );
+    assert!(commanded("neck_pitch_joint").abs() < 0.02);
+    assert!(
+        (commanded("jaw_joint") - 25f64.to_radians()).abs() < 0.02,
+        "jaw {}",
+        commanded("jaw_joint")
+    );
+    assert!((commanded("eyelid_left_joint") - 20f64.to_radians()).abs() < 0.02);
+    let base = bases.latest(WAIT).unwrap();
+    assert!(base.linear_mps > 0.1 && base.x_m > 0.1, "base {base:?}");
+
+    // Releasing the deadman stops the base at once, whatever the pedals say.
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_millis(500) {
+        let pedals = PedalFrame {
+            header: client.header(),
+            axes: [0.0, 0.0, 0.5],
+            deadman: false,
+            buttons: 0,
+        };
+        client.put(&pedals);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let stopped = bases.wait_for(Duration::from_secs(2), |base| base.linear_mps.abs() < 1e-6);
+    assert!(
+        stopped.is_some(),
+        "the base did not stop on deadman release"
+    );
+}

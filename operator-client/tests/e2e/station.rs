@@ -292,6 +292,8 @@ async fn recorded_bridge_input_replays_to_the_robot() {
             .unwrap();
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
+    // Let the station's bridge task drain the last datagrams before it is stopped.
+    tokio::time::sleep(Duration::from_millis(300)).await;
     finish(station).await;
     robot.stop().await;
     let lines = std::fs::read_to_string(&record).unwrap().lines().count();

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::maestro::Channel;
+use crate::maestro::{Channel, QuarterMicros};
 use crate::servo::driver::{DEFAULT_BAUD, DriverOptions, ServoSpec};
 use crate::servo::reg;
 use crate::servo::{Series, ServoId, ServoTicks};
@@ -78,6 +78,8 @@ struct RawHardware {
     wrist: Vec<RawWrist>,
     #[serde(default)]
     girdle: Vec<RawGirdle>,
+    #[serde(default)]
+    pwm: Vec<RawPwm>,
     #[serde(default)]
     analog: Vec<RawAnalog>,
 }
@@ -191,6 +193,17 @@ fn default_stroke() -> f64 {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RawPwm {
+    joint: String,
+    maestro: String,
+    channel: u8,
+    /// Pulse widths (µs) at the lower and upper joint limit.
+    pulse_us: [f64; 2],
+    limits_deg: [f64; 2],
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawAnalog {
     maestro: String,
     channel: u8,
@@ -296,6 +309,43 @@ pub struct GirdleConfig {
     pub transmission: GirdleTransmission,
 }
 
+/// A hobby (PWM) servo on a Maestro output: neck and face motors, no position feedback.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PwmConfig {
+    /// Joint name (a neck or face joint of robot.toml).
+    pub joint: String,
+    /// Board.
+    pub maestro: String,
+    /// Output channel.
+    pub channel: Channel,
+    /// Joint range.
+    pub limits: JointLimits,
+    /// Pulse at the lower limit.
+    pub pulse_at_lower: QuarterMicros,
+    /// Pulse at the upper limit.
+    pub pulse_at_upper: QuarterMicros,
+}
+
+impl PwmConfig {
+    /// The pulse for `angle_rad` (clamped to the limits), linear between the two end pulses.
+    pub fn to_pulse(&self, angle_rad: f64) -> Option<QuarterMicros> {
+        if !angle_rad.is_finite() {
+            return None;
+        }
+        let span = self.limits.upper_rad - self.limits.lower_rad;
+        let t = if span > 0.0 {
+            (self.limits.clamp(angle_rad) - self.limits.lower_rad) / span
+        } else {
+            0.0
+        };
+        let (low, high) = (
+            f64::from(self.pulse_at_lower.get()),
+            f64::from(self.pulse_at_upper.get()),
+        );
+        QuarterMicros::new((low + t * (high - low)).round() as u16).ok()
+    }
+}
+
 /// An analog input.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AnalogConfig {
@@ -322,6 +372,8 @@ pub struct HardwareConfig {
     pub wrists: Vec<WristConfig>,
     /// Girdle actuators.
     pub girdles: Vec<GirdleConfig>,
+    /// PWM servos (neck, face).
+    pub pwms: Vec<PwmConfig>,
     /// Analog inputs.
     pub analogs: Vec<AnalogConfig>,
 }
@@ -450,6 +502,12 @@ impl HardwareConfig {
             .iter()
             .filter(|girdle| girdle.maestro == maestro)
             .map(|girdle| girdle.channel)
+            .chain(
+                self.pwms
+                    .iter()
+                    .filter(|pwm| pwm.maestro == maestro)
+                    .map(|pwm| pwm.channel),
+            )
             .collect()
     }
 
@@ -731,6 +789,35 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
         });
     }
 
+    let mut pwms = Vec::new();
+    for pwm in &raw.pwm {
+        let key = format!("pwm {}", pwm.joint);
+        if !joint_names.insert(pwm.joint.clone()) {
+            return Err(check.error(&key, "joint configured twice"));
+        }
+        claim_channel(&key, &pwm.maestro, pwm.channel)?;
+        let channel = Channel::new(pwm.channel)
+            .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
+        let mut pulses = [QuarterMicros::from_micros(1500.0); 2];
+        for (slot, pulse_us) in pulses.iter_mut().zip(pwm.pulse_us) {
+            if !(pulse_us.is_finite() && (500.0..=2500.0).contains(&pulse_us)) {
+                return Err(check.error(
+                    format!("{key}.pulse_us"),
+                    format!("{pulse_us} µs is outside 500..2500 µs"),
+                ));
+            }
+            *slot = QuarterMicros::from_micros(pulse_us);
+        }
+        pwms.push(PwmConfig {
+            joint: pwm.joint.clone(),
+            maestro: pwm.maestro.clone(),
+            channel,
+            limits: check.limits(&format!("{key}.limits_deg"), pwm.limits_deg)?,
+            pulse_at_lower: pulses[0],
+            pulse_at_upper: pulses[1],
+        });
+    }
+
     let mut analogs = Vec::new();
     for analog in &raw.analog {
         let key = format!(
@@ -801,6 +888,7 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
         joints,
         wrists,
         girdles,
+        pwms,
         analogs,
     })
 }

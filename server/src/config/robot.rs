@@ -289,6 +289,12 @@ pub struct BaseSettings {
     pub turn_rad_s: f64,
     /// Pedal deadband (0..1).
     pub deadband: f64,
+    /// Pedal axis (0, 1, 2 = left, middle, right) that drives forward; default 2 (G27 throttle).
+    pub forward_axis: usize,
+    /// Pedal axis that drives in reverse; default 1 (brake).
+    pub reverse_axis: usize,
+    /// Pedal axis that turns (counter-clockwise); default 0 (clutch).
+    pub turn_axis: usize,
     /// Linear acceleration limit (m/s²).
     pub max_linear_acc_m_s2: f64,
     /// Angular acceleration limit (rad/s²).
@@ -305,6 +311,9 @@ impl Default for BaseSettings {
             reverse_m_s: 0.25,
             turn_rad_s: 0.8,
             deadband: 0.05,
+            forward_axis: 2,
+            reverse_axis: 1,
+            turn_axis: 0,
             max_linear_acc_m_s2: 0.5,
             max_angular_acc_rad_s2: 1.5,
         }
@@ -735,6 +744,22 @@ impl RobotConfig {
             }
         }
 
+        // Every PWM output drives a neck or face joint of this file.
+        for pwm in &hardware.pwms {
+            let joint = joints.iter().find(|joint| joint.name == pwm.joint);
+            if !joint
+                .is_some_and(|joint| matches!(joint.group, JointGroup::Head | JointGroup::Face))
+            {
+                return Err(invalid(
+                    file,
+                    "hardware",
+                    format!(
+                        "pwm output {} is not a [[neck]] or [[face]] joint of this file",
+                        pwm.joint
+                    ),
+                ));
+            }
+        }
         let mut law = LawSettings::with_joints(joints, face_weight_names);
         for watchdog in &mut law.watchdogs {
             watchdog.hold_after_us =
@@ -759,11 +784,26 @@ impl RobotConfig {
         law.derate.load_warn = safety.load_warn;
         law.derate.load_critical = safety.load_critical;
         let base = &raw.base;
-        law.base.axes[0].linear_m_s = base.forward_m_s;
-        law.base.axes[0].deadband = base.deadband;
-        law.base.axes[1].linear_m_s = -base.reverse_m_s.abs();
-        law.base.axes[1].deadband = base.deadband;
-        law.base.axes[2].angular_rad_s = base.turn_rad_s;
+        let axes = [base.forward_axis, base.reverse_axis, base.turn_axis];
+        if axes.iter().any(|axis| *axis >= law.base.axes.len())
+            || axes[0] == axes[1]
+            || axes[0] == axes[2]
+            || axes[1] == axes[2]
+        {
+            return Err(invalid(
+                file,
+                "base.forward_axis",
+                "forward, reverse and turn need three different axes 0..=2",
+            ));
+        }
+        for axis in &mut law.base.axes {
+            axis.linear_m_s = 0.0;
+            axis.angular_rad_s = 0.0;
+            axis.deadband = base.deadband;
+        }
+        law.base.axes[base.forward_axis].linear_m_s = base.forward_m_s;
+        law.base.axes[base.reverse_axis].linear_m_s = -base.reverse_m_s.abs();
+        law.base.axes[base.turn_axis].angular_rad_s = base.turn_rad_s;
         law.base.max_linear_acc_m_s2 =
             positive(file, "base.max_linear_acc_m_s2", base.max_linear_acc_m_s2)?;
         law.base.max_angular_acc_rad_s2 = positive(

@@ -38,7 +38,11 @@ fn error_of(text: &str) -> String {
 fn shipped_config_describes_the_open_arms() {
     let hardware = shipped();
     assert_eq!(hardware.buses.len(), 4);
-    assert_eq!(hardware.maestros.len(), 4);
+    // Two boards per arm (pads, potentiometers, girdle) and one for the head (neck, face).
+    assert_eq!(hardware.maestros.len(), 5);
+    // Neck (3) and face (10) hobby servos on the head board.
+    assert_eq!(hardware.pwms.len(), 13);
+    assert_eq!(hardware.outputs_on("head").len(), 13);
     // Per arm: 5 single-servo arm joints + 6 fingers; 2 wrists; 4 girdle joints.
     assert_eq!(hardware.joints.len(), 22);
     assert_eq!(hardware.wrists.len(), 2);
@@ -192,4 +196,30 @@ fn calibration_applies_and_validates() {
         message.starts_with("cal.toml: joint elbow.limits_deg"),
         "{message}"
     );
+}
+
+#[test]
+fn pwm_outputs_map_angles_linearly_and_reject_bad_pulses() {
+    let hardware = shipped();
+    let jaw = hardware
+        .pwms
+        .iter()
+        .find(|pwm| pwm.joint == "jaw_joint")
+        .unwrap();
+    assert_eq!(jaw.to_pulse(0.0).unwrap().get(), 4000);
+    assert_eq!(jaw.to_pulse(25f64.to_radians()).unwrap().get(), 7200);
+    // Beyond the limit clamps; NaN never produces a pulse.
+    assert_eq!(jaw.to_pulse(1.0).unwrap().get(), 7200);
+    assert!(jaw.to_pulse(f64::NAN).is_none());
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/hardware.toml"
+    ))
+    .unwrap();
+    let bad = text.replacen(
+        "pulse_us = [1000.0, 2000.0]",
+        "pulse_us = [100.0, 2000.0]",
+        1,
+    );
+    assert!(error_of(&bad).contains("pulse_us"), "{}", error_of(&bad));
 }
