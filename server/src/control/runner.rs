@@ -447,6 +447,13 @@ impl Controller {
             self.last_tracker_seq = None;
         }
         self.inputs.operator_present = hub.pilot_alive();
+        // A new calibration from the pilot is applied as it arrives (the law's rate limits
+        // smooth the change of target); `calibrate` re-applies the latest one.
+        if let Some(calibration) = hub.calibration.latest()
+            && Some(calibration.value.header.seq) != self.last_calibration_seq
+        {
+            self.apply_calibration();
+        }
 
         let mut input_stamp_us = None;
         let mut input_rx_us = None;

@@ -200,6 +200,9 @@ pub fn handle_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Co
         }
         // Anyone may stop the robot.
         Command::EStop => {}
+        Command::Calibrate if hub.calibration.latest().is_none() => {
+            return rejected("invalid", "no calibration has been received yet".to_owned());
+        }
         _ => {
             if hub.pilot().as_deref() != Some(client.as_str()) {
                 return rejected(
