@@ -34,6 +34,8 @@ pub struct RobotServer {
     pub transport: Transport,
     /// The simulated world of an emulated robot.
     pub world: Option<Arc<crate::sim::world::World>>,
+    /// The in-process Feetech emulators by bus name (empty on real hardware).
+    pub emulators: Vec<(String, crate::sim::feetech::SharedFeetechBus)>,
     replies: Arc<QueryReplies>,
     stop: Arc<AtomicBool>,
     control: Option<std::thread::JoinHandle<()>>,
@@ -115,6 +117,7 @@ impl RobotServer {
         )
         .context("bringing up the robot hardware")?;
         let world = robot.is_emulated().then(|| robot.world().clone());
+        let emulators = robot.emulators().to_vec();
         let base: Option<Box<dyn BaseDriver>> = match config.base.driver.as_str() {
             "sim" => {
                 let mut base = SimBase::open(SimBaseConfig {
@@ -179,6 +182,7 @@ impl RobotServer {
             hub,
             transport,
             world,
+            emulators,
             replies: status_replies,
             stop,
             control: Some(control),
@@ -246,3 +250,6 @@ pub async fn run(config: RobotConfig) -> anyhow::Result<()> {
     server.shutdown();
     Ok(())
 }
+
+#[cfg(test)]
+mod tests;

@@ -23,6 +23,7 @@ use crate::maestro::{Channel, QuarterMicros};
 use crate::servo::driver::{BusStats, FeetechBus, ServoHealth, ServoState};
 use crate::servo::{ServoId, ServoTicks};
 use crate::sim::clock::SimClock;
+use crate::sim::feetech::SharedFeetechBus;
 use crate::sim::world::{AnalogModel, PAD_REST_RAW, World};
 use crate::transmission::{CoupledWrist, GirdleTransmission, JointTransmission};
 
@@ -196,6 +197,7 @@ pub struct RobotHardware {
     pad_full_scale_g: f64,
     world: Arc<World>,
     emulated: bool,
+    emulators: Vec<(String, SharedFeetechBus)>,
     goal_scratch: Vec<Vec<(ServoId, ServoTicks)>>,
     torque_scratch: Vec<Vec<ServoId>>,
     girdle_scratch: Vec<Vec<(Channel, QuarterMicros)>>,
@@ -398,6 +400,14 @@ impl RobotHardware {
             }
         }
 
+        let emulators = opened_buses
+            .iter()
+            .filter_map(|bus| {
+                bus.emulator
+                    .clone()
+                    .map(|emulator| (bus.name.clone(), emulator))
+            })
+            .collect();
         let buses = opened_buses
             .into_iter()
             .map(|opened| spawn_bus_worker(opened, clock.clone()))
@@ -436,6 +446,7 @@ impl RobotHardware {
             pad_full_scale_g,
             world,
             emulated,
+            emulators,
             goal_scratch,
             torque_scratch,
             girdle_scratch,
@@ -446,6 +457,11 @@ impl RobotHardware {
     /// The simulated world (virtual object, joint angles) of an emulated robot.
     pub fn world(&self) -> &Arc<World> {
         &self.world
+    }
+
+    /// The in-process Feetech emulators by bus name (fault injection in tests and demos).
+    pub fn emulators(&self) -> &[(String, SharedFeetechBus)] {
+        &self.emulators
     }
 
     /// Whether any device is emulated.
