@@ -123,6 +123,19 @@ impl SerialPortLink {
     }
 }
 
+/// Refuses a transaction whose expected reply does not fit the receive buffer (every link
+/// implementation checks this first).
+pub fn check_capacity(tx: &[u8], rx: &[u8], expected_len: usize) -> Result<(), BusError> {
+    if expected_len > rx.len() {
+        return Err(BusError::BufferTooSmall {
+            tx_len: tx.len(),
+            expected_len,
+            rx_capacity: rx.len(),
+        });
+    }
+    Ok(())
+}
+
 impl SerialLink for SerialPortLink {
     fn transact(
         &mut self,
@@ -131,13 +144,7 @@ impl SerialLink for SerialPortLink {
         expected_len: usize,
         timeout: Duration,
     ) -> Result<usize, BusError> {
-        if expected_len > rx.len() {
-            return Err(BusError::BufferTooSmall {
-                tx_len: tx.len(),
-                expected_len,
-                rx_capacity: rx.len(),
-            });
-        }
+        check_capacity(tx, rx, expected_len)?;
         use serialport::SerialPort;
         // Stale bytes would desynchronise the parser (the C++ SDK's rFlushSCS does the same).
         self.port

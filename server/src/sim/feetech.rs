@@ -23,7 +23,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use crate::servo::bus::{BusError, SerialLink, byte_time, wire_time};
+use crate::servo::bus::{BusError, SerialLink, byte_time, check_capacity, wire_time};
 use crate::servo::packet::{
     BROADCAST_ID, Direction, ErrorFlags, Frame, Instruction, Receiver, encode_status_into,
     sync_write_entries,
@@ -816,13 +816,7 @@ impl SerialLink for EmulatedLink {
         expected_len: usize,
         timeout: Duration,
     ) -> Result<usize, BusError> {
-        if expected_len > rx.len() {
-            return Err(BusError::BufferTooSmall {
-                tx_len: tx.len(),
-                expected_len,
-                rx_capacity: rx.len(),
-            });
-        }
+        check_capacity(tx, rx, expected_len)?;
         let t_write = self.clock.now();
         let tx_start = t_write.max(self.wire_busy_until);
         let tx_end = tx_start + wire_time(tx.len(), self.baud);

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use crate::maestro::N_ANALOG_CHANNELS;
 use crate::maestro::packet::{Command, CommandParser, DEFAULT_DEVICE_NUMBER, Parsed};
-use crate::servo::bus::{BusError, SerialLink};
+use crate::servo::bus::{BusError, SerialLink, check_capacity};
 
 use super::clock::SimClock;
 use super::world::AnalogSource;
@@ -343,13 +343,7 @@ impl SerialLink for MaestroLink {
         expected_len: usize,
         timeout: Duration,
     ) -> Result<usize, BusError> {
-        if expected_len > rx.len() {
-            return Err(BusError::BufferTooSmall {
-                tx_len: tx.len(),
-                expected_len,
-                rx_capacity: rx.len(),
-            });
-        }
+        check_capacity(tx, rx, expected_len)?;
         let now = self.clock.now();
         self.reply.clear();
         let latency = {
