@@ -150,7 +150,7 @@ impl RobotServer {
             telemetry: telemetry_tx,
             recycled: recycle_rx,
             stop: stop.clone(),
-            counters: counters.clone(),
+            counters,
         })
         .context("control thread")?;
         let control = std::thread::Builder::new()
@@ -170,7 +170,6 @@ impl RobotServer {
             clock,
             publishers,
             replies,
-            counters,
             bus_reports,
         };
         let publisher = std::thread::Builder::new()

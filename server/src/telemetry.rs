@@ -21,7 +21,7 @@ use crate::config::robot::RobotConfig;
 use crate::control::law::{
     FaultKind, JointActivity, JointHealth, LawConfig, Mode, Stream, WatchdogState,
 };
-use crate::control::runner::{ArmTelemetry, ControlCounters, TelemetryFrame};
+use crate::control::runner::{ArmTelemetry, TelemetryFrame};
 use crate::latency::{LatencyWindow, Percentiles};
 use crate::robot::BusReport;
 use crate::transport::inputs::{InputHub, Slot, StreamCounters};
@@ -41,8 +41,6 @@ pub struct TelemetryParts {
     pub publishers: Arc<RobotPublishers>,
     /// Status reply storage.
     pub replies: Arc<QueryReplies>,
-    /// Control counters.
-    pub counters: Arc<ControlCounters>,
     /// Bus statistics source.
     pub bus_reports: Box<dyn Fn() -> Vec<BusReport> + Send>,
 }
@@ -164,6 +162,8 @@ struct Publisher {
     latency: Vec<StageLatency>,
     scratch: Vec<f64>,
     last_mode: Option<Mode>,
+    last_rejected_commands: u64,
+    last_telemetry_dropped: u64,
     active_faults: BTreeSet<(usize, &'static str)>,
     last_accepted: Vec<u64>,
     last_rate_us: u64,
@@ -404,6 +404,24 @@ impl Publisher {
                 ),
             );
         }
+        if frame.rejected_commands > self.last_rejected_commands {
+            let count = frame.rejected_commands - self.last_rejected_commands;
+            self.last_rejected_commands = frame.rejected_commands;
+            self.event(
+                EventLevel::Warn,
+                "control",
+                format!("{count} command(s) could not be applied"),
+            );
+        }
+        if frame.telemetry_dropped > self.last_telemetry_dropped {
+            let count = frame.telemetry_dropped - self.last_telemetry_dropped;
+            self.last_telemetry_dropped = frame.telemetry_dropped;
+            self.event(
+                EventLevel::Warn,
+                "telemetry",
+                format!("{count} telemetry frame(s) dropped: publisher behind"),
+            );
+        }
         let current: BTreeSet<(usize, &'static str)> = frame
             .outputs
             .faults
@@ -521,6 +539,8 @@ pub fn run(
         latency: Vec::new(),
         scratch: Vec::with_capacity(crate::latency::WINDOW),
         last_mode: None,
+        last_rejected_commands: 0,
+        last_telemetry_dropped: 0,
         active_faults: BTreeSet::new(),
         last_accepted: vec![0; 5],
         last_rate_us: 0,

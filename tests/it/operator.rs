@@ -4,7 +4,7 @@ use std::net::UdpSocket;
 use std::time::Duration;
 
 use asha_protocol::robot_to_operator::{RobotMode, Status};
-use asha_tests::{Client, Proc, Subscription, free_endpoint};
+use asha_tests::{Client, Proc, Subscription};
 
 const WAIT: Duration = Duration::from_secs(20);
 
@@ -19,18 +19,7 @@ fn free_udp() -> String {
 
 /// An emulated robot without operator, and an observer watching its status.
 async fn robot_with_observer(observer_id: &str) -> (Proc, String, Client, Subscription<Status>) {
-    let endpoint = free_endpoint();
-    let robot = Proc::spawn(
-        "asha-server",
-        &[
-            "demo",
-            "--no-operator",
-            "--listen",
-            &endpoint,
-            "--duration-s",
-            "60",
-        ],
-    );
+    let (robot, endpoint) = asha_tests::start_demo_robot(60);
     let observer = Client::connect(&endpoint, observer_id).await.unwrap();
     let statuses = observer.subscribe::<Status>().await.unwrap();
     assert!(statuses.latest(WAIT).is_some(), "robot status");

@@ -9,25 +9,13 @@ use asha_protocol::robot_to_operator::{
 use asha_server::config::robot::RobotConfig;
 use asha_server::control::arm::ArmController;
 use asha_server::control::law::Side;
-use asha_tests::{Client, Proc, TrackerStreamer, free_endpoint};
+use asha_tests::{Client, Proc, TrackerStreamer};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 const WAIT: Duration = Duration::from_secs(20);
 
 fn start_robot() -> (Proc, String) {
-    let endpoint = free_endpoint();
-    let robot = Proc::spawn(
-        "asha-server",
-        &[
-            "demo",
-            "--no-operator",
-            "--listen",
-            &endpoint,
-            "--duration-s",
-            "120",
-        ],
-    );
-    (robot, endpoint)
+    asha_tests::start_demo_robot(120)
 }
 
 async fn pilot(endpoint: &str, client_id: &str) -> Client {
@@ -69,20 +57,11 @@ fn pose(position: Vector3<f64>, rotation: UnitQuaternion<f64>) -> TrackerPose {
 }
 
 /// An operator wrist pose (chest at the origin, identity) whose retargeted hand target is the
-/// robot's hand at joint values `q`: the retargeting inverted.
+/// robot's hand at joint values `q`.
 fn wrist_for(arm: &ArmController, q: &[f64]) -> (TrackerPose, Isometry3<f64>) {
     let target = arm.hand_in_torso(q).unwrap();
-    let calibration = arm.retargeter().calibration();
-    let rotation = calibration.chest_to_torso.inverse()
-        * target.rotation
-        * calibration.wrist_to_hand.inverse();
-    let position = calibration.operator_shoulder
-        + calibration.chest_to_torso.inverse()
-            * (target.translation.vector
-                - calibration.robot_shoulder
-                - calibration.position_offset)
-            / calibration.scale;
-    (pose(position, rotation), target)
+    let wrist = arm.operator_wrist_for(&target);
+    (pose(wrist.translation.vector, wrist.rotation), target)
 }
 
 fn field(state: &JointState, names: &[String], pick: fn(&JointSample) -> f64) -> Vec<f64> {

@@ -38,6 +38,25 @@ pub fn free_endpoint() -> String {
     )
 }
 
+/// Spawns `asha-server demo --no-operator` on a free loopback endpoint (stops by itself after
+/// `duration_s`); returns the process and the endpoint.
+pub fn start_demo_robot(duration_s: u32) -> (Proc, String) {
+    let endpoint = free_endpoint();
+    let duration = duration_s.to_string();
+    let robot = Proc::spawn(
+        "asha-server",
+        &[
+            "demo",
+            "--no-operator",
+            "--listen",
+            &endpoint,
+            "--duration-s",
+            &duration,
+        ],
+    );
+    (robot, endpoint)
+}
+
 /// A child process killed when dropped.
 pub struct Proc {
     /// The child.

@@ -236,6 +236,22 @@ impl ArmController {
         })
     }
 
+    /// The operator wrist pose (in the chest tracker's frame) that retargets onto `hand_in_torso`:
+    /// the retargeting inverted, ignoring workspace clamping. Used to script operators that
+    /// reach known robot poses, and by the tests.
+    pub fn operator_wrist_for(&self, hand_in_torso: &Isometry3<f64>) -> Isometry3<f64> {
+        let calibration = self.retargeter.calibration();
+        let to_chest = calibration.chest_to_torso.inverse();
+        let rotation = to_chest * hand_in_torso.rotation * calibration.wrist_to_hand.inverse();
+        let position = calibration.operator_shoulder
+            + to_chest
+                * (hand_in_torso.translation.vector
+                    - calibration.robot_shoulder
+                    - calibration.position_offset)
+                / calibration.scale;
+        Isometry3::from_parts(Translation3::from(position), rotation)
+    }
+
     /// Forward kinematics of the hand in the torso frame.
     pub fn hand_in_torso(&self, q: &[f64]) -> Result<Isometry3<f64>, ArmError> {
         Ok(self.torso_to_base * self.solver.chain().fk(q)?)

@@ -1,6 +1,6 @@
 //! Tests of the arm pipeline: retargeting round trip and IK onto the target.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, UnitQuaternion};
 
 use super::*;
 use crate::config::robot::RobotConfig;
@@ -21,16 +21,7 @@ fn right_arm() -> ArmController {
 /// The operator wrist whose retargeted target is the robot hand at `q`.
 fn wrist_for(arm: &ArmController, q: &[f64]) -> (Isometry3<f64>, Isometry3<f64>) {
     let target = arm.hand_in_torso(q).unwrap();
-    let c = arm.retargeter().calibration();
-    let rotation = c.chest_to_torso.inverse() * target.rotation * c.wrist_to_hand.inverse();
-    let position = c.operator_shoulder
-        + c.chest_to_torso.inverse()
-            * (target.translation.vector - c.robot_shoulder - c.position_offset)
-            / c.scale;
-    (
-        Isometry3::from_parts(Translation3::from(position), rotation),
-        target,
-    )
+    (arm.operator_wrist_for(&target), target)
 }
 
 #[test]
