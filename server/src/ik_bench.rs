@@ -18,7 +18,7 @@ use nalgebra::Isometry3;
 
 use crate::ik::{
     self, Chain, Rng, SolveReport, Solver, SolverConfig, Stage, Stopwatch, Tolerance,
-    TrackingConfig, TrackingSolver,
+    Lookahead, LookaheadConfig, TrackingConfig, TrackingSolver,
 };
 
 /// Solve mode of a benchmark run.
@@ -81,6 +81,17 @@ pub struct IkBenchArgs {
     /// (default: the solver's default).
     #[arg(long)]
     pub posture_weight: Option<f64>,
+    /// Tracking: samples the look-ahead simulates ahead along the extrapolated target path
+    /// (0 = off, plain tracking solver).
+    #[arg(long, default_value_t = 0)]
+    pub lookahead: usize,
+    /// Tracking: let the look-ahead see the next `--lookahead` rows of the file instead of
+    /// extrapolating (a known path: replay or a planned trajectory, not live teleoperation).
+    #[arg(long)]
+    pub preview: bool,
+    /// Tracking: sample rate of the rows (Hz), for the look-ahead's extrapolation.
+    #[arg(long, default_value_t = 100.0)]
+    pub rate_hz: f64,
     /// Write a targets file of N samples instead of solving.
     #[arg(long, conflicts_with_all = ["targets", "mode"])]
     pub generate: Option<usize>,
@@ -190,11 +201,15 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
                 posture_weights: args.posture_weight.map(|weight| vec![weight; chain.dof()]),
                 ..TrackingConfig::default()
             };
+            let lookahead = LookaheadConfig {
+                horizon_steps: args.lookahead,
+                ..LookaheadConfig::default()
+            };
             run_tracking(
                 TrackingSolver::new(chain.clone(), config)?,
+                Lookahead::new(chain.dof(), lookahead)?,
                 &rows,
-                args.deterministic,
-                args.posture_hint,
+                args,
             )?
         }
     };
@@ -244,31 +259,44 @@ fn run_oneshot(
 
 fn run_tracking(
     mut solver: TrackingSolver,
+    mut lookahead: Lookahead,
     rows: &[TargetRow],
-    deterministic: bool,
-    posture_hint: bool,
+    args: &IkBenchArgs,
 ) -> anyhow::Result<Vec<BenchResult>> {
+    if !(args.rate_hz.is_finite() && args.rate_hz > 0.0) {
+        bail!("--rate-hz must be positive");
+    }
     let mut out = vec![0.0; solver.chain().dof()];
     let mut results: Vec<BenchResult> = Vec::with_capacity(rows.len());
+    let mut preview: Vec<Isometry3<f64>> = Vec::with_capacity(args.lookahead);
     for (row_idx, row) in rows.iter().enumerate() {
         let seed = match results.last() {
             Some(previous) => previous.q.clone(),
             None => row.seed.clone(),
         };
-        if posture_hint {
+        if args.posture_hint {
             solver
                 .set_preferred_posture(&row.seed)
                 .with_context(|| format!("row {}", row_idx + 1))?;
         }
+        if args.preview {
+            let end = (row_idx + 1 + args.lookahead).min(rows.len());
+            preview.clear();
+            preview.extend(rows[row_idx + 1..end].iter().map(|later| later.pose));
+        }
+        let time_s = row_idx as f64 / args.rate_hz;
         let stopwatch = InstantStopwatch::start();
-        let report = solver
-            .solve(
-                &row.pose,
-                &seed,
-                &mut out,
-                solver_clock(&stopwatch, deterministic),
+        let clock = solver_clock(&stopwatch, args.deterministic);
+        let report = if args.lookahead > 0 && args.preview {
+            lookahead.track_with_preview(
+                &solver, &row.pose, time_s, &preview, &seed, &mut out, clock,
             )
-            .with_context(|| format!("row {}", row_idx + 1))?;
+        } else if args.lookahead > 0 {
+            lookahead.track(&solver, &row.pose, time_s, &seed, &mut out, clock)
+        } else {
+            solver.solve(&row.pose, &seed, &mut out, clock)
+        }
+        .with_context(|| format!("row {}", row_idx + 1))?;
         let time_us = stopwatch.elapsed_us();
         results.push(BenchResult {
             report,

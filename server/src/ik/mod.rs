@@ -25,7 +25,9 @@ pub use solver::{
     IkError, NoClock, SolveReport, Solver, SolverConfig, Stage, Stopwatch, Tolerance, check_target,
     target_from_parts,
 };
-pub use tracking::{TrackingConfig, TrackingSolver};
+pub use tracking::{
+    Lookahead, LookaheadConfig, LookaheadStats, MAX_HORIZON, TrackingConfig, TrackingSolver,
+};
 
 pub(crate) use solver::Rng;
 

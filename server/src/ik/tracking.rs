@@ -71,6 +71,33 @@ impl Default for TrackingConfig {
     }
 }
 
+/// The posture objective of a step: pull towards `preferred` with per-joint `weights`, plus the
+/// limit barrier, moving at most `max_step` per joint along the self-motion.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Posture<'a> {
+    pub(crate) preferred: &'a JointVector,
+    pub(crate) weights: &'a JointVector,
+    pub(crate) max_step: f64,
+}
+
+/// How hard one step may try.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct StepLimits {
+    pub(crate) max_iterations: u32,
+    pub(crate) local_restarts: u32,
+    pub(crate) recovery_attempts: u32,
+}
+
+impl StepLimits {
+    fn of(config: &TrackingConfig) -> StepLimits {
+        StepLimits {
+            max_iterations: config.solver.max_iterations,
+            local_restarts: config.local_restarts,
+            recovery_attempts: config.recovery_attempts,
+        }
+    }
+}
+
 /// The jump-limited tracking solver for one chain.
 #[derive(Debug, Clone)]
 pub struct TrackingSolver {
@@ -149,13 +176,20 @@ impl TrackingSolver {
         Ok(())
     }
 
-    /// Negative gradient of the posture cost (limit barrier plus preferred-posture pull).
-    fn posture_descent(&self, q: &JointVector) -> JointVector {
+    /// Newton direction of the posture cost (limit barrier plus preferred-posture pull), joint
+    /// by joint, and the inverse of each joint's curvature (the metric of the projection). The
+    /// cost is separable, so its Hessian is diagonal and the Newton step is exact per joint.
+    fn posture_newton(&self, q: &JointVector, posture: &Posture) -> (JointVector, JointVector) {
         let mut direction = JointVector::zeros();
+        let mut inverse_curvature = JointVector::zeros();
         for (joint_idx, limits) in self.chain.limits().iter().enumerate() {
+            let weight = posture.weights[joint_idx];
+            let offset = q[joint_idx] - posture.preferred[joint_idx];
             if !limits.is_bounded() {
-                direction[joint_idx] =
-                    -2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx]);
+                if weight > 0.0 {
+                    direction[joint_idx] = -offset;
+                    inverse_curvature[joint_idx] = 1.0 / (2.0 * weight);
+                }
                 continue;
             }
             let half_range = 0.5 * (limits.upper - limits.lower);
@@ -164,13 +198,20 @@ impl TrackingSolver {
             }
             let mid = 0.5 * (limits.upper + limits.lower);
             let u = ((q[joint_idx] - mid) / half_range).clamp(-0.999, 0.999);
-            let barrier =
-                self.config.limit_weight * 2.0 * u / ((1.0 - u * u) * (1.0 - u * u)) / half_range;
-            let pull = 2.0 * self.weights[joint_idx] * (q[joint_idx] - self.preferred[joint_idx])
+            let room = 1.0 - u * u;
+            let limit_weight = self.config.limit_weight;
+            let gradient = (limit_weight * 2.0 * u / (room * room) * half_range
+                + 2.0 * weight * offset)
                 / (half_range * half_range);
-            direction[joint_idx] = -(barrier + pull);
+            let curvature = (limit_weight * (2.0 + 6.0 * u * u) / (room * room * room)
+                + 2.0 * weight)
+                / (half_range * half_range);
+            if curvature > 0.0 {
+                direction[joint_idx] = -gradient / curvature;
+                inverse_curvature[joint_idx] = 1.0 / curvature;
+            }
         }
-        direction
+        (direction, inverse_curvature)
     }
 
     /// Weighted-least-norm weights at `q`: joints whose plain step `step` heads towards a
@@ -201,25 +242,30 @@ impl TrackingSolver {
         q: &JointVector,
         lower: &JointVector,
         upper: &JointVector,
+        posture: &Posture,
     ) -> JointVector {
         let n_joints = self.chain.dof();
         let mut jacobian = Jacobian::zeros();
         self.chain.fk_jacobian_frame(q, &mut jacobian);
-        let desired = self.posture_descent(q) * self.config.posture_gain;
-        let mut normal = Matrix6::<f64>::identity() * 1e-6;
+        let (newton, metric) = self.posture_newton(q, posture);
+        let desired = newton * self.config.posture_gain;
+        // Projection onto the null space in the metric of the cost's curvature:
+        // step = desired − M Jᵀ (J M Jᵀ)⁻¹ J desired, the Newton step of the posture cost
+        // restricted to motions that leave the hand where it is.
+        let mut normal = Matrix6::<f64>::identity() * 1e-9;
         for joint_idx in 0..n_joints {
             let column = jacobian.fixed_view::<6, 1>(0, joint_idx);
-            normal.ger(1.0, &column, &column, 1.0);
+            normal.ger(metric[joint_idx], &column, &column, 1.0);
         }
         let Some(cholesky) = normal.cholesky() else {
             return *q;
         };
         let task_motion = jacobian * desired;
         let multipliers = cholesky.solve(&task_motion);
-        let mut step = desired - jacobian.transpose() * multipliers;
+        let mut step = desired - (jacobian.transpose() * multipliers).component_mul(&metric);
         let largest = step.amax();
-        if largest > self.config.max_posture_step && largest > 0.0 {
-            step *= self.config.max_posture_step / largest;
+        if largest > posture.max_step && largest > 0.0 {
+            step *= posture.max_step / largest;
         }
         let mut next = *q + step;
         for joint_idx in 0..n_joints {
@@ -273,6 +319,37 @@ impl TrackingSolver {
     ) -> Result<SolveReport, IkError> {
         check_target(target)?;
         let (seed_q, seed_clamped) = prepare_seed(&self.chain, current, out.len())?;
+        let (result, mut report) = self.step(
+            target,
+            &seed_q,
+            &self.default_posture(),
+            &StepLimits::of(&self.config),
+            stopwatch,
+        );
+        report.seed_clamped = seed_clamped;
+        out.copy_from_slice(&result.as_slice()[..self.chain.dof()]);
+        Ok(report)
+    }
+
+    /// The configured posture objective.
+    pub(crate) fn default_posture(&self) -> Posture<'_> {
+        Posture {
+            preferred: &self.preferred,
+            weights: &self.weights,
+            max_step: self.config.max_posture_step,
+        }
+    }
+
+    /// One tracking step from `seed_q` (inside the limits) towards a checked `target`.
+    pub(crate) fn step(
+        &self,
+        target: &Isometry3<f64>,
+        seed_q: &JointVector,
+        posture: &Posture,
+        limits: &StepLimits,
+        stopwatch: &dyn Stopwatch,
+    ) -> (JointVector, SolveReport) {
+        let seed_q = *seed_q;
         let n_joints = self.chain.dof();
         let mut lower = JointVector::zeros();
         let mut upper = JointVector::zeros();
@@ -301,7 +378,7 @@ impl TrackingSolver {
             start_us: stopwatch.elapsed_us(),
             budget_us: solver_config.budget_us,
             iterations: 0,
-            max_iterations: solver_config.max_iterations,
+            max_iterations: limits.max_iterations,
             min_iterations: solver_config.min_iterations,
             timed_out: false,
         };
@@ -311,14 +388,14 @@ impl TrackingSolver {
             best: (seed_q, seed_error),
         };
         let mut rng = Rng::new(solver_config.rng_seed);
-        let mut q = self.posture_step(&seed_q, &lower, &upper);
+        let mut q = self.posture_step(&seed_q, &lower, &upper, posture);
         let mut restarts = 0;
         let converged = loop {
             match descent.run(&mut q, &mut budget, &mut candidates) {
                 DescentEnd::Converged => break true,
                 DescentEnd::OutOfBudget => break false,
                 DescentEnd::Stalled => {
-                    if restarts >= self.config.local_restarts {
+                    if restarts >= limits.local_restarts {
                         break false;
                     }
                     restarts += 1;
@@ -340,9 +417,9 @@ impl TrackingSolver {
             (Stage::None, candidates.best.0, candidates.best.1)
         };
         let mut stage = stage;
-        if stage != Stage::Tight && self.config.recovery_attempts > 0 {
+        if stage != Stage::Tight && limits.recovery_attempts > 0 {
             let search = super::solver::NearestSearch {
-                attempts: self.config.recovery_attempts,
+                attempts: limits.recovery_attempts,
                 local_radius: 0.25,
                 margin_weight: self.config.recovery_margin_weight,
             };
@@ -385,19 +462,23 @@ impl TrackingSolver {
                     && upper[joint_idx] < self.chain.upper()[joint_idx];
                 on_lower || on_upper
             });
-        out.copy_from_slice(&result.as_slice()[..n_joints]);
-        Ok(SolveReport {
+        let report = SolveReport {
             stage,
             position_error_m: error.position_norm(),
             orientation_error_rad: error.orientation_norm(),
             iterations: budget.iterations,
             restarts,
             jump_limited,
-            seed_clamped,
+            seed_clamped: false,
             timed_out: budget.timed_out && !converged,
-        })
+        };
+        (result, report)
     }
 }
+
+mod lookahead;
+
+pub use lookahead::{Lookahead, LookaheadConfig, LookaheadStats, MAX_HORIZON};
 
 #[cfg(test)]
 mod tests;
