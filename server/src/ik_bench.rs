@@ -17,8 +17,8 @@ use anyhow::{Context, bail};
 use nalgebra::Isometry3;
 
 use crate::ik::{
-    self, Chain, Rng, SolveReport, Solver, SolverConfig, Stage, Stopwatch, Tolerance,
-    Lookahead, LookaheadConfig, TrackingConfig, TrackingSolver,
+    self, Chain, Lookahead, LookaheadConfig, Rng, SolveReport, Solver, SolverConfig, Stage,
+    Stopwatch, Tolerance, TrackingConfig, TrackingSolver,
 };
 
 /// Solve mode of a benchmark run.
@@ -82,8 +82,8 @@ pub struct IkBenchArgs {
     #[arg(long)]
     pub posture_weight: Option<f64>,
     /// Tracking: samples the look-ahead simulates ahead along the extrapolated target path
-    /// (0 = off, plain tracking solver).
-    #[arg(long, default_value_t = 0)]
+    /// (0 = off: the plain tracking solver).
+    #[arg(long, default_value_t = LookaheadConfig::default().horizon_steps)]
     pub lookahead: usize,
     /// Tracking: let the look-ahead see the next `--lookahead` rows of the file instead of
     /// extrapolating (a known path: replay or a planned trajectory, not live teleoperation).
@@ -186,6 +186,7 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
         max_iterations: args.max_iterations,
         ..SolverConfig::default()
     };
+    let mut lookahead_json = serde_json::Value::Null;
     let results = match mode {
         Mode::Oneshot => run_oneshot(
             Solver::new(chain.clone(), solver_config)?,
@@ -205,16 +206,29 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
                 horizon_steps: args.lookahead,
                 ..LookaheadConfig::default()
             };
-            run_tracking(
+            let mut lookahead = Lookahead::new(chain.dof(), lookahead)?;
+            let results = run_tracking(
                 TrackingSolver::new(chain.clone(), config)?,
-                Lookahead::new(chain.dof(), lookahead)?,
+                &mut lookahead,
                 &rows,
                 args,
-            )?
+            )?;
+            let stats = lookahead.stats();
+            lookahead_json = serde_json::json!({
+                "horizon_steps": args.lookahead,
+                "known_future": args.preview,
+                "checks": stats.checks,
+                "explorations": stats.explorations,
+                "detours": stats.detours,
+            });
+            results
         }
     };
     write_results(&args.out, &results)?;
-    let json = summarize(&chain, &rows, &results, mode, args.eps, args.max_jump);
+    let mut json = summarize(&chain, &rows, &results, mode, args.eps, args.max_jump);
+    if !lookahead_json.is_null() {
+        json["lookahead"] = lookahead_json;
+    }
     writeln!(summary, "{json}")?;
     Ok(())
 }
@@ -259,7 +273,7 @@ fn run_oneshot(
 
 fn run_tracking(
     mut solver: TrackingSolver,
-    mut lookahead: Lookahead,
+    lookahead: &mut Lookahead,
     rows: &[TargetRow],
     args: &IkBenchArgs,
 ) -> anyhow::Result<Vec<BenchResult>> {
@@ -288,9 +302,8 @@ fn run_tracking(
         let stopwatch = InstantStopwatch::start();
         let clock = solver_clock(&stopwatch, args.deterministic);
         let report = if args.lookahead > 0 && args.preview {
-            lookahead.track_with_preview(
-                &solver, &row.pose, time_s, &preview, &seed, &mut out, clock,
-            )
+            lookahead
+                .track_with_preview(&solver, &row.pose, time_s, &preview, &seed, &mut out, clock)
         } else if args.lookahead > 0 {
             lookahead.track(&solver, &row.pose, time_s, &seed, &mut out, clock)
         } else {

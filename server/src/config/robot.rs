@@ -119,6 +119,8 @@ struct RawIk {
     local_restarts: u32,
     #[serde(default = "default_recovery_attempts")]
     recovery_attempts: u32,
+    #[serde(default = "default_lookahead_steps")]
+    lookahead_steps: usize,
     arm: Vec<RawArm>,
 }
 
@@ -136,6 +138,9 @@ fn default_local_restarts() -> u32 {
 }
 fn default_recovery_attempts() -> u32 {
     4
+}
+fn default_lookahead_steps() -> usize {
+    crate::ik::LookaheadConfig::default().horizon_steps
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -176,6 +181,9 @@ pub struct IkSettings {
     pub local_restarts: u32,
     /// Global descents searched when the target is out of reach of the current branch.
     pub recovery_attempts: u32,
+    /// Tracker samples the look-ahead simulates ahead along the extrapolated hand path
+    /// (0 = off); see `ik::Lookahead`.
+    pub lookahead_steps: usize,
     /// Both arms.
     pub arms: Vec<ArmSettings>,
 }
@@ -829,6 +837,7 @@ impl RobotConfig {
                 max_jump_rad: raw.ik.max_jump_rad,
                 local_restarts: raw.ik.local_restarts,
                 recovery_attempts: raw.ik.recovery_attempts,
+                lookahead_steps: raw.ik.lookahead_steps,
                 arms,
             },
             retarget: raw.retarget,

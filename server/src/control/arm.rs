@@ -9,8 +9,8 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use crate::config::robot::{ArmSettings, IkSettings, RetargetSettings};
 use crate::control::law::Side;
 use crate::ik::{
-    Calibration, Chain, IkError, NeutralPose, RetargetError, Retargeter, SolveReport, Stopwatch,
-    TrackingConfig, TrackingSolver, Workspace,
+    Calibration, Chain, IkError, Lookahead, LookaheadConfig, NeutralPose, RetargetError,
+    Retargeter, SolveReport, Stopwatch, TrackingConfig, TrackingSolver, Workspace,
 };
 
 /// Why an arm could not be set up.
@@ -44,6 +44,7 @@ pub struct ArmStep {
 pub struct ArmController {
     side: Side,
     solver: TrackingSolver,
+    lookahead: Lookahead,
     retargeter: Retargeter,
     torso_to_base: Isometry3<f64>,
     robot_shoulder: Vector3<f64>,
@@ -95,14 +96,24 @@ impl ArmController {
         let robot_hand_neutral = torso_to_base * chain.fk(&neutral_q)?;
         let mut config = TrackingConfig {
             max_jump: ik.max_jump_rad,
+            local_restarts: ik.local_restarts,
+            recovery_attempts: ik.recovery_attempts,
             ..TrackingConfig::default()
         };
         config.solver.budget_us = ik.budget_us;
         config.solver.tight = crate::ik::Tolerance::uniform(ik.eps);
+        let lookahead = Lookahead::new(
+            chain.dof(),
+            LookaheadConfig {
+                horizon_steps: ik.lookahead_steps,
+                ..LookaheadConfig::default()
+            },
+        )?;
         let solver = TrackingSolver::new(chain, config)?;
         let mut controller = ArmController {
             side: arm.side,
             solver,
+            lookahead,
             retargeter: Retargeter::new(Calibration {
                 operator_shoulder: Vector3::zeros(),
                 robot_shoulder,
@@ -215,20 +226,28 @@ impl ArmController {
         Ok(())
     }
 
-    /// Maps the operator wrist (in the chest tracker's frame) to a target, then solves IK seeded
-    /// with `current` (the measured joint positions), writing the solution into `out`.
+    /// Maps the operator wrist (in the chest tracker's frame), sampled at `time_s` (seconds on the
+    /// operator's clock), to a target, then solves IK seeded with `current` (the measured joint
+    /// positions), writing the solution into `out`. The look-ahead extrapolates the hand path
+    /// from the recent samples to keep the elbow away from dead ends.
     pub fn step(
-        &self,
+        &mut self,
         wrist_in_chest: &Isometry3<f64>,
+        time_s: f64,
         current: &[f64],
         out: &mut [f64],
         stopwatch: &dyn Stopwatch,
     ) -> Result<ArmStep, ArmError> {
         let retargeted = self.retargeter.retarget(wrist_in_chest)?;
         let target_in_base = self.torso_to_base.inverse() * retargeted.target;
-        let report = self
-            .solver
-            .solve(&target_in_base, current, out, stopwatch)?;
+        let report = self.lookahead.track(
+            &self.solver,
+            &target_in_base,
+            time_s,
+            current,
+            out,
+            stopwatch,
+        )?;
         Ok(ArmStep {
             report,
             clamped: retargeted.clamped,

@@ -386,9 +386,13 @@ impl Controller {
                     .unwrap_or(0.0);
             }
             let started = stopwatch.elapsed_us();
-            let result: Result<ArmStep, _> =
-                arm.controller
-                    .step(&wrist_in_chest, &arm.seed, &mut arm.solution, stopwatch);
+            let result: Result<ArmStep, _> = arm.controller.step(
+                &wrist_in_chest,
+                frame.header.stamp_us as f64 * 1e-6,
+                &arm.seed,
+                &mut arm.solution,
+                stopwatch,
+            );
             let solve_time_us = stopwatch.elapsed_us() - started;
             self.ik_latency.record(solve_time_us);
             match result {

@@ -82,6 +82,9 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
         recovery_margin_weight: 0.5,
         posture_hint: false,
         posture_weight: None,
+        lookahead: 40,
+        preview: false,
+        rate_hz: 100.0,
         generate: Some(20),
         seed: 3,
         trajectory: true,
@@ -117,42 +120,100 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// Regression on a recorded failure of the benchmark path (seed 7, rows 1594–1609): near the
-/// shoulder gimbal (roll ≈ 90°) the exact solution sweeps the shoulder pitch by 1.6 rad, faster
-/// than the jump limit allows. The tracker must stay within the jump limit on every step,
-/// regain the tight stage right after, and keep its misses on the first 1700 rows bounded
-/// (62 with this solver, 62 before the recovery rework as well, so the bound guards against
-/// a regression, not a claim of improvement on this segment).
-#[test]
-fn recorded_gimbal_segment_stays_jump_limited_and_recovers() {
-    let chain = chain();
-    let rows = generate_trajectory(&chain, 1700, 7);
+/// How a segment test tracks.
+#[derive(Clone, Copy, PartialEq)]
+enum Tracker {
+    Plain,
+    Lookahead,
+    Preview,
+}
+
+/// Tracks `rows` from the first row's true configuration, checking the jump limit, the joint
+/// limits and the tolerance of every tight step; returns the rows that missed the tight stage.
+fn segment_misses(chain: &Chain, rows: &[(Vec<f64>, Vec<f64>)], tracker: Tracker) -> Vec<usize> {
     let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
-    let mut current = rows[0].1.clone();
+    let mut lookahead = ik::Lookahead::new(chain.dof(), ik::LookaheadConfig::default()).unwrap();
+    let horizon = lookahead.config().horizon_steps;
+    let targets: Vec<Isometry3<f64>> = rows
+        .iter()
+        .map(|(truth, _)| chain.fk(truth).unwrap())
+        .collect();
+    let mut current = rows[0].0.clone();
     let mut out = vec![0.0; chain.dof()];
     let mut misses = Vec::new();
-    for (row_idx, (truth, _)) in rows.iter().enumerate() {
-        let target = chain.fk(truth).unwrap();
-        let report = solver
-            .solve(&target, &current, &mut out, &ik::NoClock)
-            .unwrap();
+    for (row_idx, target) in targets.iter().enumerate() {
+        let time_s = row_idx as f64 * 0.01;
+        let preview =
+            &targets[(row_idx + 1).min(targets.len())..(row_idx + 1 + horizon).min(targets.len())];
+        let report = match tracker {
+            Tracker::Plain => solver.solve(target, &current, &mut out, &ik::NoClock),
+            Tracker::Lookahead => {
+                lookahead.track(&solver, target, time_s, &current, &mut out, &ik::NoClock)
+            }
+            Tracker::Preview => lookahead.track_with_preview(
+                &solver,
+                target,
+                time_s,
+                preview,
+                &current,
+                &mut out,
+                &ik::NoClock,
+            ),
+        }
+        .unwrap();
         let jump = out
             .iter()
             .zip(&current)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(jump <= 0.1 + 1e-12, "row {row_idx}: jump {jump}");
+        assert!(
+            out.iter()
+                .zip(chain.limits())
+                .all(|(value, limits)| limits.contains(*value)),
+            "row {row_idx}: outside the limits"
+        );
         if report.stage == Stage::Tight {
-            assert!(verify(&chain, &target, &out, 1e-5), "row {row_idx}");
+            assert!(verify(chain, target, &out, 1e-5), "row {row_idx}");
         } else {
             misses.push(row_idx);
         }
         current.copy_from_slice(&out);
     }
+    misses
+}
+
+/// Regression on a recorded failure of the benchmark path (seed 7, rows 1594–1609): near the
+/// shoulder gimbal (roll ≈ 90°) the exact solution sweeps the shoulder pitch by 1.6 rad, faster
+/// than the jump limit allows. The plain tracker must stay within the jump limit on every step,
+/// regain the tight stage right after, and keep its misses on the first 1700 rows bounded (63
+/// with this solver, so the bound guards against a regression).
+#[test]
+fn recorded_gimbal_segment_stays_jump_limited_and_recovers() {
+    let chain = chain();
+    let rows = generate_trajectory(&chain, 1700, 7);
+    let misses = segment_misses(&chain, &rows, Tracker::Plain);
     assert!(misses.contains(&1600), "the recorded miss is reproduced");
     assert!(
         misses.iter().all(|row| !(1612..1630).contains(row)),
         "tight again after the sweep: {misses:?}"
     );
     assert!(misses.len() <= 70, "{} misses: {misses:?}", misses.len());
+}
+
+/// The same segment with the look-ahead: extrapolating the hand path and steering the elbow
+/// away from the vanishing arc avoids part of the misses (37 of 63); given the true coming
+/// targets (a known path) it avoids all of them. Still never a jump beyond the limit.
+#[test]
+fn lookahead_avoids_misses_on_the_recorded_segment() {
+    let chain = chain();
+    let rows = generate_trajectory(&chain, 1700, 7);
+    let plain = segment_misses(&chain, &rows, Tracker::Plain).len();
+    let predicted = segment_misses(&chain, &rows, Tracker::Lookahead).len();
+    let known = segment_misses(&chain, &rows, Tracker::Preview);
+    assert!(
+        predicted + 15 <= plain,
+        "look-ahead {predicted} vs plain {plain} misses"
+    );
+    assert!(known.is_empty(), "with the true preview: {known:?}");
 }

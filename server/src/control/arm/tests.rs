@@ -27,10 +27,12 @@ fn wrist_for(arm: &ArmController, q: &[f64]) -> (Isometry3<f64>, Isometry3<f64>)
 #[test]
 fn a_straight_arm_target_is_clamped_inside_the_reach() {
     // The zero pose is the arm fully stretched: beyond the 98 % reach limit, so it is clamped.
-    let arm = right_arm();
+    let mut arm = right_arm();
     let (wrist, target) = wrist_for(&arm, &[0.0; 7]);
     let mut out = [0.0; 7];
-    let step = arm.step(&wrist, &[0.0; 7], &mut out, &NoClock).unwrap();
+    let step = arm
+        .step(&wrist, 0.0, &[0.0; 7], &mut out, &NoClock)
+        .unwrap();
     assert!(step.clamped);
     let shoulder = arm.retargeter().calibration().robot_shoulder;
     let full = (target.translation.vector - shoulder).norm();
@@ -40,14 +42,16 @@ fn a_straight_arm_target_is_clamped_inside_the_reach() {
 
 #[test]
 fn tracking_from_rest_converges_onto_a_reachable_target() {
-    let arm = right_arm();
+    let mut arm = right_arm();
     let q_target = [0.6, 0.2, 0.1, 1.0, 0.2, 0.05, -0.05];
     let (wrist, target) = wrist_for(&arm, &q_target);
     let mut q = [0.0; 7];
     let mut out = [0.0; 7];
     let mut last = None;
-    for _ in 0..100 {
-        let step = arm.step(&wrist, &q, &mut out, &NoClock).unwrap();
+    for step_idx in 0..100 {
+        let step = arm
+            .step(&wrist, step_idx as f64 * 0.01, &q, &mut out, &NoClock)
+            .unwrap();
         for (a, b) in q.iter().zip(&out) {
             assert!((a - b).abs() <= 0.1 + 1e-9, "jump {a} -> {b}");
         }

@@ -19,8 +19,8 @@ use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3};
 use super::{Posture, StepLimits, TrackingSolver};
 use crate::ik::model::{Jacobian, JointVector};
 use crate::ik::solver::{
-    Budget, Candidates, Descent, DescentEnd, IkError, NoClock, SolveReport, Stage, Stopwatch, Target,
-    check_target, ones, prepare_seed,
+    Budget, Candidates, Descent, DescentEnd, IkError, NoClock, SolveReport, Stage, Stopwatch,
+    Target, check_target, ones, prepare_seed,
 };
 
 /// Longest look-ahead horizon, in samples.
@@ -29,6 +29,9 @@ pub const MAX_HORIZON: usize = 128;
 /// Samples kept to extrapolate the target (the fit uses the newest, the one `SPAN / 2` back and
 /// the one `SPAN` back).
 const SPAN: usize = 10;
+
+/// A pause between samples longer than this (seconds) restarts the history.
+const MAX_GAP_S: f64 = 0.25;
 
 /// Configuration of [`Lookahead`].
 #[derive(Debug, Clone, PartialEq)]
@@ -169,7 +172,10 @@ impl Lookahead {
     /// Like [`Lookahead::track`] when the coming targets are known (replaying a recording,
     /// following a planned path): `preview` holds the next targets, one per sample, and
     /// replaces the extrapolation (at most [`LookaheadConfig::horizon_steps`] are used).
-    #[expect(clippy::too_many_arguments, reason = "track's arguments plus the preview")]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "track's arguments plus the preview"
+    )]
     pub fn track_with_preview(
         &mut self,
         solver: &TrackingSolver,
@@ -183,7 +189,15 @@ impl Lookahead {
         for pose in preview {
             check_target(pose)?;
         }
-        self.track_inner(solver, target, time_s, Some(preview), current, out, stopwatch)
+        self.track_inner(
+            solver,
+            target,
+            time_s,
+            Some(preview),
+            current,
+            out,
+            stopwatch,
+        )
     }
 
     #[expect(clippy::too_many_arguments, reason = "the union of both entry points")]
@@ -237,8 +251,8 @@ impl Lookahead {
             }
             if self.since_check >= self.config.check_every {
                 self.since_check = 0;
-                let deadline_us = start_us
-                    + self.config.budget_fraction * solver.config().solver.budget_us;
+                let deadline_us =
+                    start_us + self.config.budget_fraction * solver.config().solver.budget_us;
                 self.plan(solver, target, &result, stopwatch, deadline_us, preview);
             }
         }
@@ -248,8 +262,11 @@ impl Lookahead {
 
     fn remember(&mut self, target: &Isometry3<f64>, time_s: f64) {
         let newest_time = self.history[self.newest].1;
-        if !time_s.is_finite() || (self.len > 0 && time_s <= newest_time) {
+        let resume = self.len > 0 && !(time_s > newest_time && time_s - newest_time <= MAX_GAP_S);
+        if !time_s.is_finite() || resume {
+            // A gap, a reset clock or a new operator: the old samples say nothing.
             self.len = 0;
+            self.detour = None;
         }
         self.newest = (self.newest + 1) % self.history.len();
         self.history[self.newest] = (*target, time_s);
@@ -283,7 +300,8 @@ impl Lookahead {
         let r1 = pose1.rotation;
         let r2 = pose2.rotation;
         let angular = (r2 * r1.inverse()).scaled_axis() / (t2 - t1);
-        let angular_curvature = (angular - (r1 * r0.inverse()).scaled_axis() / (t1 - t0)) / (t2 - t0);
+        let angular_curvature =
+            (angular - (r1 * r0.inverse()).scaled_axis() / (t1 - t0)) / (t2 - t0);
         for (step_idx, predicted) in self.predicted[..horizon].iter_mut().enumerate() {
             let tau = (step_idx + 1) as f64 * sample_dt;
             let quadratic = tau * (tau + t2 - t1);
@@ -438,10 +456,15 @@ impl Lookahead {
         if !inside {
             return None;
         }
-        exact_near(solver, target, &next, self.config.arc_step, self.config.shadow_iterations)
-            .map(|next| (next, direction))
+        exact_near(
+            solver,
+            target,
+            &next,
+            self.config.arc_step,
+            self.config.shadow_iterations,
+        )
+        .map(|next| (next, direction))
     }
-
 }
 
 /// The exact (tight) solution of `target` found by a descent from `q` inside
@@ -493,3 +516,6 @@ fn exact_near(
         DescentEnd::Stalled | DescentEnd::OutOfBudget => None,
     }
 }
+
+#[cfg(test)]
+mod tests;
