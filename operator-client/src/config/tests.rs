@@ -23,7 +23,7 @@ fn check_invalid(from: &str, to: &str, expected: expect_test::Expect) {
 #[test]
 fn default_config_resolves() {
     let config = resolve(DEFAULT_TOML, &Overrides::default()).unwrap();
-    assert_eq!(config.robot.as_str(), "asha");
+    assert_eq!(config.robot.as_str(), "asha-1");
     assert_eq!(config.client.as_str(), "station-1");
     assert_eq!(config.zenoh.connect, ["tcp/127.0.0.1:7447"]);
     assert_eq!(config.sources, Sources::all(SourceKind::Scripted));
@@ -54,7 +54,7 @@ fn overrides_replace_file_values() {
 #[test]
 fn bad_robot_id_names_key_and_file() {
     check_invalid(
-        r#"id = "asha""#,
+        r#"id = "asha-1""#,
         r#"id = "a/b""#,
         expect_test::expect![[
             r#"config file /etc/asha/operator.toml: key robot.id: robot id "a/b" is not an identifier (1-64 characters of A-Z a-z 0-9 _ -)"#

@@ -328,7 +328,7 @@ impl FakeRobot {
 /// The default operator config text pointing at `port`, with short timeouts and no TUI.
 pub(crate) fn operator_toml(robot: &str, port: u16) -> String {
     asha_operator::config::DEFAULT_TOML
-        .replacen(r#"id = "asha""#, &format!(r#"id = "{robot}""#), 1)
+        .replacen(r#"id = "asha-1""#, &format!(r#"id = "{robot}""#), 1)
         .replacen("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{port}"), 1)
         .replacen("connect_timeout_ms = 3000", "connect_timeout_ms = 2000", 1)
         .replacen("enabled = true", "enabled = false", 1)
