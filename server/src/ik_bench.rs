@@ -85,6 +85,9 @@ pub struct IkBenchArgs {
     /// (0 = off: the plain tracking solver).
     #[arg(long, default_value_t = LookaheadConfig::default().horizon_steps)]
     pub lookahead: usize,
+    /// Tracking: the look-ahead simulates ahead every this many rows.
+    #[arg(long, default_value_t = LookaheadConfig::default().check_every)]
+    pub lookahead_every: u32,
     /// Tracking: let the look-ahead see the next `--lookahead` rows of the file instead of
     /// extrapolating (a known path: replay or a planned trajectory, not live teleoperation).
     #[arg(long)]
@@ -204,6 +207,7 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
             };
             let lookahead = LookaheadConfig {
                 horizon_steps: args.lookahead,
+                check_every: args.lookahead_every,
                 ..LookaheadConfig::default()
             };
             let mut lookahead = Lookahead::new(chain.dof(), lookahead)?;

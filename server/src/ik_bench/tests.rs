@@ -83,6 +83,7 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
         posture_hint: false,
         posture_weight: None,
         lookahead: 40,
+        lookahead_every: 5,
         preview: false,
         rate_hz: 100.0,
         generate: Some(20),
