@@ -25,6 +25,10 @@ pub struct RuntimeBenchOptions {
     pub duration: Duration,
     /// The operator binary (default: `asha-operator` next to this executable).
     pub operator: Option<PathBuf>,
+    /// Overrides `[ik] lookahead_steps`.
+    pub lookahead_steps: Option<usize>,
+    /// True overrides `[retarget] follow_operator_elbow`.
+    pub elbow_follow: bool,
 }
 
 fn clock_ticks_per_s() -> f64 {
@@ -81,11 +85,70 @@ fn free_endpoint() -> anyhow::Result<String> {
     Ok(format!("tcp/127.0.0.1:{}", listener.local_addr()?.port()))
 }
 
+/// Counts of the robot's IK reports: per arm, active steps and how many met the tight stage or
+/// were jump-limited.
+#[derive(Debug, Default, Clone, Copy)]
+struct IkCounts {
+    active: [u64; 2],
+    tight: [u64; 2],
+    limited: [u64; 2],
+}
+
+/// Subscribes, over its own Zenoh session, to the robot's `robot/ik` stream and counts stages.
+async fn watch_ik(
+    endpoint: &str,
+    robot: &str,
+    counts: std::sync::Arc<std::sync::Mutex<IkCounts>>,
+) -> anyhow::Result<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
+    use asha_protocol::key::{KeySpace, RobotId, Stream};
+    use asha_protocol::robot_to_operator::IkStatus;
+    let mut config = zenoh::Config::default();
+    for (key, value) in [
+        ("mode", "\"peer\"".to_owned()),
+        ("connect/endpoints", format!("[\"{endpoint}\"]")),
+        ("listen/endpoints", "[]".to_owned()),
+        ("scouting/multicast/enabled", "false".to_owned()),
+        ("scouting/gossip/enabled", "false".to_owned()),
+    ] {
+        config
+            .insert_json5(key, &value)
+            .map_err(|error| anyhow::anyhow!("{key}: {error}"))?;
+    }
+    let session = zenoh::open(config)
+        .await
+        .map_err(|error| anyhow::anyhow!("opening the IK watcher session: {error}"))?;
+    let keys = KeySpace::new(RobotId::new(robot)?);
+    let subscriber = session
+        .declare_subscriber(keys.stream(Stream::Ik))
+        .callback(move |sample| {
+            let Ok(status) = asha_protocol::decode::<IkStatus>(&sample.payload().to_bytes()) else {
+                return;
+            };
+            let Ok(mut counts) = counts.lock() else {
+                return;
+            };
+            for (arm_idx, arm) in [&status.left, &status.right].into_iter().enumerate() {
+                if arm.active {
+                    counts.active[arm_idx] += 1;
+                    counts.tight[arm_idx] += u64::from(arm.stage == 2);
+                    counts.limited[arm_idx] += u64::from(arm.limited);
+                }
+            }
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("subscribing to robot/ik: {error}"))?;
+    Ok((session, subscriber))
+}
+
 /// Runs the benchmark and returns its JSON report.
 pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Value> {
     let endpoint = free_endpoint()?;
     let mut config = RobotConfig::builtin_demo()?;
     config.zenoh.listen = vec![endpoint.clone()];
+    if let Some(steps) = options.lookahead_steps {
+        config.ik.lookahead_steps = steps;
+    }
+    config.retarget.follow_operator_elbow |= options.elbow_follow;
     let server = RobotServer::start(config).await?;
     let operator = match options.operator {
         Some(path) => path,
@@ -127,8 +190,13 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             )
         })?;
 
+    let ik_counts = std::sync::Arc::new(std::sync::Mutex::new(IkCounts::default()));
+    let watcher = watch_ik(&endpoint, "asha-1", ik_counts.clone()).await?;
     // Warm-up: connect, take control, soft start (2 s).
     tokio::time::sleep(Duration::from_secs(4)).await;
+    if let Ok(mut counts) = ik_counts.lock() {
+        *counts = IkCounts::default();
+    }
     let cpu_start = thread_cpu();
     let wall_start = Instant::now();
     tokio::time::sleep(options.duration).await;
@@ -136,6 +204,8 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     let cpu_end = thread_cpu();
     let (rss, peak) = rss_mb();
     let status_bytes = server.replies_status();
+    let ik = ik_counts.lock().map(|counts| *counts).unwrap_or_default();
+    drop(watcher);
     let _ = child.kill();
     let _ = child.wait();
     let _ = std::fs::remove_file(&operator_config);
@@ -165,6 +235,19 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         })
         .collect();
     let trackers = status.watchdogs.iter().find(|w| w.stream == "trackers");
+    let ik_reports: Vec<serde_json::Value> = ["left", "right"]
+        .iter()
+        .enumerate()
+        .map(|(arm_idx, arm)| {
+            let active = ik.active[arm_idx].max(1) as f64;
+            serde_json::json!({
+                "arm": arm,
+                "active_reports": ik.active[arm_idx],
+                "tight_share": ik.tight[arm_idx] as f64 / active,
+                "jump_limited_share": ik.limited[arm_idx] as f64 / active,
+            })
+        })
+        .collect();
     Ok(serde_json::json!({
         "measured_s": wall_s,
         "mode": status.mode,
@@ -176,6 +259,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             "server_without_bus_workers": 100.0 * server_only / wall_s,
             "by_thread_group": cpu,
         },
+        "ik_reports": ik_reports,
         "rss_mb": rss,
         "peak_rss_mb": peak,
         "buses": status.buses.iter().map(|bus| serde_json::json!({"name": bus.name, "cycle_hz": bus.cycle_hz, "timeouts": bus.timeouts, "retries": bus.retries})).collect::<Vec<_>>(),

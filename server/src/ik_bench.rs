@@ -77,6 +77,15 @@ pub struct IkBenchArgs {
     /// bound, not the headline tracking number).
     #[arg(long)]
     pub posture_hint: bool,
+    /// Tracking: before each step, set the point goal of the self-motion to the origin of joint
+    /// `--elbow-joint` in the row's seed configuration, as the runtime does with the
+    /// operator's elbow. On `--trajectory` files that is where the generating configuration's
+    /// elbow is, so this measures tracking with a perfect elbow tracker.
+    #[arg(long)]
+    pub elbow_hint: bool,
+    /// Tracking: chain index (from 0) of the elbow joint for `--elbow-hint`.
+    #[arg(long, default_value_t = 3)]
+    pub elbow_joint: usize,
     /// Tracking: weight of the pull towards the preferred posture, the same for every joint
     /// (default: the solver's default).
     #[arg(long)]
@@ -88,6 +97,10 @@ pub struct IkBenchArgs {
     /// Tracking: the look-ahead simulates ahead every this many rows.
     #[arg(long, default_value_t = LookaheadConfig::default().check_every)]
     pub lookahead_every: u32,
+    /// Tracking: candidate points (0.1 rad apart) the look-ahead walks along the self-motion in
+    /// each direction.
+    #[arg(long, default_value_t = LookaheadConfig::default().arc_candidates)]
+    pub lookahead_candidates: usize,
     /// Tracking: let the look-ahead see the next `--lookahead` rows of the file instead of
     /// extrapolating (a known path: replay or a planned trajectory, not live teleoperation).
     #[arg(long)]
@@ -208,6 +221,7 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
             let lookahead = LookaheadConfig {
                 horizon_steps: args.lookahead,
                 check_every: args.lookahead_every,
+                arc_candidates: args.lookahead_candidates,
                 ..LookaheadConfig::default()
             };
             let mut lookahead = Lookahead::new(chain.dof(), lookahead)?;
@@ -292,6 +306,16 @@ fn run_tracking(
             Some(previous) => previous.q.clone(),
             None => row.seed.clone(),
         };
+        if args.elbow_hint {
+            let point = solver
+                .chain()
+                .joint_point(&row.seed, args.elbow_joint)
+                .with_context(|| format!("row {}", row_idx + 1))?;
+            solver.set_point_goal(Some(ik::PointGoal {
+                joint: args.elbow_joint,
+                point,
+            }))?;
+        }
         if args.posture_hint {
             solver
                 .set_preferred_posture(&row.seed)

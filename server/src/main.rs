@@ -39,6 +39,12 @@ enum Command {
         /// The asha-operator binary (default: next to this one).
         #[arg(long, value_name = "FILE")]
         operator: Option<std::path::PathBuf>,
+        /// Override `[ik] lookahead_steps` (0 = no look-ahead).
+        #[arg(long)]
+        lookahead_steps: Option<usize>,
+        /// Override `[retarget] follow_operator_elbow` with true.
+        #[arg(long)]
+        elbow_follow: bool,
     },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
@@ -148,6 +154,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::BenchRuntime {
             duration_s,
             operator,
+            lookahead_steps,
+            elbow_follow,
         } => {
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 anyhow::bail!("--duration-s must be a positive number of seconds");
@@ -155,6 +163,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let options = asha_server::bench_runtime::RuntimeBenchOptions {
                 duration: std::time::Duration::from_secs_f64(duration_s),
                 operator,
+                lookahead_steps,
+                elbow_follow,
             };
             let report = runtime()?.block_on(asha_server::bench_runtime::run(options))?;
             writeln!(

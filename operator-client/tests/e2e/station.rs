@@ -275,7 +275,9 @@ async fn recorded_bridge_input_replays_to_the_robot() {
         record_bridge: Some(record.clone()),
         ..Overrides::default()
     };
-    let station = start_station(&text, overrides, Duration::from_secs(3));
+    // Long enough that the 50 datagrams below arrive before the station stops, even when the
+    // hello takes seconds on a loaded machine (with 3 s, one datagram was once sent too late).
+    let station = start_station(&text, overrides, Duration::from_secs(8));
     assert!(
         robot
             .wait_for(Duration::from_secs(5), |seen| !seen.hellos.is_empty())

@@ -121,6 +121,8 @@ struct RawIk {
     recovery_attempts: u32,
     #[serde(default = "default_lookahead_steps")]
     lookahead_steps: usize,
+    #[serde(default = "default_lookahead_budget_us")]
+    lookahead_budget_us: f64,
     arm: Vec<RawArm>,
 }
 
@@ -139,6 +141,9 @@ fn default_local_restarts() -> u32 {
 fn default_recovery_attempts() -> u32 {
     4
 }
+fn default_lookahead_budget_us() -> f64 {
+    300.0
+}
 fn default_lookahead_steps() -> usize {
     crate::ik::LookaheadConfig::default().horizon_steps
 }
@@ -151,6 +156,8 @@ struct RawArm {
     base: String,
     tip: String,
     shoulder: String,
+    #[serde(default)]
+    elbow: Option<String>,
 }
 
 /// One arm's IK chain.
@@ -166,6 +173,9 @@ pub struct ArmSettings {
     pub tip: String,
     /// The link at the shoulder centre (reach is measured from it).
     pub shoulder: String,
+    /// The chain's elbow joint, whose origin follows the operator's elbow in the null space
+    /// (optional).
+    pub elbow: Option<String>,
 }
 
 /// IK settings.
@@ -184,6 +194,8 @@ pub struct IkSettings {
     /// Tracker samples the look-ahead simulates ahead along the extrapolated hand path
     /// (0 = off); see `ik::Lookahead`.
     pub lookahead_steps: usize,
+    /// Time the look-ahead may spend per arm and sample (µs), within `budget_us`.
+    pub lookahead_budget_us: f64,
     /// Both arms.
     pub arms: Vec<ArmSettings>,
 }
@@ -206,6 +218,13 @@ pub struct RetargetSettings {
     pub max_reach_fraction: f64,
     /// Smallest reach (m); default 0.08.
     pub min_reach_m: f64,
+    /// Operator forearm length, elbow to wrist tracker (m); default 0.26.
+    pub operator_forearm_length_m: f64,
+    /// The robot's elbow follows the operator's, estimated from the wrist tracker's
+    /// orientation (its forearm axis is calibrated in the neutral pose, forearms forward);
+    /// default false (not yet validated with a human operator). Needs `elbow` on the
+    /// `[[ik.arm]]`.
+    pub follow_operator_elbow: bool,
 }
 
 impl Default for RetargetSettings {
@@ -217,6 +236,8 @@ impl Default for RetargetSettings {
             robot_neutral_deg: [0.0, 0.0, 0.0, 90.0, 0.0, 0.0, 0.0],
             max_reach_fraction: 0.98,
             min_reach_m: 0.08,
+            operator_forearm_length_m: 0.26,
+            follow_operator_elbow: false,
         }
     }
 }
@@ -512,10 +533,16 @@ impl RobotConfig {
         positive(file, "ik.budget_us", raw.ik.budget_us)?;
         positive(file, "ik.eps", raw.ik.eps)?;
         positive(file, "ik.max_jump_rad", raw.ik.max_jump_rad)?;
+        positive(file, "ik.lookahead_budget_us", raw.ik.lookahead_budget_us)?;
         positive(
             file,
             "retarget.operator_arm_length_m",
             raw.retarget.operator_arm_length_m,
+        )?;
+        positive(
+            file,
+            "retarget.operator_forearm_length_m",
+            raw.retarget.operator_forearm_length_m,
         )?;
         positive(file, "hands.pad_full_scale_g", raw.hands.pad_full_scale_g)?;
         if !["sim", "external"].contains(&raw.base.driver.as_str()) {
@@ -547,6 +574,18 @@ impl RobotConfig {
                 .map_err(|error| invalid(file, &key, error.to_string()))?;
             crate::ik::Chain::from_urdf_str(&urdf, &arm.torso, &arm.shoulder)
                 .map_err(|error| invalid(file, format!("{key}.shoulder"), error.to_string()))?;
+            if let Some(elbow) = &arm.elbow
+                && !chain.joint_names().iter().any(|name| name == elbow)
+            {
+                return Err(invalid(
+                    file,
+                    format!("{key}.elbow"),
+                    format!(
+                        "`{elbow}` is not a movable joint of {} -> {}",
+                        arm.base, arm.tip
+                    ),
+                ));
+            }
             chains.push((side, chain));
             arms.push(ArmSettings {
                 side,
@@ -554,6 +593,7 @@ impl RobotConfig {
                 base: arm.base.clone(),
                 tip: arm.tip.clone(),
                 shoulder: arm.shoulder.clone(),
+                elbow: arm.elbow.clone(),
             });
         }
 
@@ -838,6 +878,7 @@ impl RobotConfig {
                 local_restarts: raw.ik.local_restarts,
                 recovery_attempts: raw.ik.recovery_attempts,
                 lookahead_steps: raw.ik.lookahead_steps,
+                lookahead_budget_us: raw.ik.lookahead_budget_us,
                 arms,
             },
             retarget: raw.retarget,

@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use crate::config::robot::{ArmSettings, IkSettings, RetargetSettings};
 use crate::control::law::Side;
 use crate::ik::{
-    Calibration, Chain, IkError, Lookahead, LookaheadConfig, NeutralPose, RetargetError,
+    Calibration, Chain, IkError, Lookahead, LookaheadConfig, NeutralPose, PointGoal, RetargetError,
     Retargeter, SolveReport, Stopwatch, TrackingConfig, TrackingSolver, Workspace,
 };
 
@@ -26,6 +26,9 @@ pub enum ArmError {
     /// The calibration is unusable.
     #[error("arm calibration: {0}")]
     Retarget(#[from] RetargetError),
+    /// The configured elbow joint is not in the chain.
+    #[error("elbow joint `{0}` is not a movable joint of the arm chain")]
+    UnknownElbow(String),
 }
 
 /// The result of one arm step.
@@ -51,6 +54,19 @@ pub struct ArmController {
     robot_hand_neutral: Isometry3<f64>,
     robot_arm_length_m: f64,
     settings: RetargetSettings,
+    elbow: Option<ElbowFollow>,
+}
+
+/// How the robot's elbow follows the operator's.
+#[derive(Debug, Clone, Copy)]
+struct ElbowFollow {
+    /// Chain index of the elbow joint.
+    joint: usize,
+    /// Robot shoulder centre to elbow joint (m).
+    upper_arm_m: f64,
+    /// The forearm direction (elbow to wrist) in the wrist tracker's frame, from the neutral
+    /// pose.
+    forearm_in_tracker: Vector3<f64>,
 }
 
 fn quaternion(xyzw: [f64; 4]) -> UnitQuaternion<f64> {
@@ -106,9 +122,27 @@ impl ArmController {
             chain.dof(),
             LookaheadConfig {
                 horizon_steps: ik.lookahead_steps,
+                budget_fraction: (ik.lookahead_budget_us / ik.budget_us).min(1.0),
                 ..LookaheadConfig::default()
             },
         )?;
+        let elbow = match (&arm.elbow, retarget.follow_operator_elbow) {
+            (Some(name), true) => {
+                let joint = chain
+                    .joint_names()
+                    .iter()
+                    .position(|joint| joint == name)
+                    .ok_or_else(|| ArmError::UnknownElbow(name.clone()))?;
+                let point =
+                    torso_to_base * nalgebra::Point3::from(chain.joint_point(&neutral_q, joint)?);
+                Some(ElbowFollow {
+                    joint,
+                    upper_arm_m: (point.coords - robot_shoulder).norm(),
+                    forearm_in_tracker: Vector3::x(),
+                })
+            }
+            _ => None,
+        };
         let solver = TrackingSolver::new(chain, config)?;
         let mut controller = ArmController {
             side: arm.side,
@@ -132,6 +166,7 @@ impl ArmController {
             robot_hand_neutral,
             robot_arm_length_m,
             settings: *retarget,
+            elbow,
         };
         controller.calibrate_default()?;
         Ok(controller)
@@ -202,6 +237,7 @@ impl ArmController {
             UnitQuaternion::identity(),
         );
         self.retargeter = Retargeter::new(Calibration::from_neutral(&neutral)?)?;
+        self.calibrate_forearm(&UnitQuaternion::identity());
         Ok(())
     }
 
@@ -221,9 +257,43 @@ impl ArmController {
             ),
         };
         let shoulder = Vector3::new(shoulder[0], shoulder[1], shoulder[2]);
-        let neutral = self.neutral(shoulder, length, quaternion(neutral));
+        let wrist_neutral = quaternion(neutral);
+        let neutral = self.neutral(shoulder, length, wrist_neutral);
         self.retargeter = Retargeter::new(Calibration::from_neutral(&neutral)?)?;
+        self.calibrate_forearm(&wrist_neutral);
         Ok(())
+    }
+
+    /// In the neutral pose the forearms point forward (+x of the chest tracker).
+    fn calibrate_forearm(&mut self, wrist_neutral: &UnitQuaternion<f64>) {
+        if let Some(elbow) = &mut self.elbow {
+            elbow.forearm_in_tracker = wrist_neutral.inverse() * Vector3::x();
+        }
+    }
+
+    /// The operator's elbow in the chest tracker's frame, estimated from the wrist tracker:
+    /// the wrist position minus the forearm length along the calibrated forearm axis. None
+    /// when elbow following is off.
+    pub fn operator_elbow(&self, wrist_in_chest: &Isometry3<f64>) -> Option<Vector3<f64>> {
+        let elbow = self.elbow.as_ref()?;
+        let forearm = wrist_in_chest.rotation * elbow.forearm_in_tracker;
+        Some(wrist_in_chest.translation.vector - forearm * self.settings.operator_forearm_length_m)
+    }
+
+    /// Where the robot's elbow joint should be (in the torso frame) for the operator's wrist:
+    /// at the robot's upper-arm length from its shoulder, in the direction of the operator's
+    /// elbow from the operator's shoulder (mapped into torso axes). None when elbow following
+    /// is off or the estimate is degenerate.
+    pub fn robot_elbow_goal(&self, wrist_in_chest: &Isometry3<f64>) -> Option<Vector3<f64>> {
+        let elbow = self.elbow.as_ref()?;
+        let calibration = self.retargeter.calibration();
+        let upper_arm = self.operator_elbow(wrist_in_chest)? - calibration.operator_shoulder;
+        let length = upper_arm.norm();
+        if !(length.is_finite() && length > 0.01) {
+            return None;
+        }
+        let direction = calibration.chest_to_torso * (upper_arm / length);
+        Some(calibration.robot_shoulder + direction * elbow.upper_arm_m)
     }
 
     /// Maps the operator wrist (in the chest tracker's frame), sampled at `time_s` (seconds on the
@@ -240,6 +310,18 @@ impl ArmController {
     ) -> Result<ArmStep, ArmError> {
         let retargeted = self.retargeter.retarget(wrist_in_chest)?;
         let target_in_base = self.torso_to_base.inverse() * retargeted.target;
+        if let Some(elbow) = &self.elbow {
+            let goal = self
+                .robot_elbow_goal(wrist_in_chest)
+                .map(|point| PointGoal {
+                    joint: elbow.joint,
+                    point: self
+                        .torso_to_base
+                        .inverse_transform_point(&point.into())
+                        .coords,
+                });
+            self.solver.set_point_goal(goal)?;
+        }
         let report = self.lookahead.track(
             &self.solver,
             &target_in_base,

@@ -26,7 +26,8 @@ pub use solver::{
     target_from_parts,
 };
 pub use tracking::{
-    Lookahead, LookaheadConfig, LookaheadStats, MAX_HORIZON, TrackingConfig, TrackingSolver,
+    Lookahead, LookaheadConfig, LookaheadStats, MAX_HORIZON, PointGoal, TrackingConfig,
+    TrackingSolver,
 };
 
 pub(crate) use solver::Rng;

@@ -111,6 +111,14 @@ pub enum ModelError {
         /// Index of the offending value.
         index: usize,
     },
+    /// A joint index beyond the chain's movable joints.
+    #[error("joint index {index} is not below the chain's {dof} movable joints")]
+    JointIndex {
+        /// Index given.
+        index: usize,
+        /// The chain's DoF.
+        dof: usize,
+    },
 }
 
 /// What kind of motion a movable joint makes.
@@ -632,6 +640,61 @@ impl Chain {
                 .compose(&Self::joint_motion(joint, value));
         }
         frame.compose(&self.tip_offset)
+    }
+
+    /// The origin of movable joint `variable` (a point on its axis, for example the elbow) in
+    /// the base frame.
+    pub fn joint_point(&self, q: &[f64], variable: usize) -> Result<Vector3<f64>, ModelError> {
+        let vector = self.joint_vector(q)?;
+        let mut jacobian = Jacobian::zeros();
+        self.joint_point_jacobian(&vector, variable, &mut jacobian)
+            .ok_or(ModelError::JointIndex {
+                index: variable,
+                dof: self.dof(),
+            })
+    }
+
+    /// The origin of movable joint `variable` in the base frame and, in the first three rows of
+    /// `jacobian`, its derivative by every joint (no allocation). None if `variable` is not a
+    /// joint of the chain.
+    pub(crate) fn joint_point_jacobian(
+        &self,
+        q: &JointVector,
+        variable: usize,
+        jacobian: &mut Jacobian,
+    ) -> Option<Vector3<f64>> {
+        let mut axes = [Vector3::zeros(); MAX_CHAIN_JOINTS];
+        let mut points = [Vector3::zeros(); MAX_CHAIN_JOINTS];
+        let mut frame = Frame::identity();
+        let mut point = None;
+        let mut before = 0;
+        for (joint_idx, joint) in self.joints.iter().enumerate() {
+            frame = frame.compose(&joint.origin);
+            if joint.variable == variable {
+                point = Some(frame.translation);
+                before = joint_idx;
+                break;
+            }
+            axes[joint_idx] = frame.rotation * joint.axis;
+            points[joint_idx] = frame.translation;
+            let value = joint.multiplier * q[joint.variable] + joint.offset;
+            frame = frame.compose(&Self::joint_motion(joint, value));
+        }
+        let point = point?;
+        jacobian.fill(0.0);
+        for (joint_idx, joint) in self.joints[..before].iter().enumerate() {
+            let axis = axes[joint_idx];
+            let linear = if joint.prismatic {
+                axis
+            } else {
+                axis.cross(&(point - points[joint_idx]))
+            };
+            let mut column = jacobian.column_mut(joint.variable);
+            for row in 0..3 {
+                column[row] += joint.multiplier * linear[row];
+            }
+        }
+        Some(point)
     }
 
     /// Forward kinematics and Jacobian on a padded vector (no checks, no allocation).

@@ -8,7 +8,7 @@
 //! of its feasible range instead of drifting into a wrist limit. When the target is not reachable
 //! within the box, the best configuration inside it is returned and flagged.
 
-use nalgebra::{Isometry3, Matrix6};
+use nalgebra::{Isometry3, Matrix6, Vector3};
 
 use super::model::{Chain, Jacobian, JointVector};
 use super::solver::{
@@ -78,6 +78,18 @@ pub(crate) struct Posture<'a> {
     pub(crate) preferred: &'a JointVector,
     pub(crate) weights: &'a JointVector,
     pub(crate) max_step: f64,
+    /// Replaces the pull towards `preferred` when set (the barrier stays).
+    pub(crate) point_goal: Option<&'a PointGoal>,
+}
+
+/// A point of the arm that the self-motion should bring close to a goal, in the chain's base
+/// frame: for a 7-DoF arm, the operator's elbow for the robot's elbow joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointGoal {
+    /// The movable joint (chain index) whose origin is the point, for example the elbow joint.
+    pub joint: usize,
+    /// Where that point should be (metres, base frame).
+    pub point: Vector3<f64>,
 }
 
 /// How hard one step may try.
@@ -105,6 +117,7 @@ pub struct TrackingSolver {
     config: TrackingConfig,
     weights: JointVector,
     preferred: JointVector,
+    point_goal: Option<PointGoal>,
 }
 
 fn per_joint(
@@ -157,6 +170,7 @@ impl TrackingSolver {
             config,
             weights,
             preferred,
+            point_goal: None,
         })
     }
 
@@ -260,9 +274,33 @@ impl TrackingSolver {
         let Some(cholesky) = normal.cholesky() else {
             return *q;
         };
-        let task_motion = jacobian * desired;
-        let multipliers = cholesky.solve(&task_motion);
-        let mut step = desired - (jacobian.transpose() * multipliers).component_mul(&metric);
+        let project = |direction: &JointVector| -> JointVector {
+            let multipliers = cholesky.solve(&(jacobian * direction));
+            direction - (jacobian.transpose() * multipliers).component_mul(&metric)
+        };
+        let mut step = project(&desired);
+        if let Some(goal) = posture.point_goal {
+            // Gauss–Newton on ½‖goal − p(q)‖² along its steepest null-space direction (in the
+            // same metric), with the exact line minimum of the linearised cost.
+            let mut point_jacobian = Jacobian::zeros();
+            if let Some(point) = self
+                .chain
+                .joint_point_jacobian(q, goal.joint, &mut point_jacobian)
+            {
+                let error = goal.point - point;
+                let rows = point_jacobian.fixed_rows::<3>(0);
+                let gradient = (rows.transpose() * error).component_mul(&metric);
+                let direction = project(&gradient);
+                let motion = rows * direction;
+                let motion_norm = motion.norm_squared();
+                if motion_norm > 1e-12 {
+                    let length = error.dot(&motion) / motion_norm;
+                    if length.is_finite() && length > 0.0 {
+                        step += direction * (length * self.config.posture_gain);
+                    }
+                }
+            }
+        }
         let largest = step.amax();
         if largest > posture.max_step && largest > 0.0 {
             step *= posture.max_step / largest;
@@ -331,12 +369,39 @@ impl TrackingSolver {
         Ok(report)
     }
 
+    /// Sets or clears the point goal of the self-motion (for example the robot's elbow towards
+    /// the operator's elbow). While it is set it replaces the pull towards the preferred
+    /// posture; the limit barrier stays, and the hand target always comes first.
+    pub fn set_point_goal(&mut self, goal: Option<PointGoal>) -> Result<(), IkError> {
+        if let Some(goal) = &goal {
+            if goal.joint >= self.chain.dof() {
+                return Err(IkError::Seed(super::model::ModelError::JointIndex {
+                    index: goal.joint,
+                    dof: self.chain.dof(),
+                }));
+            }
+            if !goal.point.iter().all(|value| value.is_finite()) {
+                return Err(IkError::InvalidConfig("point goal is not finite"));
+            }
+        }
+        self.point_goal = goal;
+        Ok(())
+    }
+
     /// The configured posture objective.
     pub(crate) fn default_posture(&self) -> Posture<'_> {
+        const NO_PULL: JointVector = JointVector::from_array_storage(nalgebra::ArrayStorage(
+            [[0.0; super::model::MAX_DOF]; 1],
+        ));
         Posture {
             preferred: &self.preferred,
-            weights: &self.weights,
+            weights: if self.point_goal.is_some() {
+                &NO_PULL
+            } else {
+                &self.weights
+            },
             max_step: self.config.max_posture_step,
+            point_goal: self.point_goal.as_ref(),
         }
     }
 

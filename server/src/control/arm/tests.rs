@@ -7,7 +7,12 @@ use crate::config::robot::RobotConfig;
 use crate::ik::NoClock;
 
 fn right_arm() -> ArmController {
-    let config = RobotConfig::builtin_demo().unwrap();
+    arm_with(false)
+}
+
+fn arm_with(follow_operator_elbow: bool) -> ArmController {
+    let mut config = RobotConfig::builtin_demo().unwrap();
+    config.retarget.follow_operator_elbow = follow_operator_elbow;
     let arm = config
         .ik
         .arms
@@ -65,4 +70,76 @@ fn tracking_from_rest_converges_onto_a_reachable_target() {
     );
     assert!(hand.rotation.angle_to(&target.rotation) < 1e-3);
     let _ = UnitQuaternion::<f64>::identity();
+}
+
+#[test]
+fn the_operator_elbow_comes_from_the_wrist_trackers_forearm_axis() {
+    assert!(
+        right_arm().operator_elbow(&Isometry3::identity()).is_none(),
+        "off by default"
+    );
+    let arm = arm_with(true);
+    let settings = RetargetSettings::default();
+    let neutral = Vector3::new(0.26, -0.15, -0.14);
+    // Neutral pose: forearm forward, so the elbow is 0.26 m behind the wrist.
+    let wrist = Isometry3::from_parts(neutral.into(), UnitQuaternion::identity());
+    let elbow = arm.operator_elbow(&wrist).unwrap();
+    assert!((elbow - (neutral - Vector3::x() * settings.operator_forearm_length_m)).norm() < 1e-12);
+    // The forearm turned 90° inwards about the vertical: the elbow swings out to the side.
+    let turned = Isometry3::from_parts(
+        neutral.into(),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
+    );
+    let elbow = arm.operator_elbow(&turned).unwrap();
+    assert!(
+        (elbow - (neutral - Vector3::y() * 0.26)).norm() < 1e-12,
+        "{elbow}"
+    );
+    // The robot's elbow goal lies at its upper-arm length from its shoulder, in the direction
+    // of the operator's upper arm.
+    let calibration = arm.retargeter().calibration();
+    let operator_upper =
+        (neutral - Vector3::x() * 0.26 - calibration.operator_shoulder).normalize();
+    let goal = arm.robot_elbow_goal(&wrist).unwrap();
+    let robot_upper = goal - calibration.robot_shoulder;
+    assert!((robot_upper.normalize() - operator_upper).norm() < 1e-9);
+    let upper_arm = arm.elbow.unwrap().upper_arm_m;
+    assert!((robot_upper.norm() - upper_arm).abs() < 1e-12);
+    assert!(upper_arm > 0.1 && upper_arm < 0.5, "{upper_arm} m");
+}
+
+#[test]
+fn the_robot_elbow_swivels_towards_the_operators() {
+    // Same hand target, operator elbow out to the side or tucked in: the robot's elbow ends on
+    // the matching side, and the hand is on target either way.
+    let mut sides = Vec::new();
+    for inwards in [0.5, -0.5] {
+        let mut arm = arm_with(true);
+        let q0 = [0.6, 0.3, 0.1, 1.2, 0.0, 0.0, 0.0];
+        let (wrist, target) = wrist_for(&arm, &q0);
+        // Keep the wrist pose (so the hand target stays) and turn only the calibrated forearm
+        // axis about the vertical: the estimated operator elbow moves out or in.
+        let mut q = q0;
+        let mut out = [0.0; 7];
+        let elbow_axis = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), inwards);
+        arm.elbow.as_mut().unwrap().forearm_in_tracker =
+            wrist.rotation.inverse() * (elbow_axis * (wrist.rotation * Vector3::x()));
+        for step_idx in 0..300 {
+            arm.step(&wrist, step_idx as f64 * 0.01, &q, &mut out, &NoClock)
+                .unwrap();
+            q = out;
+        }
+        let hand = arm.hand_in_torso(&q).unwrap();
+        assert!((hand.translation.vector - target.translation.vector).norm() < 1e-4);
+        let torso_elbow = arm.torso_to_base
+            * nalgebra::Point3::from(
+                arm.solver
+                    .chain()
+                    .joint_point(&q, arm.elbow.unwrap().joint)
+                    .unwrap(),
+            );
+        sides.push(torso_elbow.y);
+    }
+    // Turning the forearm inwards (+z) puts the elbow further out (−y for the right arm).
+    assert!(sides[0] < sides[1] - 0.01, "elbow y: {sides:?}");
 }

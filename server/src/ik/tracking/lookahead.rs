@@ -222,6 +222,7 @@ impl Lookahead {
                     preferred: goal,
                     weights: &self.detour_weights,
                     max_step: self.config.detour_step,
+                    point_goal: None,
                 };
                 &detour_posture
             }

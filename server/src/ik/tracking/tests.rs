@@ -162,3 +162,57 @@ fn bad_inputs_give_clear_errors() {
             .to_string(),
     );
 }
+
+/// The point goal moves the elbow along its swivel towards the goal, while the hand stays
+/// exactly on its target and no step jumps beyond the limit.
+#[test]
+fn a_point_goal_swivels_the_elbow_towards_it() {
+    let chain = right_arm();
+    let q0 = [0.4, 0.6, 0.2, 1.1, 0.1, 0.05, -0.1];
+    let target = chain.fk(&q0).unwrap();
+    let shoulder = chain.joint_point(&q0, 0).unwrap();
+    let elbow = chain.joint_point(&q0, 3).unwrap();
+    let wrist = chain.joint_point(&q0, 4).unwrap();
+    // Two points of the elbow's swivel circle about the shoulder–wrist line, ±0.3 rad away.
+    let axis = nalgebra::Unit::new_normalize(wrist - shoulder);
+    let centre = shoulder + axis.into_inner() * (elbow - shoulder).dot(&axis);
+    let swivel =
+        |angle: f64| centre + nalgebra::Rotation3::from_axis_angle(&axis, angle) * (elbow - centre);
+    let goals = [swivel(0.3), swivel(-0.3)];
+    let mut finals = Vec::new();
+    for goal in goals {
+        let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+        solver
+            .set_point_goal(Some(PointGoal {
+                joint: 3,
+                point: goal,
+            }))
+            .unwrap();
+        let mut current = q0.to_vec();
+        let mut out = vec![0.0; 7];
+        for step in 0..200 {
+            let report = solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+            assert_eq!(report.stage, Stage::Tight, "step {step}");
+            assert!(max_jump(&out, &current) <= 0.1 + 1e-12);
+            current.copy_from_slice(&out);
+        }
+        finals.push(chain.joint_point(&current, 3).unwrap());
+    }
+    for (goal_idx, goal) in goals.iter().enumerate() {
+        let own = (finals[goal_idx] - goal).norm();
+        let other = (finals[1 - goal_idx] - goal).norm();
+        assert!(own + 0.02 < other, "goal {goal_idx}: {own} vs {other}");
+        assert!(own < 0.02, "goal {goal_idx}: {own} m from the goal");
+    }
+    let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let bad_joint = solver.set_point_goal(Some(PointGoal {
+        joint: 7,
+        point: elbow,
+    }));
+    assert!(matches!(bad_joint, Err(IkError::Seed(_))));
+    let bad_point = solver.set_point_goal(Some(PointGoal {
+        joint: 3,
+        point: Vector3::new(f64::NAN, 0.0, 0.0),
+    }));
+    assert!(matches!(bad_point, Err(IkError::InvalidConfig(_))));
+}
