@@ -9,7 +9,9 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use asha_server::ik::{Chain, Solver, SolverConfig, Stage, TrackingConfig, TrackingSolver};
+use asha_server::ik::{
+    Chain, Lookahead, LookaheadConfig, Solver, SolverConfig, Stage, TrackingConfig, TrackingSolver,
+};
 use asha_server::ik_bench::{InstantStopwatch, generate_samples, generate_trajectory};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Isometry3;
@@ -190,6 +192,34 @@ fn benches(c: &mut Criterion) {
             }
             let stopwatch = InstantStopwatch::start();
             let report = tracker.solve(&path_targets[step], &current, &mut out, &stopwatch);
+            current.copy_from_slice(&out);
+            report
+        })
+    });
+
+    // The same path through the look-ahead (the runtime's tracker): the time includes the
+    // shadow runs every 5th step and the explorations.
+    let mut lookahead = Lookahead::new(chain.dof(), LookaheadConfig::default()).expect("lookahead");
+    current.copy_from_slice(&path[0].0);
+    step = 0;
+    c.bench_function("ik_tracking_step_lookahead", |b| {
+        b.iter(|| {
+            step += 1;
+            if step == N_TARGETS {
+                step = 0;
+                current.copy_from_slice(&path[0].0);
+                lookahead.reset();
+            }
+            let stopwatch = InstantStopwatch::start();
+            let time_s = step as f64 * 0.01;
+            let report = lookahead.track(
+                &tracker,
+                &path_targets[step],
+                time_s,
+                &current,
+                &mut out,
+                &stopwatch,
+            );
             current.copy_from_slice(&out);
             report
         })
