@@ -317,8 +317,15 @@ impl Lookahead {
     }
 
     /// Samples for which the plain tracker, started at `start`, stays exact along the
-    /// prediction.
-    fn survival(&self, solver: &TrackingSolver, start: &JointVector, horizon: usize) -> usize {
+    /// prediction; None when the deadline passed first (the answer would be a guess).
+    fn survival(
+        &self,
+        solver: &TrackingSolver,
+        start: &JointVector,
+        horizon: usize,
+        stopwatch: &dyn Stopwatch,
+        deadline_us: f64,
+    ) -> Option<usize> {
         let limits = StepLimits {
             max_iterations: self.config.shadow_iterations,
             local_restarts: 0,
@@ -327,13 +334,16 @@ impl Lookahead {
         let posture = solver.default_posture();
         let mut q = *start;
         for (step_idx, predicted) in self.predicted[..horizon].iter().enumerate() {
+            if stopwatch.elapsed_us() >= deadline_us {
+                return None;
+            }
             let (next, report) = solver.step(predicted, &q, &posture, &limits, &NoClock);
             if report.stage != Stage::Tight {
-                return step_idx;
+                return Some(step_idx);
             }
             q = next;
         }
-        horizon
+        Some(horizon)
     }
 
     fn plan(
@@ -359,8 +369,9 @@ impl Lookahead {
             return;
         }
         self.stats.checks += 1;
-        let here = self.survival(solver, current, horizon);
-
+        let Some(here) = self.survival(solver, current, horizon, stopwatch, deadline_us) else {
+            return;
+        };
         if here == horizon {
             self.detour = None;
             return;
@@ -382,7 +393,12 @@ impl Lookahead {
                     Some((next, direction)) => {
                         walker.0 = next;
                         walker.1 = Some(direction);
-                        let survived = self.survival(solver, &next, horizon);
+                        let Some(survived) =
+                            self.survival(solver, &next, horizon, stopwatch, deadline_us)
+                        else {
+                            walker.2 = false;
+                            continue;
+                        };
                         if survived > best_survival {
                             best_survival = survived;
                             best = Some((survived, next));
