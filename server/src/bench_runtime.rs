@@ -97,10 +97,10 @@ struct IkCounts {
 /// Subscribes, over its own Zenoh session, to the robot's `robot/ik` stream and counts stages.
 async fn watch_ik(
     endpoint: &str,
-    robot: &str,
+    robot: &asha_protocol::RobotId,
     counts: std::sync::Arc<std::sync::Mutex<IkCounts>>,
 ) -> anyhow::Result<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
-    use asha_protocol::key::{KeySpace, RobotId, Stream};
+    use asha_protocol::key::{KeySpace, Stream};
     use asha_protocol::robot_to_operator::IkStatus;
     let mut config = zenoh::Config::default();
     for (key, value) in [
@@ -117,7 +117,7 @@ async fn watch_ik(
     let session = zenoh::open(config)
         .await
         .map_err(|error| anyhow::anyhow!("opening the IK watcher session: {error}"))?;
-    let keys = KeySpace::new(RobotId::new(robot)?);
+    let keys = KeySpace::new(robot.clone());
     let subscriber = session
         .declare_subscriber(keys.stream(Stream::Ik))
         .callback(move |sample| {
@@ -130,7 +130,8 @@ async fn watch_ik(
             for (arm_idx, arm) in [&status.left, &status.right].into_iter().enumerate() {
                 if arm.active {
                     counts.active[arm_idx] += 1;
-                    counts.tight[arm_idx] += u64::from(arm.stage == 2);
+                    counts.tight[arm_idx] +=
+                        u64::from(arm.stage == crate::ik::Stage::Tight.as_u8());
                     counts.limited[arm_idx] += u64::from(arm.limited);
                 }
             }
@@ -144,6 +145,7 @@ async fn watch_ik(
 pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Value> {
     let endpoint = free_endpoint()?;
     let mut config = RobotConfig::builtin_demo()?;
+    let robot_id = config.robot_id.clone();
     config.zenoh.listen = vec![endpoint.clone()];
     if let Some(steps) = options.lookahead_steps {
         config.ik.lookahead_steps = steps;
@@ -166,7 +168,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             "--connect",
             &endpoint,
             "--robot",
-            "asha-1",
+            robot_id.as_str(),
             "--client-id",
             "bench-operator",
         ])
@@ -191,7 +193,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         })?;
 
     let ik_counts = std::sync::Arc::new(std::sync::Mutex::new(IkCounts::default()));
-    let watcher = watch_ik(&endpoint, "asha-1", ik_counts.clone()).await?;
+    let watcher = watch_ik(&endpoint, &robot_id, ik_counts.clone()).await?;
     // Warm-up: connect, take control, soft start (2 s).
     tokio::time::sleep(Duration::from_secs(4)).await;
     if let Ok(mut counts) = ik_counts.lock() {

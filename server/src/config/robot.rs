@@ -194,7 +194,8 @@ pub struct IkSettings {
     /// Tracker samples the look-ahead simulates ahead along the extrapolated hand path
     /// (0 = off); see `ik::Lookahead`.
     pub lookahead_steps: usize,
-    /// Time the look-ahead may spend per arm and sample (µs), within `budget_us`.
+    /// Deadline of the look-ahead per arm and sample, counted from the start of the solve (µs,
+    /// at most `budget_us`); it stops within one simulated step of it.
     pub lookahead_budget_us: f64,
     /// Both arms.
     pub arms: Vec<ArmSettings>,
@@ -534,6 +535,20 @@ impl RobotConfig {
         positive(file, "ik.eps", raw.ik.eps)?;
         positive(file, "ik.max_jump_rad", raw.ik.max_jump_rad)?;
         positive(file, "ik.lookahead_budget_us", raw.ik.lookahead_budget_us)?;
+        if raw.ik.lookahead_budget_us > raw.ik.budget_us {
+            return Err(invalid(
+                file,
+                "ik.lookahead_budget_us",
+                "must not exceed ik.budget_us",
+            ));
+        }
+        if raw.ik.lookahead_steps > crate::ik::MAX_HORIZON {
+            return Err(invalid(
+                file,
+                "ik.lookahead_steps",
+                format!("at most {} samples", crate::ik::MAX_HORIZON),
+            ));
+        }
         positive(
             file,
             "retarget.operator_arm_length_m",
@@ -574,6 +589,13 @@ impl RobotConfig {
                 .map_err(|error| invalid(file, &key, error.to_string()))?;
             crate::ik::Chain::from_urdf_str(&urdf, &arm.torso, &arm.shoulder)
                 .map_err(|error| invalid(file, format!("{key}.shoulder"), error.to_string()))?;
+            if raw.retarget.follow_operator_elbow && arm.elbow.is_none() {
+                return Err(invalid(
+                    file,
+                    format!("{key}.elbow"),
+                    "retarget.follow_operator_elbow needs the arm's elbow joint",
+                ));
+            }
             if let Some(elbow) = &arm.elbow
                 && !chain.joint_names().iter().any(|name| name == elbow)
             {
@@ -888,3 +910,6 @@ impl RobotConfig {
         })
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -238,6 +238,8 @@ impl ArmController {
         );
         self.retargeter = Retargeter::new(Calibration::from_neutral(&neutral)?)?;
         self.calibrate_forearm(&UnitQuaternion::identity());
+        // The target mapping jumps: samples from before say nothing about the path ahead.
+        self.lookahead.reset();
         Ok(())
     }
 
@@ -261,6 +263,7 @@ impl ArmController {
         let neutral = self.neutral(shoulder, length, wrist_neutral);
         self.retargeter = Retargeter::new(Calibration::from_neutral(&neutral)?)?;
         self.calibrate_forearm(&wrist_neutral);
+        self.lookahead.reset();
         Ok(())
     }
 

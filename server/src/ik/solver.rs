@@ -190,6 +190,14 @@ pub enum IkError {
     /// An invalid configuration value.
     #[error("invalid solver configuration: {0}")]
     InvalidConfig(&'static str),
+    /// A joint index beyond the chain's movable joints.
+    #[error("joint index {index} is not below the chain's {dof} movable joints")]
+    UnknownJoint {
+        /// Index given.
+        index: usize,
+        /// The chain's DoF.
+        dof: usize,
+    },
 }
 
 /// Checks a target pose: finite, and a rotation quaternion of unit norm (within 1e-6).

@@ -92,6 +92,56 @@ pub struct PointGoal {
     pub point: Vector3<f64>,
 }
 
+/// `values` on the first `n_joints` entries and 1 on the padding (safe to divide by).
+fn padded(values: &JointVector, n_joints: usize) -> JointVector {
+    let mut out = super::solver::ones(super::model::MAX_DOF);
+    out.rows_mut(0, n_joints)
+        .copy_from(&values.rows(0, n_joints));
+    out
+}
+
+/// Posture-cost Hessians (joint space, padded).
+type PostureMatrix = nalgebra::SMatrix<f64, { super::model::MAX_DOF }, { super::model::MAX_DOF }>;
+
+/// Smallest curvature a joint gets in the posture metric.
+const CURVATURE_FLOOR: f64 = 0.01;
+/// Weight of the point goal's cost `w · ‖goal − p‖² / s²` ...
+const POINT_GOAL_WEIGHT: f64 = 1.0;
+/// ... and its length scale `s` (m): the goal outweighs the limit barrier (whose curvature is
+/// about 1 mid-range, more for the narrow wrist ranges) until a joint nears its limit.
+const POINT_GOAL_SCALE_M: f64 = 0.01;
+
+/// Projection onto the null space of a task Jacobian in a metric `M`:
+/// `v ↦ v − M Jᵀ (J M Jᵀ)⁻¹ J v` (no allocation).
+pub(crate) struct NullSpace<'a> {
+    jacobian: &'a Jacobian,
+    metric_jt: nalgebra::SMatrix<f64, { super::model::MAX_DOF }, 6>,
+    normal: nalgebra::Cholesky<f64, nalgebra::Const<6>>,
+}
+
+impl<'a> NullSpace<'a> {
+    /// `metric` applies `M` to the columns of `Jᵀ`; None if `J M Jᵀ` is singular.
+    pub(crate) fn new(
+        jacobian: &'a Jacobian,
+        metric: impl Fn(
+            &nalgebra::SMatrix<f64, { super::model::MAX_DOF }, 6>,
+        ) -> nalgebra::SMatrix<f64, { super::model::MAX_DOF }, 6>,
+    ) -> Option<NullSpace<'a>> {
+        let metric_jt = metric(&jacobian.transpose());
+        let normal = jacobian * metric_jt + Matrix6::<f64>::identity() * 1e-9;
+        Some(NullSpace {
+            jacobian,
+            metric_jt,
+            normal: normal.cholesky()?,
+        })
+    }
+
+    /// The projection of `vector`.
+    pub(crate) fn project(&self, vector: &JointVector) -> JointVector {
+        vector - self.metric_jt * self.normal.solve(&(self.jacobian * vector))
+    }
+}
+
 /// How hard one step may try.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct StepLimits {
@@ -190,20 +240,21 @@ impl TrackingSolver {
         Ok(())
     }
 
-    /// Newton direction of the posture cost (limit barrier plus preferred-posture pull), joint
-    /// by joint, and the inverse of each joint's curvature (the metric of the projection). The
-    /// cost is separable, so its Hessian is diagonal and the Newton step is exact per joint.
-    fn posture_newton(&self, q: &JointVector, posture: &Posture) -> (JointVector, JointVector) {
-        let mut direction = JointVector::zeros();
-        let mut inverse_curvature = JointVector::zeros();
+    /// Gradient and curvature (the diagonal Hessian) of the separable posture cost: the limit
+    /// barrier plus the pull towards the preferred posture, joint by joint.
+    fn posture_derivatives(
+        &self,
+        q: &JointVector,
+        posture: &Posture,
+    ) -> (JointVector, JointVector) {
+        let mut gradient = JointVector::zeros();
+        let mut curvature = JointVector::zeros();
         for (joint_idx, limits) in self.chain.limits().iter().enumerate() {
             let weight = posture.weights[joint_idx];
             let offset = q[joint_idx] - posture.preferred[joint_idx];
             if !limits.is_bounded() {
-                if weight > 0.0 {
-                    direction[joint_idx] = -offset;
-                    inverse_curvature[joint_idx] = 1.0 / (2.0 * weight);
-                }
+                gradient[joint_idx] = 2.0 * weight * offset;
+                curvature[joint_idx] = 2.0 * weight;
                 continue;
             }
             let half_range = 0.5 * (limits.upper - limits.lower);
@@ -214,18 +265,14 @@ impl TrackingSolver {
             let u = ((q[joint_idx] - mid) / half_range).clamp(-0.999, 0.999);
             let room = 1.0 - u * u;
             let limit_weight = self.config.limit_weight;
-            let gradient = (limit_weight * 2.0 * u / (room * room) * half_range
+            gradient[joint_idx] = (limit_weight * 2.0 * u / (room * room) * half_range
                 + 2.0 * weight * offset)
                 / (half_range * half_range);
-            let curvature = (limit_weight * (2.0 + 6.0 * u * u) / (room * room * room)
+            curvature[joint_idx] = (limit_weight * (2.0 + 6.0 * u * u) / (room * room * room)
                 + 2.0 * weight)
                 / (half_range * half_range);
-            if curvature > 0.0 {
-                direction[joint_idx] = -gradient / curvature;
-                inverse_curvature[joint_idx] = 1.0 / curvature;
-            }
         }
-        (direction, inverse_curvature)
+        (gradient, curvature)
     }
 
     /// Weighted-least-norm weights at `q`: joints whose plain step `step` heads towards a
@@ -261,46 +308,56 @@ impl TrackingSolver {
         let n_joints = self.chain.dof();
         let mut jacobian = Jacobian::zeros();
         self.chain.fk_jacobian_frame(q, &mut jacobian);
-        let (newton, metric) = self.posture_newton(q, posture);
-        let desired = newton * self.config.posture_gain;
-        // Projection onto the null space in the metric of the cost's curvature:
-        // step = desired − M Jᵀ (J M Jᵀ)⁻¹ J desired, the Newton step of the posture cost
-        // restricted to motions that leave the hand where it is.
-        let mut normal = Matrix6::<f64>::identity() * 1e-9;
+        let (mut gradient, mut curvature) = self.posture_derivatives(q, posture);
         for joint_idx in 0..n_joints {
-            let column = jacobian.fixed_view::<6, 1>(0, joint_idx);
-            normal.ger(metric[joint_idx], &column, &column, 1.0);
+            // Floored, so a joint the cost does not care about still takes part.
+            curvature[joint_idx] = curvature[joint_idx].max(CURVATURE_FLOOR);
         }
-        let Some(cholesky) = normal.cholesky() else {
-            return *q;
-        };
-        let project = |direction: &JointVector| -> JointVector {
-            let multipliers = cholesky.solve(&(jacobian * direction));
-            direction - (jacobian.transpose() * multipliers).component_mul(&metric)
-        };
-        let mut step = project(&desired);
-        if let Some(goal) = posture.point_goal {
-            // Gauss–Newton on ½‖goal − p(q)‖² along its steepest null-space direction (in the
-            // same metric), with the exact line minimum of the linearised cost.
-            let mut point_jacobian = Jacobian::zeros();
-            if let Some(point) = self
+        // The Newton step of the posture cost restricted to motions that leave the hand where
+        // it is: step = d − H⁻¹Jᵀ(J H⁻¹ Jᵀ)⁻¹ J d with d = −H⁻¹∇c. Without a point goal the
+        // Hessian is diagonal; with one it gains the goal's Gauss–Newton term.
+        let mut point_jacobian = Jacobian::zeros();
+        let goal_point = posture.point_goal.and_then(|goal| {
+            let point = self
                 .chain
-                .joint_point_jacobian(q, goal.joint, &mut point_jacobian)
-            {
-                let error = goal.point - point;
-                let rows = point_jacobian.fixed_rows::<3>(0);
-                let gradient = (rows.transpose() * error).component_mul(&metric);
-                let direction = project(&gradient);
-                let motion = rows * direction;
-                let motion_norm = motion.norm_squared();
-                if motion_norm > 1e-12 {
-                    let length = error.dot(&motion) / motion_norm;
-                    if length.is_finite() && length > 0.0 {
-                        step += direction * (length * self.config.posture_gain);
+                .joint_point_jacobian(q, goal.joint, &mut point_jacobian)?;
+            Some((goal.point, point))
+        });
+        let mut step = match goal_point {
+            None => {
+                let newton = -gradient.component_div(&padded(&curvature, n_joints));
+                let inverse = padded(&curvature, n_joints).map(|value| 1.0 / value);
+                let Some(null_space) = NullSpace::new(&jacobian, |columns| {
+                    let mut scaled = *columns;
+                    for (row_idx, mut row) in scaled.row_iter_mut().enumerate() {
+                        row *= inverse[row_idx];
                     }
-                }
+                    scaled
+                }) else {
+                    return *q;
+                };
+                null_space.project(&newton)
             }
-        }
+            Some((goal, point)) => {
+                let mut hessian = PostureMatrix::identity();
+                for joint_idx in 0..n_joints {
+                    hessian[(joint_idx, joint_idx)] = curvature[joint_idx];
+                }
+                let rows = point_jacobian.fixed_rows::<3>(0);
+                let scale = 2.0 * POINT_GOAL_WEIGHT / (POINT_GOAL_SCALE_M * POINT_GOAL_SCALE_M);
+                hessian += rows.transpose() * rows * scale;
+                gradient -= rows.transpose() * (goal - point) * scale;
+                let Some(hessian) = hessian.cholesky() else {
+                    return *q;
+                };
+                let newton = -hessian.solve(&gradient);
+                let Some(null_space) = NullSpace::new(&jacobian, |columns| hessian.solve(columns))
+                else {
+                    return *q;
+                };
+                null_space.project(&newton)
+            }
+        } * self.config.posture_gain;
         let largest = step.amax();
         if largest > posture.max_step && largest > 0.0 {
             step *= posture.max_step / largest;
@@ -375,10 +432,10 @@ impl TrackingSolver {
     pub fn set_point_goal(&mut self, goal: Option<PointGoal>) -> Result<(), IkError> {
         if let Some(goal) = &goal {
             if goal.joint >= self.chain.dof() {
-                return Err(IkError::Seed(super::model::ModelError::JointIndex {
+                return Err(IkError::UnknownJoint {
                     index: goal.joint,
                     dof: self.chain.dof(),
-                }));
+                });
             }
             if !goal.point.iter().all(|value| value.is_finite()) {
                 return Err(IkError::InvalidConfig("point goal is not finite"));
@@ -386,6 +443,11 @@ impl TrackingSolver {
         }
         self.point_goal = goal;
         Ok(())
+    }
+
+    /// The point goal in use, if any.
+    pub fn point_goal(&self) -> Option<&PointGoal> {
+        self.point_goal.as_ref()
     }
 
     /// The configured posture objective.

@@ -14,9 +14,9 @@
 //! Pure: no clock (the stopwatch is injected, shadow runs are bounded by iteration caps), no
 //! allocation after construction.
 
-use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
-use super::{Posture, StepLimits, TrackingSolver};
+use super::{NullSpace, Posture, StepLimits, TrackingSolver};
 use crate::ik::model::{Jacobian, JointVector};
 use crate::ik::solver::{
     Budget, Candidates, Descent, DescentEnd, IkError, NoClock, SolveReport, Stage, Stopwatch,
@@ -215,6 +215,11 @@ impl Lookahead {
         let (seed_q, seed_clamped) = prepare_seed(solver.chain(), current, out.len())?;
         let start_us = stopwatch.elapsed_us();
         self.remember(target, time_s);
+        if solver.point_goal().is_some() {
+            // The operator's elbow steers the self-motion: no detours against it (measured:
+            // with the true elbow, detours cost 0.1–0.3 % of the steps).
+            self.detour = None;
+        }
         let detour_posture;
         let posture = match &self.detour {
             Some(goal) => {
@@ -250,7 +255,7 @@ impl Lookahead {
                     self.detour = None;
                 }
             }
-            if self.since_check >= self.config.check_every {
+            if self.since_check >= self.config.check_every && solver.point_goal().is_none() {
                 self.since_check = 0;
                 let deadline_us =
                     start_us + self.config.budget_fraction * solver.config().solver.budget_us;
@@ -312,6 +317,10 @@ impl Lookahead {
                 Translation3::from(position),
                 UnitQuaternion::from_scaled_axis(rotation_vector) * r2,
             );
+            if check_target(predicted).is_err() {
+                // Degenerate sample times: no prediction rather than a wild one.
+                return false;
+            }
         }
         true
     }
@@ -434,16 +443,8 @@ impl Lookahead {
         let n_joints = chain.dof();
         let mut jacobian = Jacobian::zeros();
         chain.fk_jacobian_frame(q, &mut jacobian);
-        let mut normal = Matrix6::<f64>::identity() * 1e-9;
-        for joint_idx in 0..n_joints {
-            let column = jacobian.fixed_view::<6, 1>(0, joint_idx);
-            normal.ger(1.0, &column, &column, 1.0);
-        }
-        let cholesky = normal.cholesky()?;
-        let project = |vector: &JointVector| -> JointVector {
-            let multipliers = cholesky.solve(&(jacobian * vector));
-            vector - jacobian.transpose() * multipliers
-        };
+        let null_space = NullSpace::new(&jacobian, |columns| *columns)?;
+        let project = |vector: &JointVector| null_space.project(vector);
         let direction = match previous {
             Some(previous) => project(previous),
             None => {

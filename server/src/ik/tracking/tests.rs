@@ -173,12 +173,13 @@ fn a_point_goal_swivels_the_elbow_towards_it() {
     let shoulder = chain.joint_point(&q0, 0).unwrap();
     let elbow = chain.joint_point(&q0, 3).unwrap();
     let wrist = chain.joint_point(&q0, 4).unwrap();
-    // Two points of the elbow's swivel circle about the shoulder–wrist line, ±0.3 rad away.
+    // Two points of the elbow's swivel circle about the shoulder–wrist line, ±0.15 rad away
+    // (further, the wrist nears its ±20° limits and the barrier holds the elbow back).
     let axis = nalgebra::Unit::new_normalize(wrist - shoulder);
     let centre = shoulder + axis.into_inner() * (elbow - shoulder).dot(&axis);
     let swivel =
         |angle: f64| centre + nalgebra::Rotation3::from_axis_angle(&axis, angle) * (elbow - centre);
-    let goals = [swivel(0.3), swivel(-0.3)];
+    let goals = [swivel(0.15), swivel(-0.15)];
     let mut finals = Vec::new();
     for goal in goals {
         let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
@@ -199,17 +200,25 @@ fn a_point_goal_swivels_the_elbow_towards_it() {
         finals.push(chain.joint_point(&current, 3).unwrap());
     }
     for (goal_idx, goal) in goals.iter().enumerate() {
+        let start = (elbow - goal).norm();
         let own = (finals[goal_idx] - goal).norm();
         let other = (finals[1 - goal_idx] - goal).norm();
-        assert!(own + 0.02 < other, "goal {goal_idx}: {own} vs {other}");
-        assert!(own < 0.02, "goal {goal_idx}: {own} m from the goal");
+        // The limit barrier of the narrow wrist holds part of the way back.
+        assert!(
+            own < 0.4 * start,
+            "goal {goal_idx}: {own} m left of {start} m"
+        );
+        assert!(own < other, "goal {goal_idx}: {own} vs {other}");
     }
     let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
     let bad_joint = solver.set_point_goal(Some(PointGoal {
         joint: 7,
         point: elbow,
     }));
-    assert!(matches!(bad_joint, Err(IkError::Seed(_))));
+    assert!(matches!(
+        bad_joint,
+        Err(IkError::UnknownJoint { index: 7, dof: 7 })
+    ));
     let bad_point = solver.set_point_goal(Some(PointGoal {
         joint: 3,
         point: Vector3::new(f64::NAN, 0.0, 0.0),

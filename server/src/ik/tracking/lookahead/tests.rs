@@ -112,3 +112,42 @@ fn bad_inputs_and_configurations_give_clear_errors() {
         ));
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// Whatever the look-ahead plans, every output stays within the joint limits and within the
+    /// jump limit of the previous one.
+    #[test]
+    fn lookahead_never_leaves_the_limits_or_the_jump_box(
+        start in proptest::collection::vec(0.0f64..1.0, 7),
+        end in proptest::collection::vec(0.0f64..1.0, 7),
+    ) {
+        let chain = right_arm();
+        let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+        let mut lookahead = Lookahead::new(chain.dof(), LookaheadConfig {
+            check_every: 1,
+            ..LookaheadConfig::default()
+        }).unwrap();
+        let unit = |u: &[f64], k: usize| -> Vec<f64> {
+            u.iter().zip(chain.limits()).enumerate().map(|(joint_idx, (u, limits))| {
+                let from = start[joint_idx];
+                let s = from + (u - from) * k as f64 / 30.0;
+                limits.lower + s * (limits.upper - limits.lower)
+            }).collect()
+        };
+        let mut current = unit(&start, 0);
+        let mut out = vec![0.0; 7];
+        for step_idx in 0..30 {
+            let target = chain.fk(&unit(&end, step_idx + 1)).unwrap();
+            lookahead
+                .track(&solver, &target, step_idx as f64 * 0.01, &current, &mut out, &NoClock)
+                .unwrap();
+            for (joint_idx, limits) in chain.limits().iter().enumerate() {
+                proptest::prop_assert!(limits.contains(out[joint_idx]));
+                proptest::prop_assert!((out[joint_idx] - current[joint_idx]).abs() <= 0.1 + 1e-12);
+            }
+            current.copy_from_slice(&out);
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! Tests of `config::robot`: the IK keys of this file are checked at load, with key and file.
+
+use super::*;
+
+/// Loads the shipped robot.toml with `from` replaced by `to` (once).
+fn load_with(from: &str, to: &str) -> Result<RobotConfig, ConfigError> {
+    assert!(
+        DEFAULT_ROBOT_TOML.contains(from),
+        "`{from}` is not in robot.toml"
+    );
+    load_text(&DEFAULT_ROBOT_TOML.replacen(from, to, 1))
+}
+
+/// Loads `text` as robot.toml beside the shipped hardware.toml and URDF.
+fn load_text(text: &str) -> Result<RobotConfig, ConfigError> {
+    RobotConfig::from_parts(Path::new("robot.toml"), text, |name| match name.to_str() {
+        Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
+        Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
+        _ => Err(ConfigError::Read {
+            path: name.to_owned(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "not in this test"),
+        }),
+    })
+}
+
+fn error_of(from: &str, to: &str) -> String {
+    load_with(from, to).unwrap_err().to_string()
+}
+
+#[test]
+fn the_shipped_config_loads_with_the_look_ahead_on_and_elbow_following_off() {
+    let config = load_with("lookahead_steps = 40", "lookahead_steps = 40").unwrap();
+    assert_eq!(config.ik.lookahead_steps, 40);
+    assert_eq!(config.ik.lookahead_budget_us, 300.0);
+    assert!(!config.retarget.follow_operator_elbow);
+    assert!(config.ik.arms.iter().all(|arm| arm.elbow.is_some()));
+}
+
+#[test]
+fn bad_look_ahead_and_elbow_keys_name_the_key_and_file() {
+    assert_eq!(
+        error_of("lookahead_steps = 40", "lookahead_steps = 200"),
+        "robot.toml: key `ik.lookahead_steps`: at most 128 samples"
+    );
+    assert_eq!(
+        error_of(
+            "lookahead_budget_us = 300.0",
+            "lookahead_budget_us = 2000.0"
+        ),
+        "robot.toml: key `ik.lookahead_budget_us`: must not exceed ik.budget_us"
+    );
+    assert_eq!(
+        error_of(
+            "elbow = \"R_elbow_pitch_joint\"",
+            "elbow = \"R_wrist_nope\""
+        ),
+        "robot.toml: key `ik.arm[0].elbow`: `R_wrist_nope` is not a movable joint of \
+         R_clavicle_link -> R_hand_palm_link"
+    );
+    let without_elbow = DEFAULT_ROBOT_TOML
+        .replacen("elbow = \"R_elbow_pitch_joint\"\n", "", 1)
+        .replacen(
+            "follow_operator_elbow = false",
+            "follow_operator_elbow = true",
+            1,
+        );
+    let error = load_text(&without_elbow).unwrap_err();
+    assert_eq!(
+        error.to_string(),
+        "robot.toml: key `ik.arm[0].elbow`: retarget.follow_operator_elbow needs the arm's \
+         elbow joint"
+    );
+}
