@@ -284,6 +284,14 @@ pub async fn run(
         ));
     }
 
+    // The bridge listens before the robot hears of this station, so no datagram sent after the
+    // hello can reach a port that is not bound yet.
+    let (tx, mut samples) = mpsc::channel(SOURCE_CAPACITY);
+    let bridge = if config.sources.uses(SourceKind::Bridge) || config.bridge.haptics_to.is_some() {
+        Some(Bridge::start(&config.bridge, config.sources, tx.clone()).await?)
+    } else {
+        None
+    };
     let mut link = Link::connect(link_options(&config)).await?;
     tracing::info!(
         robot = config.robot.as_str(),
@@ -298,13 +306,7 @@ pub async fn run(
     })?;
 
     let start = Instant::now();
-    let (tx, mut samples) = mpsc::channel(SOURCE_CAPACITY);
     let mut tasks = spawn_scripted(config.script, &config.sources, start, &tx);
-    let bridge = if config.sources.uses(SourceKind::Bridge) || config.bridge.haptics_to.is_some() {
-        Some(Bridge::start(&config.bridge, config.sources, tx.clone()).await?)
-    } else {
-        None
-    };
     if let Some(replay) = replay {
         let sources = config.sources;
         let repeat = config.replay.as_ref().is_some_and(|replay| replay.repeat);

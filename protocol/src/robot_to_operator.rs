@@ -428,6 +428,11 @@ impl BaseCommand {
 }
 
 impl Status {
+    /// The watchdog entry of input `stream` (the last segment of its key, e.g. `"trackers"`).
+    pub fn watchdog(&self, stream: &str) -> Option<&StreamHealth> {
+        self.watchdogs.iter().find(|health| health.stream == stream)
+    }
+
     pub(crate) fn validate(&self) -> Result<(), ValidationError> {
         self.header.validate()?;
         check_identifier("robot_id", &self.robot_id)?;

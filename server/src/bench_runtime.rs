@@ -102,18 +102,10 @@ async fn watch_ik(
 ) -> anyhow::Result<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
     use asha_protocol::key::{KeySpace, Stream};
     use asha_protocol::robot_to_operator::IkStatus;
-    let mut config = zenoh::Config::default();
-    for (key, value) in [
-        ("mode", "\"peer\"".to_owned()),
-        ("connect/endpoints", format!("[\"{endpoint}\"]")),
-        ("listen/endpoints", "[]".to_owned()),
-        ("scouting/multicast/enabled", "false".to_owned()),
-        ("scouting/gossip/enabled", "false".to_owned()),
-    ] {
-        config
-            .insert_json5(key, &value)
-            .map_err(|error| anyhow::anyhow!("{key}: {error}"))?;
-    }
+    let config = crate::transport::zenoh_config(&crate::config::ZenohSettings {
+        connect: vec![endpoint.to_owned()],
+        ..crate::config::ZenohSettings::default()
+    })?;
     let session = zenoh::open(config)
         .await
         .map_err(|error| anyhow::anyhow!("opening the IK watcher session: {error}"))?;
@@ -236,7 +228,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             (stage.stage.clone(), serde_json::json!({ "p50_us": stage.p50_us, "p99_us": stage.p99_us, "max_us": stage.max_us }))
         })
         .collect();
-    let trackers = status.watchdogs.iter().find(|w| w.stream == "trackers");
+    let trackers = status.watchdog("trackers");
     let ik_reports: Vec<serde_json::Value> = ["left", "right"]
         .iter()
         .enumerate()

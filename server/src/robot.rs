@@ -357,14 +357,18 @@ impl RobotHardware {
                 .position(|board| board.name == name)
         };
         let mut girdle_outputs: Vec<Vec<Channel>> = vec![Vec::new(); boards.len()];
+        // The next output slot of `maestro` (by name) for `joint`'s `channel`.
+        let mut output_slot = |joint: &str, maestro: &str, channel: Channel| {
+            let board = board_idx(maestro).ok_or_else(|| RobotError::Mapping {
+                joint: joint.to_owned(),
+                message: format!("unknown maestro {maestro}"),
+            })?;
+            girdle_outputs[board].push(channel);
+            Ok::<_, RobotError>((board, girdle_outputs[board].len() - 1))
+        };
         for girdle in &hardware.girdles {
             let idx = joint_idx(&girdle.joint)?;
-            let board = board_idx(&girdle.maestro).ok_or_else(|| RobotError::Mapping {
-                joint: girdle.joint.clone(),
-                message: format!("unknown maestro {}", girdle.maestro),
-            })?;
-            let slot = girdle_outputs[board].len();
-            girdle_outputs[board].push(girdle.channel);
+            let (board, slot) = output_slot(&girdle.joint, &girdle.maestro, girdle.channel)?;
             actuators[idx] = Some(Actuator::Girdle {
                 board,
                 slot,
@@ -373,12 +377,7 @@ impl RobotHardware {
         }
         for pwm in &hardware.pwms {
             let idx = joint_idx(&pwm.joint)?;
-            let board = board_idx(&pwm.maestro).ok_or_else(|| RobotError::Mapping {
-                joint: pwm.joint.clone(),
-                message: format!("unknown maestro {}", pwm.maestro),
-            })?;
-            let slot = girdle_outputs[board].len();
-            girdle_outputs[board].push(pwm.channel);
+            let (board, slot) = output_slot(&pwm.joint, &pwm.maestro, pwm.channel)?;
             actuators[idx] = Some(Actuator::Pwm {
                 board,
                 slot,

@@ -404,18 +404,14 @@ impl Publisher {
                 ),
             );
         }
-        if frame.rejected_commands > self.last_rejected_commands {
-            let count = frame.rejected_commands - self.last_rejected_commands;
-            self.last_rejected_commands = frame.rejected_commands;
+        if let Some(count) = increase(&mut self.last_rejected_commands, frame.rejected_commands) {
             self.event(
                 EventLevel::Warn,
                 "control",
                 format!("{count} command(s) could not be applied"),
             );
         }
-        if frame.telemetry_dropped > self.last_telemetry_dropped {
-            let count = frame.telemetry_dropped - self.last_telemetry_dropped;
-            self.last_telemetry_dropped = frame.telemetry_dropped;
+        if let Some(count) = increase(&mut self.last_telemetry_dropped, frame.telemetry_dropped) {
             self.event(
                 EventLevel::Warn,
                 "telemetry",
@@ -551,4 +547,11 @@ pub fn run(
         publisher.handle(&frame);
         let _ = recycle.try_send(frame);
     }
+}
+
+/// How much a running counter grew since `last` (which it then records); None if it did not.
+fn increase(last: &mut u64, current: u64) -> Option<u64> {
+    let grown = current.checked_sub(*last).filter(|count| *count > 0)?;
+    *last = current;
+    Some(grown)
 }

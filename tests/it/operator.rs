@@ -8,8 +8,24 @@ use asha_tests::{Client, Proc, Subscription};
 
 const WAIT: Duration = Duration::from_secs(20);
 
-fn config_path() -> String {
-    format!("{}/../config/operator.toml", env!("CARGO_MANIFEST_DIR"))
+/// Spawns `asha-operator run` with the default config, connected to `endpoint` as `client_id`,
+/// without the TUI, plus `args` (sources, duration).
+fn spawn_station(endpoint: &str, client_id: &str, args: &[&str]) -> Proc {
+    let config = format!("{}/../config/operator.toml", env!("CARGO_MANIFEST_DIR"));
+    let mut all = vec![
+        "run",
+        "--config",
+        &config,
+        "--connect",
+        endpoint,
+        "--robot",
+        asha_tests::DEMO_ROBOT,
+        "--client-id",
+        client_id,
+        "--no-tui",
+    ];
+    all.extend_from_slice(args);
+    Proc::spawn("asha-operator", &all)
 }
 
 fn free_udp() -> String {
@@ -30,24 +46,14 @@ async fn robot_with_observer(observer_id: &str) -> (Proc, String, Client, Subscr
 async fn scripted_station_drives_the_robot() {
     let _serial = asha_tests::serial().await;
     let (_robot, endpoint, _observer, statuses) = robot_with_observer("e2e-observer").await;
-    let config = config_path();
-    let mut station = Proc::spawn(
-        "asha-operator",
+    let mut station = spawn_station(
+        &endpoint,
+        "e2e-station",
         &[
-            "run",
-            "--config",
-            &config,
-            "--connect",
-            &endpoint,
-            "--robot",
-            "asha-1",
-            "--client-id",
-            "e2e-station",
             "--source-all",
             "scripted",
             "--script",
             "reach",
-            "--no-tui",
             "--duration-s",
             "8",
         ],
@@ -56,11 +62,7 @@ async fn scripted_station_drives_the_robot() {
         status.mode == RobotMode::Teleop && status.pilot.as_deref() == Some("e2e-station")
     });
     let teleop = teleop.expect("the scripted station takes control and the robot follows");
-    let trackers = teleop
-        .watchdogs
-        .iter()
-        .find(|w| w.stream == "trackers")
-        .unwrap();
+    let trackers = teleop.watchdog("trackers").unwrap();
     assert!(
         trackers.accepted > 0 && trackers.rate_hz > 50.0,
         "{trackers:?}"
@@ -86,26 +88,16 @@ async fn bridge_input_reaches_the_robot_and_bad_input_does_not() {
         .set_read_timeout(Some(Duration::from_secs(5)))
         .unwrap();
     let haptics_to = haptics.local_addr().unwrap().to_string();
-    let config = config_path();
-    let _station = Proc::spawn(
-        "asha-operator",
+    let _station = spawn_station(
+        &endpoint,
+        "e2e-bridge",
         &[
-            "run",
-            "--config",
-            &config,
-            "--connect",
-            &endpoint,
-            "--robot",
-            "asha-1",
-            "--client-id",
-            "e2e-bridge",
             "--source-all",
             "bridge",
             "--bridge-listen",
             &bridge,
             "--haptics-to",
             &haptics_to,
-            "--no-tui",
             "--duration-s",
             "30",
         ],
@@ -128,11 +120,7 @@ async fn bridge_input_reaches_the_robot_and_bad_input_does_not() {
     let status = statuses
         .wait_for(WAIT, |status| status.pilot.as_deref() == Some("e2e-bridge"))
         .expect("bridge station takes control");
-    let pedals = status
-        .watchdogs
-        .iter()
-        .find(|w| w.stream == "pedals")
-        .unwrap();
+    let pedals = status.watchdog("pedals").unwrap();
     assert_eq!(
         pedals.accepted, 0,
         "bad bridge input was forwarded: {pedals:?}"
@@ -143,21 +131,10 @@ async fn bridge_input_reaches_the_robot_and_bad_input_does_not() {
     }
     let status = statuses
         .wait_for(WAIT, |status| {
-            status
-                .watchdogs
-                .iter()
-                .any(|w| w.stream == "pedals" && w.accepted > 10)
+            status.watchdog("pedals").is_some_and(|w| w.accepted > 10)
         })
         .expect("good bridge pedals reach the robot");
-    assert_eq!(
-        status
-            .watchdogs
-            .iter()
-            .find(|w| w.stream == "pedals")
-            .unwrap()
-            .rejected,
-        0
-    );
+    assert_eq!(status.watchdog("pedals").unwrap().rejected, 0);
     let mut buffer = [0u8; 2048];
     let (len, _) = haptics
         .recv_from(&mut buffer)

@@ -37,14 +37,8 @@ async fn pilot(endpoint: &str, client_id: &str) -> Client {
 
 fn right_arm() -> ArmController {
     let config = RobotConfig::builtin_demo().unwrap();
-    let arm = config
-        .ik
-        .arms
-        .iter()
-        .find(|arm| arm.side == Side::Right)
-        .unwrap()
-        .clone();
-    ArmController::new(&config.urdf, &arm, &config.ik, &config.retarget).unwrap()
+    let arm = config.ik.arm(Side::Right).unwrap();
+    ArmController::new(&config.urdf, arm, &config.ik, &config.retarget).unwrap()
 }
 
 fn pose(position: Vector3<f64>, rotation: UnitQuaternion<f64>) -> TrackerPose {
@@ -212,16 +206,11 @@ async fn invalid_input_is_rejected_counted_and_moves_nothing() {
     let status = statuses
         .wait_for(WAIT, |status| {
             status
-                .watchdogs
-                .iter()
-                .any(|w| w.stream == "trackers" && w.rejected >= 100)
+                .watchdog("trackers")
+                .is_some_and(|w| w.rejected >= 100)
         })
         .expect("rejections counted in status");
-    let trackers_health = status
-        .watchdogs
-        .iter()
-        .find(|w| w.stream == "trackers")
-        .unwrap();
+    let trackers_health = status.watchdog("trackers").unwrap();
     assert_eq!(trackers_health.accepted, 0);
     let after = joints.latest(WAIT).unwrap();
     for (a, b) in before.joints.iter().zip(&after.joints) {

@@ -276,7 +276,7 @@ async fn recorded_bridge_input_replays_to_the_robot() {
         ..Overrides::default()
     };
     // Long enough that the 50 datagrams below arrive before the station stops, even when the
-    // hello takes seconds on a loaded machine (with 3 s, one datagram was once sent too late).
+    // hello takes seconds on a loaded machine.
     let station = start_station(&text, overrides, Duration::from_secs(8));
     assert!(
         robot

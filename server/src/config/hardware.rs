@@ -729,21 +729,24 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
     }
 
     let mut used_channels: HashSet<(String, u8)> = HashSet::new();
-    let mut claim_channel = |key: &str, maestro: &str, channel: u8| -> Result<(), ConfigError> {
-        if !maestros.iter().any(|board| board.name == maestro) {
-            return Err(check.error(
-                format!("{key}.maestro"),
-                format!("unknown maestro {maestro:?}"),
-            ));
-        }
-        if !used_channels.insert((maestro.to_owned(), channel)) {
-            return Err(check.error(
-                format!("{key}.channel"),
-                format!("channel {channel} of {maestro} is used twice"),
-            ));
-        }
-        Ok(())
-    };
+    // A Maestro output or input: a known board, a valid channel number, used once.
+    let mut claim_channel =
+        |key: &str, maestro: &str, channel: u8| -> Result<Channel, ConfigError> {
+            if !maestros.iter().any(|board| board.name == maestro) {
+                return Err(check.error(
+                    format!("{key}.maestro"),
+                    format!("unknown maestro {maestro:?}"),
+                ));
+            }
+            if !used_channels.insert((maestro.to_owned(), channel)) {
+                return Err(check.error(
+                    format!("{key}.channel"),
+                    format!("channel {channel} of {maestro} is used twice"),
+                ));
+            }
+            Channel::new(channel)
+                .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))
+        };
 
     let mut girdles = Vec::new();
     for girdle in &raw.girdle {
@@ -751,9 +754,7 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
         if !joint_names.insert(girdle.joint.clone()) {
             return Err(check.error(&key, "joint configured twice"));
         }
-        claim_channel(&key, &girdle.maestro, girdle.channel)?;
-        let channel = Channel::new(girdle.channel)
-            .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
+        let channel = claim_channel(&key, &girdle.maestro, girdle.channel)?;
         let transmission = GirdleTransmission {
             lever_mm: check.positive(&format!("{key}.lever_mm"), girdle.lever_mm)?,
             neutral_stroke_mm: girdle.neutral_stroke_mm,
@@ -795,9 +796,7 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
         if !joint_names.insert(pwm.joint.clone()) {
             return Err(check.error(&key, "joint configured twice"));
         }
-        claim_channel(&key, &pwm.maestro, pwm.channel)?;
-        let channel = Channel::new(pwm.channel)
-            .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
+        let channel = claim_channel(&key, &pwm.maestro, pwm.channel)?;
         let mut pulses = [QuarterMicros::from_micros(1500.0); 2];
         for (slot, pulse_us) in pulses.iter_mut().zip(pwm.pulse_us) {
             if !(pulse_us.is_finite() && (500.0..=2500.0).contains(&pulse_us)) {

@@ -201,6 +201,13 @@ pub struct IkSettings {
     pub arms: Vec<ArmSettings>,
 }
 
+impl IkSettings {
+    /// The settings of the `side` arm, if configured.
+    pub fn arm(&self, side: Side) -> Option<&ArmSettings> {
+        self.arms.iter().find(|arm| arm.side == side)
+    }
+}
+
 /// `[retarget]`: operator-to-robot mapping used until the operator sends a calibration.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -312,7 +312,7 @@ impl ArmController {
         stopwatch: &dyn Stopwatch,
     ) -> Result<ArmStep, ArmError> {
         let retargeted = self.retargeter.retarget(wrist_in_chest)?;
-        let target_in_base = self.torso_to_base.inverse() * retargeted.target;
+        let target_in_base = self.torso_to_base.inv_mul(&retargeted.target);
         if let Some(elbow) = &self.elbow {
             let goal = self
                 .robot_elbow_goal(wrist_in_chest)

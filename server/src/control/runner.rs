@@ -464,16 +464,13 @@ impl Controller {
         match hub.trackers.latest() {
             Some(latest) => {
                 self.inputs.sample_us[Stream::Trackers.index()] = Some(latest.rx_us);
+                // IK runs once per tracker sample (seeded with the measured joints); between
+                // samples the law keeps ramping towards the last solution.
                 if Some(latest.value.header.seq) != self.last_tracker_seq {
                     self.last_tracker_seq = Some(latest.value.header.seq);
                     input_stamp_us = Some(latest.value.header.stamp_us);
                     input_rx_us = Some(latest.rx_us);
-                }
-                // IK runs once per tracker sample (seeded with the measured joints); between
-                // samples the law keeps ramping towards the last solution.
-                if input_rx_us.is_some() {
-                    let frame = latest.value.clone();
-                    self.tracker_inputs(&frame, &stopwatch);
+                    self.tracker_inputs(&latest.value, &stopwatch);
                 }
             }
             None => {

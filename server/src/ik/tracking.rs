@@ -412,18 +412,32 @@ impl TrackingSolver {
         out: &mut [f64],
         stopwatch: &dyn Stopwatch,
     ) -> Result<SolveReport, IkError> {
+        self.solve_with(target, current, out, &self.default_posture(), stopwatch)
+            .map(|(_, report)| report)
+    }
+
+    /// [`TrackingSolver::solve`] with a given posture objective; also returns the solution as
+    /// a padded vector.
+    pub(crate) fn solve_with(
+        &self,
+        target: &Isometry3<f64>,
+        current: &[f64],
+        out: &mut [f64],
+        posture: &Posture,
+        stopwatch: &dyn Stopwatch,
+    ) -> Result<(JointVector, SolveReport), IkError> {
         check_target(target)?;
         let (seed_q, seed_clamped) = prepare_seed(&self.chain, current, out.len())?;
         let (result, mut report) = self.step(
             target,
             &seed_q,
-            &self.default_posture(),
+            posture,
             &StepLimits::of(&self.config),
             stopwatch,
         );
         report.seed_clamped = seed_clamped;
         out.copy_from_slice(&result.as_slice()[..self.chain.dof()]);
-        Ok(report)
+        Ok((result, report))
     }
 
     /// Sets or clears the point goal of the self-motion (for example the robot's elbow towards

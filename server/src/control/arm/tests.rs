@@ -13,14 +13,8 @@ fn right_arm() -> ArmController {
 fn arm_with(follow_operator_elbow: bool) -> ArmController {
     let mut config = RobotConfig::builtin_demo().unwrap();
     config.retarget.follow_operator_elbow = follow_operator_elbow;
-    let arm = config
-        .ik
-        .arms
-        .iter()
-        .find(|arm| arm.side == Side::Right)
-        .unwrap()
-        .clone();
-    ArmController::new(&config.urdf, &arm, &config.ik, &config.retarget).unwrap()
+    let arm = config.ik.arm(Side::Right).unwrap();
+    ArmController::new(&config.urdf, arm, &config.ik, &config.retarget).unwrap()
 }
 
 /// The operator wrist whose retargeted target is the robot hand at `q`.

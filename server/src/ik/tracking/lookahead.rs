@@ -20,7 +20,7 @@ use super::{NullSpace, Posture, StepLimits, TrackingSolver};
 use crate::ik::model::{Jacobian, JointVector};
 use crate::ik::solver::{
     Budget, Candidates, Descent, DescentEnd, IkError, NoClock, SolveReport, Stage, Stopwatch,
-    Target, check_target, ones, prepare_seed,
+    Target, check_target, ones,
 };
 
 /// Longest look-ahead horizon, in samples.
@@ -212,7 +212,6 @@ impl Lookahead {
         stopwatch: &dyn Stopwatch,
     ) -> Result<SolveReport, IkError> {
         check_target(target)?;
-        let (seed_q, seed_clamped) = prepare_seed(solver.chain(), current, out.len())?;
         let start_us = stopwatch.elapsed_us();
         self.remember(target, time_s);
         if solver.point_goal().is_some() {
@@ -233,14 +232,7 @@ impl Lookahead {
             }
             None => &solver.default_posture(),
         };
-        let (result, mut report) = solver.step(
-            target,
-            &seed_q,
-            posture,
-            &StepLimits::of(solver.config()),
-            stopwatch,
-        );
-        report.seed_clamped = seed_clamped;
+        let (result, report) = solver.solve_with(target, current, out, posture, stopwatch)?;
         if report.stage != Stage::Tight {
             // Lost exact tracking: the recovery inside the step is in charge.
             self.detour = None;
@@ -262,7 +254,6 @@ impl Lookahead {
                 self.plan(solver, target, &result, stopwatch, deadline_us, preview);
             }
         }
-        out.copy_from_slice(&result.as_slice()[..solver.chain().dof()]);
         Ok(report)
     }
 
@@ -364,6 +355,9 @@ impl Lookahead {
         deadline_us: f64,
         preview: Option<&[Isometry3<f64>]>,
     ) {
+        if solver.chain().dof() <= 6 {
+            return; // no self-motion to steer
+        }
         let horizon = self.config.horizon_steps;
         let horizon = match preview {
             Some(poses) => {
@@ -374,7 +368,7 @@ impl Lookahead {
             None if self.predict(horizon) => horizon,
             None => 0,
         };
-        if horizon == 0 || solver.chain().dof() <= 6 {
+        if horizon == 0 {
             return;
         }
         self.stats.checks += 1;
@@ -387,7 +381,7 @@ impl Lookahead {
         }
         self.stats.explorations += 1;
         let target = Target::new(target);
-        let mut best: Option<(usize, JointVector)> = None;
+        let mut best: Option<JointVector> = None;
         let mut best_survival = here;
         // Nearest first: alternate directions, one arc step further each round.
         let mut walkers = [(*current, None::<JointVector>, true); 2];
@@ -410,7 +404,7 @@ impl Lookahead {
                         };
                         if survived > best_survival {
                             best_survival = survived;
-                            best = Some((survived, next));
+                            best = Some(next);
                         }
                     }
                     None => walker.2 = false,
@@ -421,7 +415,7 @@ impl Lookahead {
             }
         }
         match best {
-            Some((_, goal)) => {
+            Some(goal) => {
                 self.stats.detours += 1;
                 self.detour = Some(goal);
             }
