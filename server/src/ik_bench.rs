@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Vector3};
 
 use crate::ik::{
     self, Chain, Lookahead, LookaheadConfig, Rng, SolveReport, Solver, SolverConfig, Stage,
@@ -83,6 +83,11 @@ pub struct IkBenchArgs {
     /// elbow is, so this measures tracking with a perfect elbow tracker.
     #[arg(long)]
     pub elbow_hint: bool,
+    /// Tracking: add a slowly varying error to the `--elbow-hint` goal, as an estimated (not
+    /// measured) operator elbow has: per axis, the sum of three sinusoids of random frequency
+    /// (0.1–1 Hz) and phase, scaled to this RMS (metres); seeded by `--seed`.
+    #[arg(long, default_value_t = 0.0, requires = "elbow_hint")]
+    pub elbow_noise_m: f64,
     /// Tracking: chain index (from 0) of the elbow joint for `--elbow-hint`.
     #[arg(long, default_value_t = 3)]
     pub elbow_joint: usize,
@@ -301,6 +306,10 @@ fn run_tracking(
     let mut out = vec![0.0; solver.chain().dof()];
     let mut results: Vec<BenchResult> = Vec::with_capacity(rows.len());
     let mut preview: Vec<Isometry3<f64>> = Vec::with_capacity(args.lookahead);
+    if !(args.elbow_noise_m.is_finite() && args.elbow_noise_m >= 0.0) {
+        bail!("--elbow-noise-m must be a non-negative length");
+    }
+    let elbow_noise = ElbowNoise::new(args.seed, args.elbow_noise_m);
     for (row_idx, row) in rows.iter().enumerate() {
         let seed = match results.last() {
             Some(previous) => previous.q.clone(),
@@ -313,7 +322,7 @@ fn run_tracking(
                 .with_context(|| format!("row {}", row_idx + 1))?;
             solver.set_point_goal(Some(ik::PointGoal {
                 joint: args.elbow_joint,
-                point,
+                point: point + elbow_noise.at(row_idx as f64 / args.rate_hz),
             }))?;
         }
         if args.posture_hint {
@@ -346,6 +355,46 @@ fn run_tracking(
         });
     }
     Ok(results)
+}
+
+/// The slowly varying error `--elbow-noise-m` adds to the elbow goal.
+struct ElbowNoise {
+    /// Per axis, three (frequency Hz, phase rad) pairs.
+    terms: [[(f64, f64); 3]; 3],
+    scale: f64,
+}
+
+impl ElbowNoise {
+    fn new(seed: u64, rms_m: f64) -> ElbowNoise {
+        let mut rng = Rng::new(seed ^ 0x656c_626f_77);
+        let mut terms = [[(0.0, 0.0); 3]; 3];
+        for axis in terms.iter_mut() {
+            for term in axis.iter_mut() {
+                *term = (
+                    rng.uniform(0.1, 1.0),
+                    rng.uniform(0.0, std::f64::consts::TAU),
+                );
+            }
+        }
+        // The sum of three unit sinusoids has an RMS of √(3/2).
+        ElbowNoise {
+            terms,
+            scale: rms_m / 1.5_f64.sqrt(),
+        }
+    }
+
+    /// The error at `time_s` (metres, per axis).
+    fn at(&self, time_s: f64) -> Vector3<f64> {
+        Vector3::from_fn(|axis, _| {
+            self.terms[axis]
+                .iter()
+                .map(|(frequency, phase)| {
+                    (std::f64::consts::TAU * frequency * time_s + phase).sin()
+                })
+                .sum::<f64>()
+                * self.scale
+        })
+    }
 }
 
 /// Parses a targets CSV for a chain of `dof` joints.

@@ -86,6 +86,7 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
         lookahead_every: 5,
         lookahead_candidates: 10,
         elbow_hint: false,
+        elbow_noise_m: 0.0,
         elbow_joint: 3,
         preview: false,
         rate_hz: 100.0,
@@ -122,6 +123,30 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
     expect!["cannot build chain nope -> R_hand_palm_link: unknown link `nope`"]
         .assert_eq(&format!("{:#}", run(&args, &mut summary).unwrap_err()));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn elbow_noise_is_smooth_with_the_requested_rms() {
+    let noise = ElbowNoise::new(7, 0.02);
+    let samples: Vec<Vector3<f64>> = (0..100_000)
+        .map(|idx| noise.at(idx as f64 * 0.01))
+        .collect();
+    for axis in 0..3 {
+        let mean_square = samples
+            .iter()
+            .map(|offset| offset[axis].powi(2))
+            .sum::<f64>()
+            / samples.len() as f64;
+        let rms = mean_square.sqrt();
+        assert!((rms - 0.02).abs() < 0.004, "axis {axis}: rms {rms}");
+    }
+    // At most 1 Hz: a 10 ms sample moves it by at most 2π · 1 Hz · 0.01 s · amplitude.
+    let largest_step = samples
+        .windows(2)
+        .map(|pair| (pair[1] - pair[0]).amax())
+        .fold(0.0, f64::max);
+    assert!(largest_step < std::f64::consts::TAU * 0.01 * 3.0 * 0.02 / 1.5_f64.sqrt());
+    assert_eq!(ElbowNoise::new(7, 0.0).at(1.23), Vector3::zeros());
 }
 
 /// How a segment test tracks.
