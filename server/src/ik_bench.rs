@@ -366,7 +366,7 @@ struct ElbowNoise {
 
 impl ElbowNoise {
     fn new(seed: u64, rms_m: f64) -> ElbowNoise {
-        let mut rng = Rng::new(seed ^ 0x656c_626f_77);
+        let mut rng = Rng::new(seed ^ 0x0065_6c62_6f77);
         let mut terms = [[(0.0, 0.0); 3]; 3];
         for axis in terms.iter_mut() {
             for term in axis.iter_mut() {
