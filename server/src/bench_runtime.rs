@@ -81,8 +81,7 @@ fn rss_mb() -> (f64, f64) {
 }
 
 fn free_endpoint() -> anyhow::Result<String> {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("binding a loopback port")?;
-    Ok(format!("tcp/127.0.0.1:{}", listener.local_addr()?.port()))
+    crate::transport::free_loopback_endpoint().context("binding a loopback port")
 }
 
 /// Counts of the robot's IK reports: per arm, active steps and how many met the tight stage or

@@ -163,6 +163,7 @@ struct Publisher {
     scratch: Vec<f64>,
     last_mode: Option<Mode>,
     last_rejected_commands: u64,
+    last_rejected_calibrations: u64,
     last_telemetry_dropped: u64,
     active_faults: BTreeSet<(usize, &'static str)>,
     last_accepted: Vec<u64>,
@@ -411,6 +412,16 @@ impl Publisher {
                 format!("{count} command(s) could not be applied"),
             );
         }
+        if let Some(count) = increase(
+            &mut self.last_rejected_calibrations,
+            frame.rejected_calibrations,
+        ) {
+            self.event(
+                EventLevel::Warn,
+                "calibration",
+                format!("operator calibration refused by {count} arm(s); the previous one stays"),
+            );
+        }
         if let Some(count) = increase(&mut self.last_telemetry_dropped, frame.telemetry_dropped) {
             self.event(
                 EventLevel::Warn,
@@ -536,6 +547,7 @@ pub fn run(
         scratch: Vec::with_capacity(crate::latency::WINDOW),
         last_mode: None,
         last_rejected_commands: 0,
+        last_rejected_calibrations: 0,
         last_telemetry_dropped: 0,
         active_faults: BTreeSet::new(),
         last_accepted: vec![0; 5],

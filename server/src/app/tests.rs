@@ -8,8 +8,7 @@ use asha_protocol::robot_to_operator::Status;
 use super::*;
 
 fn free_endpoint() -> String {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    format!("tcp/127.0.0.1:{}", listener.local_addr().unwrap().port())
+    crate::transport::free_loopback_endpoint().unwrap()
 }
 
 fn status(server: &RobotServer) -> Option<Status> {

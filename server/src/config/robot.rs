@@ -471,6 +471,45 @@ fn side_of(joint: &str) -> Option<Side> {
     }
 }
 
+/// `retarget.robot_neutral_deg` is a posture of `chain`: one value per movable joint, each
+/// inside that joint's limits.
+fn check_neutral(
+    path: &Path,
+    chain: &crate::ik::Chain,
+    neutral_deg: &[f64],
+) -> Result<(), ConfigError> {
+    const KEY: &str = "retarget.robot_neutral_deg";
+    if neutral_deg.len() != chain.dof() {
+        return Err(invalid(
+            path,
+            KEY,
+            format!(
+                "has {} values, the arm chain has {} movable joints",
+                neutral_deg.len(),
+                chain.dof()
+            ),
+        ));
+    }
+    for ((deg, limits), name) in neutral_deg
+        .iter()
+        .zip(chain.limits())
+        .zip(chain.joint_names())
+    {
+        if !(deg.is_finite() && limits.contains(deg.to_radians())) {
+            return Err(invalid(
+                path,
+                KEY,
+                format!(
+                    "{deg}° is outside the limits of {name} ({:.1}° to {:.1}°)",
+                    limits.lower.to_degrees(),
+                    limits.upper.to_degrees()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn positive(path: &Path, key: &str, value: f64) -> Result<f64, ConfigError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
@@ -615,6 +654,7 @@ impl RobotConfig {
                     ),
                 ));
             }
+            check_neutral(file, &chain, &raw.retarget.robot_neutral_deg)?;
             chains.push((side, chain));
             arms.push(ArmSettings {
                 side,

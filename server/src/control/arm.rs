@@ -29,6 +29,11 @@ pub enum ArmError {
     /// The configured elbow joint is not in the chain.
     #[error("elbow joint `{0}` is not a movable joint of the arm chain")]
     UnknownElbow(String),
+    /// The neutral posture does not fit the chain (value count or joint limits).
+    #[error(
+        "robot_neutral_deg is not a posture of the arm chain (one value per joint, within its limits)"
+    )]
+    NeutralPosture,
 }
 
 /// The result of one arm step.
@@ -100,14 +105,18 @@ impl ArmController {
             .vector;
         let stretched = torso_to_base * chain.fk(&vec![0.0; chain.dof()])?;
         let robot_arm_length_m = (stretched.translation.vector - robot_shoulder).norm();
-        let mut neutral_q: Vec<f64> = retarget
+        let neutral_q: Vec<f64> = retarget
             .robot_neutral_deg
             .iter()
             .map(|deg| deg.to_radians())
             .collect();
-        neutral_q.resize(chain.dof(), 0.0);
-        for (value, limits) in neutral_q.iter_mut().zip(chain.limits()) {
-            *value = limits.clamp(*value);
+        let neutral_fits = neutral_q.len() == chain.dof()
+            && neutral_q
+                .iter()
+                .zip(chain.limits())
+                .all(|(value, limits)| limits.contains(*value));
+        if !neutral_fits {
+            return Err(ArmError::NeutralPosture);
         }
         let robot_hand_neutral = torso_to_base * chain.fk(&neutral_q)?;
         let mut config = TrackingConfig {

@@ -12,7 +12,9 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
-use asha_protocol::operator_to_robot::{Command, FaceChannel, RequestedMode, TrackerFrame};
+use asha_protocol::operator_to_robot::{
+    Calibration, Command, FaceChannel, RequestedMode, TrackerFrame,
+};
 use nalgebra::Isometry3;
 
 use super::arm::{ArmController, ArmStep, isometry};
@@ -69,6 +71,8 @@ pub struct TelemetryFrame {
     pub odometry: Odometry,
     /// Commands that were not applied (reason per command).
     pub rejected_commands: u64,
+    /// Arm calibrations refused (unusable operator calibration), on arrival or on `calibrate`.
+    pub rejected_calibrations: u64,
     /// Telemetry frames dropped because the publisher was behind.
     pub telemetry_dropped: u64,
     /// Whether the latency windows below are filled in (every [`LATENCY_EVERY`] steps).
@@ -183,6 +187,7 @@ pub struct Controller {
     period_jitter: LatencyWindow,
     input_to_goal: LatencyWindow,
     rejected_commands: u64,
+    rejected_calibrations: u64,
     step: u64,
     last_step_us: Option<u64>,
 }
@@ -244,6 +249,7 @@ impl Controller {
             period_jitter: LatencyWindow::new(),
             input_to_goal: LatencyWindow::new(),
             rejected_commands: 0,
+            rejected_calibrations: 0,
             step: 0,
             last_step_us: None,
             parts,
@@ -340,23 +346,33 @@ impl Controller {
                 Command::SetMode {
                     mode: RequestedMode::Teleop,
                 } => commands.resume = true,
-                Command::Calibrate => self.apply_calibration(),
+                Command::Calibrate => {
+                    let applied = self
+                        .parts
+                        .hub
+                        .calibration
+                        .latest()
+                        .is_some_and(|latest| self.apply_calibration(&latest.value));
+                    if !applied {
+                        self.rejected_commands += 1;
+                    }
+                }
                 _ => self.rejected_commands += 1,
             }
         }
     }
 
-    fn apply_calibration(&mut self) {
-        let Some(calibration) = self.parts.hub.calibration.latest() else {
-            self.rejected_commands += 1;
-            return;
-        };
+    /// Gives `calibration` to every arm; false if an arm refused it (counted).
+    fn apply_calibration(&mut self, calibration: &Calibration) -> bool {
+        let mut applied = true;
         for arm in &mut self.arms {
-            if arm.controller.calibrate(&calibration.value).is_err() {
-                self.rejected_commands += 1;
+            if arm.controller.calibrate(calibration).is_err() {
+                self.rejected_calibrations += 1;
+                applied = false;
             }
         }
-        self.last_calibration_seq = Some(calibration.value.header.seq);
+        self.last_calibration_seq = Some(calibration.header.seq);
+        applied
     }
 
     fn tracker_inputs(&mut self, frame: &TrackerFrame, stopwatch: &WallStopwatch) {
@@ -456,7 +472,7 @@ impl Controller {
         if let Some(calibration) = hub.calibration.latest()
             && Some(calibration.value.header.seq) != self.last_calibration_seq
         {
-            self.apply_calibration();
+            self.apply_calibration(&calibration.value);
         }
 
         let mut input_stamp_us = None;
@@ -586,6 +602,7 @@ impl Controller {
                 arms: [ArmTelemetry::default(); 2],
                 odometry: Odometry::default(),
                 rejected_commands: 0,
+                rejected_calibrations: 0,
                 telemetry_dropped: 0,
                 with_latency: false,
                 ik_latency: LatencyWindow::new(),
@@ -605,6 +622,7 @@ impl Controller {
         frame.arms = self.arm_telemetry;
         frame.odometry = self.odometry;
         frame.rejected_commands = self.rejected_commands;
+        frame.rejected_calibrations = self.rejected_calibrations;
         frame.telemetry_dropped = self
             .parts
             .counters

@@ -165,6 +165,13 @@ pub struct RobotPublishers {
     pub command_reply: StreamPublisher,
 }
 
+/// A Zenoh TCP endpoint on a free loopback port (for benchmarks and tests that start a server;
+/// the port is released before use, so another process could take it first).
+pub fn free_loopback_endpoint() -> std::io::Result<String> {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0")?;
+    Ok(format!("tcp/127.0.0.1:{}", listener.local_addr()?.port()))
+}
+
 fn attachment_client(sample_attachment: Option<&zenoh::bytes::ZBytes>) -> Option<String> {
     let bytes = sample_attachment?.to_bytes();
     let text = std::str::from_utf8(&bytes).ok()?;
@@ -200,7 +207,11 @@ pub fn handle_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Co
         }
         // Anyone may stop the robot.
         Command::EStop => {}
-        Command::Calibrate if hub.calibration.latest().is_none() => {
+        // The pilot check comes first: a non-pilot hears `not_pilot` whatever else is wrong.
+        Command::Calibrate
+            if hub.calibration.latest().is_none()
+                && hub.pilot().as_deref() == Some(client.as_str()) =>
+        {
             return rejected("invalid", "no calibration has been received yet".to_owned());
         }
         _ => {

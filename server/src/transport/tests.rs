@@ -15,8 +15,7 @@ use crate::clock::SystemClock;
 use crate::config::{ZenohMode, ZenohSettings};
 
 fn free_endpoint() -> String {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    format!("tcp/127.0.0.1:{}", listener.local_addr().unwrap().port())
+    crate::transport::free_loopback_endpoint().unwrap()
 }
 
 struct Rig {
@@ -175,5 +174,30 @@ async fn estop_is_accepted_from_anyone_and_queued() {
     let reply = command(&rig, "bystander", Command::StartRecording { name: None }).await;
     assert!(
         matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "unsupported")
+    );
+}
+
+#[test]
+fn calibrate_without_control_is_not_pilot_even_before_any_calibration() {
+    let hub = InputHub::new();
+    hub.operator_liveliness("station-1", true);
+    hub.take_control("station-1").unwrap();
+    let request = |client: &str| CommandRequest {
+        header: Header::new(1, 1_765_000_000_000_000),
+        client_id: client.to_owned(),
+        request_id: 7,
+        command: Command::Calibrate,
+    };
+    let code = |outcome: CommandOutcome| match outcome {
+        CommandOutcome::Rejected { code, .. } => code,
+        other => panic!("expected a rejection, got {other:?}"),
+    };
+    assert_eq!(
+        code(handle_command(&hub, request("station-2"), 1)),
+        "not_pilot"
+    );
+    assert_eq!(
+        code(handle_command(&hub, request("station-1"), 1)),
+        "invalid"
     );
 }

@@ -71,3 +71,24 @@ fn bad_look_ahead_and_elbow_keys_name_the_key_and_file() {
          elbow joint"
     );
 }
+
+#[test]
+fn a_neutral_posture_outside_the_limits_is_refused_at_load() {
+    assert_eq!(
+        error_of(
+            "robot_neutral_deg = [0.0, 0.0, 0.0, 90.0, 0.0, 0.0, 0.0]",
+            "robot_neutral_deg = [0.0, 0.0, 0.0, 150.0, 0.0, 0.0, 0.0]"
+        ),
+        "robot.toml: key `retarget.robot_neutral_deg`: 150° is outside the limits of \
+         R_elbow_pitch_joint (0.0° to 127.0°)"
+    );
+    let short = error_of(
+        "robot_neutral_deg = [0.0, 0.0, 0.0, 90.0, 0.0, 0.0, 0.0]",
+        "robot_neutral_deg = [0.0, 0.0, 0.0, 90.0, 0.0, 0.0]",
+    );
+    assert!(
+        short.contains("line 69")
+            && short.contains("invalid length 6, expected an array of length 7"),
+        "{short}"
+    );
+}
