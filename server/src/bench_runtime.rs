@@ -29,6 +29,8 @@ pub struct RuntimeBenchOptions {
     pub lookahead_steps: Option<usize>,
     /// True overrides `[retarget] follow_operator_elbow`.
     pub elbow_follow: bool,
+    /// Overrides `[ik] best_effort_orientation_m_per_rad`.
+    pub best_effort_orientation_m_per_rad: Option<f64>,
 }
 
 fn clock_ticks_per_s() -> f64 {
@@ -86,11 +88,13 @@ fn free_endpoint() -> anyhow::Result<String> {
 
 /// Counts of the robot's IK reports: per arm, active steps and how many met the tight stage or
 /// were jump-limited.
-#[derive(Debug, Default, Clone, Copy)]
+#[derive(Debug, Default, Clone)]
 struct IkCounts {
     active: [u64; 2],
     tight: [u64; 2],
     limited: [u64; 2],
+    /// Position and orientation errors of the active reports that missed the tight stage.
+    misses: [Vec<(f64, f64)>; 2],
 }
 
 /// Subscribes, over its own Zenoh session, to the robot's `robot/ik` stream and counts stages.
@@ -124,6 +128,10 @@ async fn watch_ik(
                     counts.tight[arm_idx] +=
                         u64::from(arm.stage == crate::ik::Stage::Tight.as_u8());
                     counts.limited[arm_idx] += u64::from(arm.limited);
+                    if arm.stage != crate::ik::Stage::Tight.as_u8() {
+                        counts.misses[arm_idx]
+                            .push((arm.position_error_m, arm.orientation_error_rad));
+                    }
                 }
             }
         })
@@ -142,6 +150,9 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         config.ik.lookahead_steps = steps;
     }
     config.retarget.follow_operator_elbow |= options.elbow_follow;
+    if let Some(weight) = options.best_effort_orientation_m_per_rad {
+        config.ik.best_effort_orientation_m_per_rad = weight;
+    }
     let server = RobotServer::start(config).await?;
     let operator = match options.operator {
         Some(path) => path,
@@ -197,7 +208,10 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     let cpu_end = thread_cpu();
     let (rss, peak) = rss_mb();
     let status_bytes = server.replies_status();
-    let ik = ik_counts.lock().map(|counts| *counts).unwrap_or_default();
+    let ik = ik_counts
+        .lock()
+        .map(|counts| counts.clone())
+        .unwrap_or_default();
     drop(watcher);
     let _ = child.kill();
     let _ = child.wait();
@@ -233,11 +247,29 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         .enumerate()
         .map(|(arm_idx, arm)| {
             let active = ik.active[arm_idx].max(1) as f64;
+            let mut position_mm: Vec<f64> = ik.misses[arm_idx]
+                .iter()
+                .map(|(position, _)| position * 1e3)
+                .collect();
+            let mut orientation_deg: Vec<f64> = ik.misses[arm_idx]
+                .iter()
+                .map(|(_, orientation)| orientation.to_degrees())
+                .collect();
+            position_mm.sort_by(f64::total_cmp);
+            orientation_deg.sort_by(f64::total_cmp);
             serde_json::json!({
                 "arm": arm,
                 "active_reports": ik.active[arm_idx],
                 "tight_share": ik.tight[arm_idx] as f64 / active,
                 "jump_limited_share": ik.limited[arm_idx] as f64 / active,
+                "missed_position_error_mm": {
+                    "p50": crate::ik_bench::percentile(&position_mm, 0.5),
+                    "p99": crate::ik_bench::percentile(&position_mm, 0.99),
+                },
+                "missed_orientation_error_deg": {
+                    "p50": crate::ik_bench::percentile(&orientation_deg, 0.5),
+                    "p99": crate::ik_bench::percentile(&orientation_deg, 0.99),
+                },
             })
         })
         .collect();

@@ -45,6 +45,9 @@ enum Command {
         /// Override `[retarget] follow_operator_elbow` with true.
         #[arg(long)]
         elbow_follow: bool,
+        /// Override `[ik] best_effort_orientation_m_per_rad` (1 = the plain pose error).
+        #[arg(long, value_name = "M_PER_RAD")]
+        best_effort_orientation: Option<f64>,
     },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
@@ -156,6 +159,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             operator,
             lookahead_steps,
             elbow_follow,
+            best_effort_orientation,
         } => {
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 anyhow::bail!("--duration-s must be a positive number of seconds");
@@ -165,6 +169,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 operator,
                 lookahead_steps,
                 elbow_follow,
+                best_effort_orientation_m_per_rad: best_effort_orientation,
             };
             let report = runtime()?.block_on(asha_server::bench_runtime::run(options))?;
             writeln!(

@@ -123,6 +123,8 @@ struct RawIk {
     lookahead_steps: usize,
     #[serde(default = "default_lookahead_budget_us")]
     lookahead_budget_us: f64,
+    #[serde(default = "default_best_effort_orientation")]
+    best_effort_orientation_m_per_rad: f64,
     arm: Vec<RawArm>,
 }
 
@@ -143,6 +145,9 @@ fn default_recovery_attempts() -> u32 {
 }
 fn default_lookahead_budget_us() -> f64 {
     300.0
+}
+fn default_best_effort_orientation() -> f64 {
+    crate::ik::TrackingConfig::default().best_effort_orientation_m_per_rad
 }
 fn default_lookahead_steps() -> usize {
     crate::ik::LookaheadConfig::default().horizon_steps
@@ -197,6 +202,10 @@ pub struct IkSettings {
     /// Deadline of the look-ahead per arm and sample, counted from the start of the solve (µs,
     /// at most `budget_us`); it stops within one simulated step of it.
     pub lookahead_budget_us: f64,
+    /// When a hand pose has no exact solution (an orientation beyond the wrist's range), the
+    /// best effort weighs orientation error by this many metres per radian against position
+    /// error: small keeps the hand where the operator's hand is (see `ik::TrackingConfig`).
+    pub best_effort_orientation_m_per_rad: f64,
     /// Both arms.
     pub arms: Vec<ArmSettings>,
 }
@@ -588,6 +597,14 @@ impl RobotConfig {
                 "must not exceed ik.budget_us",
             ));
         }
+        let weight = raw.ik.best_effort_orientation_m_per_rad;
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(invalid(
+                file,
+                "ik.best_effort_orientation_m_per_rad",
+                format!("must be a non-negative number, got {weight}"),
+            ));
+        }
         if raw.ik.lookahead_steps > crate::ik::MAX_HORIZON {
             return Err(invalid(
                 file,
@@ -948,6 +965,7 @@ impl RobotConfig {
                 recovery_attempts: raw.ik.recovery_attempts,
                 lookahead_steps: raw.ik.lookahead_steps,
                 lookahead_budget_us: raw.ik.lookahead_budget_us,
+                best_effort_orientation_m_per_rad: raw.ik.best_effort_orientation_m_per_rad,
                 arms,
             },
             retarget: raw.retarget,

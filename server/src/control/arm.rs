@@ -123,6 +123,7 @@ impl ArmController {
             max_jump: ik.max_jump_rad,
             local_restarts: ik.local_restarts,
             recovery_attempts: ik.recovery_attempts,
+            best_effort_orientation_m_per_rad: ik.best_effort_orientation_m_per_rad,
             ..TrackingConfig::default()
         };
         config.solver.budget_us = ik.budget_us;

@@ -25,7 +25,7 @@ use super::law::{
 use crate::base::{BaseDriver, BaseVelocity, Odometry};
 use crate::clock::Clock;
 use crate::config::robot::RobotConfig;
-use crate::ik::{Stage, Stopwatch};
+use crate::ik::Stopwatch;
 use crate::latency::LatencyWindow;
 use crate::robot::{JointReading, PadReading, RobotHardware};
 use crate::transport::inputs::{InputHub, QueuedCommand};
@@ -413,9 +413,13 @@ impl Controller {
             self.ik_latency.record(solve_time_us);
             match result {
                 Ok(step) => {
-                    // A jump-limited step is the tracking solver's best bounded move towards
-                    // a far target: follow it (flagged), as the paper's loose-stage fallback.
-                    target.valid = step.report.stage != Stage::None || step.report.jump_limited;
+                    // Every solve's output is within the joint limits and the jump limit. Below
+                    // the tight stage it is the loose solution, the bounded move towards a far
+                    // target (`jump_limited`) or, for a hand pose without any exact solution
+                    // (a wrist orientation beyond the robot's), the position-first best effort:
+                    // follow it (flagged in robot/ik), as the paper's loose-stage fallback, so
+                    // the hand keeps following the operator's hand.
+                    target.valid = true;
                     for (index, value) in arm.solution.iter().enumerate() {
                         target.positions_rad[index] = *value;
                     }

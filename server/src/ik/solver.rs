@@ -441,7 +441,7 @@ pub(crate) struct Budget<'a> {
 }
 
 impl Budget<'_> {
-    fn exhausted(&mut self) -> bool {
+    pub(crate) fn exhausted(&mut self) -> bool {
         if self.iterations >= self.max_iterations {
             return true;
         }

@@ -51,6 +51,11 @@ pub struct TrackingConfig {
     /// this weight times their normalised limit margin (0 on a limit, 1 mid-range), so it
     /// prefers a solution with room to the limits to one that is marginally nearer; default 0.5.
     pub recovery_margin_weight: f64,
+    /// When no exact solution is within reach of the step (typically a hand orientation beyond
+    /// the wrist's range), the best effort minimises `‖Δp‖² + (w·‖Δθ‖)²` with this `w` in metres
+    /// per radian, so the hand goes where the operator's hand is and the orientation gives way:
+    /// default 0.05 (a 10° orientation error weighs like 9 mm). 1 is the plain pose error.
+    pub best_effort_orientation_m_per_rad: f64,
 }
 
 impl Default for TrackingConfig {
@@ -67,6 +72,7 @@ impl Default for TrackingConfig {
             limit_slowdown: 1.0,
             recovery_attempts: 24,
             recovery_margin_weight: 0.5,
+            best_effort_orientation_m_per_rad: 0.05,
         }
     }
 }
@@ -558,6 +564,7 @@ impl TrackingSolver {
             (Stage::None, candidates.best.0, candidates.best.1)
         };
         let mut stage = stage;
+        let mut exact_elsewhere = false;
         if stage != Stage::Tight && limits.recovery_attempts > 0 {
             let search = super::solver::NearestSearch {
                 attempts: limits.recovery_attempts,
@@ -573,6 +580,7 @@ impl TrackingSolver {
                 &mut rng,
                 &search,
             );
+            exact_elsewhere = found.is_some();
             if let Some(solution) = found {
                 let mut inside = true;
                 for joint_idx in 0..n_joints {
@@ -592,6 +600,29 @@ impl TrackingSolver {
                     } else {
                         Stage::None
                     };
+                }
+            }
+        }
+        // Only when there is no exact solution to migrate to (the recovery's step stands).
+        if stage == Stage::None && !exact_elsewhere && limits.recovery_attempts > 0 {
+            let weight = self.config.best_effort_orientation_m_per_rad;
+            let weighted = |error: &super::solver::PoseError| {
+                error.position_norm().powi(2) + (weight * error.orientation_norm()).powi(2)
+            };
+            let mut best_effort = result;
+            if position_priority(
+                &self.chain,
+                &target,
+                &mut best_effort,
+                &lower,
+                &upper,
+                weight,
+                &mut budget,
+            ) {
+                let best_effort_error = target.error(&self.chain.fk_frame(&best_effort));
+                if weighted(&best_effort_error) < weighted(&error) {
+                    result = best_effort;
+                    error = best_effort_error;
                 }
             }
         }
@@ -615,6 +646,83 @@ impl TrackingSolver {
         };
         (result, report)
     }
+}
+
+/// Levenberg–Marquardt on the pose error with its orientation rows scaled by `weight` (m/rad),
+/// from `q` inside `[lower, upper]`, at most 30 iterations of the shared `budget`: the
+/// position-first best effort for targets without an exact solution. False if no step was
+/// accepted.
+fn position_priority(
+    chain: &Chain,
+    target: &Target,
+    q: &mut JointVector,
+    lower: &JointVector,
+    upper: &JointVector,
+    weight: f64,
+    budget: &mut Budget<'_>,
+) -> bool {
+    let n_joints = chain.dof();
+    let scale_rows = |jacobian: &mut Jacobian, error: &mut nalgebra::Vector6<f64>| {
+        for row in 3..6 {
+            jacobian.row_mut(row).scale_mut(weight);
+            error[row] *= weight;
+        }
+    };
+    let weights = super::solver::ones(n_joints);
+    let mut free = [true; super::model::MAX_DOF];
+    let mut jacobian = Jacobian::zeros();
+    let frame = chain.fk_jacobian_frame(q, &mut jacobian);
+    let mut error = target.error(&frame).base_frame;
+    scale_rows(&mut jacobian, &mut error);
+    let mut cost = error.norm_squared();
+    let mut damping_scale = 1.0;
+    let mut improved = false;
+    for _ in 0..30 {
+        if budget.exhausted() {
+            break;
+        }
+        budget.iterations += 1;
+        let Some(step) = super::solver::constrained_step(
+            &jacobian,
+            &error,
+            damping_scale * (cost + 1e-9),
+            q,
+            lower,
+            upper,
+            n_joints,
+            &weights,
+            &mut free,
+        ) else {
+            break;
+        };
+        let mut trial = *q + step;
+        for joint_idx in 0..n_joints {
+            trial[joint_idx] = trial[joint_idx].max(lower[joint_idx]).min(upper[joint_idx]);
+        }
+        let mut trial_jacobian = Jacobian::zeros();
+        let trial_frame = chain.fk_jacobian_frame(&trial, &mut trial_jacobian);
+        let mut trial_error = target.error(&trial_frame).base_frame;
+        scale_rows(&mut trial_jacobian, &mut trial_error);
+        let trial_cost = trial_error.norm_squared();
+        if trial_cost < cost {
+            let progress = cost - trial_cost;
+            *q = trial;
+            jacobian = trial_jacobian;
+            error = trial_error;
+            cost = trial_cost;
+            improved = true;
+            damping_scale = (damping_scale * 0.3).max(1e-4);
+            if progress < 1e-4 * cost + 1e-14 {
+                break;
+            }
+        } else {
+            damping_scale *= 8.0;
+            if damping_scale > 1e7 {
+                break;
+            }
+        }
+    }
+    improved
 }
 
 mod lookahead;

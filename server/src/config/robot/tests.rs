@@ -87,7 +87,7 @@ fn a_neutral_posture_outside_the_limits_is_refused_at_load() {
         "robot_neutral_deg = [0.0, 0.0, 0.0, 90.0, 0.0, 0.0]",
     );
     assert!(
-        short.contains("line 69")
+        short.contains("robot_neutral_deg")
             && short.contains("invalid length 6, expected an array of length 7"),
         "{short}"
     );

@@ -225,3 +225,48 @@ fn a_point_goal_swivels_the_elbow_towards_it() {
     }));
     assert!(matches!(bad_point, Err(IkError::InvalidConfig(_))));
 }
+
+/// Tracks a hand pose turned 60° about the palm's z axis (no exact solution: the one-shot
+/// solver finds none either) for `steps` samples and returns the final position and
+/// orientation errors.
+fn track_unreachable_orientation(weight: f64, steps: usize) -> (f64, f64) {
+    let chain = right_arm();
+    let config = TrackingConfig {
+        best_effort_orientation_m_per_rad: weight,
+        ..TrackingConfig::default()
+    };
+    let solver = TrackingSolver::new(chain.clone(), config).unwrap();
+    let start = unit_to_q(&chain, &[0.4, 0.5, 0.5, 0.6, 0.5, 0.5, 0.5]);
+    let reachable = chain.fk(&start).unwrap();
+    let twist = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 60f64.to_radians());
+    let target = Isometry3::from_parts(reachable.translation, reachable.rotation * twist);
+    let mut current = start;
+    let mut out = vec![0.0; 7];
+    let mut report = None;
+    for _ in 0..steps {
+        report = Some(solver.solve(&target, &current, &mut out, &NoClock).unwrap());
+        assert!(max_jump(&out, &current) <= 0.1 + 1e-12);
+        current.copy_from_slice(&out);
+    }
+    let report = report.unwrap();
+    assert_ne!(report.stage, Stage::Tight);
+    (report.position_error_m, report.orientation_error_rad)
+}
+
+#[test]
+fn an_unreachable_orientation_gives_way_to_the_hand_position() {
+    let (position_first, orientation_given_up) = track_unreachable_orientation(0.05, 30);
+    let (position_plain, orientation_plain) = track_unreachable_orientation(1.0, 30);
+    // Position first: the hand is where it was asked to be, within a centimetre, and the
+    // orientation error is what the wrist cannot make up.
+    assert!(
+        position_first < 0.01,
+        "{position_first} m vs {position_plain} m"
+    );
+    assert!(
+        position_first < position_plain / 3.0,
+        "{position_first} vs {position_plain} m"
+    );
+    assert!(orientation_given_up >= orientation_plain);
+    assert!(orientation_given_up < 60f64.to_radians());
+}
