@@ -91,7 +91,9 @@ pub struct FingertipPressure {
 /// What the IK solver achieved for one arm in one step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct IkArmStatus {
-    /// 0 = no solution (held), 1 = loose tolerance only, 2 = tight tolerance met.
+    /// 0 = no solution within tolerance (the arm follows the solver's bounded step: a move
+    /// towards a far solution, flagged `limited`, or the position-first best effort),
+    /// 1 = loose tolerance only, 2 = tight tolerance met.
     pub stage: u8,
     /// Remaining position error, metres.
     pub position_error_m: f64,

@@ -419,7 +419,9 @@ impl Publisher {
             self.event(
                 EventLevel::Warn,
                 "calibration",
-                format!("operator calibration refused by {count} arm(s); the previous one stays"),
+                format!(
+                    "{count} arm calibration(s) refused; those arms keep their previous calibration"
+                ),
             );
         }
         if let Some(count) = increase(&mut self.last_telemetry_dropped, frame.telemetry_dropped) {

@@ -71,7 +71,8 @@ pub struct TelemetryFrame {
     pub odometry: Odometry,
     /// Commands that were not applied (reason per command).
     pub rejected_commands: u64,
-    /// Arm calibrations refused (unusable operator calibration), on arrival or on `calibrate`.
+    /// Arm calibrations refused (per arm: an unusable operator calibration on arrival or on
+    /// `calibrate`, or the configured default on a pilot change); that arm keeps its previous one.
     pub rejected_calibrations: u64,
     /// Telemetry frames dropped because the publisher was behind.
     pub telemetry_dropped: u64,
@@ -346,33 +347,27 @@ impl Controller {
                 Command::SetMode {
                     mode: RequestedMode::Teleop,
                 } => commands.resume = true,
-                Command::Calibrate => {
-                    let applied = self
-                        .parts
-                        .hub
-                        .calibration
-                        .latest()
-                        .is_some_and(|latest| self.apply_calibration(&latest.value));
-                    if !applied {
-                        self.rejected_commands += 1;
+                // A refused calibration is counted as such by `apply_calibration`.
+                Command::Calibrate => match self.parts.hub.calibration.latest() {
+                    Some(latest) => {
+                        self.apply_calibration(&latest.value);
                     }
-                }
+                    None => self.rejected_commands += 1,
+                },
                 _ => self.rejected_commands += 1,
             }
         }
     }
 
-    /// Gives `calibration` to every arm; false if an arm refused it (counted).
-    fn apply_calibration(&mut self, calibration: &Calibration) -> bool {
-        let mut applied = true;
+    /// Gives `calibration` to every arm; an arm that refuses it keeps its previous one
+    /// (counted in `rejected_calibrations`).
+    fn apply_calibration(&mut self, calibration: &Calibration) {
         for arm in &mut self.arms {
             if arm.controller.calibrate(calibration).is_err() {
                 self.rejected_calibrations += 1;
-                applied = false;
             }
         }
         self.last_calibration_seq = Some(calibration.header.seq);
-        applied
     }
 
     fn tracker_inputs(&mut self, frame: &TrackerFrame, stopwatch: &WallStopwatch) {
@@ -469,6 +464,14 @@ impl Controller {
         if generation != self.last_pilot_generation {
             self.last_pilot_generation = generation;
             self.last_tracker_seq = None;
+            // A new pilot (or none): back to the configured operator until it calibrates; its
+            // calibration's sequence numbers are its own.
+            self.last_calibration_seq = None;
+            for arm in &mut self.arms {
+                if arm.controller.calibrate_default().is_err() {
+                    self.rejected_calibrations += 1;
+                }
+            }
         }
         self.inputs.operator_present = hub.pilot_alive();
         // A new calibration from the pilot is applied as it arrives (the law's rate limits

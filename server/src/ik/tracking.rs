@@ -154,6 +154,9 @@ pub(crate) struct StepLimits {
     pub(crate) max_iterations: u32,
     pub(crate) local_restarts: u32,
     pub(crate) recovery_attempts: u32,
+    /// Run the position-first best effort when no exact solution is found (off in the
+    /// look-ahead's shadow runs, which only ask whether the tight stage holds).
+    pub(crate) best_effort: bool,
 }
 
 impl StepLimits {
@@ -162,6 +165,7 @@ impl StepLimits {
             max_iterations: config.solver.max_iterations,
             local_restarts: config.local_restarts,
             recovery_attempts: config.recovery_attempts,
+            best_effort: true,
         }
     }
 }
@@ -208,6 +212,11 @@ impl TrackingSolver {
         if !gains.iter().all(|gain| non_negative(*gain)) {
             return Err(IkError::InvalidConfig(
                 "posture gains must be finite and non-negative",
+            ));
+        }
+        if !non_negative(config.best_effort_orientation_m_per_rad) {
+            return Err(IkError::InvalidConfig(
+                "best_effort_orientation_m_per_rad must be finite and non-negative",
             ));
         }
         let mut default_weights = JointVector::zeros();
@@ -604,12 +613,19 @@ impl TrackingSolver {
             }
         }
         // Only when there is no exact solution to migrate to (the recovery's step stands).
-        if stage == Stage::None && !exact_elsewhere && limits.recovery_attempts > 0 {
+        if stage == Stage::None && !exact_elsewhere && limits.best_effort {
             let weight = self.config.best_effort_orientation_m_per_rad;
             let weighted = |error: &super::solver::PoseError| {
                 error.position_norm().powi(2) + (weight * error.orientation_norm()).powi(2)
             };
-            let mut best_effort = result;
+            // From the better of the current state and the plain best candidate, and never
+            // worse than staying: at a fixed unreachable pose the arm comes to rest.
+            let (mut best_effort, mut best_error) = if weighted(&seed_error) <= weighted(&error) {
+                (seed_q, seed_error)
+            } else {
+                (result, error)
+            };
+            let start = best_effort;
             if position_priority(
                 &self.chain,
                 &target,
@@ -619,12 +635,15 @@ impl TrackingSolver {
                 weight,
                 &mut budget,
             ) {
-                let best_effort_error = target.error(&self.chain.fk_frame(&best_effort));
-                if weighted(&best_effort_error) < weighted(&error) {
-                    result = best_effort;
-                    error = best_effort_error;
+                let improved = target.error(&self.chain.fk_frame(&best_effort));
+                if weighted(&improved) < weighted(&best_error) {
+                    best_error = improved;
+                } else {
+                    best_effort = start;
                 }
             }
+            result = best_effort;
+            error = best_error;
         }
         let jump_limited = stage != Stage::Tight
             && (0..n_joints).any(|joint_idx| {

@@ -236,6 +236,8 @@ impl InputHub {
             self.gloves.clear();
             self.pedals.clear();
             self.face.clear();
+            // A calibration describes its sender's body: the next pilot sends its own.
+            self.calibration.clear();
         }
         self.wake();
     }

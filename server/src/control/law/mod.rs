@@ -71,7 +71,8 @@ pub enum Mode {
 pub struct IkTarget {
     /// Joint targets (rad), indexed by `JointSource::Ik::index`.
     pub positions_rad: [f64; MAX_IK_JOINTS],
-    /// The solver converged; an invalid solution makes the arm hold.
+    /// The solution may be followed (its trackers were valid and the solver returned one,
+    /// at any stage); an invalid solution makes the arm hold.
     pub valid: bool,
 }
 

@@ -330,6 +330,7 @@ impl Lookahead {
             max_iterations: self.config.shadow_iterations,
             local_restarts: 0,
             recovery_attempts: 0,
+            best_effort: false,
         };
         let posture = solver.default_posture();
         let mut q = *start;

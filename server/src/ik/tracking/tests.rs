@@ -250,6 +250,12 @@ fn track_unreachable_orientation(weight: f64, steps: usize) -> (f64, f64) {
     }
     let report = report.unwrap();
     assert_ne!(report.stage, Stage::Tight);
+    // At rest on a fixed unreachable pose: no chatter from sample to sample.
+    for _ in 0..5 {
+        solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+        assert!(max_jump(&out, &current) < 1e-3, "{:?} -> {out:?}", current);
+        current.copy_from_slice(&out);
+    }
     (report.position_error_m, report.orientation_error_rad)
 }
 

@@ -124,3 +124,38 @@ fn command_queue_is_bounded() {
     assert_eq!(receiver.try_iter().count(), COMMAND_QUEUE);
     assert!(hub.take_command_receiver().is_none());
 }
+
+#[test]
+fn a_new_pilot_does_not_inherit_the_previous_pilots_calibration() {
+    use asha_protocol::geometry::Pose;
+    use asha_protocol::operator_to_robot::Calibration;
+    let hub = hub_with_pilot("station-1");
+    let wrist = Pose {
+        position: [0.0, 0.0, -0.03],
+        orientation: [0.0, 0.0, 0.0, 1.0],
+    };
+    let calibration = Calibration {
+        header: Header::new(4, STAMP),
+        client_id: "station-1".into(),
+        left_arm_length_m: 0.55,
+        right_arm_length_m: 0.56,
+        left_shoulder_in_chest: [0.0, 0.18, 0.1],
+        right_shoulder_in_chest: [0.0, -0.18, 0.1],
+        left_tracker_to_wrist: wrist,
+        right_tracker_to_wrist: wrist,
+        chest_neutral: [0.0, 0.0, 0.0, 1.0],
+        left_wrist_neutral: [0.0, 0.0, 0.0, 1.0],
+        right_wrist_neutral: [0.0, 0.0, 0.0, 1.0],
+    };
+    let bytes = asha_protocol::encode(&calibration).unwrap();
+    hub.ingest(&hub.calibration, &bytes, Some("station-1"), 10)
+        .unwrap();
+    assert!(hub.calibration.latest().is_some());
+    // The same pilot taking control again keeps it; a different one starts without.
+    hub.take_control("station-1").unwrap();
+    assert!(hub.calibration.latest().is_some());
+    hub.operator_liveliness("station-1", false);
+    hub.operator_liveliness("station-2", true);
+    hub.take_control("station-2").unwrap();
+    assert!(hub.calibration.latest().is_none());
+}
