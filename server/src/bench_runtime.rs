@@ -247,29 +247,21 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         .enumerate()
         .map(|(arm_idx, arm)| {
             let active = ik.active[arm_idx].max(1) as f64;
-            let mut position_mm: Vec<f64> = ik.misses[arm_idx]
-                .iter()
-                .map(|(position, _)| position * 1e3)
-                .collect();
-            let mut orientation_deg: Vec<f64> = ik.misses[arm_idx]
-                .iter()
-                .map(|(_, orientation)| orientation.to_degrees())
-                .collect();
-            position_mm.sort_by(f64::total_cmp);
-            orientation_deg.sort_by(f64::total_cmp);
+            let spread = |value: fn(&(f64, f64)) -> f64| {
+                let mut values: Vec<f64> = ik.misses[arm_idx].iter().map(value).collect();
+                values.sort_by(f64::total_cmp);
+                serde_json::json!({
+                    "p50": crate::latency::percentile(&values, 0.5),
+                    "p99": crate::latency::percentile(&values, 0.99),
+                })
+            };
             serde_json::json!({
                 "arm": arm,
                 "active_reports": ik.active[arm_idx],
                 "tight_share": ik.tight[arm_idx] as f64 / active,
                 "jump_limited_share": ik.limited[arm_idx] as f64 / active,
-                "missed_position_error_mm": {
-                    "p50": crate::ik_bench::percentile(&position_mm, 0.5),
-                    "p99": crate::ik_bench::percentile(&position_mm, 0.99),
-                },
-                "missed_orientation_error_deg": {
-                    "p50": crate::ik_bench::percentile(&orientation_deg, 0.5),
-                    "p99": crate::ik_bench::percentile(&orientation_deg, 0.99),
-                },
+                "missed_position_error_mm": spread(|(position, _)| position * 1e3),
+                "missed_orientation_error_deg": spread(|(_, orientation)| orientation.to_degrees()),
             })
         })
         .collect();

@@ -545,14 +545,6 @@ fn write_results(path: &Path, results: &[BenchResult]) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-pub(crate) fn percentile(sorted: &[f64], fraction: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let index = ((sorted.len() - 1) as f64 * fraction).round() as usize;
-    sorted[index.min(sorted.len() - 1)]
-}
-
 /// Independent check of a result: FK re-evaluated, every target-frame axis within `eps`
 /// (plus 1e-12 for rounding), and every joint within its limits.
 pub fn verify(chain: &Chain, target: &Isometry3<f64>, q: &[f64], eps: f64) -> bool {
@@ -639,14 +631,14 @@ fn summarize(
         "failed": results.len() - solved - loose,
         "time_us": {
             "mean": mean,
-            "median": percentile(&times, 0.5),
-            "p99": percentile(&times, 0.99),
+            "median": crate::latency::percentile(&times, 0.5),
+            "p99": crate::latency::percentile(&times, 0.99),
             "max": times.last().copied().unwrap_or(f64::NAN),
         },
         "jump_rad": {
             "reference": match mode { Mode::Oneshot => "seed", Mode::Tracking => "previous output" },
-            "median": percentile(&sorted_jumps, 0.5),
-            "p99": percentile(&sorted_jumps, 0.99),
+            "median": crate::latency::percentile(&sorted_jumps, 0.5),
+            "p99": crate::latency::percentile(&sorted_jumps, 0.99),
             "max": sorted_jumps.last().copied().unwrap_or(f64::NAN),
             "limit": max_jump,
             "over_limit": over_limit,

@@ -68,14 +68,22 @@ impl LatencyWindow {
             return Percentiles::default();
         }
         scratch.sort_by(f64::total_cmp);
-        let at = |q: f64| scratch[((scratch.len() - 1) as f64 * q).round() as usize];
         Percentiles {
-            p50_us: at(0.5),
-            p99_us: at(0.99),
-            max_us: at(1.0),
+            p50_us: percentile(scratch, 0.5),
+            p99_us: percentile(scratch, 0.99),
+            max_us: percentile(scratch, 1.0),
             count: scratch.len(),
         }
     }
+}
+
+/// The `fraction` quantile of ascending `sorted` values (nearest rank); NaN when empty.
+pub fn percentile(sorted: &[f64], fraction: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let index = ((sorted.len() - 1) as f64 * fraction).round() as usize;
+    sorted[index.min(sorted.len() - 1)]
 }
 
 #[cfg(test)]

@@ -276,9 +276,10 @@ impl Rng {
 pub(crate) struct PoseError {
     /// Error in the target frame (position, rotation vector), as TRAC-IK's `diffRelative`.
     pub(crate) target_frame: Vector6<f64>,
-    /// The correction to apply in the base frame (target minus current), for the LM step.
+    /// The correction to apply in the base frame (target minus current), for the LM step
+    /// (orientation weighted as the target says).
     pub(crate) base_frame: Vector6<f64>,
-    /// Squared norm.
+    /// Squared norm, orientation weighted as the target says.
     pub(crate) cost: f64,
 }
 
@@ -321,12 +322,33 @@ fn rotation_log(rotation: &Matrix3<f64>) -> Vector3<f64> {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Target {
     pub(crate) frame: Frame,
+    /// Metres per radian that orientation error weighs in the cost and the descent's steps
+    /// (1: the plain pose error); tolerances always see the unweighted error.
+    orientation_weight: f64,
 }
 
 impl Target {
     pub(crate) fn new(target: &Isometry3<f64>) -> Target {
         Target {
             frame: Frame::from_isometry(target),
+            orientation_weight: 1.0,
+        }
+    }
+
+    /// The same target with orientation error weighted by `weight` (m/rad).
+    pub(crate) fn with_orientation_weight(self, weight: f64) -> Target {
+        Target {
+            orientation_weight: weight,
+            ..self
+        }
+    }
+
+    /// Scales a Jacobian's orientation rows like the error's (a no-op at weight 1).
+    fn weigh(&self, jacobian: &mut Jacobian) {
+        if self.orientation_weight != 1.0 {
+            for row in 3..6 {
+                jacobian.row_mut(row).scale_mut(self.orientation_weight);
+            }
         }
     }
 
@@ -343,7 +365,12 @@ impl Target {
             orientation.z,
         );
         let base_position = -(self.frame.rotation * position);
-        let base_orientation = -(self.frame.rotation * orientation);
+        let base_orientation = -(self.frame.rotation * orientation) * self.orientation_weight;
+        let cost = if self.orientation_weight == 1.0 {
+            target_frame.norm_squared()
+        } else {
+            position.norm_squared() + (orientation * self.orientation_weight).norm_squared()
+        };
         PoseError {
             target_frame,
             base_frame: Vector6::new(
@@ -354,7 +381,7 @@ impl Target {
                 base_orientation.y,
                 base_orientation.z,
             ),
-            cost: target_frame.norm_squared(),
+            cost,
         }
     }
 }
@@ -441,7 +468,7 @@ pub(crate) struct Budget<'a> {
 }
 
 impl Budget<'_> {
-    pub(crate) fn exhausted(&mut self) -> bool {
+    fn exhausted(&mut self) -> bool {
         if self.iterations >= self.max_iterations {
             return true;
         }
@@ -506,6 +533,7 @@ impl Descent<'_> {
         let mut trial_jacobian = Jacobian::zeros();
         let mut free = [true; super::model::MAX_DOF];
         let frame = self.chain.fk_jacobian_frame(q, &mut jacobian);
+        self.target.weigh(&mut jacobian);
         let mut error = self.target.error(&frame);
         candidates.offer(q, &error, &self.loose);
         let mut scale = 1.0;
@@ -547,6 +575,7 @@ impl Descent<'_> {
                     .min(self.upper[joint_idx]);
             }
             let trial_frame = self.chain.fk_jacobian_frame(&trial, &mut trial_jacobian);
+            self.target.weigh(&mut trial_jacobian);
             let trial_error = self.target.error(&trial_frame);
             if trial_error.cost < error.cost {
                 if trial_error.cost > 0.999 * error.cost {

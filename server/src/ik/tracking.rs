@@ -109,6 +109,9 @@ fn padded(values: &JointVector, n_joints: usize) -> JointVector {
 /// Posture-cost Hessians (joint space, padded).
 type PostureMatrix = nalgebra::SMatrix<f64, { super::model::MAX_DOF }, { super::model::MAX_DOF }>;
 
+/// Iteration cap of the position-first best effort.
+const BEST_EFFORT_ITERATIONS: u32 = 30;
+
 /// Smallest curvature a joint gets in the posture metric.
 const CURVATURE_FLOOR: f64 = 0.01;
 /// Weight of the point goal's cost `w · ‖goal − p‖² / s²` ...
@@ -612,38 +615,33 @@ impl TrackingSolver {
                 }
             }
         }
-        // Only when there is no exact solution to migrate to (the recovery's step stands).
+        // Only when there is no exact solution to migrate to (the recovery's step stands): the
+        // same descent on the position-first error, from the better of the current state and
+        // the plain best candidate. Its best point is never worse than where it started, so at
+        // a fixed unreachable pose the arm comes to rest.
         if stage == Stage::None && !exact_elsewhere && limits.best_effort {
-            let weight = self.config.best_effort_orientation_m_per_rad;
-            let weighted = |error: &super::solver::PoseError| {
-                error.position_norm().powi(2) + (weight * error.orientation_norm()).powi(2)
-            };
-            // From the better of the current state and the plain best candidate, and never
-            // worse than staying: at a fixed unreachable pose the arm comes to rest.
-            let (mut best_effort, mut best_error) = if weighted(&seed_error) <= weighted(&error) {
-                (seed_q, seed_error)
+            let weighted =
+                target.with_orientation_weight(self.config.best_effort_orientation_m_per_rad);
+            let seed_weighted = weighted.error(&self.chain.fk_frame(&seed_q));
+            let result_weighted = weighted.error(&self.chain.fk_frame(&result));
+            let start = if seed_weighted.cost <= result_weighted.cost {
+                (seed_q, seed_weighted)
             } else {
-                (result, error)
+                (result, result_weighted)
             };
-            let start = best_effort;
-            if position_priority(
-                &self.chain,
-                &target,
-                &mut best_effort,
-                &lower,
-                &upper,
-                weight,
-                &mut budget,
-            ) {
-                let improved = target.error(&self.chain.fk_frame(&best_effort));
-                if weighted(&improved) < weighted(&best_error) {
-                    best_error = improved;
-                } else {
-                    best_effort = start;
-                }
+            let mut best = Candidates {
+                loose: None,
+                best: start,
+            };
+            let mut q = start.0;
+            Descent {
+                target: &weighted,
+                max_local_iterations: BEST_EFFORT_ITERATIONS,
+                ..descent
             }
-            result = best_effort;
-            error = best_error;
+            .run(&mut q, &mut budget, &mut best);
+            result = best.best.0;
+            error = target.error(&self.chain.fk_frame(&result));
         }
         let jump_limited = stage != Stage::Tight
             && (0..n_joints).any(|joint_idx| {
@@ -665,83 +663,6 @@ impl TrackingSolver {
         };
         (result, report)
     }
-}
-
-/// Levenberg–Marquardt on the pose error with its orientation rows scaled by `weight` (m/rad),
-/// from `q` inside `[lower, upper]`, at most 30 iterations of the shared `budget`: the
-/// position-first best effort for targets without an exact solution. False if no step was
-/// accepted.
-fn position_priority(
-    chain: &Chain,
-    target: &Target,
-    q: &mut JointVector,
-    lower: &JointVector,
-    upper: &JointVector,
-    weight: f64,
-    budget: &mut Budget<'_>,
-) -> bool {
-    let n_joints = chain.dof();
-    let scale_rows = |jacobian: &mut Jacobian, error: &mut nalgebra::Vector6<f64>| {
-        for row in 3..6 {
-            jacobian.row_mut(row).scale_mut(weight);
-            error[row] *= weight;
-        }
-    };
-    let weights = super::solver::ones(n_joints);
-    let mut free = [true; super::model::MAX_DOF];
-    let mut jacobian = Jacobian::zeros();
-    let frame = chain.fk_jacobian_frame(q, &mut jacobian);
-    let mut error = target.error(&frame).base_frame;
-    scale_rows(&mut jacobian, &mut error);
-    let mut cost = error.norm_squared();
-    let mut damping_scale = 1.0;
-    let mut improved = false;
-    for _ in 0..30 {
-        if budget.exhausted() {
-            break;
-        }
-        budget.iterations += 1;
-        let Some(step) = super::solver::constrained_step(
-            &jacobian,
-            &error,
-            damping_scale * (cost + 1e-9),
-            q,
-            lower,
-            upper,
-            n_joints,
-            &weights,
-            &mut free,
-        ) else {
-            break;
-        };
-        let mut trial = *q + step;
-        for joint_idx in 0..n_joints {
-            trial[joint_idx] = trial[joint_idx].max(lower[joint_idx]).min(upper[joint_idx]);
-        }
-        let mut trial_jacobian = Jacobian::zeros();
-        let trial_frame = chain.fk_jacobian_frame(&trial, &mut trial_jacobian);
-        let mut trial_error = target.error(&trial_frame).base_frame;
-        scale_rows(&mut trial_jacobian, &mut trial_error);
-        let trial_cost = trial_error.norm_squared();
-        if trial_cost < cost {
-            let progress = cost - trial_cost;
-            *q = trial;
-            jacobian = trial_jacobian;
-            error = trial_error;
-            cost = trial_cost;
-            improved = true;
-            damping_scale = (damping_scale * 0.3).max(1e-4);
-            if progress < 1e-4 * cost + 1e-14 {
-                break;
-            }
-        } else {
-            damping_scale *= 8.0;
-            if damping_scale > 1e7 {
-                break;
-            }
-        }
-    }
-    improved
 }
 
 mod lookahead;
