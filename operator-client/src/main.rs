@@ -144,7 +144,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 None => None,
             };
             let summary = runtime()?
-                .block_on(station::run(config, RunOptions { duration }))
+                .block_on(async {
+                    let options = RunOptions {
+                        duration,
+                        ..RunOptions::default()
+                    };
+                    station::cancel_on_signals(options.shutdown.clone());
+                    station::run(config, options).await
+                })
                 .context("operator station stopped")?;
             tracing::info!(?summary, "run finished");
             Ok(())

@@ -15,6 +15,7 @@ use asha_protocol::key::Stream;
 use asha_protocol::operator_to_robot::{Calibration, Command, Role};
 use asha_protocol::robot_to_operator::{FingertipPressure, Status};
 use tokio::sync::mpsc;
+use tokio_util::sync::CancellationToken;
 
 use crate::bridge::schema::{OperatorSample, stream_name};
 use crate::bridge::{Bridge, BridgeError};
@@ -60,10 +61,13 @@ pub enum StationError {
 }
 
 /// How the run ends and what it shows.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct RunOptions {
-    /// Stop after this long (otherwise on Ctrl-C, SIGTERM or `q`).
+    /// Stop after this long (otherwise when `shutdown` is cancelled, or on `q`).
     pub duration: Option<Duration>,
+    /// The process's shutdown: the binary cancels it on Ctrl-C or SIGTERM
+    /// ([`cancel_on_signals`]); the robot's demo hands in its own.
+    pub shutdown: CancellationToken,
 }
 
 /// What happened during a run.
@@ -390,7 +394,8 @@ pub async fn run(
         }
     };
     tokio::pin!(end);
-    let shutdown = shutdown_signal();
+    let shutdown = options.shutdown.clone();
+    let shutdown = shutdown.cancelled();
     tokio::pin!(shutdown);
 
     loop {
@@ -607,8 +612,19 @@ fn handle_robot(state: &mut State, config: &OperatorConfig, input: RobotInput) {
     }
 }
 
+/// Cancels `shutdown` on Ctrl-C or SIGTERM (spawned on the current runtime): the one place the
+/// station listens for signals.
+pub fn cancel_on_signals(shutdown: CancellationToken) {
+    tokio::spawn(async move {
+        tokio::select! {
+            () = shutdown_signal() => shutdown.cancel(),
+            () = shutdown.cancelled() => {}
+        }
+    });
+}
+
 /// Resolves on Ctrl-C or SIGTERM.
-pub async fn shutdown_signal() {
+async fn shutdown_signal() {
     let ctrl_c = tokio::signal::ctrl_c();
     #[cfg(unix)]
     {

@@ -8,11 +8,11 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use asha_server::servo::bus::wire_time;
-use asha_server::servo::driver::{DriverOptions, FeetechBus, ServoSpec};
-use asha_server::servo::packet::STATUS_OVERHEAD;
-use asha_server::servo::reg::STATE_BLOCK_LEN;
-use asha_server::servo::{Series, ServoId, ServoTicks};
+use asha_server::devices::servo::bus::wire_time;
+use asha_server::devices::servo::driver::{DriverOptions, FeetechBus, ServoSpec};
+use asha_server::devices::servo::packet::STATUS_OVERHEAD;
+use asha_server::devices::servo::reg::STATE_BLOCK_LEN;
+use asha_server::devices::servo::{Series, ServoId, ServoTicks};
 use asha_server::sim::clock::RealClock;
 use asha_server::sim::feetech::{EmulatedLink, FeetechBusEmulator};
 use asha_server::sim::pty::{PtyLink, serve_feetech};

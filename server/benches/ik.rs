@@ -12,7 +12,7 @@ use std::time::Instant;
 use asha_server::ik::{
     Chain, Lookahead, LookaheadConfig, Solver, SolverConfig, Stage, TrackingConfig, TrackingSolver,
 };
-use asha_server::ik_bench::{InstantStopwatch, generate_samples, generate_trajectory};
+use asha_server::tools::ik_bench::{InstantStopwatch, generate_samples, generate_trajectory};
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Isometry3;
 

@@ -1,25 +1,19 @@
 //! asha-server: the robot-side teleoperation server.
 //!
 //! Data flow: Zenoh samples ([`transport`]) → latest-value slots → the control thread
-//! ([`control`]) → IK ([`ik`]) and the safety law ([`control::law`]) → servo drivers ([`servo`],
-//! [`maestro`], through [`transmission`]) → telemetry back out through [`transport`].
-//! Without hardware, [`sim`] provides byte-exact emulators of the buses.
+//! ([`control`]) → IK ([`ik`]) and the safety law ([`control::law`]) → the devices
+//! ([`devices`]: servo and Maestro drivers through transmissions) → telemetry
+//! ([`telemetry`]) back out through [`transport`].
+//! [`config`] is the one home of configuration; [`app`] assembles the process (and the demo);
+//! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks.
 
 pub mod app;
-pub mod base;
-pub mod bench_runtime;
 pub mod clock;
 pub mod config;
 pub mod control;
-pub mod demo;
-pub mod hardware;
+pub mod devices;
 pub mod ik;
-pub mod ik_bench;
-pub mod latency;
-pub mod maestro;
-pub mod robot;
-pub mod servo;
 pub mod sim;
 pub mod telemetry;
-pub mod transmission;
+pub mod tools;
 pub mod transport;

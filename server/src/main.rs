@@ -6,6 +6,7 @@
 use std::io::Write;
 
 use anyhow::Context;
+use asha_server::app::shutdown::Shutdown;
 use asha_server::sim;
 use clap::{Parser, Subcommand};
 
@@ -71,7 +72,7 @@ enum Command {
         steps: u64,
     },
     /// Benchmark the IK solvers on a URDF chain, or generate a targets file (`--generate N`).
-    IkBench(asha_server::ik_bench::IkBenchArgs),
+    IkBench(asha_server::tools::ik_bench::IkBenchArgs),
     /// Emulate a Feetech servo bus on a pseudo-terminal linked at PATH until SIGTERM.
     SimBus {
         /// Symlink to create (removed on exit).
@@ -110,14 +111,18 @@ enum Command {
     },
 }
 
-/// A flag set by SIGTERM or SIGINT.
-fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(signal, stop.clone())
-            .context("cannot install signal handler")?;
-    }
-    Ok(stop)
+/// Runs the blocking `serve` until it returns; Ctrl-C or SIGTERM sets the flag it polls.
+fn serve_until_signal(
+    serve: impl FnOnce(&std::sync::atomic::AtomicBool) -> anyhow::Result<()> + Send + 'static,
+) -> anyhow::Result<()> {
+    runtime()?.block_on(async {
+        let shutdown = Shutdown::new();
+        shutdown.cancel_on_signals();
+        let flag = shutdown.clone();
+        tokio::task::spawn_blocking(move || serve(flag.flag()))
+            .await
+            .context("the emulator thread panicked")?
+    })
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -164,14 +169,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 anyhow::bail!("--duration-s must be a positive number of seconds");
             }
-            let options = asha_server::bench_runtime::RuntimeBenchOptions {
+            let options = asha_server::tools::bench_runtime::RuntimeBenchOptions {
                 duration: std::time::Duration::from_secs_f64(duration_s),
                 operator,
                 lookahead_steps,
                 elbow_follow,
                 best_effort_orientation_m_per_rad: best_effort_orientation,
             };
-            let report = runtime()?.block_on(asha_server::bench_runtime::run(options))?;
+            let report = runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?;
             writeln!(
                 std::io::stdout().lock(),
                 "{}",
@@ -199,21 +204,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let script = script
                 .parse()
                 .map_err(|error| anyhow::anyhow!("--script: {error}"))?;
-            let options = asha_server::demo::DemoOptions {
+            let options = asha_server::app::demo::DemoOptions {
                 listen,
                 duration,
                 script,
                 no_operator,
             };
-            runtime()?.block_on(asha_server::demo::run(options, &mut std::io::stdout()))
+            runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
         }
         Command::LawBench { steps } => {
-            let report = asha_server::control::bench::run_law_bench(steps)
+            let report = asha_server::tools::law_bench::run_law_bench(steps)
                 .context("control-law bench failed")?;
             writeln!(std::io::stdout().lock(), "{report}").context("writing the report")?;
             Ok(())
         }
-        Command::IkBench(args) => asha_server::ik_bench::run(&args, &mut std::io::stdout().lock()),
+        Command::IkBench(args) => {
+            asha_server::tools::ik_bench::run(&args, &mut std::io::stdout().lock())
+        }
         Command::SimBus {
             link,
             series,
@@ -230,16 +237,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 drop,
                 corrupt,
             };
-            let stop = stop_flag()?;
-            sim::pty::run_sim_bus(&options, &stop).context("sim-bus failed")
+            serve_until_signal(move |stop| {
+                sim::pty::run_sim_bus(&options, stop).context("sim-bus failed")
+            })
         }
-        Command::SimMaestro { link } => {
-            let stop = stop_flag()?;
-            sim::pty::run_sim_maestro(&link, &stop).context("sim-maestro failed")
-        }
+        Command::SimMaestro { link } => serve_until_signal(move |stop| {
+            sim::pty::run_sim_maestro(&link, stop).context("sim-maestro failed")
+        }),
         Command::CalibrateZero { hardware, out } => {
             let clock = std::sync::Arc::new(sim::clock::RealClock::new());
-            let offsets = asha_server::hardware::calibrate_zero(&hardware, &out, clock)
+            let offsets = asha_server::devices::open::calibrate_zero(&hardware, &out, clock)
                 .context("calibration failed")?;
             eprintln!(
                 "asha-server: recorded {} zero offsets in {}",

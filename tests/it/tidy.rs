@@ -55,27 +55,32 @@ fn pure_modules_do_no_io() {
         "SystemTime",
     ];
     let mut files = Vec::new();
+    // A listed module that no longer exists fails the check: a rename must update this list.
     for dir in [
         "protocol/src",
         "server/src/ik",
         "server/src/control/law",
-        "server/src/servo/packet",
-        "server/src/maestro/packet",
+        "server/src/devices/servo/packet",
+        "server/src/devices/maestro/packet",
+        "server/src/devices/transmission",
+        "server/src/devices/robot/map",
     ] {
-        rust_files(&workspace().join(dir), &mut files);
+        let path = workspace().join(dir);
+        assert!(path.is_dir(), "pure module directory {dir} is missing");
+        rust_files(&path, &mut files);
     }
     for file in [
-        "server/src/ik.rs",
-        "server/src/servo/packet.rs",
-        "server/src/maestro/packet.rs",
-        "server/src/control/law.rs",
+        "server/src/ik/mod.rs",
+        "server/src/devices/servo/packet.rs",
+        "server/src/devices/maestro/packet.rs",
+        "server/src/control/law/mod.rs",
         "server/src/control/arm.rs",
-        "server/src/transmission.rs",
+        "server/src/devices/transmission.rs",
+        "server/src/devices/robot/map.rs",
     ] {
         let path = workspace().join(file);
-        if path.exists() {
-            files.push(path);
-        }
+        assert!(path.is_file(), "pure module {file} is missing");
+        files.push(path);
     }
     let mut offenders = Vec::new();
     for file in &files {

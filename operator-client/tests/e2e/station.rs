@@ -24,6 +24,7 @@ fn start_station(
             config,
             RunOptions {
                 duration: Some(duration),
+                ..RunOptions::default()
             },
         )
         .await

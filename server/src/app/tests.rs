@@ -31,7 +31,10 @@ fn wait_status(server: &RobotServer, what: &str, check: impl Fn(&Status) -> bool
 
 fn set_temperature(server: &RobotServer, bus: &str, id: u8, celsius: f64) {
     let (_, emulator) = server
-        .emulators
+        .emulation
+        .as_ref()
+        .unwrap()
+        .feetech()
         .iter()
         .find(|(name, _)| name == bus)
         .unwrap();
@@ -47,7 +50,9 @@ fn set_temperature(server: &RobotServer, bus: &str, id: u8, celsius: f64) {
 async fn an_overheating_servo_disables_its_joint_and_is_reported_until_it_cools() {
     let mut config = RobotConfig::builtin_demo().unwrap();
     config.zenoh.listen = vec![free_endpoint()];
-    let server = RobotServer::start(config).await.unwrap();
+    let server = RobotServer::start(config, crate::app::shutdown::Shutdown::new())
+        .await
+        .unwrap();
     wait_status(&server, "a first status", |_| true);
     // R_elbow_pitch_joint is servo 4 on R_rs485; the critical temperature is 70 °C.
     set_temperature(&server, "R_rs485", 4, 78.0);

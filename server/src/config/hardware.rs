@@ -11,12 +11,11 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::maestro::{Channel, QuarterMicros};
-use crate::servo::driver::{DEFAULT_BAUD, DriverOptions, ServoSpec};
-use crate::servo::reg;
-use crate::servo::{Series, ServoId, ServoTicks};
-use crate::sim::world::AnalogModel;
-use crate::transmission::{
+use crate::devices::maestro::{Channel, QuarterMicros};
+use crate::devices::servo::driver::{DEFAULT_BAUD, DriverOptions, ServoSpec};
+use crate::devices::servo::reg;
+use crate::devices::servo::{Series, ServoId, ServoTicks};
+use crate::devices::transmission::{
     CoupledWrist, GirdleTransmission, JointLimits, JointTransmission, L12_STROKE_MM, ServoMount,
 };
 
@@ -344,6 +343,29 @@ impl PwmConfig {
         );
         QuarterMicros::new((low + t * (high - low)).round() as u16).ok()
     }
+}
+
+/// What one analog input measures (the emulator computes the same quantity from its world).
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnalogModel {
+    /// Fingertip pressure pad on the finger driven by `finger_joint`.
+    Pressure {
+        /// Finger flexion joint.
+        finger_joint: String,
+    },
+    /// Potentiometer following `joint`.
+    Potentiometer {
+        /// Joint.
+        joint: String,
+        /// Angle (rad) at which the wiper reads `raw_at_a`.
+        angle_a_rad: f64,
+        /// Reading at `angle_a_rad`.
+        raw_at_a: u16,
+        /// Angle (rad) at which the wiper reads `raw_at_b`.
+        angle_b_rad: f64,
+        /// Reading at `angle_b_rad`.
+        raw_at_b: u16,
+    },
 }
 
 /// An analog input.

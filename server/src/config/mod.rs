@@ -2,7 +2,7 @@
 //!
 //! Loading has two stages: the raw TOML is deserialized and validated without touching any
 //! device or network ([`robot::RobotConfig::load`]); devices are opened later from the resolved
-//! settings ([`crate::hardware`], [`crate::robot`]).
+//! settings ([`crate::devices::open`], [`crate::devices::robot`]).
 //! Every error names the file and the key.
 
 pub mod hardware;

@@ -305,14 +305,28 @@ impl Default for RawSafety {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HandSettings {
-    /// Fingertip pad full scale (g); default 500.
+    /// Fingertip pad full scale (g) at raw 1023; default 500.
     pub pad_full_scale_g: f64,
+    /// Raw reading of an unloaded fingertip pad (0..1022); default 8, what the pads (and the
+    /// emulator's) read at rest.
+    pub pad_rest_raw: u16,
 }
 
 impl Default for HandSettings {
     fn default() -> Self {
         Self {
             pad_full_scale_g: 500.0,
+            pad_rest_raw: 8,
+        }
+    }
+}
+
+impl HandSettings {
+    /// The pads' raw-to-grams calibration.
+    pub fn pad_calibration(&self) -> crate::devices::robot::map::PadCalibration {
+        crate::devices::robot::map::PadCalibration {
+            rest_raw: self.pad_rest_raw,
+            full_scale_g: self.pad_full_scale_g,
         }
     }
 }
@@ -623,6 +637,16 @@ impl RobotConfig {
             raw.retarget.operator_forearm_length_m,
         )?;
         positive(file, "hands.pad_full_scale_g", raw.hands.pad_full_scale_g)?;
+        if raw.hands.pad_rest_raw > 1022 {
+            return Err(invalid(
+                file,
+                "hands.pad_rest_raw",
+                format!(
+                    "{} is not a rest reading below full scale (0..=1022)",
+                    raw.hands.pad_rest_raw
+                ),
+            ));
+        }
         if !["sim", "external"].contains(&raw.base.driver.as_str()) {
             return Err(invalid(
                 file,

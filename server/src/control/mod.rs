@@ -1,10 +1,10 @@
-//! The control loop's pure core.
+//! Control: the safety law, the per-arm teleoperation IK and the control thread that runs them.
 //!
-//! [`law`] is the one decision step the control thread calls per tick; the thread itself
-//! (timing, drivers, transport) lives elsewhere and owns all I/O.
-//! [`mod@bench`] times the law (`asha-server law-bench`).
+//! [`law`] is the one pure decision step the control thread calls per tick; [`arm`] retargets
+//! and solves one arm (pure); [`runner`] is the thread itself (timing, device hand-off,
+//! telemetry out), the only part here with side effects.
 
 pub mod arm;
-pub mod bench;
+pub mod assembly;
 pub mod law;
 pub mod runner;

@@ -8,7 +8,7 @@
 //! for telemetry.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
@@ -18,17 +18,26 @@ use asha_protocol::operator_to_robot::{
 use nalgebra::Isometry3;
 
 use super::arm::{ArmController, ArmStep, isometry};
+use super::assembly::{OperatorSamples, Sample, assemble_streams, feedback_from_readings};
 use super::law::{
-    self, GloveInput, IkTarget, JointActivity, JointFeedback, LawConfig, LawState, Side,
-    StepInputs, StepOutputs, Stream, TorqueRequest,
+    self, IkTarget, JointActivity, LawConfig, LawState, Side, StepInputs, StepOutputs, Stream,
+    TorqueRequest,
 };
-use crate::base::{BaseDriver, BaseVelocity, Odometry};
+use crate::app::shutdown::Shutdown;
 use crate::clock::Clock;
 use crate::config::robot::RobotConfig;
+use crate::devices::base::{BaseDriver, BaseVelocity, Odometry};
+use crate::devices::robot::{JointReading, PadReading, RobotDevices, StopReport};
 use crate::ik::Stopwatch;
-use crate::latency::LatencyWindow;
-use crate::robot::{JointReading, PadReading, RobotHardware};
-use crate::transport::inputs::{InputHub, QueuedCommand};
+use crate::telemetry::latency::LatencyWindow;
+use crate::transport::inputs::{InputHub, QueuedCommand, Received};
+
+fn sample<T>(received: &Received<T>) -> Sample<'_, T> {
+    Sample {
+        value: &received.value,
+        rx_us: received.rx_us,
+    }
+}
 
 /// Latency windows travel with every this-many-th frame.
 pub const LATENCY_EVERY: u64 = 20;
@@ -116,15 +125,15 @@ pub struct ControlParts {
     /// Time.
     pub clock: Arc<dyn Clock>,
     /// Devices.
-    pub robot: RobotHardware,
+    pub robot: RobotDevices,
     /// The base driver (simulated) or none (external base controller).
     pub base: Option<Box<dyn BaseDriver>>,
     /// Telemetry out.
     pub telemetry: SyncSender<Box<TelemetryFrame>>,
     /// Frames coming back for reuse.
     pub recycled: Receiver<Box<TelemetryFrame>>,
-    /// Set to stop.
-    pub stop: Arc<AtomicBool>,
+    /// The process's shutdown (the thread polls its lock-free flag).
+    pub shutdown: Shutdown,
     /// Shared counters.
     pub counters: Arc<ControlCounters>,
 }
@@ -262,8 +271,9 @@ impl Controller {
         &self.law_config
     }
 
-    /// Runs until the stop flag is set, then stops every device.
-    pub fn run(mut self) {
+    /// Runs until shutdown is requested, then stops every device and returns what each
+    /// confirmed.
+    pub fn run(mut self) -> Vec<StopReport> {
         let period_us = (1e6 / self.parts.config.control.rate_hz).round() as u64;
         let min_interval_us = self
             .parts
@@ -275,7 +285,7 @@ impl Controller {
         self.parts.hub.set_waker(std::thread::current());
         let clock = self.parts.clock.clone();
         let mut next_us = clock.monotonic_us();
-        while !self.parts.stop.load(Ordering::SeqCst) {
+        while !self.parts.shutdown.is_requested() {
             let now = clock.monotonic_us();
             if now < next_us {
                 // A fresh operator sample is served at once, but no sooner than the minimum step
@@ -317,10 +327,11 @@ impl Controller {
                 next_us = next_us.max(start_us + min_interval_us);
             }
         }
-        self.parts.robot.stop();
+        let reports = self.parts.robot.stop();
         if let Some(base) = self.parts.base.as_mut() {
             let _ = base.stop();
         }
+        reports
     }
 
     fn has_fresh_input(&self) -> bool {
@@ -440,7 +451,37 @@ impl Controller {
         }
     }
 
-    fn step(&mut self, now_us: u64) {
+    /// Runs IK once per new tracker sample (seeded with the measured joints); between samples
+    /// the law keeps ramping towards the last solution. Returns the new sample's operator stamp
+    /// and receive time.
+    fn trackers_step(
+        &mut self,
+        latest: Option<&Received<TrackerFrame>>,
+        stopwatch: &WallStopwatch,
+    ) -> (Option<u64>, Option<u64>) {
+        let Some(latest) = latest else {
+            self.inputs.sample_us[Stream::Trackers.index()] = None;
+            for target in &mut self.inputs.ik {
+                *target = IkTarget::default();
+            }
+            for telemetry in &mut self.arm_telemetry {
+                telemetry.active = false;
+            }
+            return (None, None);
+        };
+        self.inputs.sample_us[Stream::Trackers.index()] = Some(latest.rx_us);
+        if Some(latest.value.header.seq) == self.last_tracker_seq {
+            return (None, None);
+        }
+        self.last_tracker_seq = Some(latest.value.header.seq);
+        self.tracker_inputs(&latest.value, stopwatch);
+        (Some(latest.value.header.stamp_us), Some(latest.rx_us))
+    }
+
+    /// One control step at `now_us` (monotonic µs): read the devices and the latest inputs, run
+    /// IK and the law, hand the goals to the devices and send a telemetry frame. [`Self::run`]
+    /// calls it at the control rate; tests call it directly.
+    pub fn step(&mut self, now_us: u64) {
         let stopwatch = WallStopwatch {
             start: Instant::now(),
         };
@@ -451,18 +492,11 @@ impl Controller {
         self.parts
             .robot
             .read(&mut self.readings, &mut self.pads, &self.positions);
-        for (feedback, reading) in self.inputs.feedback.iter_mut().zip(&self.readings) {
-            *feedback = JointFeedback {
-                position_rad: reading.position_rad,
-                temperature_c: reading.temperature_c,
-                load: reading.load,
-                driver_fault: reading.fault && !reading.open_loop,
-            };
-        }
+        feedback_from_readings(&self.readings, &mut self.inputs.feedback);
         self.drain_commands();
-        let generation = hub.pilot_generation();
-        if generation != self.last_pilot_generation {
-            self.last_pilot_generation = generation;
+        let pilot = hub.pilot_state();
+        if pilot.generation != self.last_pilot_generation {
+            self.last_pilot_generation = pilot.generation;
             self.last_tracker_seq = None;
             // A new pilot (or none): back to the configured operator until it calibrates; its
             // calibration's sequence numbers are its own.
@@ -473,7 +507,8 @@ impl Controller {
                 }
             }
         }
-        self.inputs.operator_present = hub.pilot_alive();
+        self.inputs.operator_present = pilot.alive;
+        drop(pilot);
         // A new calibration from the pilot is applied as it arrives (the law's rate limits
         // smooth the change of target); `calibrate` re-applies the latest one.
         if let Some(calibration) = hub.calibration.latest()
@@ -482,79 +517,22 @@ impl Controller {
             self.apply_calibration(&calibration.value);
         }
 
-        let mut input_stamp_us = None;
-        let mut input_rx_us = None;
-        match hub.trackers.latest() {
-            Some(latest) => {
-                self.inputs.sample_us[Stream::Trackers.index()] = Some(latest.rx_us);
-                // IK runs once per tracker sample (seeded with the measured joints); between
-                // samples the law keeps ramping towards the last solution.
-                if Some(latest.value.header.seq) != self.last_tracker_seq {
-                    self.last_tracker_seq = Some(latest.value.header.seq);
-                    input_stamp_us = Some(latest.value.header.stamp_us);
-                    input_rx_us = Some(latest.rx_us);
-                    self.tracker_inputs(&latest.value, &stopwatch);
-                }
-            }
-            None => {
-                self.inputs.sample_us[Stream::Trackers.index()] = None;
-                for target in &mut self.inputs.ik {
-                    *target = IkTarget::default();
-                }
-                for telemetry in &mut self.arm_telemetry {
-                    telemetry.active = false;
-                }
-            }
-        }
-        self.inputs.sample_us[Stream::Gloves.index()] = None;
-        if let Some(latest) = hub.gloves.latest() {
-            let mut any_valid = false;
-            for (side, hand) in [
-                (Side::Left, &latest.value.left),
-                (Side::Right, &latest.value.right),
-            ] {
-                if hand.valid {
-                    any_valid = true;
-                    self.inputs.gloves[side.index()] = GloveInput { raw: hand.values() };
-                }
-            }
-            if any_valid {
-                self.inputs.sample_us[Stream::Gloves.index()] = Some(latest.rx_us);
-            }
-        }
-        self.inputs.sample_us[Stream::Hmd.index()] = None;
-        if let (Some(hmd), Some(trackers)) = (hub.hmd.latest(), hub.trackers.latest())
-            && hmd.value.valid
-            && trackers.value.chest.valid
-        {
-            let chest = isometry(
-                trackers.value.chest.position,
-                trackers.value.chest.orientation,
-            );
-            let head = isometry(hmd.value.pose.position, hmd.value.pose.orientation);
-            let relative = (chest.inverse() * head).rotation;
-            let q = relative.quaternion();
-            self.inputs.hmd.orientation_wxyz = [q.w, q.i, q.j, q.k];
-            self.inputs.sample_us[Stream::Hmd.index()] = Some(hmd.rx_us);
-        }
-        self.inputs.sample_us[Stream::Pedals.index()] = None;
-        if let Some(pedals) = hub.pedals.latest() {
-            self.inputs.pedals.axes = pedals.value.axes;
-            self.inputs.pedals.deadman = pedals.value.deadman;
-            self.inputs.sample_us[Stream::Pedals.index()] = Some(pedals.rx_us);
-        }
-        self.inputs.sample_us[Stream::Face.index()] = None;
-        if let Some(face) = hub.face.latest() {
-            for (channel, weight_idx) in &self.face_map {
-                if let (Some(weight), Some(slot)) = (
-                    face.value.weights.get(channel),
-                    self.inputs.face_weights.get_mut(*weight_idx),
-                ) {
-                    *slot = *weight;
-                }
-            }
-            self.inputs.sample_us[Stream::Face.index()] = Some(face.rx_us);
-        }
+        let trackers = hub.trackers.latest();
+        let (input_stamp_us, input_rx_us) = self.trackers_step(trackers.as_deref(), &stopwatch);
+        let (gloves, hmd, pedals, face) = (
+            hub.gloves.latest(),
+            hub.hmd.latest(),
+            hub.pedals.latest(),
+            hub.face.latest(),
+        );
+        let samples = OperatorSamples {
+            gloves: gloves.as_deref().map(sample),
+            hmd: hmd.as_deref().map(sample),
+            chest: trackers.as_deref().map(|latest| &latest.value.chest),
+            pedals: pedals.as_deref().map(sample),
+            face: face.as_deref().map(sample),
+        };
+        assemble_streams(&samples, &self.face_map, &mut self.inputs);
 
         let mut outputs = self.take_frame();
         law::step(

@@ -23,13 +23,13 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use crate::servo::bus::{BusError, SerialLink, byte_time, check_capacity, wire_time};
-use crate::servo::packet::{
+use crate::devices::servo::bus::{BusError, SerialLink, byte_time, check_capacity, wire_time};
+use crate::devices::servo::packet::{
     BROADCAST_ID, Direction, ErrorFlags, Frame, Instruction, Receiver, encode_status_into,
     sync_write_entries,
 };
-use crate::servo::reg::{self, RegisterMap};
-use crate::servo::{Series, ServoId};
+use crate::devices::servo::reg::{self, RegisterMap};
+use crate::devices::servo::{Series, ServoId};
 
 use super::SimRng;
 use super::clock::SimClock;

@@ -10,9 +10,9 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use crate::maestro::N_ANALOG_CHANNELS;
-use crate::maestro::packet::{Command, CommandParser, DEFAULT_DEVICE_NUMBER, Parsed};
-use crate::servo::bus::{BusError, SerialLink, check_capacity};
+use crate::devices::maestro::N_ANALOG_CHANNELS;
+use crate::devices::maestro::packet::{Command, CommandParser, DEFAULT_DEVICE_NUMBER, Parsed};
+use crate::devices::servo::bus::{BusError, SerialLink, check_capacity};
 
 use super::clock::SimClock;
 use super::world::AnalogSource;

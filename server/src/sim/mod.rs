@@ -6,7 +6,7 @@
 //! - [`pty`]: serving an emulator on a pseudo-terminal for the `sim-bus`/`sim-maestro` commands.
 //!
 //! The same emulator code runs in-process (through an in-memory link implementing
-//! [`crate::servo::bus::SerialLink`]) and behind a pty.
+//! [`crate::devices::servo::bus::SerialLink`]) and behind a pty.
 
 pub mod clock;
 pub mod feetech;

@@ -21,8 +21,8 @@ use super::clock::{RealClock, SimClock};
 use super::feetech::{Faults, FeetechBusEmulator, Reply, SharedFeetechBus};
 use super::maestro::{MaestroEmulator, SharedMaestro};
 use super::world::FixedInputs;
-use crate::servo::bus::wire_time;
-use crate::servo::{Series, ServoId};
+use crate::devices::servo::bus::wire_time;
+use crate::devices::servo::{Series, ServoId};
 
 /// Errors of the pty servers.
 #[derive(Debug, thiserror::Error)]
@@ -289,7 +289,7 @@ fn check_probability(name: &str, p: f64) -> Result<f64, PtyError> {
 
 /// Runs `sim-bus` until `stop` is set (SIGTERM), then removes the link.
 pub fn run_sim_bus(options: &SimBusOptions, stop: &AtomicBool) -> Result<(), PtyError> {
-    if crate::servo::reg::code_from_baud(options.baud).is_none() {
+    if crate::devices::servo::reg::code_from_baud(options.baud).is_none() {
         return Err(PtyError::Usage(format!(
             "--baud {} is not a Feetech baud rate",
             options.baud

@@ -15,6 +15,8 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
+pub use crate::config::hardware::AnalogModel;
+
 /// Something that provides the voltage on a Maestro input channel, 0–1023 for 0–5 V.
 pub trait AnalogSource: Send + Sync {
     /// Reading of `channel` (0..=23) now.
@@ -129,62 +131,38 @@ impl World {
     }
 }
 
-/// Pad reading with no contact.
+/// The emulated pad's reading with no contact (the real pads' rest value is calibration:
+/// `robot.toml` `[hands] pad_rest_raw`).
 pub const PAD_REST_RAW: u16 = 8;
 
-/// How one analog channel is computed from the world.
-#[derive(Debug, Clone, PartialEq)]
-pub enum AnalogModel {
-    /// Fingertip pressure pad on the finger driven by `finger_joint`.
-    Pressure {
-        /// Finger flexion joint.
-        finger_joint: String,
-    },
-    /// Potentiometer following `joint`.
-    Potentiometer {
-        /// Joint.
-        joint: String,
-        /// Angle (rad) at which the wiper reads `raw_at_a`.
-        angle_a_rad: f64,
-        /// Reading at `angle_a_rad`.
-        raw_at_a: u16,
-        /// Angle (rad) at which the wiper reads `raw_at_b`.
-        angle_b_rad: f64,
-        /// Reading at `angle_b_rad`.
-        raw_at_b: u16,
-    },
-}
-
-impl AnalogModel {
-    /// The reading this model gives in `world`.
-    pub fn sample(&self, world: &World) -> u16 {
-        match self {
-            Self::Pressure { finger_joint } => {
-                let Some(object) = world.object() else {
-                    return PAD_REST_RAW;
-                };
-                let flexion = world.joint_angle(finger_joint);
-                let depth = (flexion - object.contact_rad) / object.full_scale_rad.max(1e-6);
-                let span = f64::from(1023 - PAD_REST_RAW);
-                (f64::from(PAD_REST_RAW) + span * depth.clamp(0.0, 1.0)).round() as u16
-            }
-            Self::Potentiometer {
-                joint,
-                angle_a_rad,
-                raw_at_a,
-                angle_b_rad,
-                raw_at_b,
-            } => {
-                let angle = world.joint_angle(joint);
-                let span = angle_b_rad - angle_a_rad;
-                let t = if span.abs() < 1e-9 {
-                    0.0
-                } else {
-                    (angle - angle_a_rad) / span
-                };
-                let raw = f64::from(*raw_at_a) + t * (f64::from(*raw_at_b) - f64::from(*raw_at_a));
-                raw.round().clamp(0.0, 1023.0) as u16
-            }
+/// The reading `model` gives in `world`: the emulated sensor's physics.
+pub fn sample(model: &AnalogModel, world: &World) -> u16 {
+    match model {
+        AnalogModel::Pressure { finger_joint } => {
+            let Some(object) = world.object() else {
+                return PAD_REST_RAW;
+            };
+            let flexion = world.joint_angle(finger_joint);
+            let depth = (flexion - object.contact_rad) / object.full_scale_rad.max(1e-6);
+            let span = f64::from(1023 - PAD_REST_RAW);
+            (f64::from(PAD_REST_RAW) + span * depth.clamp(0.0, 1.0)).round() as u16
+        }
+        AnalogModel::Potentiometer {
+            joint,
+            angle_a_rad,
+            raw_at_a,
+            angle_b_rad,
+            raw_at_b,
+        } => {
+            let angle = world.joint_angle(joint);
+            let span = angle_b_rad - angle_a_rad;
+            let t = if span.abs() < 1e-9 {
+                0.0
+            } else {
+                (angle - angle_a_rad) / span
+            };
+            let raw = f64::from(*raw_at_a) + t * (f64::from(*raw_at_b) - f64::from(*raw_at_a));
+            raw.round().clamp(0.0, 1023.0) as u16
         }
     }
 }
@@ -215,7 +193,7 @@ impl WorldAnalog {
 impl AnalogSource for WorldAnalog {
     fn sample(&self, channel: u8) -> u16 {
         match self.channels.get(usize::from(channel)) {
-            Some(Some(model)) => model.sample(&self.world),
+            Some(Some(model)) => sample(model, &self.world),
             _ => 0,
         }
     }

@@ -5,7 +5,10 @@
 //! thread is woken.
 //! Only the pilot's samples are accepted: every operator sample carries its client id as the Zenoh
 //! attachment, and samples from anyone else are counted and dropped.
-//! Nothing here blocks the control thread: slots are lock-free swaps, commands a bounded channel.
+//! Nothing here blocks the control thread: slots are lock-free swaps, commands a bounded channel,
+//! and who holds control is one immutable [`PilotState`] swapped atomically (the control thread
+//! loads it without a lock or an allocation; only the writers, Zenoh callbacks, serialise on the
+//! client table's mutex).
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -13,7 +16,7 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::Thread;
 
-use arc_swap::ArcSwapOption;
+use arc_swap::{ArcSwap, ArcSwapOption};
 use asha_protocol::codec::{DecodeError, Message};
 use asha_protocol::operator_to_robot::{
     Calibration, CommandRequest, FaceFrame, GloveFrame, Heartbeat, HmdPose, OperatorHello,
@@ -124,12 +127,24 @@ pub struct InputHub {
     pub calibration: Slot<Calibration>,
     /// Counters of hello, heartbeat and command samples.
     pub session_counters: StreamCounters,
-    pilot: Mutex<Option<String>>,
+    pilot: ArcSwap<PilotState>,
+    /// Known clients; locked by the writers (Zenoh callbacks) and telemetry, never by the control
+    /// thread. Every change of the pilot happens under this lock, so writers never race.
     operators: Mutex<BTreeMap<String, OperatorInfo>>,
     commands_tx: SyncSender<QueuedCommand>,
     commands_rx: Mutex<Option<Receiver<QueuedCommand>>>,
     waker: OnceLock<Thread>,
-    pilot_generation: AtomicU64,
+}
+
+/// Who holds control: one immutable snapshot, replaced as a whole on every change.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct PilotState {
+    /// The client holding control.
+    pub client: Option<String>,
+    /// Whether that client's liveliness token is present.
+    pub alive: bool,
+    /// Bumped every time the pilot changes; the control thread soft-starts on a change.
+    pub generation: u64,
 }
 
 /// What the robot knows about one client.
@@ -168,12 +183,11 @@ impl InputHub {
             face: Slot::default(),
             calibration: Slot::default(),
             session_counters: StreamCounters::default(),
-            pilot: Mutex::new(None),
+            pilot: ArcSwap::from_pointee(PilotState::default()),
             operators: Mutex::new(BTreeMap::new()),
             commands_tx,
             commands_rx: Mutex::new(Some(commands_rx)),
             waker: OnceLock::new(),
-            pilot_generation: AtomicU64::new(0),
         }
     }
 
@@ -196,41 +210,56 @@ impl InputHub {
         }
     }
 
+    /// Who holds control, without a lock or an allocation (the control thread reads this).
+    pub fn pilot_state(&self) -> arc_swap::Guard<Arc<PilotState>> {
+        self.pilot.load()
+    }
+
     /// The client holding control.
     pub fn pilot(&self) -> Option<String> {
-        self.pilot.lock().map(|guard| guard.clone()).unwrap_or(None)
+        self.pilot.load().client.clone()
     }
 
     /// Bumped every time the pilot changes; the control thread soft-starts on a change.
     pub fn pilot_generation(&self) -> u64 {
-        self.pilot_generation.load(Ordering::Acquire)
+        self.pilot.load().generation
     }
 
     /// Whether the pilot's liveliness token is present.
     pub fn pilot_alive(&self) -> bool {
-        let Some(pilot) = self.pilot() else {
-            return false;
-        };
-        self.operators
-            .lock()
-            .map(|ops| ops.get(&pilot).is_some_and(|info| info.alive))
-            .unwrap_or(false)
+        self.pilot.load().alive
     }
 
     /// Snapshot of the known clients.
     pub fn operators(&self) -> BTreeMap<String, OperatorInfo> {
-        self.operators
-            .lock()
-            .map(|ops| ops.clone())
-            .unwrap_or_default()
+        self.lock_operators().clone()
     }
 
-    fn set_pilot(&self, pilot: Option<String>) {
-        if let Ok(mut guard) = self.pilot.lock()
-            && *guard != pilot
-        {
-            *guard = pilot;
-            self.pilot_generation.fetch_add(1, Ordering::AcqRel);
+    fn lock_operators(&self) -> std::sync::MutexGuard<'_, BTreeMap<String, OperatorInfo>> {
+        // A writer that panicked left a consistent table (every update is one assignment).
+        self.operators
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Publishes the pilot state for `client` as seen in `ops` (called with the table locked, so
+    /// writers are serialised); a change of client bumps the generation and clears the slots.
+    fn publish_pilot(&self, ops: &BTreeMap<String, OperatorInfo>, client: Option<String>) {
+        let current = self.pilot.load();
+        let alive = client
+            .as_ref()
+            .is_some_and(|client| ops.get(client).is_some_and(|info| info.alive));
+        let changed = current.client != client;
+        if !changed && current.alive == alive {
+            return;
+        }
+        let generation = current.generation + u64::from(changed);
+        self.pilot.store(Arc::new(PilotState {
+            client,
+            alive,
+            generation,
+        }));
+        if changed {
             self.trackers.clear();
             self.hmd.clear();
             self.gloves.clear();
@@ -239,40 +268,48 @@ impl InputHub {
             // A calibration describes its sender's body: the next pilot sends its own.
             self.calibration.clear();
         }
-        self.wake();
     }
 
     /// Gives control to `client` if nobody else holds it. Returns the current pilot on refusal.
     pub fn take_control(&self, client: &str) -> Result<(), String> {
-        let current = self.pilot();
-        match current {
-            Some(pilot) if pilot != client && self.pilot_alive() => Err(pilot),
-            _ => {
-                self.set_pilot(Some(client.to_owned()));
-                Ok(())
-            }
+        let ops = self.lock_operators();
+        let current = self.pilot.load();
+        if let Some(pilot) = current.client.as_deref()
+            && pilot != client
+            && current.alive
+        {
+            return Err(pilot.to_owned());
         }
+        self.publish_pilot(&ops, Some(client.to_owned()));
+        drop(ops);
+        self.wake();
+        Ok(())
     }
 
     /// Releases control if `client` holds it.
     pub fn release_control(&self, client: &str) -> bool {
-        if self.pilot().as_deref() == Some(client) {
-            self.set_pilot(None);
-            true
-        } else {
-            false
+        let ops = self.lock_operators();
+        let released = self.pilot.load().client.as_deref() == Some(client);
+        if released {
+            self.publish_pilot(&ops, None);
         }
+        drop(ops);
+        self.wake();
+        released
     }
 
     /// A client's liveliness token appeared or disappeared.
     pub fn operator_liveliness(&self, client: &str, alive: bool) {
-        if let Ok(mut ops) = self.operators.lock() {
-            ops.entry(client.to_owned()).or_default().alive = alive;
-        }
-        if !alive && self.pilot().as_deref() == Some(client) {
+        let mut ops = self.lock_operators();
+        ops.entry(client.to_owned()).or_default().alive = alive;
+        let pilot = self.pilot.load().client.clone();
+        if !alive && pilot.as_deref() == Some(client) {
             // The pilot is gone: the control thread sees no pilot and holds.
-            self.set_pilot(None);
+            self.publish_pilot(&ops, None);
+        } else {
+            self.publish_pilot(&ops, pilot);
         }
+        drop(ops);
         self.wake();
     }
 
@@ -281,8 +318,7 @@ impl InputHub {
         counters: &StreamCounters,
         sender: Option<&str>,
     ) -> Result<(), IngestError> {
-        let pilot = self.pilot();
-        if sender.is_some() && pilot.as_deref() == sender {
+        if sender.is_some() && self.pilot.load().client.as_deref() == sender {
             Ok(())
         } else {
             counters.not_pilot.fetch_add(1, Ordering::Relaxed);
@@ -333,9 +369,10 @@ impl InputHub {
         self.session_counters
             .accepted
             .fetch_add(1, Ordering::Relaxed);
-        if let Ok(mut ops) = self.operators.lock() {
-            ops.entry(hello.client_id.clone()).or_default().hello = Some(hello.clone());
-        }
+        self.lock_operators()
+            .entry(hello.client_id.clone())
+            .or_default()
+            .hello = Some(hello.clone());
         Ok(hello)
     }
 
@@ -345,14 +382,15 @@ impl InputHub {
         self.session_counters
             .accepted
             .fetch_add(1, Ordering::Relaxed);
-        if let Ok(mut ops) = self.operators.lock() {
-            ops.entry(heartbeat.client_id.clone()).or_default().echo = Some(HeartbeatEcho {
-                client_id: heartbeat.client_id.clone(),
-                client_seq: heartbeat.header.seq,
-                client_stamp_us: heartbeat.header.stamp_us,
-                robot_rx_us: rx_wall_us,
-            });
-        }
+        self.lock_operators()
+            .entry(heartbeat.client_id.clone())
+            .or_default()
+            .echo = Some(HeartbeatEcho {
+            client_id: heartbeat.client_id.clone(),
+            client_seq: heartbeat.header.seq,
+            client_stamp_us: heartbeat.header.stamp_us,
+            robot_rx_us: rx_wall_us,
+        });
         Ok(())
     }
 

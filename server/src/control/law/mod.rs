@@ -23,7 +23,7 @@ pub mod watchdog;
 #[cfg(test)]
 mod tests;
 
-use crate::base::BaseVelocity;
+use crate::devices::base::BaseVelocity;
 
 pub use config::{
     DEFAULT_FACE_WEIGHT_NAMES, JointConfig, JointGroup, JointSource, LawConfig, LawConfigError,

@@ -10,7 +10,7 @@
 #[cfg(test)]
 mod tests;
 
-use crate::base::BaseVelocity;
+use crate::devices::base::BaseVelocity;
 
 /// Number of pedal axes.
 pub const N_PEDAL_AXES: usize = 3;

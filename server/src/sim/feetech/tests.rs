@@ -1,7 +1,7 @@
 //! Tests of the `feetech` module.
 
 use super::*;
-use crate::servo::packet::tests::hex;
+use crate::devices::servo::packet::tests::hex;
 
 fn id(raw: u8) -> ServoId {
     ServoId::new(raw).unwrap()
@@ -251,7 +251,7 @@ fn goal_is_clamped_to_angle_limits_unless_multi_turn() {
     exchange(&mut bus, "FF FF FE 04 03 28 01 D1");
     let mut request = Vec::new();
     let mut builder =
-        crate::servo::packet::SyncWriteBuilder::new(&mut request, reg::GOAL_POSITION, 2);
+        crate::devices::servo::packet::SyncWriteBuilder::new(&mut request, reg::GOAL_POSITION, 2);
     builder.push(1, &reg::STS_MAP.position_bytes(5000)).unwrap();
     builder.push(2, &reg::STS_MAP.position_bytes(5000)).unwrap();
     builder.finish();

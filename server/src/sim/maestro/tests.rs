@@ -1,7 +1,7 @@
 //! Tests of the `maestro` module.
 
 use super::*;
-use crate::servo::packet::tests::hex;
+use crate::devices::servo::packet::tests::hex;
 use crate::sim::world::FixedInputs;
 
 fn board() -> (MaestroEmulator, Arc<FixedInputs>) {

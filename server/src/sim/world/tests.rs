@@ -13,14 +13,14 @@ fn pressure_rises_only_past_contact() {
     let world = World::new();
     let pad = pad();
     world.set_joint_angle("R_index_proximal_joint", 0.3);
-    assert_eq!(pad.sample(&world), PAD_REST_RAW);
+    assert_eq!(sample(&pad, &world), PAD_REST_RAW);
     world.set_joint_angle("R_index_proximal_joint", 0.8);
-    let half = pad.sample(&world);
+    let half = sample(&pad, &world);
     assert!(half > 400 && half < 600, "{half}");
     world.set_joint_angle("R_index_proximal_joint", 1.2);
-    assert_eq!(pad.sample(&world), 1023);
+    assert_eq!(sample(&pad, &world), 1023);
     world.set_object(None);
-    assert_eq!(pad.sample(&world), PAD_REST_RAW);
+    assert_eq!(sample(&pad, &world), PAD_REST_RAW);
 }
 
 #[test]
@@ -33,11 +33,11 @@ fn potentiometer_is_linear_between_calibration_points() {
         angle_b_rad: 0.5,
         raw_at_b: 800,
     };
-    assert_eq!(pot.sample(&world), 500);
+    assert_eq!(sample(&pot, &world), 500);
     world.set_joint_angle("R_wrist_roll_joint", 0.25);
-    assert_eq!(pot.sample(&world), 650);
+    assert_eq!(sample(&pot, &world), 650);
     world.set_joint_angle("R_wrist_roll_joint", 9.0);
-    assert_eq!(pot.sample(&world), 1023);
+    assert_eq!(sample(&pot, &world), 1023);
 }
 
 #[test]

@@ -153,7 +153,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if let Some(weight) = options.best_effort_orientation_m_per_rad {
         config.ik.best_effort_orientation_m_per_rad = weight;
     }
-    let server = RobotServer::start(config).await?;
+    let server = RobotServer::start(config, crate::app::shutdown::Shutdown::new()).await?;
     let operator = match options.operator {
         Some(path) => path,
         None => std::env::current_exe()?.with_file_name("asha-operator"),
@@ -251,8 +251,8 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
                 let mut values: Vec<f64> = ik.misses[arm_idx].iter().map(value).collect();
                 values.sort_by(f64::total_cmp);
                 serde_json::json!({
-                    "p50": crate::latency::percentile(&values, 0.5),
-                    "p99": crate::latency::percentile(&values, 0.99),
+                    "p50": crate::telemetry::latency::percentile(&values, 0.5),
+                    "p99": crate::telemetry::latency::percentile(&values, 0.99),
                 })
             };
             serde_json::json!({

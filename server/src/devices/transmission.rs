@@ -16,8 +16,8 @@
 //! `stroke = neutral + direction · lever · sin(angle)`, `angle = asin(direction · (stroke −
 //! neutral) / lever)`; on a Maestro servo channel `pulse = 1000 µs + 1000 µs · stroke / 30 mm`.
 
-use crate::maestro::QuarterMicros;
-use crate::servo::ServoTicks;
+use crate::devices::maestro::QuarterMicros;
+use crate::devices::servo::ServoTicks;
 
 /// Errors converting between joint and actuator space.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]

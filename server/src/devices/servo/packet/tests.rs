@@ -180,10 +180,10 @@ fn e19_e20_sync_write_builder() {
     let mut out = Vec::new();
     let mut builder = SyncWriteBuilder::new(&mut out, 0x2A, 2);
     builder
-        .push(1, &crate::servo::reg::STS_MAP.position_bytes(2048))
+        .push(1, &crate::devices::servo::reg::STS_MAP.position_bytes(2048))
         .unwrap();
     builder
-        .push(3, &crate::servo::reg::SCS_MAP.position_bytes(512))
+        .push(3, &crate::devices::servo::reg::SCS_MAP.position_bytes(512))
         .unwrap();
     builder.finish();
     assert_eq!(out, hex("FF FF FE 0A 83 2A 02 01 00 08 03 02 00 3A"));
@@ -241,8 +241,8 @@ fn e25_to_e30_eeprom_writes() {
 #[test]
 fn snapshot_sync_read_of_state_block() {
     let bytes = encoded(Instruction::SyncRead {
-        addr: crate::servo::reg::STATE_BLOCK_START,
-        len: crate::servo::reg::STATE_BLOCK_LEN,
+        addr: crate::devices::servo::reg::STATE_BLOCK_START,
+        len: crate::devices::servo::reg::STATE_BLOCK_LEN,
         ids: &[1, 2, 3],
     });
     expect_test::expect![[r#"

@@ -631,14 +631,14 @@ fn summarize(
         "failed": results.len() - solved - loose,
         "time_us": {
             "mean": mean,
-            "median": crate::latency::percentile(&times, 0.5),
-            "p99": crate::latency::percentile(&times, 0.99),
+            "median": crate::telemetry::latency::percentile(&times, 0.5),
+            "p99": crate::telemetry::latency::percentile(&times, 0.99),
             "max": times.last().copied().unwrap_or(f64::NAN),
         },
         "jump_rad": {
             "reference": match mode { Mode::Oneshot => "seed", Mode::Tracking => "previous output" },
-            "median": crate::latency::percentile(&sorted_jumps, 0.5),
-            "p99": crate::latency::percentile(&sorted_jumps, 0.99),
+            "median": crate::telemetry::latency::percentile(&sorted_jumps, 0.5),
+            "p99": crate::telemetry::latency::percentile(&sorted_jumps, 0.99),
             "max": sorted_jumps.last().copied().unwrap_or(f64::NAN),
             "limit": max_jump,
             "over_limit": over_limit,

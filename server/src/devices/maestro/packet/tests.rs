@@ -1,7 +1,7 @@
 //! Tests of the `packet` module.
 
 use super::*;
-use crate::servo::packet::tests::hex;
+use crate::devices::servo::packet::tests::hex;
 use proptest::prelude::*;
 
 const COMPACT: Encoding = Encoding {

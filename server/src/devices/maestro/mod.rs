@@ -2,7 +2,7 @@
 //! inputs (channels 0–11 only), Actuonix L12-R shoulder actuators on servo outputs.
 //!
 //! [`packet`] is the pure command codec (compact and Pololu protocols, optional CRC-7);
-//! [`driver`] talks to the board's USB command port through [`crate::servo::bus::SerialLink`].
+//! [`driver`] talks to the board's USB command port through [`crate::devices::servo::bus::SerialLink`].
 
 pub mod driver;
 pub mod packet;

@@ -3,21 +3,26 @@
 //!
 //! Shutdown comes from one future (Ctrl-C, SIGTERM, or the caller's own) and fans out: the
 //! control thread stops the devices (torque off) before the transport closes.
+//! [`demo`] assembles the same server on emulated devices with a scripted operator station.
+
+pub mod demo;
+pub mod shutdown;
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::sync_channel;
 
 use anyhow::Context as _;
 use arc_swap::ArcSwap;
 use asha_protocol::{KeySpace, VERSION};
 
-use crate::base::{BaseDriver, SimBase, SimBaseConfig};
+use self::shutdown::Shutdown;
 use crate::clock::{Clock, SystemClock};
 use crate::config::robot::RobotConfig;
 use crate::control::law::LawConfig;
 use crate::control::runner::{ControlCounters, ControlParts, Controller};
-use crate::robot::RobotHardware;
+use crate::devices::base::{BaseDriver, SimBase, SimBaseConfig};
+use crate::devices::open::{Emulation, open_devices};
+use crate::devices::robot::{RobotDevices, StopReport};
 use crate::sim::clock::RealClock;
 use crate::telemetry::{self, TelemetryParts};
 use crate::transport::inputs::InputHub;
@@ -32,13 +37,11 @@ pub struct RobotServer {
     pub hub: Arc<InputHub>,
     /// The transport (kept open while the server runs).
     pub transport: Transport,
-    /// The simulated world of an emulated robot.
-    pub world: Option<Arc<crate::sim::world::World>>,
-    /// The in-process Feetech emulators by bus name (empty on real hardware).
-    pub emulators: Vec<(String, crate::sim::feetech::SharedFeetechBus)>,
+    /// The emulators and simulated world of an emulated robot (none on real hardware).
+    pub emulation: Option<Emulation>,
     replies: Arc<QueryReplies>,
-    stop: Arc<AtomicBool>,
-    control: Option<std::thread::JoinHandle<()>>,
+    shutdown: Shutdown,
+    control: Option<std::thread::JoinHandle<Vec<StopReport>>>,
     publisher: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -82,8 +85,9 @@ fn config_json(config: &RobotConfig, law: &LawConfig) -> Vec<u8> {
 }
 
 impl RobotServer {
-    /// Starts everything described by `config`.
-    pub async fn start(config: RobotConfig) -> anyhow::Result<RobotServer> {
+    /// Starts everything described by `config`; the server stops when `shutdown` is
+    /// requested and [`RobotServer::shutdown`] is called (which also requests it).
+    pub async fn start(config: RobotConfig, shutdown: Shutdown) -> anyhow::Result<RobotServer> {
         let config = Arc::new(config);
         let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
         let law_config = LawConfig::new(config.law.clone()).context("control law configuration")?;
@@ -108,16 +112,17 @@ impl RobotServer {
             .iter()
             .map(|joint| joint.name.clone())
             .collect();
-        let robot = RobotHardware::open(
+        let opened = open_devices(&config.hardware, Arc::new(RealClock::new()))
+            .context("opening the robot's devices")?;
+        let robot = RobotDevices::start(
             &config.hardware,
             &joint_names,
-            config.hands.pad_full_scale_g,
-            Arc::new(RealClock::new()),
+            config.hands.pad_calibration(),
+            opened,
             clock.clone(),
         )
-        .context("bringing up the robot hardware")?;
-        let world = robot.is_emulated().then(|| robot.world().clone());
-        let emulators = robot.emulators().to_vec();
+        .context("starting the robot's devices")?;
+        let emulation = robot.emulation().cloned();
         let base: Option<Box<dyn BaseDriver>> = match config.base.driver.as_str() {
             "sim" => {
                 let mut base = SimBase::open(SimBaseConfig {
@@ -134,12 +139,11 @@ impl RobotServer {
             // The publisher asks the workers for statistics through a shared handle.
             let handle = robot.reports_handle();
             Box::new(move || handle.reports())
-                as Box<dyn Fn() -> Vec<crate::robot::BusReport> + Send>
+                as Box<dyn Fn() -> Vec<crate::devices::robot::BusReport> + Send>
         };
 
         let (telemetry_tx, telemetry_rx) = sync_channel(TELEMETRY_QUEUE);
         let (recycle_tx, recycle_rx) = sync_channel(TELEMETRY_QUEUE);
-        let stop = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(ControlCounters::default());
         let controller = Controller::new(ControlParts {
             config: config.clone(),
@@ -149,7 +153,7 @@ impl RobotServer {
             base,
             telemetry: telemetry_tx,
             recycled: recycle_rx,
-            stop: stop.clone(),
+            shutdown: shutdown.clone(),
             counters,
         })
         .context("control thread")?;
@@ -180,10 +184,9 @@ impl RobotServer {
         Ok(RobotServer {
             hub,
             transport,
-            world,
-            emulators,
+            emulation,
             replies: status_replies,
-            stop,
+            shutdown,
             control: Some(control),
             publisher: Some(publisher),
         })
@@ -194,57 +197,50 @@ impl RobotServer {
         self.replies.status.load().as_ref().clone()
     }
 
-    /// Stops the control thread (devices left safe), then the publisher.
-    pub fn shutdown(mut self) {
-        self.stop_threads();
+    /// Stops the control thread (devices left safe), then the publisher, and returns what each
+    /// device confirmed (also logged, one line per bus and board).
+    pub fn shutdown(mut self) -> Vec<StopReport> {
+        self.stop_threads()
     }
 
-    fn stop_threads(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
+    fn stop_threads(&mut self) -> Vec<StopReport> {
+        self.shutdown.cancel();
+        let mut reports = Vec::new();
         if let Some(control) = self.control.take() {
             control.thread().unpark();
-            if control.join().is_err() {
-                tracing::error!("the control thread panicked");
+            match control.join() {
+                Ok(stopped) => reports = stopped,
+                Err(_) => tracing::error!(
+                    "the control thread panicked; the device workers stop their devices on drop"
+                ),
+            }
+        }
+        for report in &reports {
+            if report.is_safe() {
+                tracing::info!("stopped {report}");
+            } else {
+                tracing::error!("stopped {report}");
             }
         }
         if let Some(publisher) = self.publisher.take() {
             let _ = publisher.join();
         }
+        reports
     }
 }
 
 impl Drop for RobotServer {
     fn drop(&mut self) {
-        self.stop_threads();
-    }
-}
-
-/// Resolves on Ctrl-C or SIGTERM.
-pub async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let terminate = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut signal) => {
-                signal.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let terminate = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {},
-        () = terminate => {},
+        let _ = self.stop_threads();
     }
 }
 
 /// `asha-server run --config FILE`: runs until a shutdown signal.
 pub async fn run(config: RobotConfig) -> anyhow::Result<()> {
-    let server = RobotServer::start(config).await?;
-    shutdown_signal().await;
+    let shutdown = Shutdown::new();
+    shutdown.cancel_on_signals();
+    let server = RobotServer::start(config, shutdown.clone()).await?;
+    shutdown.requested().await;
     tracing::info!("shutting down: stopping the control thread and leaving the actuators safe");
     server.shutdown();
     Ok(())

@@ -3,7 +3,7 @@
 use super::*;
 use expect_test::expect;
 
-const OPEN_ARMS: &str = include_str!("../../../config/open_arms.urdf");
+const OPEN_ARMS: &str = include_str!("../../../../config/open_arms.urdf");
 
 fn chain() -> Chain {
     Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand_palm_link").unwrap()

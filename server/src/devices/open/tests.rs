@@ -3,11 +3,11 @@
 use std::sync::atomic::AtomicBool;
 
 use super::*;
-use crate::servo::driver::DriverOptions;
-use crate::servo::{ServoId, ServoTicks};
+use crate::devices::servo::driver::DriverOptions;
+use crate::devices::servo::{ServoId, ServoTicks};
+use crate::devices::transmission::JointTransmission;
 use crate::sim::clock::{ManualClock, RealClock};
 use crate::sim::pty::{PtyLink, serve_feetech};
-use crate::transmission::JointTransmission;
 
 fn shipped() -> HardwareConfig {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/hardware.toml");
@@ -97,8 +97,8 @@ fn maestro_pressure_rises_when_a_finger_closes_on_the_virtual_object() {
         .find(|joint| joint.name == "R_index_proximal_joint")
         .unwrap();
     let transmission: JointTransmission = index.transmission;
-    let pad = crate::maestro::Channel::analog(0).unwrap();
-    let pot = crate::maestro::Channel::analog(5).unwrap();
+    let pad = crate::devices::maestro::Channel::analog(0).unwrap();
+    let pot = crate::devices::maestro::Channel::analog(5).unwrap();
     let mut readings = Vec::new();
     for target_deg in [0.0f64, 30.0, 50.0, 70.0] {
         let goal = transmission.to_ticks(target_deg.to_radians()).unwrap();
@@ -131,7 +131,7 @@ fn real_driver_runs_against_the_emulator_over_a_pty() {
     let ids: Vec<ServoId> = (1..=6).map(|raw| ServoId::new(raw).unwrap()).collect();
     let emulator = Arc::new(Mutex::new(FeetechBusEmulator::with_servos(
         1_000_000,
-        crate::servo::Series::Sts,
+        crate::devices::servo::Series::Sts,
         ids.iter().copied(),
     )));
     let mut pty = PtyLink::create(&link).unwrap();
@@ -145,7 +145,7 @@ fn real_driver_runs_against_the_emulator_over_a_pty() {
         .iter()
         .map(|&id| ServoSpec {
             id,
-            series: crate::servo::Series::Sts,
+            series: crate::devices::servo::Series::Sts,
         })
         .collect();
     let options = DriverOptions {

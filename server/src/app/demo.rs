@@ -12,7 +12,8 @@ use asha_operator::config::{Overrides, RawConfig, SourceKind};
 use asha_operator::script::ScriptKind;
 use asha_operator::station::{self, RunOptions};
 
-use crate::app::{RobotServer, shutdown_signal};
+use crate::app::RobotServer;
+use crate::app::shutdown::Shutdown;
 use crate::config::robot::RobotConfig;
 use crate::sim::world::VirtualObject;
 
@@ -41,10 +42,12 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let n_joints = config.law.joints.len();
     let n_buses = config.hardware.buses.len();
     let n_boards = config.hardware.maestros.len();
-    let server = RobotServer::start(config)
+    let shutdown = Shutdown::new();
+    shutdown.cancel_on_signals();
+    let server = RobotServer::start(config, shutdown.clone())
         .await
         .context("starting the robot")?;
-    if let Some(world) = &server.world {
+    if let Some(world) = server.emulation.as_ref().map(|emulation| emulation.world()) {
         // A ball between the fingers: contact once a finger flexes past 0.6 rad.
         world.set_object(Some(VirtualObject {
             contact_rad: 0.6,
@@ -87,12 +90,15 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             "asha demo: scripted operator `demo-operator` playing `{}`",
             options.script.name()
         )?;
-        Some(tokio::spawn(station::run(
+        let token = shutdown.child_token();
+        let station = tokio::spawn(station::run(
             operator_config,
             RunOptions {
                 duration: options.duration,
+                shutdown: token.clone(),
             },
-        )))
+        ));
+        Some((station, token))
     };
     writeln!(
         out,
@@ -104,15 +110,15 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         Some(duration) => {
             tokio::select! {
                 () = tokio::time::sleep(duration) => {},
-                () = shutdown_signal() => {},
+                () = shutdown.requested() => {},
             }
         }
-        None => shutdown_signal().await,
+        None => shutdown.requested().await,
     }
-    if let Some(operator) = operator {
-        // The station stops by itself (same duration, same signals); give it a moment to release
-        // control cleanly before the robot goes down.
-        let _ = tokio::time::timeout(Duration::from_secs(2), operator).await;
+    if let Some((station, token)) = operator {
+        // The station goes first and releases control cleanly before the robot goes down.
+        token.cancel();
+        let _ = tokio::time::timeout(Duration::from_secs(2), station).await;
     }
     server.shutdown();
     writeln!(out, "asha demo: stopped; actuators left safe")?;

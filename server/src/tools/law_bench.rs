@@ -11,7 +11,7 @@ mod tests;
 use std::fmt;
 use std::time::{Duration, Instant};
 
-use super::law::{
+use crate::control::law::{
     self, DEFAULT_FACE_WEIGHT_NAMES, FaceTerm, HandChannel, JointConfig, JointGroup, JointSource,
     LawConfig, LawSettings, LawState, NeckAxis, Side, StepInputs, StepOutputs, Stream,
 };

@@ -3,6 +3,9 @@
 //! Runs on its own thread, off the control path: it receives frames through a bounded channel,
 //! publishes each stream at its configured rate, builds the status (also served by the status
 //! queryable) and emits events on mode changes and faults, then hands the frame back for reuse.
+//! [`latency`] holds the fixed-size latency windows the control thread fills.
+
+pub mod latency;
 
 use std::collections::BTreeSet;
 use std::sync::Arc;
@@ -22,8 +25,8 @@ use crate::control::law::{
     FaultKind, JointActivity, JointHealth, LawConfig, Mode, Stream, WatchdogState,
 };
 use crate::control::runner::{ArmTelemetry, TelemetryFrame};
-use crate::latency::{LatencyWindow, Percentiles};
-use crate::robot::BusReport;
+use crate::devices::robot::BusReport;
+use crate::telemetry::latency::{LatencyWindow, Percentiles};
 use crate::transport::inputs::{InputHub, Slot, StreamCounters};
 use crate::transport::{QueryReplies, RobotPublishers};
 
@@ -546,7 +549,7 @@ pub fn run(
         status_rate: Rate::new(telemetry.status_hz),
         seq: [0; 8],
         latency: Vec::new(),
-        scratch: Vec::with_capacity(crate::latency::WINDOW),
+        scratch: Vec::with_capacity(crate::telemetry::latency::WINDOW),
         last_mode: None,
         last_rejected_commands: 0,
         last_rejected_calibrations: 0,

@@ -12,8 +12,9 @@ use crate::config::hardware::{
     BusConfig, ConfigError, DevicePath, HardwareConfig, MaestroConfig, ZeroOffset,
     write_calibration,
 };
-use crate::maestro::driver::{MaestroBoard, MaestroError};
-use crate::servo::driver::{DriverError, FeetechBus, ServoSpec};
+use crate::devices::maestro::driver::{MaestroBoard, MaestroError};
+use crate::devices::robot::JointReading;
+use crate::devices::servo::driver::{DriverError, FeetechBus, ServoSpec};
 use crate::sim::clock::SimClock;
 use crate::sim::feetech::{EmulatedLink, FeetechBusEmulator, SharedFeetechBus};
 use crate::sim::maestro::{MaestroEmulator, MaestroLink, SharedMaestro};
@@ -133,6 +134,80 @@ pub struct OpenedMaestro {
     pub emulator: Option<SharedMaestro>,
 }
 
+/// The emulators of an emulated robot: the simulated world (joint angles in, pad pressure and
+/// potentiometers out) and the Feetech emulators by bus name (for fault injection). Only this
+/// module and the process assembly ([`crate::app`]) see the emulators' types.
+#[derive(Debug, Clone)]
+pub struct Emulation {
+    world: Arc<World>,
+    feetech: Vec<(String, SharedFeetechBus)>,
+}
+
+impl Emulation {
+    /// The simulated world (virtual object, joint angles).
+    pub fn world(&self) -> &Arc<World> {
+        &self.world
+    }
+
+    /// The in-process Feetech emulators by bus name.
+    pub fn feetech(&self) -> &[(String, SharedFeetechBus)] {
+        &self.feetech
+    }
+
+    /// Tells the world the measured joint angles (the Maestro emulators' pads and
+    /// potentiometers follow them).
+    pub fn observe_joints(&self, joint_names: &[String], joints: &[JointReading]) {
+        for (name, reading) in joint_names.iter().zip(joints) {
+            if let Some(position) = reading.position_rad {
+                self.world.set_joint_angle(name, position);
+            }
+        }
+    }
+}
+
+/// Every configured device, opened (not started), with the emulators when any is emulated.
+#[derive(Debug)]
+pub struct OpenedDevices {
+    /// Feetech buses, in `hardware.buses` order.
+    pub buses: Vec<OpenedBus>,
+    /// Maestro boards, in `hardware.maestros` order.
+    pub boards: Vec<OpenedMaestro>,
+    /// The emulators, when any device is emulated.
+    pub emulation: Option<Emulation>,
+}
+
+/// Opens every bus and board of `hardware`: real ports, or emulators timed by `clock`.
+pub fn open_devices(
+    hardware: &HardwareConfig,
+    clock: Arc<dyn SimClock>,
+) -> Result<OpenedDevices, HardwareError> {
+    let world = World::new();
+    let buses = hardware
+        .buses
+        .iter()
+        .map(|bus| open_bus(hardware, bus, clock.clone()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let boards = hardware
+        .maestros
+        .iter()
+        .map(|board| open_maestro(hardware, board, &world, clock.clone()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let feetech: Vec<(String, SharedFeetechBus)> = buses
+        .iter()
+        .filter_map(|bus| {
+            bus.emulator
+                .clone()
+                .map(|emulator| (bus.name.clone(), emulator))
+        })
+        .collect();
+    let any_emulated = !feetech.is_empty() || boards.iter().any(|board| board.emulator.is_some());
+    Ok(OpenedDevices {
+        buses,
+        boards,
+        emulation: any_emulated.then_some(Emulation { world, feetech }),
+    })
+}
+
 /// Opens one Maestro: its command port, or an emulator whose inputs come from `world`.
 pub fn open_maestro(
     hardware: &HardwareConfig,
@@ -169,8 +244,8 @@ pub fn open_maestro(
         }
     };
     if board.crc {
-        driver.set_encoding(crate::maestro::packet::Encoding {
-            framing: crate::maestro::packet::Framing::Compact,
+        driver.set_encoding(crate::devices::maestro::packet::Encoding {
+            framing: crate::devices::maestro::packet::Framing::Compact,
             crc: true,
         });
     }

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use super::packet::{Command, EncodeError, Encoding, decode_u16_reply};
 use super::{Channel, QuarterMicros};
-use crate::servo::bus::{BusError, SerialLink, SerialPortLink};
+use crate::devices::servo::bus::{BusError, SerialLink, SerialPortLink};
 
 /// Nominal rate used to open the command port (ignored by the board in USB Dual Port mode).
 pub const COMMAND_PORT_BAUD: u32 = 115_200;
@@ -93,6 +93,11 @@ impl MaestroBoard {
     /// Clears the board's error register; returns what it held.
     pub fn start(&mut self) -> Result<u16, MaestroError> {
         self.get_errors()
+    }
+
+    /// The output channels this board drives.
+    pub fn outputs(&self) -> &[Channel] {
+        &self.outputs
     }
 
     /// Switches every configured output off (pulses stop; actuators hold).
