@@ -106,7 +106,7 @@ fn steady_state_control_steps_do_not_allocate() {
     let (recycle_tx, recycle_rx) = sync_channel(16);
     let shutdown = Shutdown::new();
     let mut controller = Controller::new(ControlParts {
-        config: config.clone(),
+        settings: Arc::new(config.controller_settings()),
         hub: hub.clone(),
         clock: clock.clone(),
         robot,

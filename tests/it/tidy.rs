@@ -64,6 +64,7 @@ fn pure_modules_do_no_io() {
         "server/src/devices/maestro/packet",
         "server/src/devices/transmission",
         "server/src/devices/robot/map",
+        "server/src/control/assembly",
     ] {
         let path = workspace().join(dir);
         assert!(path.is_dir(), "pure module directory {dir} is missing");
@@ -77,6 +78,7 @@ fn pure_modules_do_no_io() {
         "server/src/control/arm.rs",
         "server/src/devices/transmission.rs",
         "server/src/devices/robot/map.rs",
+        "server/src/control/assembly.rs",
     ] {
         let path = workspace().join(file);
         assert!(path.is_file(), "pure module {file} is missing");
@@ -95,4 +97,94 @@ fn pure_modules_do_no_io() {
         }
     }
     assert!(offenders.is_empty(), "I/O in pure modules: {offenders:?}");
+}
+
+/// Source lines of `file` that are code (not comments).
+fn code_lines(file: &Path) -> Vec<String> {
+    std::fs::read_to_string(file)
+        .unwrap()
+        .lines()
+        .filter(|line| !line.trim_start().starts_with("//"))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn the_control_thread_takes_no_lock() {
+    // Its inputs are lock-free slots and the pilot state an atomic swap; the device exchanges
+    // (workers' mutexes, not shared with async code) live in `devices::robot::workers`.
+    let mut files = Vec::new();
+    let control = workspace().join("server/src/control");
+    assert!(control.is_dir(), "server/src/control is missing");
+    rust_files(&control, &mut files);
+    let mut offenders = Vec::new();
+    for file in &files {
+        for line in code_lines(file) {
+            for word in ["Mutex", "RwLock", ".lock()", "Condvar"] {
+                if line.contains(word) {
+                    offenders.push(format!("{}: {}", file.display(), line.trim()));
+                }
+            }
+        }
+    }
+    assert!(offenders.is_empty(), "locks in control/: {offenders:?}");
+}
+
+#[test]
+fn only_the_device_opener_and_the_process_assembly_see_the_emulators() {
+    let mut files = Vec::new();
+    rust_files(&workspace().join("server/src"), &mut files);
+    let allowed = [
+        "server/src/sim/",
+        "server/src/devices/open",
+        "server/src/app/",
+        "server/src/main.rs",
+    ];
+    let mut offenders = Vec::new();
+    for file in &files {
+        let relative = file
+            .strip_prefix(workspace())
+            .unwrap()
+            .to_string_lossy()
+            .replace('\\', "/");
+        let is_test = relative.ends_with("/tests.rs") || relative.contains("/tests/");
+        if is_test || allowed.iter().any(|prefix| relative.starts_with(prefix)) {
+            continue;
+        }
+        for line in code_lines(file) {
+            if line.contains("sim::") {
+                offenders.push(format!("{relative}: {}", line.trim()));
+            }
+        }
+    }
+    assert!(
+        offenders.is_empty(),
+        "emulators imported by production code: {offenders:?}"
+    );
+}
+
+#[test]
+fn only_the_demo_uses_the_operator_crate() {
+    let mut files = Vec::new();
+    rust_files(&workspace().join("server/src"), &mut files);
+    let mut offenders = Vec::new();
+    for file in &files {
+        let relative = file
+            .strip_prefix(workspace())
+            .unwrap()
+            .to_string_lossy()
+            .replace('\\', "/");
+        if relative == "server/src/app/demo.rs" {
+            continue;
+        }
+        for line in code_lines(file) {
+            if line.contains("asha_operator") {
+                offenders.push(format!("{relative}: {}", line.trim()));
+            }
+        }
+    }
+    assert!(
+        offenders.is_empty(),
+        "the robot needs the operator crate: {offenders:?}"
+    );
 }

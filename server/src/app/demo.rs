@@ -15,6 +15,7 @@ use asha_operator::station::{self, RunOptions};
 use crate::app::RobotServer;
 use crate::app::shutdown::Shutdown;
 use crate::config::robot::RobotConfig;
+use crate::devices::robot::StopReport;
 use crate::sim::world::VirtualObject;
 
 /// Demo options.
@@ -102,7 +103,7 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     };
     writeln!(
         out,
-        "asha demo: running; Ctrl-C stops (the arms park and torque goes off)"
+        "asha demo: running; Ctrl-C stops (the arms park, then torque goes off; a second Ctrl-C skips the park)"
     )?;
     out.flush()?;
 
@@ -120,7 +121,20 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         token.cancel();
         let _ = tokio::time::timeout(Duration::from_secs(2), station).await;
     }
-    server.shutdown();
-    writeln!(out, "asha demo: stopped; actuators left safe")?;
+    let reports = server.shutdown();
+    for report in &reports {
+        writeln!(out, "asha demo: {report}")?;
+    }
+    if reports.iter().all(StopReport::is_safe) {
+        writeln!(
+            out,
+            "asha demo: stopped; every device confirmed torque off or pulses off"
+        )?;
+    } else {
+        writeln!(
+            out,
+            "asha demo: stopped; NOT every device confirmed it is safe (see above)"
+        )?;
+    }
     Ok(())
 }

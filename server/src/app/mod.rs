@@ -88,6 +88,9 @@ impl RobotServer {
     /// Starts everything described by `config`; the server stops when `shutdown` is
     /// requested and [`RobotServer::shutdown`] is called (which also requests it).
     pub async fn start(config: RobotConfig, shutdown: Shutdown) -> anyhow::Result<RobotServer> {
+        for warning in &config.warnings {
+            tracing::warn!("{warning}");
+        }
         let config = Arc::new(config);
         let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
         let law_config = LawConfig::new(config.law.clone()).context("control law configuration")?;
@@ -146,7 +149,7 @@ impl RobotServer {
         let (recycle_tx, recycle_rx) = sync_channel(TELEMETRY_QUEUE);
         let counters = Arc::new(ControlCounters::default());
         let controller = Controller::new(ControlParts {
-            config: config.clone(),
+            settings: Arc::new(config.controller_settings()),
             hub: hub.clone(),
             clock: clock.clone(),
             robot,

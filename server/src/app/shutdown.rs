@@ -16,6 +16,7 @@ use tokio_util::sync::CancellationToken;
 pub struct Shutdown {
     token: CancellationToken,
     flag: Arc<AtomicBool>,
+    urgent: Arc<AtomicBool>,
 }
 
 impl Shutdown {
@@ -35,6 +36,17 @@ impl Shutdown {
         self.flag.load(Ordering::SeqCst)
     }
 
+    /// A second stop was asked for while stopping: skip what can be skipped (the shutdown park).
+    pub fn is_urgent(&self) -> bool {
+        self.urgent.load(Ordering::SeqCst)
+    }
+
+    /// Asks everything to stop at once (also requests the stop).
+    pub fn cancel_urgently(&self) {
+        self.urgent.store(true, Ordering::SeqCst);
+        self.cancel();
+    }
+
     /// The flag itself, for code that takes an `&AtomicBool` (the emulators' serve loops).
     pub fn flag(&self) -> &AtomicBool {
         &self.flag
@@ -51,7 +63,8 @@ impl Shutdown {
         self.token.child_token()
     }
 
-    /// Cancels this shutdown on Ctrl-C or SIGTERM (a task on the current runtime).
+    /// Cancels this shutdown on Ctrl-C or SIGTERM (a task on the current runtime); a second
+    /// signal while stopping makes it urgent.
     pub fn cancel_on_signals(&self) {
         let shutdown = self.clone();
         tokio::spawn(async move {
@@ -59,6 +72,9 @@ impl Shutdown {
                 () = signal() => shutdown.cancel(),
                 () = shutdown.requested() => {}
             }
+            signal().await;
+            tracing::warn!("second stop signal: stopping at once");
+            shutdown.cancel_urgently();
         });
     }
 }

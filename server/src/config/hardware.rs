@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+pub use super::ConfigError;
+
 use crate::devices::maestro::{Channel, QuarterMicros};
 use crate::devices::servo::driver::{DEFAULT_BAUD, DriverOptions, ServoSpec};
 use crate::devices::servo::reg;
@@ -18,48 +20,6 @@ use crate::devices::servo::{Series, ServoId, ServoTicks};
 use crate::devices::transmission::{
     CoupledWrist, GirdleTransmission, JointLimits, JointTransmission, L12_STROKE_MM, ServoMount,
 };
-
-/// A configuration problem, naming the file and the offending key or joint.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read {file}")]
-    Read {
-        /// File.
-        file: PathBuf,
-        /// Cause.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The file is not valid TOML for this schema.
-    #[error("{file}: {message}")]
-    Parse {
-        /// File.
-        file: PathBuf,
-        /// Parser message (includes the line).
-        message: String,
-    },
-    /// A value is invalid.
-    #[error("{file}: {key}: {message}")]
-    Invalid {
-        /// File.
-        file: PathBuf,
-        /// Key path or joint name.
-        key: String,
-        /// What is wrong.
-        message: String,
-    },
-    /// The calibration file could not be written.
-    #[error("cannot write {file}")]
-    Write {
-        /// File.
-        file: PathBuf,
-        /// Cause.
-        #[source]
-        source: std::io::Error,
-    },
-}
 
 // ---------------------------------------------------------------------------------------------
 // Raw (serde) structs.
@@ -407,7 +367,7 @@ struct Checker<'a> {
 impl Checker<'_> {
     fn error(&self, key: impl Into<String>, message: impl Into<String>) -> ConfigError {
         ConfigError::Invalid {
-            file: self.file.to_path_buf(),
+            path: self.file.to_path_buf(),
             key: key.into(),
             message: message.into(),
         }
@@ -479,7 +439,7 @@ impl HardwareConfig {
     /// Reads and validates `file`.
     pub fn load(file: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
-            file: file.to_path_buf(),
+            path: file.to_path_buf(),
             source,
         })?;
         Self::parse(&text, file)
@@ -488,7 +448,7 @@ impl HardwareConfig {
     /// Validates TOML `text` (as if read from `file`).
     pub fn parse(text: &str, file: &Path) -> Result<Self, ConfigError> {
         let raw: RawHardware = toml::from_str(text).map_err(|error| ConfigError::Parse {
-            file: file.to_path_buf(),
+            path: file.to_path_buf(),
             message: error.to_string(),
         })?;
         validate(raw, file)
@@ -1029,7 +989,7 @@ pub fn apply_calibration(
     file: &Path,
 ) -> Result<HardwareConfig, ConfigError> {
     let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
-        file: file.to_path_buf(),
+        path: file.to_path_buf(),
         source,
     })?;
     apply_calibration_text(hardware, &text, file)
@@ -1042,7 +1002,7 @@ pub fn apply_calibration_text(
     file: &Path,
 ) -> Result<HardwareConfig, ConfigError> {
     let raw: RawCalibration = toml::from_str(text).map_err(|error| ConfigError::Parse {
-        file: file.to_path_buf(),
+        path: file.to_path_buf(),
         message: error.to_string(),
     })?;
     let check = Checker { file };
@@ -1113,7 +1073,7 @@ pub fn render_calibration(offsets: &[ZeroOffset]) -> String {
 /// Writes a calibration file.
 pub fn write_calibration(file: &Path, offsets: &[ZeroOffset]) -> Result<(), ConfigError> {
     std::fs::write(file, render_calibration(offsets)).map_err(|source| ConfigError::Write {
-        file: file.to_path_buf(),
+        path: file.to_path_buf(),
         source,
     })
 }

@@ -10,22 +10,34 @@ pub mod robot;
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+pub use crate::transport::settings::{Credentials, ZenohMode, ZenohSettings};
 
-/// A configuration error, naming the file and the key.
+/// A configuration error, naming the file and the key; an error in a file that another one
+/// names (the hardware description, the calibration) is nested under the naming file's key, so
+/// the message reads from the file the user gave down to the offending value.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
         /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file could not be written.
+    #[error("cannot write {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
         source: std::io::Error,
     },
     /// The file is not valid TOML for this schema.
-    #[error("{path}: {message}")]
+    #[error("{}: {message}", path.display())]
     Parse {
         /// The file.
         path: PathBuf,
@@ -33,84 +45,35 @@ pub enum ConfigError {
         message: String,
     },
     /// A value is not acceptable.
-    #[error("{path}: key `{key}`: {message}")]
+    #[error("{}: key `{key}`: {message}", path.display())]
     Invalid {
         /// The file.
         path: PathBuf,
-        /// The dotted key.
+        /// The dotted key (or joint name).
         key: String,
         /// What is wrong.
         message: String,
     },
+    /// A file named by `key` of `path` has an error.
+    #[error("{}: key `{key}`", path.display())]
+    Referenced {
+        /// The naming file.
+        path: PathBuf,
+        /// The key that names the other file.
+        key: String,
+        /// The other file's error.
+        #[source]
+        source: Box<ConfigError>,
+    },
 }
 
-/// Zenoh session mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ZenohMode {
-    /// Peer-to-peer.
-    Peer,
-    /// Client of a router.
-    Client,
-    /// Router.
-    Router,
-}
-
-impl ZenohMode {
-    /// Zenoh's name of the mode.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ZenohMode::Peer => "peer",
-            ZenohMode::Client => "client",
-            ZenohMode::Router => "router",
-        }
-    }
-}
-
-/// User/password authentication (Zenoh `auth_usrpwd`).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Credentials {
-    /// User name.
-    pub user: String,
-    /// Password.
-    #[serde(skip_serializing)]
-    pub password: String,
-}
-
-/// The `[zenoh]` table.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ZenohSettings {
-    /// Session mode (default `peer`).
-    #[serde(default = "default_mode")]
-    pub mode: ZenohMode,
-    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
-    #[serde(default)]
-    pub listen: Vec<String>,
-    /// Endpoints to connect to.
-    #[serde(default)]
-    pub connect: Vec<String>,
-    /// Multicast and gossip scouting (default off: robots should not be found by accident).
-    #[serde(default)]
-    pub multicast_scouting: bool,
-    /// Optional credentials.
-    #[serde(default)]
-    pub credentials: Option<Credentials>,
-}
-
-fn default_mode() -> ZenohMode {
-    ZenohMode::Peer
-}
-
-impl Default for ZenohSettings {
-    fn default() -> Self {
-        Self {
-            mode: ZenohMode::Peer,
-            listen: vec!["tcp/127.0.0.1:7447".to_owned()],
-            connect: Vec::new(),
-            multicast_scouting: false,
-            credentials: None,
+impl ConfigError {
+    /// Nests `self` (an error in a file named by `key` of `path`) under that key.
+    pub fn referenced_by(self, path: &Path, key: impl Into<String>) -> ConfigError {
+        ConfigError::Referenced {
+            path: path.to_owned(),
+            key: key.into(),
+            source: Box::new(self),
         }
     }
 }
@@ -131,24 +94,22 @@ fn check_endpoint(path: &Path, key: &str, endpoint: &str) -> Result<(), ConfigEr
     }
 }
 
-impl ZenohSettings {
-    /// Checks endpoints and credentials.
-    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        for endpoint in &self.listen {
-            check_endpoint(path, "zenoh.listen", endpoint)?;
-        }
-        for endpoint in &self.connect {
-            check_endpoint(path, "zenoh.connect", endpoint)?;
-        }
-        if self.mode == ZenohMode::Client && self.connect.is_empty() {
-            return Err(ConfigError::Invalid {
-                path: path.to_owned(),
-                key: "zenoh.connect".to_owned(),
-                message: "client mode needs at least one endpoint to connect to".to_owned(),
-            });
-        }
-        Ok(())
+/// Checks the `[zenoh]` table's endpoints and mode.
+pub fn validate_zenoh(settings: &ZenohSettings, path: &Path) -> Result<(), ConfigError> {
+    for endpoint in &settings.listen {
+        check_endpoint(path, "zenoh.listen", endpoint)?;
     }
+    for endpoint in &settings.connect {
+        check_endpoint(path, "zenoh.connect", endpoint)?;
+    }
+    if settings.mode == ZenohMode::Client && settings.connect.is_empty() {
+        return Err(ConfigError::Invalid {
+            path: path.to_owned(),
+            key: "zenoh.connect".to_owned(),
+            message: "client mode needs at least one endpoint to connect to".to_owned(),
+        });
+    }
+    Ok(())
 }
 
 pub(crate) fn invalid(

@@ -16,6 +16,9 @@ use crate::control::law::{
     self, FaceTerm, HandChannel, JointConfig, JointGroup, JointSource, LawSettings, NeckAxis, Side,
     TorquePolicy,
 };
+pub use crate::control::settings::{
+    ArmSettings, ControlSettings, ControllerSettings, IkSettings, RetargetSettings,
+};
 
 /// The default robot configuration, compiled in for `asha-server demo`.
 pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");
@@ -53,29 +56,6 @@ struct RawRobot {
     face: Vec<RawFace>,
     #[serde(default)]
     joint: Vec<RawJointOverride>,
-}
-
-/// `[control]`: the control thread.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ControlSettings {
-    /// Fixed step rate (Hz); default 200.
-    pub rate_hz: f64,
-    /// Also step as soon as a fresh operator sample arrives; default true.
-    pub wake_on_input: bool,
-    /// Shortest time between two steps (µs), so that wake-ups never outrun what the bus can
-    /// carry; default 1500.
-    pub min_step_interval_us: u64,
-}
-
-impl Default for ControlSettings {
-    fn default() -> Self {
-        Self {
-            rate_hz: 200.0,
-            wake_on_input: true,
-            min_step_interval_us: 500,
-        }
-    }
 }
 
 /// `[telemetry]`: publish rates (Hz).
@@ -163,100 +143,6 @@ struct RawArm {
     shoulder: String,
     #[serde(default)]
     elbow: Option<String>,
-}
-
-/// One arm's IK chain.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ArmSettings {
-    /// Which arm.
-    pub side: Side,
-    /// The torso link the operator's chest maps to.
-    pub torso: String,
-    /// First link of the IK chain (after the shoulder girdle).
-    pub base: String,
-    /// The hand link whose pose IK controls.
-    pub tip: String,
-    /// The link at the shoulder centre (reach is measured from it).
-    pub shoulder: String,
-    /// The chain's elbow joint, whose origin follows the operator's elbow in the null space
-    /// (optional).
-    pub elbow: Option<String>,
-}
-
-/// IK settings.
-#[derive(Debug, Clone, PartialEq)]
-pub struct IkSettings {
-    /// Time budget per solve in the control loop (µs).
-    pub budget_us: f64,
-    /// Tight tolerance (per axis).
-    pub eps: f64,
-    /// Largest joint change per step (rad).
-    pub max_jump_rad: f64,
-    /// Random restarts inside the jump box before a step gives up.
-    pub local_restarts: u32,
-    /// Global descents searched when the target is out of reach of the current branch.
-    pub recovery_attempts: u32,
-    /// Tracker samples the look-ahead simulates ahead along the extrapolated hand path
-    /// (0 = off); see `ik::Lookahead`.
-    pub lookahead_steps: usize,
-    /// Deadline of the look-ahead per arm and sample, counted from the start of the solve (µs,
-    /// at most `budget_us`); it stops within one simulated step of it.
-    pub lookahead_budget_us: f64,
-    /// When a hand pose has no exact solution (an orientation beyond the wrist's range), the
-    /// best effort weighs orientation error by this many metres per radian against position
-    /// error: small keeps the hand where the operator's hand is (see `ik::TrackingConfig`).
-    pub best_effort_orientation_m_per_rad: f64,
-    /// Both arms.
-    pub arms: Vec<ArmSettings>,
-}
-
-impl IkSettings {
-    /// The settings of the `side` arm, if configured.
-    pub fn arm(&self, side: Side) -> Option<&ArmSettings> {
-        self.arms.iter().find(|arm| arm.side == side)
-    }
-}
-
-/// `[retarget]`: operator-to-robot mapping used until the operator sends a calibration.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RetargetSettings {
-    /// Operator shoulder-to-wrist length (m); default 0.55.
-    pub operator_arm_length_m: f64,
-    /// Left shoulder in the chest tracker's frame (m); the right one is its mirror.
-    pub operator_left_shoulder_in_chest_m: [f64; 3],
-    /// The operator's left wrist in the chest tracker's frame in the neutral teleoperation pose
-    /// (elbows bent, forearms forward), metres; the right one is its mirror.
-    pub operator_left_wrist_neutral_in_chest_m: [f64; 3],
-    /// The robot arm's posture that the operator's neutral pose maps to, degrees, in IK chain
-    /// order (shoulder pitch, roll, yaw, elbow, wrist yaw, roll, pitch); default elbow at 90°.
-    pub robot_neutral_deg: [f64; 7],
-    /// Reach limit as a fraction of the robot's arm length; default 0.98.
-    pub max_reach_fraction: f64,
-    /// Smallest reach (m); default 0.08.
-    pub min_reach_m: f64,
-    /// Operator forearm length, elbow to wrist tracker (m); default 0.26.
-    pub operator_forearm_length_m: f64,
-    /// The robot's elbow follows the operator's, estimated from the wrist tracker's
-    /// orientation (its forearm axis is calibrated in the neutral pose, forearms forward);
-    /// default false (not yet validated with a human operator). Needs `elbow` on the
-    /// `[[ik.arm]]`.
-    pub follow_operator_elbow: bool,
-}
-
-impl Default for RetargetSettings {
-    fn default() -> Self {
-        Self {
-            operator_arm_length_m: 0.55,
-            operator_left_shoulder_in_chest_m: [0.0, 0.18, 0.0],
-            operator_left_wrist_neutral_in_chest_m: [0.26, 0.15, -0.14],
-            robot_neutral_deg: [0.0, 0.0, 0.0, 90.0, 0.0, 0.0, 0.0],
-            max_reach_fraction: 0.98,
-            min_reach_m: 0.08,
-            operator_forearm_length_m: 0.26,
-            follow_operator_elbow: false,
-        }
-    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -446,6 +332,9 @@ pub struct RobotConfig {
     pub base: BaseSettings,
     /// The control law's settings (joint list included).
     pub law: LawSettings,
+    /// What the configuration could resolve but the operator should know (logged at start):
+    /// for example a calibration file that does not exist yet.
+    pub warnings: Vec<String>,
 }
 
 fn side(path: &Path, key: &str, text: &str) -> Result<Side, ConfigError> {
@@ -546,6 +435,17 @@ fn positive(path: &Path, key: &str, value: f64) -> Result<f64, ConfigError> {
 }
 
 impl RobotConfig {
+    /// What the control thread needs.
+    pub fn controller_settings(&self) -> ControllerSettings {
+        ControllerSettings {
+            control: self.control,
+            law: self.law.clone(),
+            ik: self.ik.clone(),
+            retarget: self.retarget,
+            urdf: self.urdf.clone(),
+        }
+    }
+
     /// Loads `file` and the files it names (relative to its folder).
     pub fn load(file: &Path) -> Result<RobotConfig, ConfigError> {
         let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
@@ -586,127 +486,21 @@ impl RobotConfig {
         let raw: RawRobot = parse_toml(file, text)?;
         let robot_id = asha_protocol::RobotId::new(&raw.robot_id)
             .map_err(|error| invalid(file, "robot_id", error.to_string()))?;
-        raw.zenoh.validate(file)?;
-        positive(file, "control.rate_hz", raw.control.rate_hz)?;
-        if raw.control.rate_hz > 2000.0 {
-            return Err(invalid(file, "control.rate_hz", "at most 2000 Hz"));
-        }
-        for (key, value) in [
-            ("telemetry.joint_state_hz", raw.telemetry.joint_state_hz),
-            ("telemetry.pressure_hz", raw.telemetry.pressure_hz),
-            ("telemetry.ik_hz", raw.telemetry.ik_hz),
-            ("telemetry.base_hz", raw.telemetry.base_hz),
-            ("telemetry.status_hz", raw.telemetry.status_hz),
-        ] {
-            positive(file, key, value)?;
-        }
-        positive(file, "ik.budget_us", raw.ik.budget_us)?;
-        positive(file, "ik.eps", raw.ik.eps)?;
-        positive(file, "ik.max_jump_rad", raw.ik.max_jump_rad)?;
-        positive(file, "ik.lookahead_budget_us", raw.ik.lookahead_budget_us)?;
-        if raw.ik.lookahead_budget_us > raw.ik.budget_us {
-            return Err(invalid(
-                file,
-                "ik.lookahead_budget_us",
-                "must not exceed ik.budget_us",
-            ));
-        }
-        let weight = raw.ik.best_effort_orientation_m_per_rad;
-        if !(weight.is_finite() && weight >= 0.0) {
-            return Err(invalid(
-                file,
-                "ik.best_effort_orientation_m_per_rad",
-                format!("must be a non-negative number, got {weight}"),
-            ));
-        }
-        if raw.ik.lookahead_steps > crate::ik::MAX_HORIZON {
-            return Err(invalid(
-                file,
-                "ik.lookahead_steps",
-                format!("at most {} samples", crate::ik::MAX_HORIZON),
-            ));
-        }
-        positive(
-            file,
-            "retarget.operator_arm_length_m",
-            raw.retarget.operator_arm_length_m,
-        )?;
-        positive(
-            file,
-            "retarget.operator_forearm_length_m",
-            raw.retarget.operator_forearm_length_m,
-        )?;
-        positive(file, "hands.pad_full_scale_g", raw.hands.pad_full_scale_g)?;
-        if raw.hands.pad_rest_raw > 1022 {
-            return Err(invalid(
-                file,
-                "hands.pad_rest_raw",
-                format!(
-                    "{} is not a rest reading below full scale (0..=1022)",
-                    raw.hands.pad_rest_raw
-                ),
-            ));
-        }
-        if !["sim", "external"].contains(&raw.base.driver.as_str()) {
-            return Err(invalid(
-                file,
-                "base.driver",
-                format!("{:?} is not sim or external", raw.base.driver),
-            ));
-        }
-        let hardware_text = read(&raw.hardware)?;
+        super::validate_zenoh(&raw.zenoh, file)?;
+        check_scalars(file, &raw)?;
         let hardware_path = file.parent().unwrap_or(Path::new(".")).join(&raw.hardware);
-        let mut hardware = HardwareConfig::parse(&hardware_text, &hardware_path)
-            .map_err(|error| invalid(file, "hardware", error.to_string()))?;
-        if let Some(calibration) = &raw.calibration
-            && let Ok(calibration_text) = read(calibration)
-        {
-            hardware =
-                super::hardware::apply_calibration_text(&hardware, &calibration_text, calibration)
-                    .map_err(|error| invalid(file, "calibration", error.to_string()))?;
-        }
-        let urdf = read(&raw.urdf)?;
-
-        let mut arms = Vec::new();
-        let mut chains = Vec::new();
-        for (arm_idx, arm) in raw.ik.arm.iter().enumerate() {
-            let key = format!("ik.arm[{arm_idx}]");
-            let side = side(file, &format!("{key}.side"), &arm.side)?;
-            let chain = crate::ik::Chain::from_urdf_str(&urdf, &arm.base, &arm.tip)
-                .map_err(|error| invalid(file, &key, error.to_string()))?;
-            crate::ik::Chain::from_urdf_str(&urdf, &arm.torso, &arm.shoulder)
-                .map_err(|error| invalid(file, format!("{key}.shoulder"), error.to_string()))?;
-            if raw.retarget.follow_operator_elbow && arm.elbow.is_none() {
-                return Err(invalid(
-                    file,
-                    format!("{key}.elbow"),
-                    "retarget.follow_operator_elbow needs the arm's elbow joint",
-                ));
+        let hardware = read(&raw.hardware)
+            .and_then(|text| HardwareConfig::parse(&text, &hardware_path))
+            .map_err(|error| error.referenced_by(file, "hardware"))?;
+        let mut warnings = Vec::new();
+        let hardware = match &raw.calibration {
+            Some(calibration) => {
+                apply_calibration_file(file, hardware, calibration, &read, &mut warnings)?
             }
-            if let Some(elbow) = &arm.elbow
-                && !chain.joint_names().iter().any(|name| name == elbow)
-            {
-                return Err(invalid(
-                    file,
-                    format!("{key}.elbow"),
-                    format!(
-                        "`{elbow}` is not a movable joint of {} -> {}",
-                        arm.base, arm.tip
-                    ),
-                ));
-            }
-            check_neutral(file, &chain, &raw.retarget.robot_neutral_deg)?;
-            chains.push((side, chain));
-            arms.push(ArmSettings {
-                side,
-                torso: arm.torso.clone(),
-                base: arm.base.clone(),
-                tip: arm.tip.clone(),
-                shoulder: arm.shoulder.clone(),
-                elbow: arm.elbow.clone(),
-            });
-        }
-
+            None => hardware,
+        };
+        let urdf = read(&raw.urdf).map_err(|error| error.referenced_by(file, "urdf"))?;
+        let (ik, chains) = resolve_ik(file, &raw, &urdf)?;
         let safety = &raw.safety;
         let max_velocity =
             positive(file, "safety.max_velocity_deg_s", safety.max_velocity_deg_s)?.to_radians();
@@ -716,263 +510,20 @@ impl RobotConfig {
             safety.max_acceleration_deg_s2,
         )?
         .to_radians();
-
-        // The actuated joints, in hardware order, with their limits.
-        let mut actuated: Vec<(String, f64, f64)> = Vec::new();
-        for joint in &hardware.joints {
-            let limits = joint.transmission.limits;
-            actuated.push((joint.name.clone(), limits.lower_rad, limits.upper_rad));
-        }
-        for wrist in &hardware.wrists {
-            let roll = wrist.transmission.roll_limits;
-            let pitch = wrist.transmission.pitch_limits;
-            actuated.push((wrist.roll_joint.clone(), roll.lower_rad, roll.upper_rad));
-            actuated.push((wrist.pitch_joint.clone(), pitch.lower_rad, pitch.upper_rad));
-        }
-        for girdle in &hardware.girdles {
-            let limits = girdle.transmission.limits;
-            actuated.push((girdle.joint.clone(), limits.lower_rad, limits.upper_rad));
-        }
-
-        let mut joints = Vec::new();
-        for (name, lower, upper) in actuated {
-            let ik = chains.iter().find_map(|(side, chain)| {
-                chain
-                    .joint_names()
-                    .iter()
-                    .position(|joint| *joint == name)
-                    .map(|index| (*side, index))
-            });
-            let (group, source) = if let Some((side, index)) = ik {
-                let group = if side == Side::Left {
-                    JointGroup::LeftArm
-                } else {
-                    JointGroup::RightArm
-                };
-                (group, JointSource::Ik { side, index })
-            } else if let (Some(channel), Some(side)) = (hand_channel(&name), side_of(&name)) {
-                let group = if side == Side::Left {
-                    JointGroup::LeftHand
-                } else {
-                    JointGroup::RightHand
-                };
-                (
-                    group,
-                    JointSource::Hand {
-                        side,
-                        channel,
-                        open_rad: lower.max(0.0).min(upper),
-                        closed_rad: upper,
-                    },
-                )
-            } else if name.contains("shoulder_elevation") || name.contains("shoulder_protraction") {
-                (JointGroup::Girdle, JointSource::Fixed)
-            } else {
-                return Err(invalid(
-                    file,
-                    "hardware",
-                    format!("joint {name} is neither on an IK chain, a finger, nor a girdle joint"),
-                ));
-            };
-            joints.push(JointConfig {
-                rest_rad: 0.0_f64.clamp(lower, upper),
-                name,
-                group,
-                source,
-                lower_rad: lower,
-                upper_rad: upper,
-                max_velocity_rad_s: max_velocity,
-                max_acceleration_rad_s2: max_acceleration,
-                has_feedback: true,
-            });
-        }
-        // IK joints without an actuator cannot be driven: refuse rather than silently ignore.
-        for (side, chain) in &chains {
-            for name in chain.joint_names() {
-                if !joints.iter().any(|joint| &joint.name == name) {
-                    return Err(invalid(
-                        file,
-                        "ik.arm",
-                        format!("{side:?} chain joint {name} has no actuator in the hardware file"),
-                    ));
-                }
-            }
-        }
-        for (neck_idx, neck) in raw.neck.iter().enumerate() {
-            let key = format!("neck[{neck_idx}]");
-            let axis = match neck.axis.as_str() {
-                "yaw" => NeckAxis::Yaw,
-                "pitch" => NeckAxis::Pitch,
-                "roll" => NeckAxis::Roll,
-                other => {
-                    return Err(invalid(
-                        file,
-                        format!("{key}.axis"),
-                        format!("{other:?} is not yaw, pitch or roll"),
-                    ));
-                }
-            };
-            joints.push(JointConfig {
-                name: neck.name.clone(),
-                group: JointGroup::Head,
-                source: JointSource::Neck {
-                    axis,
-                    gain: neck.gain,
-                    offset_rad: neck.offset_deg.to_radians(),
-                },
-                lower_rad: neck.limits_deg[0].to_radians(),
-                upper_rad: neck.limits_deg[1].to_radians(),
-                max_velocity_rad_s: max_velocity,
-                max_acceleration_rad_s2: max_acceleration,
-                rest_rad: 0.0_f64.clamp(
-                    neck.limits_deg[0].to_radians(),
-                    neck.limits_deg[1].to_radians(),
-                ),
-                has_feedback: false,
-            });
-        }
+        let limits = RateLimits {
+            max_velocity,
+            max_acceleration,
+        };
+        let mut joints = actuated_joints(file, &hardware, &chains, limits)?;
+        joints.extend(neck_joints(file, &raw.neck, limits)?);
         let face_weight_names: Vec<String> = law::DEFAULT_FACE_WEIGHT_NAMES
             .iter()
             .map(|name| (*name).to_owned())
             .collect();
-        for (face_idx, face) in raw.face.iter().enumerate() {
-            let key = format!("face[{face_idx}]");
-            let mut terms = Vec::new();
-            for (weight, gain_deg) in &face.terms {
-                let weight_idx = face_weight_names
-                    .iter()
-                    .position(|name| name == weight)
-                    .ok_or_else(|| {
-                        invalid(file, format!("{key}.terms.{weight}"), "unknown face weight")
-                    })?;
-                terms.push(FaceTerm {
-                    weight_idx,
-                    gain_rad: gain_deg.to_radians(),
-                });
-            }
-            let (lower, upper) = (
-                face.limits_deg[0].to_radians(),
-                face.limits_deg[1].to_radians(),
-            );
-            joints.push(JointConfig {
-                name: face.name.clone(),
-                group: JointGroup::Face,
-                source: JointSource::Face {
-                    terms,
-                    offset_rad: face.offset_deg.to_radians(),
-                },
-                lower_rad: lower,
-                upper_rad: upper,
-                max_velocity_rad_s: 4.0 * max_velocity,
-                max_acceleration_rad_s2: 4.0 * max_acceleration,
-                rest_rad: face.offset_deg.to_radians().clamp(lower, upper),
-                has_feedback: false,
-            });
-        }
-        for (override_idx, entry) in raw.joint.iter().enumerate() {
-            let key = format!("joint[{override_idx}]");
-            let joint = joints
-                .iter_mut()
-                .find(|joint| joint.name == entry.name)
-                .ok_or_else(|| {
-                    invalid(
-                        file,
-                        format!("{key}.name"),
-                        format!("no joint named {}", entry.name),
-                    )
-                })?;
-            if let Some(value) = entry.max_velocity_deg_s {
-                joint.max_velocity_rad_s =
-                    positive(file, &format!("{key}.max_velocity_deg_s"), value)?.to_radians();
-            }
-            if let Some(value) = entry.max_acceleration_deg_s2 {
-                joint.max_acceleration_rad_s2 =
-                    positive(file, &format!("{key}.max_acceleration_deg_s2"), value)?.to_radians();
-            }
-            if let Some(value) = entry.rest_deg {
-                let rest = value.to_radians();
-                if !(joint.lower_rad..=joint.upper_rad).contains(&rest) {
-                    return Err(invalid(
-                        file,
-                        format!("{key}.rest_deg"),
-                        "outside the joint limits",
-                    ));
-                }
-                joint.rest_rad = rest;
-            }
-        }
-
-        // Every PWM output drives a neck or face joint of this file.
-        for pwm in &hardware.pwms {
-            let joint = joints.iter().find(|joint| joint.name == pwm.joint);
-            if !joint
-                .is_some_and(|joint| matches!(joint.group, JointGroup::Head | JointGroup::Face))
-            {
-                return Err(invalid(
-                    file,
-                    "hardware",
-                    format!(
-                        "pwm output {} is not a [[neck]] or [[face]] joint of this file",
-                        pwm.joint
-                    ),
-                ));
-            }
-        }
-        let mut law = LawSettings::with_joints(joints, face_weight_names);
-        for watchdog in &mut law.watchdogs {
-            watchdog.hold_after_us =
-                (positive(file, "safety.hold_after_ms", safety.hold_after_ms)? * 1000.0) as u64;
-            watchdog.park_after_us =
-                (positive(file, "safety.park_after_ms", safety.park_after_ms)? * 1000.0) as u64;
-        }
-        law.soft_start.duration_us =
-            (positive(file, "safety.soft_start_ms", safety.soft_start_ms)? * 1000.0) as u64;
-        law.soft_start.initial_velocity_scale = safety.soft_start_initial_velocity_scale;
-        law.park.velocity_scale = safety.park_velocity_scale;
-        law.torque.idle = torque_policy(file, "safety.torque_idle", &safety.torque_idle)?;
-        law.torque.estop = torque_policy(file, "safety.torque_estop", &safety.torque_estop)?;
-        law.torque.parked = torque_policy(file, "safety.torque_parked", &safety.torque_parked)?;
-        law.torque.disabled_joint = torque_policy(
-            file,
-            "safety.torque_disabled_joint",
-            &safety.torque_disabled_joint,
-        )?;
-        law.derate.temp_warn_c = safety.temperature_warn_c;
-        law.derate.temp_critical_c = safety.temperature_critical_c;
-        law.derate.load_warn = safety.load_warn;
-        law.derate.load_critical = safety.load_critical;
-        let base = &raw.base;
-        let axes = [base.forward_axis, base.reverse_axis, base.turn_axis];
-        if axes.iter().any(|axis| *axis >= law.base.axes.len())
-            || axes[0] == axes[1]
-            || axes[0] == axes[2]
-            || axes[1] == axes[2]
-        {
-            return Err(invalid(
-                file,
-                "base.forward_axis",
-                "forward, reverse and turn need three different axes 0..=2",
-            ));
-        }
-        for axis in &mut law.base.axes {
-            axis.linear_m_s = 0.0;
-            axis.angular_rad_s = 0.0;
-            axis.deadband = base.deadband;
-        }
-        law.base.axes[base.forward_axis].linear_m_s = base.forward_m_s;
-        law.base.axes[base.reverse_axis].linear_m_s = -base.reverse_m_s.abs();
-        law.base.axes[base.turn_axis].angular_rad_s = base.turn_rad_s;
-        law.base.max_linear_acc_m_s2 =
-            positive(file, "base.max_linear_acc_m_s2", base.max_linear_acc_m_s2)?;
-        law.base.max_angular_acc_rad_s2 = positive(
-            file,
-            "base.max_angular_acc_rad_s2",
-            base.max_angular_acc_rad_s2,
-        )?;
-        // The control law validates the whole set (limits, rests, sources) once more.
-        law::LawConfig::new(law.clone())
-            .map_err(|error| invalid(file, "safety", error.to_string()))?;
-
+        joints.extend(face_joints(file, &raw.face, &face_weight_names, limits)?);
+        apply_overrides(file, &raw.joint, &mut joints)?;
+        check_pwm_outputs(file, &hardware, &joints)?;
+        let law = law_settings(file, &raw, joints, face_weight_names)?;
         Ok(RobotConfig {
             file: file.to_owned(),
             robot_id,
@@ -981,23 +532,510 @@ impl RobotConfig {
             zenoh: raw.zenoh,
             control: raw.control,
             telemetry: raw.telemetry,
-            ik: IkSettings {
-                budget_us: raw.ik.budget_us,
-                eps: raw.ik.eps,
-                max_jump_rad: raw.ik.max_jump_rad,
-                local_restarts: raw.ik.local_restarts,
-                recovery_attempts: raw.ik.recovery_attempts,
-                lookahead_steps: raw.ik.lookahead_steps,
-                lookahead_budget_us: raw.ik.lookahead_budget_us,
-                best_effort_orientation_m_per_rad: raw.ik.best_effort_orientation_m_per_rad,
-                arms,
-            },
+            ik,
             retarget: raw.retarget,
             hands: raw.hands,
             base: raw.base,
             law,
+            warnings,
         })
     }
+}
+
+/// A joint's velocity and acceleration limits (rad/s, rad/s²).
+#[derive(Debug, Clone, Copy)]
+struct RateLimits {
+    max_velocity: f64,
+    max_acceleration: f64,
+}
+
+/// The scalar keys: rates, IK and retargeting numbers, pads, base driver.
+fn check_scalars(file: &Path, raw: &RawRobot) -> Result<(), ConfigError> {
+    positive(file, "control.rate_hz", raw.control.rate_hz)?;
+    let park_s = raw.control.shutdown_park_s;
+    if !(park_s.is_finite() && (0.0..=60.0).contains(&park_s)) {
+        return Err(invalid(
+            file,
+            "control.shutdown_park_s",
+            format!("{park_s} is not between 0 and 60 seconds"),
+        ));
+    }
+    if raw.control.rate_hz > 2000.0 {
+        return Err(invalid(file, "control.rate_hz", "at most 2000 Hz"));
+    }
+    for (key, value) in [
+        ("telemetry.joint_state_hz", raw.telemetry.joint_state_hz),
+        ("telemetry.pressure_hz", raw.telemetry.pressure_hz),
+        ("telemetry.ik_hz", raw.telemetry.ik_hz),
+        ("telemetry.base_hz", raw.telemetry.base_hz),
+        ("telemetry.status_hz", raw.telemetry.status_hz),
+    ] {
+        positive(file, key, value)?;
+    }
+    positive(file, "ik.budget_us", raw.ik.budget_us)?;
+    positive(file, "ik.eps", raw.ik.eps)?;
+    positive(file, "ik.max_jump_rad", raw.ik.max_jump_rad)?;
+    positive(file, "ik.lookahead_budget_us", raw.ik.lookahead_budget_us)?;
+    if raw.ik.lookahead_budget_us > raw.ik.budget_us {
+        return Err(invalid(
+            file,
+            "ik.lookahead_budget_us",
+            "must not exceed ik.budget_us",
+        ));
+    }
+    let weight = raw.ik.best_effort_orientation_m_per_rad;
+    if !(weight.is_finite() && weight >= 0.0) {
+        return Err(invalid(
+            file,
+            "ik.best_effort_orientation_m_per_rad",
+            format!("must be a non-negative number, got {weight}"),
+        ));
+    }
+    if raw.ik.lookahead_steps > crate::ik::MAX_HORIZON {
+        return Err(invalid(
+            file,
+            "ik.lookahead_steps",
+            format!("at most {} samples", crate::ik::MAX_HORIZON),
+        ));
+    }
+    positive(
+        file,
+        "retarget.operator_arm_length_m",
+        raw.retarget.operator_arm_length_m,
+    )?;
+    positive(
+        file,
+        "retarget.operator_forearm_length_m",
+        raw.retarget.operator_forearm_length_m,
+    )?;
+    positive(file, "hands.pad_full_scale_g", raw.hands.pad_full_scale_g)?;
+    if raw.hands.pad_rest_raw > 1022 {
+        return Err(invalid(
+            file,
+            "hands.pad_rest_raw",
+            format!(
+                "{} is not a rest reading below full scale (0..=1022)",
+                raw.hands.pad_rest_raw
+            ),
+        ));
+    }
+    if !["sim", "external"].contains(&raw.base.driver.as_str()) {
+        return Err(invalid(
+            file,
+            "base.driver",
+            format!("{:?} is not sim or external", raw.base.driver),
+        ));
+    }
+    Ok(())
+}
+
+/// Applies the zero offsets of the calibration file named by `calibration`. A file that is not
+/// there yet (before the first `calibrate-zero`) is a warning: the robot runs on the nominal
+/// zeros of the hardware file. A file that is there but cannot be read or parsed is an error.
+fn apply_calibration_file(
+    file: &Path,
+    hardware: HardwareConfig,
+    calibration: &Path,
+    read: &impl Fn(&Path) -> Result<String, ConfigError>,
+    warnings: &mut Vec<String>,
+) -> Result<HardwareConfig, ConfigError> {
+    match read(calibration) {
+        Ok(text) => super::hardware::apply_calibration_text(&hardware, &text, calibration)
+            .map_err(|error| error.referenced_by(file, "calibration")),
+        Err(ConfigError::Read { path, source })
+            if source.kind() == std::io::ErrorKind::NotFound =>
+        {
+            warnings.push(format!(
+                "{}: key `calibration`: {} does not exist: the servos run on the nominal zero offsets of the hardware file (record them with `asha-server calibrate-zero`)",
+                file.display(),
+                path.display()
+            ));
+            Ok(hardware)
+        }
+        Err(error) => Err(error.referenced_by(file, "calibration")),
+    }
+}
+
+/// The arms' IK settings and chains (`[ik]`, `[[ik.arm]]`, checked against `[retarget]`).
+fn resolve_ik(
+    file: &Path,
+    raw: &RawRobot,
+    urdf: &str,
+) -> Result<(IkSettings, Vec<(Side, crate::ik::Chain)>), ConfigError> {
+    let mut arms = Vec::new();
+    let mut chains = Vec::new();
+    for (arm_idx, arm) in raw.ik.arm.iter().enumerate() {
+        let key = format!("ik.arm[{arm_idx}]");
+        let side = side(file, &format!("{key}.side"), &arm.side)?;
+        let chain = crate::ik::Chain::from_urdf_str(urdf, &arm.base, &arm.tip)
+            .map_err(|error| invalid(file, &key, error.to_string()))?;
+        crate::ik::Chain::from_urdf_str(urdf, &arm.torso, &arm.shoulder)
+            .map_err(|error| invalid(file, format!("{key}.shoulder"), error.to_string()))?;
+        if raw.retarget.follow_operator_elbow && arm.elbow.is_none() {
+            return Err(invalid(
+                file,
+                format!("{key}.elbow"),
+                "retarget.follow_operator_elbow needs the arm's elbow joint",
+            ));
+        }
+        if let Some(elbow) = &arm.elbow
+            && !chain.joint_names().iter().any(|name| name == elbow)
+        {
+            return Err(invalid(
+                file,
+                format!("{key}.elbow"),
+                format!(
+                    "`{elbow}` is not a movable joint of {} -> {}",
+                    arm.base, arm.tip
+                ),
+            ));
+        }
+        check_neutral(file, &chain, &raw.retarget.robot_neutral_deg)?;
+        chains.push((side, chain));
+        arms.push(ArmSettings {
+            side,
+            torso: arm.torso.clone(),
+            base: arm.base.clone(),
+            tip: arm.tip.clone(),
+            shoulder: arm.shoulder.clone(),
+            elbow: arm.elbow.clone(),
+        });
+    }
+
+    let ik = IkSettings {
+        budget_us: raw.ik.budget_us,
+        eps: raw.ik.eps,
+        max_jump_rad: raw.ik.max_jump_rad,
+        local_restarts: raw.ik.local_restarts,
+        recovery_attempts: raw.ik.recovery_attempts,
+        lookahead_steps: raw.ik.lookahead_steps,
+        lookahead_budget_us: raw.ik.lookahead_budget_us,
+        best_effort_orientation_m_per_rad: raw.ik.best_effort_orientation_m_per_rad,
+        arms,
+    };
+    Ok((ik, chains))
+}
+
+/// Every actuated joint of the hardware file (in hardware order) as a law joint: IK joints
+/// from their arm, finger joints from their glove channel, girdle joints fixed.
+fn actuated_joints(
+    file: &Path,
+    hardware: &HardwareConfig,
+    chains: &[(Side, crate::ik::Chain)],
+    limits: RateLimits,
+) -> Result<Vec<JointConfig>, ConfigError> {
+    let RateLimits {
+        max_velocity,
+        max_acceleration,
+    } = limits;
+    // The actuated joints, in hardware order, with their limits.
+    let mut actuated: Vec<(String, f64, f64)> = Vec::new();
+    for joint in &hardware.joints {
+        let limits = joint.transmission.limits;
+        actuated.push((joint.name.clone(), limits.lower_rad, limits.upper_rad));
+    }
+    for wrist in &hardware.wrists {
+        let roll = wrist.transmission.roll_limits;
+        let pitch = wrist.transmission.pitch_limits;
+        actuated.push((wrist.roll_joint.clone(), roll.lower_rad, roll.upper_rad));
+        actuated.push((wrist.pitch_joint.clone(), pitch.lower_rad, pitch.upper_rad));
+    }
+    for girdle in &hardware.girdles {
+        let limits = girdle.transmission.limits;
+        actuated.push((girdle.joint.clone(), limits.lower_rad, limits.upper_rad));
+    }
+
+    let mut joints = Vec::new();
+    for (name, lower, upper) in actuated {
+        let ik = chains.iter().find_map(|(side, chain)| {
+            chain
+                .joint_names()
+                .iter()
+                .position(|joint| *joint == name)
+                .map(|index| (*side, index))
+        });
+        let (group, source) = if let Some((side, index)) = ik {
+            let group = if side == Side::Left {
+                JointGroup::LeftArm
+            } else {
+                JointGroup::RightArm
+            };
+            (group, JointSource::Ik { side, index })
+        } else if let (Some(channel), Some(side)) = (hand_channel(&name), side_of(&name)) {
+            let group = if side == Side::Left {
+                JointGroup::LeftHand
+            } else {
+                JointGroup::RightHand
+            };
+            (
+                group,
+                JointSource::Hand {
+                    side,
+                    channel,
+                    open_rad: lower.max(0.0).min(upper),
+                    closed_rad: upper,
+                },
+            )
+        } else if name.contains("shoulder_elevation") || name.contains("shoulder_protraction") {
+            (JointGroup::Girdle, JointSource::Fixed)
+        } else {
+            return Err(invalid(
+                file,
+                "hardware",
+                format!("joint {name} is neither on an IK chain, a finger, nor a girdle joint"),
+            ));
+        };
+        joints.push(JointConfig {
+            rest_rad: 0.0_f64.clamp(lower, upper),
+            name,
+            group,
+            source,
+            lower_rad: lower,
+            upper_rad: upper,
+            max_velocity_rad_s: max_velocity,
+            max_acceleration_rad_s2: max_acceleration,
+            has_feedback: true,
+        });
+    }
+    // IK joints without an actuator cannot be driven: refuse rather than silently ignore.
+    for (side, chain) in chains {
+        for name in chain.joint_names() {
+            if !joints.iter().any(|joint| &joint.name == name) {
+                return Err(invalid(
+                    file,
+                    "ik.arm",
+                    format!("{side:?} chain joint {name} has no actuator in the hardware file"),
+                ));
+            }
+        }
+    }
+    Ok(joints)
+}
+
+/// The `[[neck]]` joints.
+fn neck_joints(
+    file: &Path,
+    necks: &[RawNeck],
+    limits: RateLimits,
+) -> Result<Vec<JointConfig>, ConfigError> {
+    let RateLimits {
+        max_velocity,
+        max_acceleration,
+    } = limits;
+    let mut joints = Vec::new();
+    for (neck_idx, neck) in necks.iter().enumerate() {
+        let key = format!("neck[{neck_idx}]");
+        let axis = match neck.axis.as_str() {
+            "yaw" => NeckAxis::Yaw,
+            "pitch" => NeckAxis::Pitch,
+            "roll" => NeckAxis::Roll,
+            other => {
+                return Err(invalid(
+                    file,
+                    format!("{key}.axis"),
+                    format!("{other:?} is not yaw, pitch or roll"),
+                ));
+            }
+        };
+        joints.push(JointConfig {
+            name: neck.name.clone(),
+            group: JointGroup::Head,
+            source: JointSource::Neck {
+                axis,
+                gain: neck.gain,
+                offset_rad: neck.offset_deg.to_radians(),
+            },
+            lower_rad: neck.limits_deg[0].to_radians(),
+            upper_rad: neck.limits_deg[1].to_radians(),
+            max_velocity_rad_s: max_velocity,
+            max_acceleration_rad_s2: max_acceleration,
+            rest_rad: 0.0_f64.clamp(
+                neck.limits_deg[0].to_radians(),
+                neck.limits_deg[1].to_radians(),
+            ),
+            has_feedback: false,
+        });
+    }
+    Ok(joints)
+}
+
+/// The `[[face]]` joints, their terms resolved against the face weight names.
+fn face_joints(
+    file: &Path,
+    faces: &[RawFace],
+    face_weight_names: &[String],
+    limits: RateLimits,
+) -> Result<Vec<JointConfig>, ConfigError> {
+    let RateLimits {
+        max_velocity,
+        max_acceleration,
+    } = limits;
+    let mut joints = Vec::new();
+    for (face_idx, face) in faces.iter().enumerate() {
+        let key = format!("face[{face_idx}]");
+        let mut terms = Vec::new();
+        for (weight, gain_deg) in &face.terms {
+            let weight_idx = face_weight_names
+                .iter()
+                .position(|name| name == weight)
+                .ok_or_else(|| {
+                    invalid(file, format!("{key}.terms.{weight}"), "unknown face weight")
+                })?;
+            terms.push(FaceTerm {
+                weight_idx,
+                gain_rad: gain_deg.to_radians(),
+            });
+        }
+        let (lower, upper) = (
+            face.limits_deg[0].to_radians(),
+            face.limits_deg[1].to_radians(),
+        );
+        joints.push(JointConfig {
+            name: face.name.clone(),
+            group: JointGroup::Face,
+            source: JointSource::Face {
+                terms,
+                offset_rad: face.offset_deg.to_radians(),
+            },
+            lower_rad: lower,
+            upper_rad: upper,
+            max_velocity_rad_s: 4.0 * max_velocity,
+            max_acceleration_rad_s2: 4.0 * max_acceleration,
+            rest_rad: face.offset_deg.to_radians().clamp(lower, upper),
+            has_feedback: false,
+        });
+    }
+    Ok(joints)
+}
+
+/// The `[[joint]]` overrides of single joints' limits and rest.
+fn apply_overrides(
+    file: &Path,
+    overrides: &[RawJointOverride],
+    joints: &mut [JointConfig],
+) -> Result<(), ConfigError> {
+    for (override_idx, entry) in overrides.iter().enumerate() {
+        let key = format!("joint[{override_idx}]");
+        let joint = joints
+            .iter_mut()
+            .find(|joint| joint.name == entry.name)
+            .ok_or_else(|| {
+                invalid(
+                    file,
+                    format!("{key}.name"),
+                    format!("no joint named {}", entry.name),
+                )
+            })?;
+        if let Some(value) = entry.max_velocity_deg_s {
+            joint.max_velocity_rad_s =
+                positive(file, &format!("{key}.max_velocity_deg_s"), value)?.to_radians();
+        }
+        if let Some(value) = entry.max_acceleration_deg_s2 {
+            joint.max_acceleration_rad_s2 =
+                positive(file, &format!("{key}.max_acceleration_deg_s2"), value)?.to_radians();
+        }
+        if let Some(value) = entry.rest_deg {
+            let rest = value.to_radians();
+            if !(joint.lower_rad..=joint.upper_rad).contains(&rest) {
+                return Err(invalid(
+                    file,
+                    format!("{key}.rest_deg"),
+                    "outside the joint limits",
+                ));
+            }
+            joint.rest_rad = rest;
+        }
+    }
+
+    Ok(())
+}
+
+/// Every PWM output drives a neck or face joint of this file.
+fn check_pwm_outputs(
+    file: &Path,
+    hardware: &HardwareConfig,
+    joints: &[JointConfig],
+) -> Result<(), ConfigError> {
+    for pwm in &hardware.pwms {
+        let joint = joints.iter().find(|joint| joint.name == pwm.joint);
+        if !joint.is_some_and(|joint| matches!(joint.group, JointGroup::Head | JointGroup::Face)) {
+            return Err(invalid(
+                file,
+                "hardware",
+                format!(
+                    "pwm output {} is not a [[neck]] or [[face]] joint of this file",
+                    pwm.joint
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The law's settings: the joints, `[safety]` (watchdogs, soft start, torque policies,
+/// derating) and the pedal mapping of `[base]`.
+fn law_settings(
+    file: &Path,
+    raw: &RawRobot,
+    joints: Vec<JointConfig>,
+    face_weight_names: Vec<String>,
+) -> Result<LawSettings, ConfigError> {
+    let safety = &raw.safety;
+    let mut law = LawSettings::with_joints(joints, face_weight_names);
+    for watchdog in &mut law.watchdogs {
+        watchdog.hold_after_us =
+            (positive(file, "safety.hold_after_ms", safety.hold_after_ms)? * 1000.0) as u64;
+        watchdog.park_after_us =
+            (positive(file, "safety.park_after_ms", safety.park_after_ms)? * 1000.0) as u64;
+    }
+    law.soft_start.duration_us =
+        (positive(file, "safety.soft_start_ms", safety.soft_start_ms)? * 1000.0) as u64;
+    law.soft_start.initial_velocity_scale = safety.soft_start_initial_velocity_scale;
+    law.park.velocity_scale = safety.park_velocity_scale;
+    law.torque.idle = torque_policy(file, "safety.torque_idle", &safety.torque_idle)?;
+    law.torque.estop = torque_policy(file, "safety.torque_estop", &safety.torque_estop)?;
+    law.torque.parked = torque_policy(file, "safety.torque_parked", &safety.torque_parked)?;
+    law.torque.disabled_joint = torque_policy(
+        file,
+        "safety.torque_disabled_joint",
+        &safety.torque_disabled_joint,
+    )?;
+    law.derate.temp_warn_c = safety.temperature_warn_c;
+    law.derate.temp_critical_c = safety.temperature_critical_c;
+    law.derate.load_warn = safety.load_warn;
+    law.derate.load_critical = safety.load_critical;
+    let base = &raw.base;
+    let axes = [base.forward_axis, base.reverse_axis, base.turn_axis];
+    if axes.iter().any(|axis| *axis >= law.base.axes.len())
+        || axes[0] == axes[1]
+        || axes[0] == axes[2]
+        || axes[1] == axes[2]
+    {
+        return Err(invalid(
+            file,
+            "base.forward_axis",
+            "forward, reverse and turn need three different axes 0..=2",
+        ));
+    }
+    for axis in &mut law.base.axes {
+        axis.linear_m_s = 0.0;
+        axis.angular_rad_s = 0.0;
+        axis.deadband = base.deadband;
+    }
+    law.base.axes[base.forward_axis].linear_m_s = base.forward_m_s;
+    law.base.axes[base.reverse_axis].linear_m_s = -base.reverse_m_s.abs();
+    law.base.axes[base.turn_axis].angular_rad_s = base.turn_rad_s;
+    law.base.max_linear_acc_m_s2 =
+        positive(file, "base.max_linear_acc_m_s2", base.max_linear_acc_m_s2)?;
+    law.base.max_angular_acc_rad_s2 = positive(
+        file,
+        "base.max_angular_acc_rad_s2",
+        base.max_angular_acc_rad_s2,
+    )?;
+    // The control law validates the whole set (limits, rests, sources) once more.
+    law::LawConfig::new(law.clone()).map_err(|error| invalid(file, "safety", error.to_string()))?;
+
+    Ok(law)
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 use asha_protocol::operator_to_robot::Calibration as WireCalibration;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
-use crate::config::robot::{ArmSettings, IkSettings, RetargetSettings};
+use super::settings::{ArmSettings, IkSettings, RetargetSettings};
 use crate::control::law::Side;
 use crate::ik::{
     Calibration, Chain, IkError, Lookahead, LookaheadConfig, NeutralPose, PointGoal, RetargetError,

@@ -2,9 +2,11 @@
 //!
 //! [`law`] is the one pure decision step the control thread calls per tick; [`arm`] retargets
 //! and solves one arm (pure); [`runner`] is the thread itself (timing, device hand-off,
-//! telemetry out), the only part here with side effects.
+//! telemetry out), the only part here with side effects; [`settings`] holds the settings types
+//! the configuration builds for them.
 
 pub mod arm;
 pub mod assembly;
 pub mod law;
 pub mod runner;
+pub mod settings;

@@ -20,12 +20,12 @@ use nalgebra::Isometry3;
 use super::arm::{ArmController, ArmStep, isometry};
 use super::assembly::{OperatorSamples, Sample, assemble_streams, feedback_from_readings};
 use super::law::{
-    self, IkTarget, JointActivity, LawConfig, LawState, Side, StepInputs, StepOutputs, Stream,
-    TorqueRequest,
+    self, IkTarget, JointActivity, LawConfig, LawState, Mode, Side, StepInputs, StepOutputs,
+    Stream, TorqueRequest,
 };
+use super::settings::ControllerSettings;
 use crate::app::shutdown::Shutdown;
 use crate::clock::Clock;
-use crate::config::robot::RobotConfig;
 use crate::devices::base::{BaseDriver, BaseVelocity, Odometry};
 use crate::devices::robot::{JointReading, PadReading, RobotDevices, StopReport};
 use crate::ik::Stopwatch;
@@ -118,8 +118,8 @@ impl Stopwatch for WallStopwatch {
 
 /// What the control thread needs.
 pub struct ControlParts {
-    /// Resolved configuration.
-    pub config: Arc<RobotConfig>,
+    /// What the configuration resolved for the control thread.
+    pub settings: Arc<ControllerSettings>,
     /// Operator inputs.
     pub hub: Arc<InputHub>,
     /// Time.
@@ -200,23 +200,25 @@ pub struct Controller {
     rejected_calibrations: u64,
     step: u64,
     last_step_us: Option<u64>,
+    /// Shutdown was requested: every step asks the law to park.
+    shutdown_park: bool,
 }
 
 impl Controller {
     /// Builds the control state; nothing moves until [`Controller::run`].
     pub fn new(parts: ControlParts) -> Result<Controller, ControlError> {
-        let law_config = LawConfig::new(parts.config.law.clone())?;
+        let law_config = LawConfig::new(parts.settings.law.clone())?;
         let commands = parts
             .hub
             .take_command_receiver()
             .ok_or(ControlError::CommandQueue)?;
         let mut arms = Vec::new();
-        for arm in &parts.config.ik.arms {
+        for arm in &parts.settings.ik.arms {
             let controller = ArmController::new(
-                &parts.config.urdf,
+                &parts.settings.urdf,
                 arm,
-                &parts.config.ik,
-                &parts.config.retarget,
+                &parts.settings.ik,
+                &parts.settings.retarget,
             )?;
             let law_joints = controller
                 .joint_names()
@@ -262,6 +264,7 @@ impl Controller {
             rejected_calibrations: 0,
             step: 0,
             last_step_us: None,
+            shutdown_park: false,
             parts,
         })
     }
@@ -274,14 +277,14 @@ impl Controller {
     /// Runs until shutdown is requested, then stops every device and returns what each
     /// confirmed.
     pub fn run(mut self) -> Vec<StopReport> {
-        let period_us = (1e6 / self.parts.config.control.rate_hz).round() as u64;
+        let period_us = (1e6 / self.parts.settings.control.rate_hz).round() as u64;
         let min_interval_us = self
             .parts
-            .config
+            .settings
             .control
             .min_step_interval_us
             .min(period_us);
-        let wake_on_input = self.parts.config.control.wake_on_input;
+        let wake_on_input = self.parts.settings.control.wake_on_input;
         self.parts.hub.set_waker(std::thread::current());
         let clock = self.parts.clock.clone();
         let mut next_us = clock.monotonic_us();
@@ -327,11 +330,60 @@ impl Controller {
                 next_us = next_us.max(start_us + min_interval_us);
             }
         }
+        self.park_for_shutdown(period_us);
         let reports = self.parts.robot.stop();
         if let Some(base) = self.parts.base.as_mut() {
             let _ = base.stop();
         }
         reports
+    }
+
+    /// On shutdown the arms park before torque goes off, so nothing drops under gravity: the
+    /// law gets a park request every step until it reports `parked` (or the e-stop is latched,
+    /// or torque is off), for at most `[control] shutdown_park_s`. A second Ctrl-C or SIGTERM
+    /// ends the parking at once.
+    fn park_for_shutdown(&mut self, period_us: u64) {
+        let budget_us = (self.parts.settings.control.shutdown_park_s * 1e6) as u64;
+        let clock = self.parts.clock.clone();
+        let start_us = clock.monotonic_us();
+        self.shutdown_park = true;
+        let mut outcome = "budget";
+        while clock.monotonic_us().saturating_sub(start_us) < budget_us {
+            if self.parts.shutdown.is_urgent() {
+                outcome = "urgent";
+                break;
+            }
+            self.step(clock.monotonic_us());
+            match self.law_state.mode() {
+                Mode::Parked => {
+                    outcome = "parked";
+                    break;
+                }
+                Mode::EStop | Mode::TorqueOff | Mode::Idle => {
+                    outcome = "not_moving";
+                    break;
+                }
+                _ => {}
+            }
+            std::thread::sleep(Duration::from_micros(period_us));
+        }
+        let elapsed_ms = clock.monotonic_us().saturating_sub(start_us) as f64 / 1000.0;
+        match outcome {
+            "parked" => tracing::info!(elapsed_ms, "shutdown: the arms are parked"),
+            "not_moving" => tracing::info!(
+                mode = ?self.law_state.mode(),
+                "shutdown: nothing to park"
+            ),
+            "urgent" => tracing::warn!(
+                elapsed_ms,
+                "shutdown: second stop signal, torque goes off without finishing the park"
+            ),
+            _ if budget_us == 0 => {}
+            _ => tracing::warn!(
+                elapsed_ms,
+                "shutdown: the arms did not reach their rest pose within control.shutdown_park_s; torque goes off"
+            ),
+        }
     }
 
     fn has_fresh_input(&self) -> bool {
@@ -494,6 +546,9 @@ impl Controller {
             .read(&mut self.readings, &mut self.pads, &self.positions);
         feedback_from_readings(&self.readings, &mut self.inputs.feedback);
         self.drain_commands();
+        if self.shutdown_park {
+            self.inputs.commands.park = true;
+        }
         let pilot = hub.pilot_state();
         if pilot.generation != self.last_pilot_generation {
             self.last_pilot_generation = pilot.generation;

@@ -8,6 +8,9 @@
 //! wire-time pacing spins), so their share is reported apart from the server proper.
 //! A measuring tool: it reads clocks and `/proc`, and is not part of the control path.
 
+/// The shipped operator configuration the benchmark's station starts from.
+const OPERATOR_TOML: &str = include_str!("../../../config/operator.toml");
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -105,9 +108,9 @@ async fn watch_ik(
 ) -> anyhow::Result<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
     use asha_protocol::key::{KeySpace, Stream};
     use asha_protocol::robot_to_operator::IkStatus;
-    let config = crate::transport::zenoh_config(&crate::config::ZenohSettings {
+    let config = crate::transport::zenoh_config(&crate::transport::ZenohSettings {
         connect: vec![endpoint.to_owned()],
-        ..crate::config::ZenohSettings::default()
+        ..crate::transport::ZenohSettings::default()
     })?;
     let session = zenoh::open(config)
         .await
@@ -160,8 +163,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     };
     let operator_config =
         std::env::temp_dir().join(format!("asha-bench-operator-{}.toml", std::process::id()));
-    std::fs::write(&operator_config, asha_operator::config::DEFAULT_TOML)
-        .context("writing the operator config")?;
+    std::fs::write(&operator_config, OPERATOR_TOML).context("writing the operator config")?;
     let total_s = (options.duration + Duration::from_secs(5)).as_secs_f64();
     let mut child = std::process::Command::new(&operator)
         .args(["run", "--config"])

@@ -5,6 +5,7 @@
 //! thread produces; it makes no control decisions beyond who may command the robot.
 
 pub mod inputs;
+pub mod settings;
 
 use std::sync::Arc;
 
@@ -19,8 +20,8 @@ use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 
+pub use self::settings::ZenohSettings;
 use crate::clock::Clock;
-use crate::config::ZenohSettings;
 use inputs::InputHub;
 
 /// Builds the Zenoh configuration from the resolved settings.

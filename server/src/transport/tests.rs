@@ -12,7 +12,7 @@ use zenoh::Wait as _;
 
 use super::*;
 use crate::clock::SystemClock;
-use crate::config::{ZenohMode, ZenohSettings};
+use crate::transport::settings::{ZenohMode, ZenohSettings};
 
 fn free_endpoint() -> String {
     crate::transport::free_loopback_endpoint().unwrap()

@@ -106,7 +106,7 @@ fn errors_name_the_file_and_joint() {
     let text = MINIMAL.replace("gear_ratio = 2.0", "gear_ratio = -2.0");
     assert_eq!(
         error_of(&text),
-        "hw.toml: joint elbow.gear_ratio: must be a positive number, got -2"
+        "hw.toml: key `joint elbow.gear_ratio`: must be a positive number, got -2"
     );
 }
 
@@ -115,7 +115,7 @@ fn limits_that_overrun_the_servo_are_rejected() {
     let text = MINIMAL.replace("[0.0, 120.0]", "[0.0, 200.0]");
     let message = error_of(&text);
     assert!(
-        message.starts_with("hw.toml: joint elbow.limits_deg: limit 200.0° maps to"),
+        message.starts_with("hw.toml: key `joint elbow.limits_deg`: limit 200.0° maps to"),
         "{message}"
     );
 }
@@ -124,7 +124,7 @@ fn limits_that_overrun_the_servo_are_rejected() {
 fn unknown_bus_series_and_duplicates_are_rejected() {
     assert!(
         error_of(&MINIMAL.replace("bus = \"arm\"", "bus = \"leg\""))
-            .contains("joint elbow.bus: unknown bus \"leg\"")
+            .contains("key `joint elbow.bus`: unknown bus \"leg\"")
     );
     assert!(
         error_of(&MINIMAL.replace("series = \"sts\"", "series = \"scs\""))
@@ -134,7 +134,7 @@ fn unknown_bus_series_and_duplicates_are_rejected() {
         "{MINIMAL}{}",
         &MINIMAL[MINIMAL.find("[[joint]]").unwrap()..].replace("\"elbow\"", "\"wrist\"")
     );
-    assert!(error_of(&twice).contains("joint wrist.id: id 1 is used twice on bus arm"));
+    assert!(error_of(&twice).contains("key `joint wrist.id`: id 1 is used twice on bus arm"));
     assert!(
         error_of(&MINIMAL.replace("gear_ratio = 2.0", "gear_ratio = 2.0\ncolour = 1"))
             .contains("unknown field")
@@ -144,7 +144,7 @@ fn unknown_bus_series_and_duplicates_are_rejected() {
 #[test]
 fn bad_direction_and_baud_are_rejected() {
     let text = MINIMAL.replace("zero_ticks = 1000", "zero_ticks = 1000\ndirection = 2");
-    assert!(error_of(&text).contains("joint elbow.direction: direction must be 1 or -1"));
+    assert!(error_of(&text).contains("key `joint elbow.direction`: direction must be 1 or -1"));
     let text = MINIMAL.replace("series = [\"sts\"]", "series = [\"sts\"]\nbaud = 9600");
     assert!(error_of(&text).contains("9600 is not a Feetech baud rate"));
 }
@@ -185,7 +185,7 @@ fn calibration_applies_and_validates() {
         .to_string();
     assert_eq!(
         message,
-        "cal.toml: joint knee: servo arm/1 drives elbow, not knee"
+        "cal.toml: key `joint knee`: servo arm/1 drives elbow, not knee"
     );
 
     let overrun = text.replace("900", "3900");
@@ -193,7 +193,7 @@ fn calibration_applies_and_validates() {
         .unwrap_err()
         .to_string();
     assert!(
-        message.starts_with("cal.toml: joint elbow.limits_deg"),
+        message.starts_with("cal.toml: key `joint elbow.limits_deg`"),
         "{message}"
     );
 }

@@ -92,3 +92,79 @@ fn a_neutral_posture_outside_the_limits_is_refused_at_load() {
         "{short}"
     );
 }
+
+/// Loads the shipped robot.toml with the calibration file read as `calibration`.
+fn load_with_calibration(
+    calibration: Result<&str, std::io::ErrorKind>,
+) -> Result<RobotConfig, ConfigError> {
+    RobotConfig::from_parts(
+        Path::new("robot.toml"),
+        DEFAULT_ROBOT_TOML,
+        |name| match name.to_str() {
+            Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
+            Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
+            Some("calibration.toml") => {
+                calibration
+                    .map(str::to_owned)
+                    .map_err(|kind| ConfigError::Read {
+                        path: name.to_owned(),
+                        source: std::io::Error::new(kind, "test"),
+                    })
+            }
+            _ => panic!("unexpected file {name:?}"),
+        },
+    )
+}
+
+#[test]
+fn an_absent_calibration_file_is_a_warning_naming_it() {
+    let config = load_with_calibration(Err(std::io::ErrorKind::NotFound)).unwrap();
+    assert_eq!(config.warnings.len(), 1, "{:?}", config.warnings);
+    assert!(
+        config.warnings[0].contains("calibration.toml does not exist"),
+        "{}",
+        config.warnings[0]
+    );
+}
+
+#[test]
+fn an_unreadable_calibration_file_stops_the_load_naming_it() {
+    let error = load_with_calibration(Err(std::io::ErrorKind::PermissionDenied)).unwrap_err();
+    let chain = format!("{:#}", anyhow::Error::from(error));
+    assert!(
+        chain.starts_with("robot.toml: key `calibration`: cannot read calibration.toml: test"),
+        "{chain}"
+    );
+}
+
+#[test]
+fn a_calibration_file_that_does_not_parse_stops_the_load_naming_it() {
+    let error = load_with_calibration(Ok("this is = not [toml")).unwrap_err();
+    let text = format!("{:#}", anyhow::Error::from(error));
+    assert!(
+        text.starts_with("robot.toml: key `calibration`: calibration.toml:"),
+        "{text}"
+    );
+}
+
+#[test]
+fn an_error_in_the_hardware_file_is_nested_under_its_key() {
+    let error =
+        RobotConfig::from_parts(
+            Path::new("robot.toml"),
+            DEFAULT_ROBOT_TOML,
+            |name| match name.to_str() {
+                Some("hardware.toml") => {
+                    Ok(DEFAULT_HARDWARE_TOML.replacen("baud = ", "baud = -", 1))
+                }
+                _ => Ok(DEFAULT_URDF.to_owned()),
+            },
+        )
+        .unwrap_err();
+    assert!(matches!(error, ConfigError::Referenced { ref key, .. } if key == "hardware"));
+    let text = format!("{:#}", anyhow::Error::from(error));
+    assert!(
+        text.starts_with("robot.toml: key `hardware`: hardware.toml:"),
+        "{text}"
+    );
+}

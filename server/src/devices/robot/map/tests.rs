@@ -130,14 +130,19 @@ fn a_joint_without_torque_gets_torque_off_and_no_goal() {
     let mut torque = vec![true; n];
     torque[rig.idx("L_elbow_pitch_joint")] = false;
     rig.map.goals(&vec![0.0; n], &torque, &mut rig.goals);
-    let off: Vec<ServoId> = rig.goals.torque_off.iter().flatten().copied().collect();
+    let off: Vec<(usize, ServoId)> = rig
+        .goals
+        .torque_off
+        .iter()
+        .enumerate()
+        .flat_map(|(bus, ids)| ids.iter().map(move |id| (bus, *id)))
+        .collect();
     assert_eq!(off.len(), 1, "{off:?}");
+    let (bus, id) = off[0];
     assert!(
-        rig.goals
-            .servo_goals
+        rig.goals.servo_goals[bus]
             .iter()
-            .flatten()
-            .all(|(id, _)| *id != off[0])
+            .all(|(goal_id, _)| *goal_id != id)
     );
 }
 
