@@ -27,12 +27,23 @@ use asha_server::transport::inputs::InputHub;
 thread_local! {
     static COUNTING: Cell<bool> = const { Cell::new(false) };
     static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    static FIRST: std::cell::RefCell<Option<String>> = const { std::cell::RefCell::new(None) };
 }
 
 fn note_allocation() {
     let _ = COUNTING.try_with(|counting| {
         if counting.get() {
             let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
+            // Where the first one came from, for the failure message (counting is off while the
+            // backtrace itself allocates).
+            counting.set(false);
+            let _ = FIRST.try_with(|first| {
+                if first.borrow().is_none() {
+                    let trace = std::backtrace::Backtrace::force_capture().to_string();
+                    *first.borrow_mut() = Some(trace);
+                }
+            });
+            counting.set(true);
         }
     });
 }
@@ -198,6 +209,12 @@ fn steady_state_control_steps_do_not_allocate() {
     }
     assert!(modes.iter().all(|mode| *mode == Mode::Teleop), "{modes:?}");
     assert!(active_arms > n_steps, "both arms solved IK: {active_arms}");
-    assert_eq!(total, 0, "allocations in {n_steps} control steps");
+    let first = FIRST
+        .with(|first| first.borrow().clone())
+        .unwrap_or_default();
+    assert_eq!(
+        total, 0,
+        "allocations in {n_steps} control steps; the first one:\n{first}"
+    );
     shutdown.cancel();
 }

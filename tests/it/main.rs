@@ -4,4 +4,5 @@
 
 mod operator;
 mod runtime;
+mod shutdown;
 mod tidy;

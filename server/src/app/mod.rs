@@ -17,7 +17,7 @@ use asha_protocol::{KeySpace, VERSION};
 
 use self::shutdown::Shutdown;
 use crate::clock::{Clock, SystemClock};
-use crate::config::robot::RobotConfig;
+use crate::config::robot::{BaseDriverKind, RobotConfig};
 use crate::control::law::LawConfig;
 use crate::control::runner::{ControlCounters, ControlParts, Controller};
 use crate::devices::base::{BaseDriver, SimBase, SimBaseConfig};
@@ -126,8 +126,8 @@ impl RobotServer {
         )
         .context("starting the robot's devices")?;
         let emulation = robot.emulation().cloned();
-        let base: Option<Box<dyn BaseDriver>> = match config.base.driver.as_str() {
-            "sim" => {
+        let base: Option<Box<dyn BaseDriver>> = match config.base.driver {
+            BaseDriverKind::Sim => {
                 let mut base = SimBase::open(SimBaseConfig {
                     track_width_m: config.base.track_width_m,
                     max_wheel_speed_m_s: config.base.max_wheel_speed_m_s,
@@ -136,7 +136,7 @@ impl RobotServer {
                 base.start().context("starting the simulated base")?;
                 Some(Box::new(base))
             }
-            _ => None,
+            BaseDriverKind::External => None,
         };
         let bus_reports = {
             // The publisher asks the workers for statistics through a shared handle.

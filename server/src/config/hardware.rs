@@ -516,83 +516,142 @@ impl HardwareConfig {
 }
 
 fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError> {
-    let check = Checker { file };
-    let mut buses = Vec::new();
-    for (index, bus) in raw.bus.iter().enumerate() {
-        let key = format!("bus[{index}] ({})", bus.name);
-        if buses.iter().any(|other: &BusConfig| other.name == bus.name) {
-            return Err(check.error(&key, "duplicate bus name"));
+    let mut resolver = Resolver {
+        check: Checker { file },
+        buses: Vec::new(),
+        maestros: Vec::new(),
+        used_ids: HashSet::new(),
+        joint_names: HashSet::new(),
+        used_channels: HashSet::new(),
+    };
+    resolver.buses(&raw.bus)?;
+    resolver.maestros(&raw.maestro)?;
+    let joints = resolver.joints(&raw.joint)?;
+    let wrists = resolver.wrists(&raw.wrist)?;
+    let girdles = resolver.girdles(&raw.girdle)?;
+    let pwms = resolver.pwms(&raw.pwm)?;
+    let analogs = resolver.analogs(&raw.analog)?;
+    Ok(HardwareConfig {
+        file: file.to_path_buf(),
+        buses: resolver.buses,
+        maestros: resolver.maestros,
+        joints,
+        wrists,
+        girdles,
+        pwms,
+        analogs,
+    })
+}
+
+/// The hardware file's tables, resolved one at a time against what the earlier ones declared
+/// (buses and boards first, then the devices on them; each id, joint and channel used once).
+struct Resolver<'a> {
+    check: Checker<'a>,
+    buses: Vec<BusConfig>,
+    maestros: Vec<MaestroConfig>,
+    used_ids: HashSet<(String, u8)>,
+    joint_names: HashSet<String>,
+    used_channels: HashSet<(String, u8)>,
+}
+
+impl Resolver<'_> {
+    /// `[[bus]]`.
+    fn buses(&mut self, raw: &[RawBus]) -> Result<(), ConfigError> {
+        for (index, bus) in raw.iter().enumerate() {
+            let key = format!("bus[{index}] ({})", bus.name);
+            if self
+                .buses
+                .iter()
+                .any(|other: &BusConfig| other.name == bus.name)
+            {
+                return Err(self.check.error(&key, "duplicate bus name"));
+            }
+            if reg::code_from_baud(bus.baud).is_none() {
+                return Err(self.check.error(
+                    format!("{key}.baud"),
+                    format!("{} is not a Feetech baud rate", bus.baud),
+                ));
+            }
+            if bus.series.is_empty() {
+                return Err(self
+                    .check
+                    .error(format!("{key}.series"), "list at least one series"));
+            }
+            let series = bus
+                .series
+                .iter()
+                .map(|text| self.check.series(&format!("{key}.series"), text))
+                .collect::<Result<Vec<_>, _>>()?;
+            if bus.timeout_margin_us == 0 || bus.timeout_margin_us > 1_000_000 {
+                return Err(self
+                    .check
+                    .error(format!("{key}.timeout_margin_us"), "must be 1..=1000000"));
+            }
+            self.buses.push(BusConfig {
+                name: bus.name.clone(),
+                path: device_path(&bus.path),
+                baud: bus.baud,
+                series,
+                options: DriverOptions {
+                    retries: bus.retries,
+                    timeout_margin: std::time::Duration::from_micros(bus.timeout_margin_us),
+                    ..DriverOptions::default()
+                },
+            });
         }
-        if reg::code_from_baud(bus.baud).is_none() {
-            return Err(check.error(
-                format!("{key}.baud"),
-                format!("{} is not a Feetech baud rate", bus.baud),
-            ));
-        }
-        if bus.series.is_empty() {
-            return Err(check.error(format!("{key}.series"), "list at least one series"));
-        }
-        let series = bus
-            .series
-            .iter()
-            .map(|text| check.series(&format!("{key}.series"), text))
-            .collect::<Result<Vec<_>, _>>()?;
-        if bus.timeout_margin_us == 0 || bus.timeout_margin_us > 1_000_000 {
-            return Err(check.error(format!("{key}.timeout_margin_us"), "must be 1..=1000000"));
-        }
-        buses.push(BusConfig {
-            name: bus.name.clone(),
-            path: device_path(&bus.path),
-            baud: bus.baud,
-            series,
-            options: DriverOptions {
-                retries: bus.retries,
-                timeout_margin: std::time::Duration::from_micros(bus.timeout_margin_us),
-                ..DriverOptions::default()
-            },
-        });
-    }
-    let mut maestros: Vec<MaestroConfig> = Vec::new();
-    for (index, board) in raw.maestro.iter().enumerate() {
-        if maestros.iter().any(|other| other.name == board.name) {
-            return Err(check.error(
-                format!("maestro[{index}] ({})", board.name),
-                "duplicate maestro name",
-            ));
-        }
-        maestros.push(MaestroConfig {
-            name: board.name.clone(),
-            path: device_path(&board.path),
-            crc: board.crc,
-        });
+        Ok(())
     }
 
-    let mut used_ids: HashSet<(String, u8)> = HashSet::new();
-    let mut joint_names: HashSet<String> = HashSet::new();
-    let mut place = |key: &str,
-                     bus_name: &str,
-                     id: u8,
-                     series_text: &str,
-                     model: &str,
-                     multi_turn: bool,
-                     label: &str| {
-        let bus = buses
+    /// `[[maestro]]`.
+    fn maestros(&mut self, raw: &[RawMaestro]) -> Result<(), ConfigError> {
+        for (index, board) in raw.iter().enumerate() {
+            if self.maestros.iter().any(|other| other.name == board.name) {
+                return Err(self.check.error(
+                    format!("maestro[{index}] ({})", board.name),
+                    "duplicate maestro name",
+                ));
+            }
+            self.maestros.push(MaestroConfig {
+                name: board.name.clone(),
+                path: device_path(&board.path),
+                crc: board.crc,
+            });
+        }
+
+        Ok(())
+    }
+
+    /// One servo on a known bus, of a series that bus lists, with an id used once on it.
+    #[allow(clippy::too_many_arguments)]
+    fn place(
+        &mut self,
+        key: &str,
+        bus_name: &str,
+        id: u8,
+        series_text: &str,
+        model: &str,
+        multi_turn: bool,
+        label: &str,
+    ) -> Result<ServoPlacement, ConfigError> {
+        let bus = self
+            .buses
             .iter()
             .find(|bus| bus.name == bus_name)
             .ok_or_else(|| {
-                check.error(format!("{key}.bus"), format!("unknown bus {bus_name:?}"))
+                self.check
+                    .error(format!("{key}.bus"), format!("unknown bus {bus_name:?}"))
             })?;
-        let series = check.series(&format!("{key}.series"), series_text)?;
+        let series = self.check.series(&format!("{key}.series"), series_text)?;
         if !bus.series.contains(&series) {
-            return Err(check.error(
+            return Err(self.check.error(
                 format!("{key}.series"),
                 format!("series {series} is not listed on bus {bus_name}"),
             ));
         }
         let servo_id = ServoId::new(id)
-            .map_err(|error| check.error(format!("{key}.id"), error.to_string()))?;
-        if !used_ids.insert((bus_name.to_owned(), id)) {
-            return Err(check.error(
+            .map_err(|error| self.check.error(format!("{key}.id"), error.to_string()))?;
+        if !self.used_ids.insert((bus_name.to_owned(), id)) {
+            return Err(self.check.error(
                 format!("{key}.id"),
                 format!("id {id} is used twice on bus {bus_name}"),
             ));
@@ -607,271 +666,318 @@ fn validate(raw: RawHardware, file: &Path) -> Result<HardwareConfig, ConfigError
             multi_turn,
             label: label.to_owned(),
         })
-    };
-
-    let mut joints = Vec::new();
-    for joint in &raw.joint {
-        let key = format!("joint {}", joint.name);
-        if !joint_names.insert(joint.name.clone()) {
-            return Err(check.error(&key, "joint configured twice"));
-        }
-        let servo = place(
-            &key,
-            &joint.bus,
-            joint.id,
-            &joint.series,
-            &joint.model,
-            joint.multi_turn,
-            &joint.name,
-        )?;
-        let limits = check.limits(&format!("{key}.limits_deg"), joint.limits_deg)?;
-        let mount = ServoMount {
-            direction: check.direction(&format!("{key}.direction"), joint.direction)?,
-            zero_ticks: joint.zero_ticks,
-            ticks_per_rad: ticks_per_rad(servo.spec.series),
-            tick_range: tick_range(servo.spec.series, joint.multi_turn),
-        };
-        let transmission = match (&joint.gear_ratio, &joint.tendon) {
-            (Some(ratio), None) => JointTransmission {
-                ratio: check.positive(&format!("{key}.gear_ratio"), *ratio)?,
-                mount,
-                limits,
-            },
-            (None, Some(tendon)) => JointTransmission::tendon(
-                check.positive(
-                    &format!("{key}.tendon.pulley_radius_mm"),
-                    tendon.pulley_radius_mm,
-                )?,
-                check.positive(&format!("{key}.tendon.moment_arm_mm"), tendon.moment_arm_mm)?,
-                mount,
-                limits,
-            ),
-            _ => return Err(check.error(&key, "set exactly one of gear_ratio or tendon")),
-        };
-        let config = JointConfig {
-            name: joint.name.clone(),
-            servo,
-            transmission,
-        };
-        check_joint_fits(&check, &config)?;
-        joints.push(config);
     }
 
-    let mut wrists = Vec::new();
-    for wrist in &raw.wrist {
-        let key = format!("wrist {}", wrist.name);
-        for joint in [&wrist.roll_joint, &wrist.pitch_joint] {
-            if !joint_names.insert(joint.clone()) {
-                return Err(check.error(&key, format!("joint {joint} configured twice")));
+    /// `[[joint]]`: one servo per joint, through a gear or a tendon.
+    fn joints(&mut self, raw: &[RawJoint]) -> Result<Vec<JointConfig>, ConfigError> {
+        let mut joints = Vec::new();
+        for joint in raw {
+            let key = format!("joint {}", joint.name);
+            if !self.joint_names.insert(joint.name.clone()) {
+                return Err(self.check.error(&key, "joint configured twice"));
             }
-        }
-        let mut servo = |side: &str,
-                         raw_servo: &RawWristServo|
-         -> Result<(ServoPlacement, ServoMount), ConfigError> {
-            let side_key = format!("{key}.{side}");
-            let label = format!("{}.{side}", wrist.name);
-            let placement = place(
-                &side_key,
-                &wrist.bus,
-                raw_servo.id,
-                &raw_servo.series,
-                &raw_servo.model,
-                false,
-                &label,
+            let servo = self.place(
+                &key,
+                &joint.bus,
+                joint.id,
+                &joint.series,
+                &joint.model,
+                joint.multi_turn,
+                &joint.name,
             )?;
+            let limits = self
+                .check
+                .limits(&format!("{key}.limits_deg"), joint.limits_deg)?;
             let mount = ServoMount {
-                direction: check
-                    .direction(&format!("{side_key}.direction"), raw_servo.direction)?,
-                zero_ticks: raw_servo.zero_ticks,
-                ticks_per_rad: ticks_per_rad(placement.spec.series),
-                tick_range: tick_range(placement.spec.series, false),
+                direction: self
+                    .check
+                    .direction(&format!("{key}.direction"), joint.direction)?,
+                zero_ticks: joint.zero_ticks,
+                ticks_per_rad: ticks_per_rad(servo.spec.series),
+                tick_range: tick_range(servo.spec.series, joint.multi_turn),
             };
-            Ok((placement, mount))
-        };
-        let (a, a_mount) = servo("a", &wrist.a)?;
-        let (b, b_mount) = servo("b", &wrist.b)?;
-        let transmission = CoupledWrist {
-            ratio: check.positive(&format!("{key}.ratio"), wrist.ratio)?,
-            a: a_mount,
-            b: b_mount,
-            roll_limits: check.limits(&format!("{key}.roll_limits_deg"), wrist.roll_limits_deg)?,
-            pitch_limits: check
-                .limits(&format!("{key}.pitch_limits_deg"), wrist.pitch_limits_deg)?,
-        };
-        let config = WristConfig {
-            name: wrist.name.clone(),
-            roll_joint: wrist.roll_joint.clone(),
-            pitch_joint: wrist.pitch_joint.clone(),
-            a,
-            b,
-            transmission,
-        };
-        check_wrist_fits(&check, &config)?;
-        wrists.push(config);
+            let transmission = match (&joint.gear_ratio, &joint.tendon) {
+                (Some(ratio), None) => JointTransmission {
+                    ratio: self.check.positive(&format!("{key}.gear_ratio"), *ratio)?,
+                    mount,
+                    limits,
+                },
+                (None, Some(tendon)) => JointTransmission::tendon(
+                    self.check.positive(
+                        &format!("{key}.tendon.pulley_radius_mm"),
+                        tendon.pulley_radius_mm,
+                    )?,
+                    self.check
+                        .positive(&format!("{key}.tendon.moment_arm_mm"), tendon.moment_arm_mm)?,
+                    mount,
+                    limits,
+                ),
+                _ => {
+                    return Err(self
+                        .check
+                        .error(&key, "set exactly one of gear_ratio or tendon"));
+                }
+            };
+            let config = JointConfig {
+                name: joint.name.clone(),
+                servo,
+                transmission,
+            };
+            check_joint_fits(&self.check, &config)?;
+            joints.push(config);
+        }
+
+        Ok(joints)
     }
 
-    let mut used_channels: HashSet<(String, u8)> = HashSet::new();
-    // A Maestro output or input: a known board, a valid channel number, used once.
-    let mut claim_channel =
-        |key: &str, maestro: &str, channel: u8| -> Result<Channel, ConfigError> {
-            if !maestros.iter().any(|board| board.name == maestro) {
-                return Err(check.error(
-                    format!("{key}.maestro"),
-                    format!("unknown maestro {maestro:?}"),
-                ));
+    /// `[[wrist]]`: two servos driving roll and pitch together.
+    fn wrists(&mut self, raw: &[RawWrist]) -> Result<Vec<WristConfig>, ConfigError> {
+        let mut wrists = Vec::new();
+        for wrist in raw {
+            let key = format!("wrist {}", wrist.name);
+            for joint in [&wrist.roll_joint, &wrist.pitch_joint] {
+                if !self.joint_names.insert(joint.clone()) {
+                    return Err(self
+                        .check
+                        .error(&key, format!("joint {joint} configured twice")));
+                }
             }
-            if !used_channels.insert((maestro.to_owned(), channel)) {
-                return Err(check.error(
-                    format!("{key}.channel"),
-                    format!("channel {channel} of {maestro} is used twice"),
-                ));
-            }
-            Channel::new(channel)
-                .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))
-        };
-
-    let mut girdles = Vec::new();
-    for girdle in &raw.girdle {
-        let key = format!("girdle {}", girdle.joint);
-        if !joint_names.insert(girdle.joint.clone()) {
-            return Err(check.error(&key, "joint configured twice"));
-        }
-        let channel = claim_channel(&key, &girdle.maestro, girdle.channel)?;
-        let transmission = GirdleTransmission {
-            lever_mm: check.positive(&format!("{key}.lever_mm"), girdle.lever_mm)?,
-            neutral_stroke_mm: girdle.neutral_stroke_mm,
-            direction: check.direction(&format!("{key}.direction"), girdle.direction)?,
-            stroke_mm: check.positive(&format!("{key}.stroke_mm"), girdle.stroke_mm)?,
-            limits: check.limits(&format!("{key}.limits_deg"), girdle.limits_deg)?,
-        };
-        if !(0.0..=transmission.stroke_mm).contains(&transmission.neutral_stroke_mm) {
-            return Err(check.error(
-                format!("{key}.neutral_stroke_mm"),
-                "must lie within the actuator stroke",
-            ));
-        }
-        for angle in [transmission.limits.lower_rad, transmission.limits.upper_rad] {
-            let stroke = transmission.neutral_stroke_mm
-                + transmission.direction * transmission.lever_mm * angle.sin();
-            if !(-0.05..=transmission.stroke_mm + 0.05).contains(&stroke) {
-                return Err(check.error(
-                    format!("{key}.limits_deg"),
-                    format!(
-                        "limit {:.1}° needs a stroke of {stroke:.1} mm, outside 0..{} mm",
-                        angle.to_degrees(),
-                        transmission.stroke_mm
-                    ),
-                ));
-            }
-        }
-        girdles.push(GirdleConfig {
-            joint: girdle.joint.clone(),
-            maestro: girdle.maestro.clone(),
-            channel,
-            transmission,
-        });
-    }
-
-    let mut pwms = Vec::new();
-    for pwm in &raw.pwm {
-        let key = format!("pwm {}", pwm.joint);
-        if !joint_names.insert(pwm.joint.clone()) {
-            return Err(check.error(&key, "joint configured twice"));
-        }
-        let channel = claim_channel(&key, &pwm.maestro, pwm.channel)?;
-        let mut pulses = [QuarterMicros::from_micros(1500.0); 2];
-        for (slot, pulse_us) in pulses.iter_mut().zip(pwm.pulse_us) {
-            if !(pulse_us.is_finite() && (500.0..=2500.0).contains(&pulse_us)) {
-                return Err(check.error(
-                    format!("{key}.pulse_us"),
-                    format!("{pulse_us} µs is outside 500..2500 µs"),
-                ));
-            }
-            *slot = QuarterMicros::from_micros(pulse_us);
-        }
-        pwms.push(PwmConfig {
-            joint: pwm.joint.clone(),
-            maestro: pwm.maestro.clone(),
-            channel,
-            limits: check.limits(&format!("{key}.limits_deg"), pwm.limits_deg)?,
-            pulse_at_lower: pulses[0],
-            pulse_at_upper: pulses[1],
-        });
-    }
-
-    let mut analogs = Vec::new();
-    for analog in &raw.analog {
-        let key = format!(
-            "analog {}:{} ({})",
-            analog.maestro, analog.channel, analog.joint
-        );
-        claim_channel(&key, &analog.maestro, analog.channel)?;
-        let channel = Channel::analog(analog.channel)
-            .map_err(|error| check.error(format!("{key}.channel"), error.to_string()))?;
-        if !joint_names.contains(&analog.joint) && !is_passive_joint(&analog.joint) {
-            return Err(check.error(
-                format!("{key}.joint"),
-                format!("unknown joint {:?}", analog.joint),
-            ));
-        }
-        let model = match analog.kind.as_str() {
-            "pressure" => AnalogModel::Pressure {
-                finger_joint: analog.joint.clone(),
-            },
-            "potentiometer" => {
-                let (Some(angle_a), Some(raw_a), Some(angle_b), Some(raw_b)) = (
-                    analog.angle_a_deg,
-                    analog.raw_a,
-                    analog.angle_b_deg,
-                    analog.raw_b,
-                ) else {
-                    return Err(check.error(
-                        &key,
-                        "a potentiometer needs angle_a_deg, raw_a, angle_b_deg and raw_b",
-                    ));
+            let servo = |this: &mut Self,
+                         side: &str,
+                         raw_servo: &RawWristServo|
+             -> Result<(ServoPlacement, ServoMount), ConfigError> {
+                let side_key = format!("{key}.{side}");
+                let label = format!("{}.{side}", wrist.name);
+                let placement = this.place(
+                    &side_key,
+                    &wrist.bus,
+                    raw_servo.id,
+                    &raw_servo.series,
+                    &raw_servo.model,
+                    false,
+                    &label,
+                )?;
+                let mount = ServoMount {
+                    direction: this
+                        .check
+                        .direction(&format!("{side_key}.direction"), raw_servo.direction)?,
+                    zero_ticks: raw_servo.zero_ticks,
+                    ticks_per_rad: ticks_per_rad(placement.spec.series),
+                    tick_range: tick_range(placement.spec.series, false),
                 };
-                if raw_a > 1023
-                    || raw_b > 1023
-                    || raw_a == raw_b
-                    || !(angle_a - angle_b).is_normal()
-                {
-                    return Err(check.error(
-                        &key,
-                        "calibration points must differ and readings be 0..=1023",
-                    ));
-                }
-                AnalogModel::Potentiometer {
-                    joint: analog.joint.clone(),
-                    angle_a_rad: angle_a.to_radians(),
-                    raw_at_a: raw_a,
-                    angle_b_rad: angle_b.to_radians(),
-                    raw_at_b: raw_b,
-                }
-            }
-            other => {
-                return Err(check.error(
-                    format!("{key}.kind"),
-                    format!("unknown kind {other:?} (pressure or potentiometer)"),
-                ));
-            }
-        };
-        analogs.push(AnalogConfig {
-            maestro: analog.maestro.clone(),
-            channel,
-            model,
-        });
+                Ok((placement, mount))
+            };
+            let (a, a_mount) = servo(self, "a", &wrist.a)?;
+            let (b, b_mount) = servo(self, "b", &wrist.b)?;
+            let transmission = CoupledWrist {
+                ratio: self.check.positive(&format!("{key}.ratio"), wrist.ratio)?,
+                a: a_mount,
+                b: b_mount,
+                roll_limits: self
+                    .check
+                    .limits(&format!("{key}.roll_limits_deg"), wrist.roll_limits_deg)?,
+                pitch_limits: self
+                    .check
+                    .limits(&format!("{key}.pitch_limits_deg"), wrist.pitch_limits_deg)?,
+            };
+            let config = WristConfig {
+                name: wrist.name.clone(),
+                roll_joint: wrist.roll_joint.clone(),
+                pitch_joint: wrist.pitch_joint.clone(),
+                a,
+                b,
+                transmission,
+            };
+            check_wrist_fits(&self.check, &config)?;
+            wrists.push(config);
+        }
+
+        Ok(wrists)
     }
 
-    Ok(HardwareConfig {
-        file: file.to_path_buf(),
-        buses,
-        maestros,
-        joints,
-        wrists,
-        girdles,
-        pwms,
-        analogs,
-    })
+    /// A Maestro output or input: a known board, a valid channel number, used once.
+    fn claim_channel(
+        &mut self,
+        key: &str,
+        maestro: &str,
+        channel: u8,
+    ) -> Result<Channel, ConfigError> {
+        if !self.maestros.iter().any(|board| board.name == maestro) {
+            return Err(self.check.error(
+                format!("{key}.maestro"),
+                format!("unknown maestro {maestro:?}"),
+            ));
+        }
+        if !self.used_channels.insert((maestro.to_owned(), channel)) {
+            return Err(self.check.error(
+                format!("{key}.channel"),
+                format!("channel {channel} of {maestro} is used twice"),
+            ));
+        }
+        Channel::new(channel).map_err(|error| {
+            self.check
+                .error(format!("{key}.channel"), error.to_string())
+        })
+    }
+
+    /// `[[girdle]]`: linear actuators on Maestro outputs.
+    fn girdles(&mut self, raw: &[RawGirdle]) -> Result<Vec<GirdleConfig>, ConfigError> {
+        let mut girdles = Vec::new();
+        for girdle in raw {
+            let key = format!("girdle {}", girdle.joint);
+            if !self.joint_names.insert(girdle.joint.clone()) {
+                return Err(self.check.error(&key, "joint configured twice"));
+            }
+            let channel = self.claim_channel(&key, &girdle.maestro, girdle.channel)?;
+            let transmission = GirdleTransmission {
+                lever_mm: self
+                    .check
+                    .positive(&format!("{key}.lever_mm"), girdle.lever_mm)?,
+                neutral_stroke_mm: girdle.neutral_stroke_mm,
+                direction: self
+                    .check
+                    .direction(&format!("{key}.direction"), girdle.direction)?,
+                stroke_mm: self
+                    .check
+                    .positive(&format!("{key}.stroke_mm"), girdle.stroke_mm)?,
+                limits: self
+                    .check
+                    .limits(&format!("{key}.limits_deg"), girdle.limits_deg)?,
+            };
+            if !(0.0..=transmission.stroke_mm).contains(&transmission.neutral_stroke_mm) {
+                return Err(self.check.error(
+                    format!("{key}.neutral_stroke_mm"),
+                    "must lie within the actuator stroke",
+                ));
+            }
+            for angle in [transmission.limits.lower_rad, transmission.limits.upper_rad] {
+                let stroke = transmission.neutral_stroke_mm
+                    + transmission.direction * transmission.lever_mm * angle.sin();
+                if !(-0.05..=transmission.stroke_mm + 0.05).contains(&stroke) {
+                    return Err(self.check.error(
+                        format!("{key}.limits_deg"),
+                        format!(
+                            "limit {:.1}° needs a stroke of {stroke:.1} mm, outside 0..{} mm",
+                            angle.to_degrees(),
+                            transmission.stroke_mm
+                        ),
+                    ));
+                }
+            }
+            girdles.push(GirdleConfig {
+                joint: girdle.joint.clone(),
+                maestro: girdle.maestro.clone(),
+                channel,
+                transmission,
+            });
+        }
+
+        Ok(girdles)
+    }
+
+    /// `[[pwm]]`: hobby servos (neck, face) on Maestro outputs.
+    fn pwms(&mut self, raw: &[RawPwm]) -> Result<Vec<PwmConfig>, ConfigError> {
+        let mut pwms = Vec::new();
+        for pwm in raw {
+            let key = format!("pwm {}", pwm.joint);
+            if !self.joint_names.insert(pwm.joint.clone()) {
+                return Err(self.check.error(&key, "joint configured twice"));
+            }
+            let channel = self.claim_channel(&key, &pwm.maestro, pwm.channel)?;
+            let mut pulses = [QuarterMicros::from_micros(1500.0); 2];
+            for (slot, pulse_us) in pulses.iter_mut().zip(pwm.pulse_us) {
+                if !(pulse_us.is_finite() && (500.0..=2500.0).contains(&pulse_us)) {
+                    return Err(self.check.error(
+                        format!("{key}.pulse_us"),
+                        format!("{pulse_us} µs is outside 500..2500 µs"),
+                    ));
+                }
+                *slot = QuarterMicros::from_micros(pulse_us);
+            }
+            pwms.push(PwmConfig {
+                joint: pwm.joint.clone(),
+                maestro: pwm.maestro.clone(),
+                channel,
+                limits: self
+                    .check
+                    .limits(&format!("{key}.limits_deg"), pwm.limits_deg)?,
+                pulse_at_lower: pulses[0],
+                pulse_at_upper: pulses[1],
+            });
+        }
+
+        Ok(pwms)
+    }
+
+    /// `[[analog]]`: pressure pads and potentiometers on Maestro inputs.
+    fn analogs(&mut self, raw: &[RawAnalog]) -> Result<Vec<AnalogConfig>, ConfigError> {
+        let mut analogs = Vec::new();
+        for analog in raw {
+            let key = format!(
+                "analog {}:{} ({})",
+                analog.maestro, analog.channel, analog.joint
+            );
+            self.claim_channel(&key, &analog.maestro, analog.channel)?;
+            let channel = Channel::analog(analog.channel).map_err(|error| {
+                self.check
+                    .error(format!("{key}.channel"), error.to_string())
+            })?;
+            if !self.joint_names.contains(&analog.joint) && !is_passive_joint(&analog.joint) {
+                return Err(self.check.error(
+                    format!("{key}.joint"),
+                    format!("unknown joint {:?}", analog.joint),
+                ));
+            }
+            let model = match analog.kind.as_str() {
+                "pressure" => AnalogModel::Pressure {
+                    finger_joint: analog.joint.clone(),
+                },
+                "potentiometer" => {
+                    let (Some(angle_a), Some(raw_a), Some(angle_b), Some(raw_b)) = (
+                        analog.angle_a_deg,
+                        analog.raw_a,
+                        analog.angle_b_deg,
+                        analog.raw_b,
+                    ) else {
+                        return Err(self.check.error(
+                            &key,
+                            "a potentiometer needs angle_a_deg, raw_a, angle_b_deg and raw_b",
+                        ));
+                    };
+                    if raw_a > 1023
+                        || raw_b > 1023
+                        || raw_a == raw_b
+                        || !(angle_a - angle_b).is_normal()
+                    {
+                        return Err(self.check.error(
+                            &key,
+                            "calibration points must differ and readings be 0..=1023",
+                        ));
+                    }
+                    AnalogModel::Potentiometer {
+                        joint: analog.joint.clone(),
+                        angle_a_rad: angle_a.to_radians(),
+                        raw_at_a: raw_a,
+                        angle_b_rad: angle_b.to_radians(),
+                        raw_at_b: raw_b,
+                    }
+                }
+                other => {
+                    return Err(self.check.error(
+                        format!("{key}.kind"),
+                        format!("unknown kind {other:?} (pressure or potentiometer)"),
+                    ));
+                }
+            };
+            analogs.push(AnalogConfig {
+                maestro: analog.maestro.clone(),
+                channel,
+                model,
+            });
+        }
+
+        Ok(analogs)
+    }
 }
 
 /// Joints measured but not driven (none in Open Arms today; kept for sensor-only joints).

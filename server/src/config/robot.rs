@@ -136,7 +136,7 @@ fn default_lookahead_steps() -> usize {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawArm {
-    side: String,
+    side: RawSide,
     torso: String,
     base: String,
     tip: String,
@@ -155,10 +155,10 @@ struct RawSafety {
     park_velocity_scale: f64,
     max_velocity_deg_s: f64,
     max_acceleration_deg_s2: f64,
-    torque_idle: String,
-    torque_estop: String,
-    torque_parked: String,
-    torque_disabled_joint: String,
+    torque_idle: RawTorquePolicy,
+    torque_estop: RawTorquePolicy,
+    torque_parked: RawTorquePolicy,
+    torque_disabled_joint: RawTorquePolicy,
     temperature_warn_c: f64,
     temperature_critical_c: f64,
     load_warn: f64,
@@ -175,10 +175,10 @@ impl Default for RawSafety {
             park_velocity_scale: 0.25,
             max_velocity_deg_s: 120.0,
             max_acceleration_deg_s2: 600.0,
-            torque_idle: "hold".into(),
-            torque_estop: "hold".into(),
-            torque_parked: "hold".into(),
-            torque_disabled_joint: "off".into(),
+            torque_idle: RawTorquePolicy::Hold,
+            torque_estop: RawTorquePolicy::Hold,
+            torque_parked: RawTorquePolicy::Hold,
+            torque_disabled_joint: RawTorquePolicy::Off,
             temperature_warn_c: 60.0,
             temperature_critical_c: 70.0,
             load_warn: 0.7,
@@ -222,7 +222,7 @@ impl HandSettings {
 #[serde(deny_unknown_fields, default)]
 pub struct BaseSettings {
     /// `sim` (simulated odometry) or `external` (only publish `robot/base_cmd`).
-    pub driver: String,
+    pub driver: BaseDriverKind,
     /// Wheel track (m).
     pub track_width_m: f64,
     /// Wheel speed limit (m/s).
@@ -250,7 +250,7 @@ pub struct BaseSettings {
 impl Default for BaseSettings {
     fn default() -> Self {
         Self {
-            driver: "sim".into(),
+            driver: BaseDriverKind::Sim,
             track_width_m: 0.4,
             max_wheel_speed_m_s: 0.8,
             forward_m_s: 0.5,
@@ -266,11 +266,74 @@ impl Default for BaseSettings {
     }
 }
 
+/// `[base] driver`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BaseDriverKind {
+    /// Simulated differential-drive odometry.
+    Sim,
+    /// An external base controller: only `robot/base_cmd` is published.
+    External,
+}
+
+/// `[[ik.arm]] side`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum RawSide {
+    Left,
+    Right,
+}
+
+impl From<RawSide> for Side {
+    fn from(side: RawSide) -> Side {
+        match side {
+            RawSide::Left => Side::Left,
+            RawSide::Right => Side::Right,
+        }
+    }
+}
+
+/// `[safety] torque_*`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum RawTorquePolicy {
+    Hold,
+    Off,
+}
+
+impl From<RawTorquePolicy> for TorquePolicy {
+    fn from(policy: RawTorquePolicy) -> TorquePolicy {
+        match policy {
+            RawTorquePolicy::Hold => TorquePolicy::Hold,
+            RawTorquePolicy::Off => TorquePolicy::Off,
+        }
+    }
+}
+
+/// `[[neck]] axis`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum RawNeckAxis {
+    Yaw,
+    Pitch,
+    Roll,
+}
+
+impl From<RawNeckAxis> for NeckAxis {
+    fn from(axis: RawNeckAxis) -> NeckAxis {
+        match axis {
+            RawNeckAxis::Yaw => NeckAxis::Yaw,
+            RawNeckAxis::Pitch => NeckAxis::Pitch,
+            RawNeckAxis::Roll => NeckAxis::Roll,
+        }
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawNeck {
     name: String,
-    axis: String,
+    axis: RawNeckAxis,
     #[serde(default = "one")]
     gain: f64,
     #[serde(default)]
@@ -335,26 +398,6 @@ pub struct RobotConfig {
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
-}
-
-fn side(path: &Path, key: &str, text: &str) -> Result<Side, ConfigError> {
-    match text {
-        "left" => Ok(Side::Left),
-        "right" => Ok(Side::Right),
-        other => Err(invalid(
-            path,
-            key,
-            format!("{other:?} is not left or right"),
-        )),
-    }
-}
-
-fn torque_policy(path: &Path, key: &str, text: &str) -> Result<TorquePolicy, ConfigError> {
-    match text {
-        "hold" => Ok(TorquePolicy::Hold),
-        "off" => Ok(TorquePolicy::Off),
-        other => Err(invalid(path, key, format!("{other:?} is not hold or off"))),
-    }
 }
 
 fn hand_channel(joint: &str) -> Option<HandChannel> {
@@ -515,7 +558,7 @@ impl RobotConfig {
             max_acceleration,
         };
         let mut joints = actuated_joints(file, &hardware, &chains, limits)?;
-        joints.extend(neck_joints(file, &raw.neck, limits)?);
+        joints.extend(neck_joints(&raw.neck, limits));
         let face_weight_names: Vec<String> = law::DEFAULT_FACE_WEIGHT_NAMES
             .iter()
             .map(|name| (*name).to_owned())
@@ -619,13 +662,6 @@ fn check_scalars(file: &Path, raw: &RawRobot) -> Result<(), ConfigError> {
             ),
         ));
     }
-    if !["sim", "external"].contains(&raw.base.driver.as_str()) {
-        return Err(invalid(
-            file,
-            "base.driver",
-            format!("{:?} is not sim or external", raw.base.driver),
-        ));
-    }
     Ok(())
 }
 
@@ -666,7 +702,7 @@ fn resolve_ik(
     let mut chains = Vec::new();
     for (arm_idx, arm) in raw.ik.arm.iter().enumerate() {
         let key = format!("ik.arm[{arm_idx}]");
-        let side = side(file, &format!("{key}.side"), &arm.side)?;
+        let side = Side::from(arm.side);
         let chain = crate::ik::Chain::from_urdf_str(urdf, &arm.base, &arm.tip)
             .map_err(|error| invalid(file, &key, error.to_string()))?;
         crate::ik::Chain::from_urdf_str(urdf, &arm.torso, &arm.shoulder)
@@ -813,30 +849,14 @@ fn actuated_joints(
 }
 
 /// The `[[neck]]` joints.
-fn neck_joints(
-    file: &Path,
-    necks: &[RawNeck],
-    limits: RateLimits,
-) -> Result<Vec<JointConfig>, ConfigError> {
+fn neck_joints(necks: &[RawNeck], limits: RateLimits) -> Vec<JointConfig> {
     let RateLimits {
         max_velocity,
         max_acceleration,
     } = limits;
     let mut joints = Vec::new();
-    for (neck_idx, neck) in necks.iter().enumerate() {
-        let key = format!("neck[{neck_idx}]");
-        let axis = match neck.axis.as_str() {
-            "yaw" => NeckAxis::Yaw,
-            "pitch" => NeckAxis::Pitch,
-            "roll" => NeckAxis::Roll,
-            other => {
-                return Err(invalid(
-                    file,
-                    format!("{key}.axis"),
-                    format!("{other:?} is not yaw, pitch or roll"),
-                ));
-            }
-        };
+    for neck in necks {
+        let axis = NeckAxis::from(neck.axis);
         joints.push(JointConfig {
             name: neck.name.clone(),
             group: JointGroup::Head,
@@ -856,7 +876,7 @@ fn neck_joints(
             has_feedback: false,
         });
     }
-    Ok(joints)
+    joints
 }
 
 /// The `[[face]]` joints, their terms resolved against the face weight names.
@@ -992,14 +1012,10 @@ fn law_settings(
         (positive(file, "safety.soft_start_ms", safety.soft_start_ms)? * 1000.0) as u64;
     law.soft_start.initial_velocity_scale = safety.soft_start_initial_velocity_scale;
     law.park.velocity_scale = safety.park_velocity_scale;
-    law.torque.idle = torque_policy(file, "safety.torque_idle", &safety.torque_idle)?;
-    law.torque.estop = torque_policy(file, "safety.torque_estop", &safety.torque_estop)?;
-    law.torque.parked = torque_policy(file, "safety.torque_parked", &safety.torque_parked)?;
-    law.torque.disabled_joint = torque_policy(
-        file,
-        "safety.torque_disabled_joint",
-        &safety.torque_disabled_joint,
-    )?;
+    law.torque.idle = safety.torque_idle.into();
+    law.torque.estop = safety.torque_estop.into();
+    law.torque.parked = safety.torque_parked.into();
+    law.torque.disabled_joint = safety.torque_disabled_joint.into();
     law.derate.temp_warn_c = safety.temperature_warn_c;
     law.derate.temp_critical_c = safety.temperature_critical_c;
     law.derate.load_warn = safety.load_warn;

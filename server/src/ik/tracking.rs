@@ -12,8 +12,8 @@ use nalgebra::{Isometry3, Matrix6, Vector3};
 
 use super::model::{Chain, Jacobian, JointVector};
 use super::solver::{
-    Budget, Candidates, Descent, DescentEnd, IkError, Rng, SolveReport, SolverConfig, Stage,
-    Stopwatch, Target, check_target, prepare_seed,
+    Budget, Candidates, Descent, DescentEnd, IkError, PoseError, Rng, SolveReport, SolverConfig,
+    Stage, Stopwatch, Target, check_target, prepare_seed,
 };
 
 /// Configuration of the tracking solver.
@@ -499,7 +499,9 @@ impl TrackingSolver {
         }
     }
 
-    /// One tracking step from `seed_q` (inside the limits) towards a checked `target`.
+    /// One tracking step from `seed_q` (inside the limits) towards a checked `target`: a local
+    /// descent with restarts inside the jump box, then (below the tight stage) the search for
+    /// the nearest exact solution, then (with none anywhere) the position-first best effort.
     pub(crate) fn step(
         &self,
         target: &Isometry3<f64>,
@@ -509,15 +511,7 @@ impl TrackingSolver {
         stopwatch: &dyn Stopwatch,
     ) -> (JointVector, SolveReport) {
         let seed_q = *seed_q;
-        let n_joints = self.chain.dof();
-        let mut lower = JointVector::zeros();
-        let mut upper = JointVector::zeros();
-        for joint_idx in 0..n_joints {
-            lower[joint_idx] =
-                self.chain.lower()[joint_idx].max(seed_q[joint_idx] - self.config.max_jump);
-            upper[joint_idx] =
-                self.chain.upper()[joint_idx].min(seed_q[joint_idx] + self.config.max_jump);
-        }
+        let (lower, upper) = self.jump_box(&seed_q);
         let target = Target::new(target);
         let solver_config = &self.config.solver;
         let weights = self.initial_weights(&target, &seed_q, &lower, &upper);
@@ -547,121 +541,204 @@ impl TrackingSolver {
             best: (seed_q, seed_error),
         };
         let mut rng = Rng::new(solver_config.rng_seed);
-        let mut q = self.posture_step(&seed_q, &lower, &upper, posture);
-        let mut restarts = 0;
-        let converged = loop {
-            match descent.run(&mut q, &mut budget, &mut candidates) {
-                DescentEnd::Converged => break true,
-                DescentEnd::OutOfBudget => break false,
-                DescentEnd::Stalled => {
-                    if restarts >= limits.local_restarts {
-                        break false;
-                    }
-                    restarts += 1;
-                    if restarts == 1 {
-                        q = seed_q;
-                    } else {
-                        for joint_idx in 0..n_joints {
-                            q[joint_idx] = rng.uniform(lower[joint_idx], upper[joint_idx]);
-                        }
-                    }
-                }
-            }
+        let start_q = self.posture_step(&seed_q, &lower, &upper, posture);
+        let local = LocalRun {
+            descent: &descent,
+            seed_q: &seed_q,
+            max_restarts: limits.local_restarts,
         };
-        let (stage, mut result, mut error) = if converged {
+        let (converged, q, restarts) = local.run(start_q, &mut budget, &mut candidates, &mut rng);
+        let (mut stage, mut result, mut error) = if converged {
             (Stage::Tight, q, target.error(&self.chain.fk_frame(&q)))
         } else if let Some((loose_q, loose_error)) = candidates.loose {
             (Stage::Loose, loose_q, loose_error)
         } else {
             (Stage::None, candidates.best.0, candidates.best.1)
         };
-        let mut stage = stage;
         let mut exact_elsewhere = false;
         if stage != Stage::Tight && limits.recovery_attempts > 0 {
-            let search = super::solver::NearestSearch {
-                attempts: limits.recovery_attempts,
-                local_radius: 0.25,
-                margin_weight: self.config.recovery_margin_weight,
-            };
-            let found = super::solver::nearest_solution(
-                &self.chain,
-                &target,
+            let recovered = self.recover(
+                &descent,
                 &seed_q,
-                &solver_config.tight,
+                limits.recovery_attempts,
+                stage,
                 &mut budget,
                 &mut rng,
-                &search,
             );
-            exact_elsewhere = found.is_some();
-            if let Some(solution) = found {
-                let mut inside = true;
-                for joint_idx in 0..n_joints {
-                    let clamped = solution[joint_idx]
-                        .max(lower[joint_idx])
-                        .min(upper[joint_idx]);
-                    inside &= clamped == solution[joint_idx];
-                    result[joint_idx] = clamped;
-                }
-                error = target.error(&self.chain.fk_frame(&result));
-                if inside && error.within(&solver_config.tight.as_vector()) {
-                    stage = Stage::Tight;
-                } else if stage == Stage::Loose {
-                    // Migrating towards the exact solution leaves the loose tolerance.
-                    stage = if error.within(&solver_config.loose.as_vector()) {
-                        Stage::Loose
-                    } else {
-                        Stage::None
-                    };
-                }
+            if let Some(recovered) = recovered {
+                exact_elsewhere = true;
+                (stage, result, error) = recovered;
             }
         }
-        // Only when there is no exact solution to migrate to (the recovery's step stands): the
-        // same descent on the position-first error, from the better of the current state and
-        // the plain best candidate. Its best point is never worse than where it started, so at
-        // a fixed unreachable pose the arm comes to rest.
+        // Only when there is no exact solution to migrate to (the recovery's step stands).
         if stage == Stage::None && !exact_elsewhere && limits.best_effort {
-            let weighted =
-                target.with_orientation_weight(self.config.best_effort_orientation_m_per_rad);
-            let seed_weighted = weighted.error(&self.chain.fk_frame(&seed_q));
-            let result_weighted = weighted.error(&self.chain.fk_frame(&result));
-            let start = if seed_weighted.cost <= result_weighted.cost {
-                (seed_q, seed_weighted)
-            } else {
-                (result, result_weighted)
-            };
-            let mut best = Candidates {
-                loose: None,
-                best: start,
-            };
-            let mut q = start.0;
-            Descent {
-                target: &weighted,
-                max_local_iterations: BEST_EFFORT_ITERATIONS,
-                ..descent
-            }
-            .run(&mut q, &mut budget, &mut best);
-            result = best.best.0;
+            result = self.best_effort(&descent, &seed_q, &result, &mut budget);
             error = target.error(&self.chain.fk_frame(&result));
         }
-        let jump_limited = stage != Stage::Tight
-            && (0..n_joints).any(|joint_idx| {
-                let on_lower = result[joint_idx] <= lower[joint_idx]
-                    && lower[joint_idx] > self.chain.lower()[joint_idx];
-                let on_upper = result[joint_idx] >= upper[joint_idx]
-                    && upper[joint_idx] < self.chain.upper()[joint_idx];
-                on_lower || on_upper
-            });
         let report = SolveReport {
             stage,
             position_error_m: error.position_norm(),
             orientation_error_rad: error.orientation_norm(),
             iterations: budget.iterations,
             restarts,
-            jump_limited,
+            jump_limited: stage != Stage::Tight && self.on_jump_box(&result, &lower, &upper),
             seed_clamped: false,
             timed_out: budget.timed_out && !converged,
         };
         (result, report)
+    }
+
+    /// The joint limits intersected with `max_jump` around `seed_q`.
+    fn jump_box(&self, seed_q: &JointVector) -> (JointVector, JointVector) {
+        let mut lower = JointVector::zeros();
+        let mut upper = JointVector::zeros();
+        for joint_idx in 0..self.chain.dof() {
+            lower[joint_idx] =
+                self.chain.lower()[joint_idx].max(seed_q[joint_idx] - self.config.max_jump);
+            upper[joint_idx] =
+                self.chain.upper()[joint_idx].min(seed_q[joint_idx] + self.config.max_jump);
+        }
+        (lower, upper)
+    }
+
+    /// Whether `result` sits on a face of the jump box that is not a joint limit.
+    fn on_jump_box(&self, result: &JointVector, lower: &JointVector, upper: &JointVector) -> bool {
+        (0..self.chain.dof()).any(|joint_idx| {
+            let on_lower = result[joint_idx] <= lower[joint_idx]
+                && lower[joint_idx] > self.chain.lower()[joint_idx];
+            let on_upper = result[joint_idx] >= upper[joint_idx]
+                && upper[joint_idx] < self.chain.upper()[joint_idx];
+            on_lower || on_upper
+        })
+    }
+
+    /// Searches the nearest exact solution anywhere and moves towards it inside the jump box.
+    /// Returns the new stage, joints and error when one was found.
+    fn recover(
+        &self,
+        descent: &Descent<'_>,
+        seed_q: &JointVector,
+        attempts: u32,
+        stage: Stage,
+        budget: &mut Budget<'_>,
+        rng: &mut Rng,
+    ) -> Option<(Stage, JointVector, PoseError)> {
+        let solver_config = &self.config.solver;
+        let search = super::solver::NearestSearch {
+            attempts,
+            local_radius: 0.25,
+            margin_weight: self.config.recovery_margin_weight,
+        };
+        let solution = super::solver::nearest_solution(
+            &self.chain,
+            descent.target,
+            seed_q,
+            &solver_config.tight,
+            budget,
+            rng,
+            &search,
+        )?;
+        let mut result = JointVector::zeros();
+        let mut inside = true;
+        for joint_idx in 0..self.chain.dof() {
+            let clamped = solution[joint_idx]
+                .max(descent.lower[joint_idx])
+                .min(descent.upper[joint_idx]);
+            inside &= clamped == solution[joint_idx];
+            result[joint_idx] = clamped;
+        }
+        let error = descent.target.error(&self.chain.fk_frame(&result));
+        let stage = if inside && error.within(&solver_config.tight.as_vector()) {
+            Stage::Tight
+        } else if stage == Stage::Loose {
+            // Migrating towards the exact solution leaves the loose tolerance.
+            if error.within(&solver_config.loose.as_vector()) {
+                Stage::Loose
+            } else {
+                Stage::None
+            }
+        } else {
+            stage
+        };
+        Some((stage, result, error))
+    }
+
+    /// The position-first best effort: the same descent on the orientation-weighted error,
+    /// from the better of the seed and `result`. Its best point is never worse than where it
+    /// started, so at a fixed unreachable pose the arm comes to rest.
+    fn best_effort(
+        &self,
+        descent: &Descent<'_>,
+        seed_q: &JointVector,
+        result: &JointVector,
+        budget: &mut Budget<'_>,
+    ) -> JointVector {
+        let weighted = descent
+            .target
+            .with_orientation_weight(self.config.best_effort_orientation_m_per_rad);
+        let seed_weighted = weighted.error(&self.chain.fk_frame(seed_q));
+        let result_weighted = weighted.error(&self.chain.fk_frame(result));
+        let start = if seed_weighted.cost <= result_weighted.cost {
+            (*seed_q, seed_weighted)
+        } else {
+            (*result, result_weighted)
+        };
+        let mut best = Candidates {
+            loose: None,
+            best: start,
+        };
+        let mut q = start.0;
+        Descent {
+            target: &weighted,
+            max_local_iterations: BEST_EFFORT_ITERATIONS,
+            ..*descent
+        }
+        .run(&mut q, budget, &mut best);
+        best.best.0
+    }
+}
+
+/// The local phase of a tracking step: descents from the posture-stepped seed, then restarts
+/// (the seed itself first, then uniform points of the jump box).
+struct LocalRun<'a> {
+    descent: &'a Descent<'a>,
+    seed_q: &'a JointVector,
+    max_restarts: u32,
+}
+
+impl LocalRun<'_> {
+    /// Returns whether it converged, the last joints and the restarts used.
+    fn run(
+        &self,
+        start_q: JointVector,
+        budget: &mut Budget<'_>,
+        candidates: &mut Candidates,
+        rng: &mut Rng,
+    ) -> (bool, JointVector, u32) {
+        let mut q = start_q;
+        let mut restarts = 0;
+        loop {
+            match self.descent.run(&mut q, budget, candidates) {
+                DescentEnd::Converged => return (true, q, restarts),
+                DescentEnd::OutOfBudget => return (false, q, restarts),
+                DescentEnd::Stalled => {
+                    if restarts >= self.max_restarts {
+                        return (false, q, restarts);
+                    }
+                    restarts += 1;
+                    if restarts == 1 {
+                        q = *self.seed_q;
+                    } else {
+                        for joint_idx in 0..self.descent.chain.dof() {
+                            q[joint_idx] = rng.uniform(
+                                self.descent.lower[joint_idx],
+                                self.descent.upper[joint_idx],
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 

@@ -6,7 +6,7 @@
 pub const WINDOW: usize = 2048;
 
 /// The last [`WINDOW`] samples of one stage, in microseconds.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct LatencyWindow {
     samples: Box<[f64; WINDOW]>,
     len: usize,
@@ -25,6 +25,27 @@ pub struct Percentiles {
     pub max_us: f64,
     /// Number of samples in the window.
     pub count: usize,
+}
+
+impl Clone for LatencyWindow {
+    fn clone(&self) -> Self {
+        Self {
+            samples: self.samples.clone(),
+            len: self.len,
+            next: self.next,
+            max_ever_us: self.max_ever_us,
+        }
+    }
+
+    /// Copies into the existing buffer: the control thread hands its windows to a recycled
+    /// telemetry frame this way without allocating (the derived `clone_from` would allocate a
+    /// new 16 KiB box every time).
+    fn clone_from(&mut self, source: &Self) {
+        self.samples.copy_from_slice(source.samples.as_slice());
+        self.len = source.len;
+        self.next = source.next;
+        self.max_ever_us = source.max_ever_us;
+    }
 }
 
 impl Default for LatencyWindow {
@@ -115,5 +136,21 @@ mod tests {
         }
         assert_eq!(window.percentiles(&mut Vec::new()).max_us, 1.0);
         assert_eq!(window.max_ever_us(), 1000.0);
+    }
+
+    #[test]
+    fn clone_from_copies_samples_and_counters() {
+        let mut source = LatencyWindow::new();
+        for value in 1..=10 {
+            source.record(f64::from(value));
+        }
+        let mut copy = LatencyWindow::new();
+        copy.record(500.0);
+        copy.clone_from(&source);
+        assert_eq!(
+            copy.percentiles(&mut Vec::new()),
+            source.percentiles(&mut Vec::new())
+        );
+        assert_eq!(copy.max_ever_us(), 10.0);
     }
 }
