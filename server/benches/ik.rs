@@ -71,7 +71,7 @@ impl KBaseline {
         )
     }
 
-    fn solve(&self, target: &Isometry3<f64>, seed: &[f64], state: &mut u64) -> bool {
+    fn solve(&self, target: &Isometry3<f64>, seed: &[f64], rng: &mut fastrand::Rng) -> bool {
         let target = k::Isometry3::from_parts(
             k::Translation3::new(
                 target.translation.x,
@@ -97,12 +97,7 @@ impl KBaseline {
             let restart: Vec<f64> = self
                 .limits
                 .iter()
-                .map(|(lower, upper)| {
-                    *state ^= *state << 13;
-                    *state ^= *state >> 7;
-                    *state ^= *state << 17;
-                    lower + (upper - lower) * ((*state >> 11) as f64 / (1u64 << 53) as f64)
-                })
+                .map(|(lower, upper)| lower + (upper - lower) * rng.f64())
                 .collect();
             self.arm.set_joint_positions_clamped(&restart);
         }
@@ -122,7 +117,7 @@ fn report_baseline(chain: &Chain, samples: &[(Vec<f64>, Vec<f64>)], baseline: &K
     let mut ours_solved = 0;
     let mut theirs = Vec::new();
     let mut theirs_solved = 0;
-    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut rng = fastrand::Rng::with_seed(0x9e37_79b9_7f4a_7c15);
     for (q, seed) in samples {
         let target = chain.fk(q).expect("fk");
         let stopwatch = InstantStopwatch::start();
@@ -133,7 +128,7 @@ fn report_baseline(chain: &Chain, samples: &[(Vec<f64>, Vec<f64>)], baseline: &K
         ours_solved += usize::from(report.stage == Stage::Tight);
         let k_target = baseline.fk(q);
         let start = Instant::now();
-        theirs_solved += usize::from(baseline.solve(&k_target, seed, &mut state));
+        theirs_solved += usize::from(baseline.solve(&k_target, seed, &mut rng));
         theirs.push(start.elapsed().as_secs_f64() * 1e6);
     }
     let (ours_median, theirs_median) = (median(ours), median(theirs));
@@ -226,11 +221,11 @@ fn benches(c: &mut Criterion) {
     });
 
     let mut k_index = 0;
-    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let mut rng = fastrand::Rng::with_seed(0x2545_f491_4f6c_dd1d);
     c.bench_function("k_jacobian_ik_oneshot", |b| {
         b.iter(|| {
             k_index = (k_index + 1) % N_TARGETS;
-            baseline.solve(&k_targets[k_index], &samples[k_index].1, &mut state)
+            baseline.solve(&k_targets[k_index], &samples[k_index].1, &mut rng)
         })
     });
 }

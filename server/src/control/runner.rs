@@ -687,3 +687,6 @@ impl Controller {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

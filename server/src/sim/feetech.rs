@@ -31,7 +31,6 @@ use crate::devices::servo::packet::{
 use crate::devices::servo::reg::{self, RegisterMap};
 use crate::devices::servo::{Series, ServoId};
 
-use super::SimRng;
 use super::clock::SimClock;
 
 /// Physical parameters of one emulated servo.
@@ -494,7 +493,8 @@ pub struct FeetechBusEmulator {
     receiver: Receiver,
     baud: u32,
     faults: Faults,
-    rng: SimRng,
+    /// Seeded, so fault-injection runs repeat.
+    rng: fastrand::Rng,
     time: Duration,
     stats: EmulatorStats,
 }
@@ -507,7 +507,7 @@ impl FeetechBusEmulator {
             receiver: Receiver::new(Direction::FromHost),
             baud,
             faults: Faults::default(),
-            rng: SimRng::new(0x5EED_F00D),
+            rng: fastrand::Rng::with_seed(0x5EED_F00D),
             time: Duration::ZERO,
             stats: EmulatorStats::default(),
         }
@@ -535,7 +535,7 @@ impl FeetechBusEmulator {
 
     /// Reseeds fault injection.
     pub fn set_seed(&mut self, seed: u64) {
-        self.rng = SimRng::new(seed);
+        self.rng = fastrand::Rng::with_seed(seed);
     }
 
     /// Replaces the fault configuration.
@@ -746,16 +746,16 @@ impl FeetechBusEmulator {
         if encode_status_into(&mut bytes, servo.id(), servo.error(), data).is_err() {
             return;
         }
-        if self.rng.chance(self.faults.drop_reply) {
+        if chance(&mut self.rng, self.faults.drop_reply) {
             self.stats.dropped += 1;
             return;
         }
-        if self.rng.chance(self.faults.corrupt_reply) {
-            let at = 2 + (self.rng.next_u64() as usize) % (bytes.len() - 2);
-            bytes[at] ^= 1 << (self.rng.next_u64() % 8);
+        if chance(&mut self.rng, self.faults.corrupt_reply) {
+            let at = self.rng.usize(2..bytes.len());
+            bytes[at] ^= 1 << self.rng.u32(0..8);
             self.stats.corrupted += 1;
         }
-        if self.rng.chance(self.faults.delay_reply) {
+        if chance(&mut self.rng, self.faults.delay_reply) {
             start += self.faults.delay;
             self.stats.delayed += 1;
         }
@@ -867,6 +867,11 @@ impl SerialLink for EmulatedLink {
     fn baud(&self) -> u32 {
         self.baud
     }
+}
+
+/// True with probability `p` (nothing below 0, always at 1 and above).
+fn chance(rng: &mut fastrand::Rng, p: f64) -> bool {
+    p > 0.0 && rng.f64() < p
 }
 
 #[cfg(test)]

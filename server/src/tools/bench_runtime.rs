@@ -36,53 +36,37 @@ pub struct RuntimeBenchOptions {
     pub best_effort_orientation_m_per_rad: Option<f64>,
 }
 
-fn clock_ticks_per_s() -> f64 {
-    100.0
-}
-
-/// CPU seconds per thread name of this process.
+/// CPU seconds per thread group of this process (from `/proc/self/task/*/stat`, in the
+/// kernel's clock ticks).
 fn thread_cpu() -> BTreeMap<String, f64> {
     let mut totals = BTreeMap::new();
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+    let ticks_per_s = procfs::ticks_per_second() as f64;
+    let Ok(tasks) = procfs::process::Process::myself().and_then(|process| process.tasks()) else {
         return totals;
     };
     for task in tasks.flatten() {
-        let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else {
+        let Ok(stat) = task.stat() else {
             continue;
         };
-        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
-            continue;
-        };
-        let name = stat[open + 1..close].to_owned();
-        let fields: Vec<&str> = stat[close + 1..].split_whitespace().collect();
-        // Fields after the name: state is index 0, utime 11, stime 12.
-        let ticks: f64 = [11, 12]
-            .iter()
-            .filter_map(|index| fields.get(*index)?.parse::<f64>().ok())
-            .sum();
-        let group = if name.starts_with("bus-") || name == "maestro" {
+        let group = if stat.comm.starts_with("bus-") || stat.comm == "maestro" {
             "bus workers + emulators".to_owned()
-        } else if name == "control" || name == "telemetry" {
-            name
+        } else if stat.comm == "control" || stat.comm == "telemetry" {
+            stat.comm.clone()
         } else {
             "zenoh + tokio + other".to_owned()
         };
-        *totals.entry(group).or_insert(0.0) += ticks / clock_ticks_per_s();
+        *totals.entry(group).or_insert(0.0) += (stat.utime + stat.stime) as f64 / ticks_per_s;
     }
     totals
 }
 
+/// Resident set size and its peak (MB), from `/proc/self/status`.
 fn rss_mb() -> (f64, f64) {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    let field = |name: &str| {
-        status
-            .lines()
-            .find(|line| line.starts_with(name))
-            .and_then(|line| line.split_whitespace().nth(1))
-            .and_then(|kb| kb.parse::<f64>().ok())
-            .map_or(0.0, |kb| kb / 1024.0)
+    let Ok(status) = procfs::process::Process::myself().and_then(|process| process.status()) else {
+        return (0.0, 0.0);
     };
-    (field("VmRSS:"), field("VmHWM:"))
+    let mb = |kb: Option<u64>| kb.map_or(0.0, |kb| kb as f64 / 1024.0);
+    (mb(status.vmrss), mb(status.vmhwm))
 }
 
 fn free_endpoint() -> anyhow::Result<String> {
