@@ -152,6 +152,39 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     Ok(message)
 }
 
+/// Who sent a command request and which one, read from bytes that may not decode as a whole
+/// (another major version, a changed shape): enough to answer `version_mismatch`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RequestIdentity {
+    /// The version the request declares.
+    pub version: ProtocolVersion,
+    /// Its `client_id` (a valid identifier).
+    pub client_id: String,
+    /// Its `request_id`.
+    pub request_id: u64,
+}
+
+#[derive(serde::Deserialize)]
+struct RequestProbe {
+    header: HeaderVersion,
+    client_id: String,
+    request_id: u64,
+}
+
+/// Reads the version, `client_id` and `request_id` of a command request without decoding the
+/// rest; `None` when the payload is oversized or these three are not readable and valid.
+pub fn peek_request(bytes: &[u8]) -> Option<RequestIdentity> {
+    if bytes.len() > CommandRequest::MAX_BYTES {
+        return None;
+    }
+    let probe: RequestProbe = serde_json::from_slice(bytes).ok()?;
+    crate::validate::is_identifier(&probe.client_id).then_some(RequestIdentity {
+        version: probe.header.version,
+        client_id: probe.client_id,
+        request_id: probe.request_id,
+    })
+}
+
 #[derive(serde::Deserialize)]
 struct VersionProbe {
     header: HeaderVersion,

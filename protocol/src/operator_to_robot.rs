@@ -164,6 +164,10 @@ pub enum FaceChannel {
     GazeYaw,
     /// Gaze down (−1) to up (+1).
     GazePitch,
+    /// A channel this side does not know (sent by a newer minor version): the robot ignores it;
+    /// never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 impl FaceChannel {
@@ -184,10 +188,10 @@ impl FaceChannel {
         FaceChannel::GazePitch,
     ];
 
-    /// The accepted range of this channel's weight.
+    /// The accepted range of this channel's weight (an unknown channel: the widest, [-1, 1]).
     pub fn range(self) -> (f64, f64) {
         match self {
-            FaceChannel::GazeYaw | FaceChannel::GazePitch => (-1.0, 1.0),
+            FaceChannel::GazeYaw | FaceChannel::GazePitch | FaceChannel::Unknown => (-1.0, 1.0),
             _ => (0.0, 1.0),
         }
     }
@@ -212,6 +216,9 @@ pub enum Role {
     Pilot,
     /// Watches only: status, video, audio.
     Observer,
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// Sent once when a client connects (and again after a reconnect).
@@ -274,6 +281,9 @@ pub enum RequestedMode {
     Hold,
     /// Move slowly to the rest pose.
     Park,
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// A command an operator asks the robot to carry out.
@@ -307,6 +317,10 @@ pub enum Command {
     TakeControl,
     /// Give up control.
     ReleaseControl,
+    /// A command type this side does not know (sent by a newer minor version): the robot
+    /// replies `unsupported`; never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// A command request; answered by a [`crate::robot_to_operator::CommandReply`] with the same `request_id`.

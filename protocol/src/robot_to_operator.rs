@@ -3,6 +3,8 @@
 //! Streams: joint state, fingertip pressure, IK status, base state and base command, status/health,
 //! events, command replies; video and audio are binary (see [`crate::media`]).
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::header::Header;
@@ -14,6 +16,8 @@ pub const MAX_JOINTS: usize = 128;
 pub const MAX_STATUS_ENTRIES: usize = 256;
 /// Longest free-text field (joint names, messages).
 pub const MAX_TEXT_LEN: usize = 512;
+/// Largest number of fields in one event.
+pub const MAX_EVENT_FIELDS: usize = 16;
 
 /// A joint's health condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -38,6 +42,9 @@ pub enum HealthFlag {
     Stale,
     /// Torque is off.
     TorqueOff,
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// One joint's measured and commanded state.
@@ -131,6 +138,9 @@ pub enum BaseMode {
     Driving,
     /// Stopping because the pedals went stale or the deadman was released.
     Braking,
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// Differential-drive base odometry and velocity.
@@ -187,6 +197,9 @@ pub enum RobotMode {
     EStop,
     /// Torque off.
     TorqueOff,
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// Freshness of one input stream.
@@ -202,6 +215,9 @@ pub enum WatchdogState {
     Stale,
     /// Older than the park threshold.
     Lost,
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// One input stream's watchdog entry.
@@ -217,6 +233,9 @@ pub struct StreamHealth {
     pub accepted: u64,
     /// Samples rejected (decode or validation errors).
     pub rejected: u64,
+    /// Samples dropped because their sender is not the pilot (since 1.1; absent from 1.0 senders).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub not_pilot: Option<u64>,
     /// Latest accepted rate, samples per second.
     pub rate_hz: f64,
 }
@@ -312,6 +331,9 @@ pub enum EventLevel {
     Warn,
     /// Something failed.
     Error,
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// A log-worthy event (mode change, fault raised or cleared, operator joined).
@@ -323,8 +345,15 @@ pub struct Event {
     pub level: EventLevel,
     /// Subsystem (`safety`, `bus`, `transport`, …).
     pub source: String,
-    /// Description.
+    /// Description, for people.
     pub message: String,
+    /// What happened, for parsers: a stable `snake_case` code such as `mode_changed` (since 1.1;
+    /// absent from 1.0 senders).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code: Option<String>,
+    /// The event's documented fields, name → `snake_case` value (since 1.1; may be empty).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub fields: BTreeMap<String, String>,
 }
 
 /// The outcome of a command.
@@ -336,11 +365,15 @@ pub enum CommandOutcome {
     Accepted,
     /// Refused, with a machine-readable code and a reason.
     Rejected {
-        /// Stable code: `not_pilot`, `version_mismatch`, `invalid`, `busy`, `unsupported`, `estop_latched`.
+        /// Stable code: `not_pilot`, `not_alive`, `version_mismatch`, `invalid`, `busy`,
+        /// `unsupported`, `estop_latched`.
         code: String,
         /// Human-readable reason.
         reason: String,
     },
+    /// A value this side does not know (sent by a newer minor version); never encoded.
+    #[serde(other, skip_serializing)]
+    Unknown,
 }
 
 /// Reply to a [`crate::operator_to_robot::CommandRequest`].
@@ -481,7 +514,16 @@ impl Event {
     pub(crate) fn validate(&self) -> Result<(), ValidationError> {
         self.header.validate()?;
         check_text("source", &self.source)?;
-        check_text("message", &self.message)
+        check_text("message", &self.message)?;
+        if let Some(code) = &self.code {
+            check_text("code", code)?;
+        }
+        check_len("fields", self.fields.len(), MAX_EVENT_FIELDS)?;
+        for (name, value) in &self.fields {
+            check_identifier("fields.name", name)?;
+            check_text("fields.value", value)?;
+        }
+        Ok(())
     }
 }
 

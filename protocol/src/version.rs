@@ -16,7 +16,7 @@ pub struct ProtocolVersion {
 }
 
 /// The version this crate speaks.
-pub const VERSION: ProtocolVersion = ProtocolVersion { major: 1, minor: 0 };
+pub const VERSION: ProtocolVersion = ProtocolVersion { major: 1, minor: 1 };
 
 impl ProtocolVersion {
     /// Whether a receiver speaking `self` can read a message written with `other`.

@@ -94,6 +94,7 @@ fn status() -> Status {
             age_ms: Some(4.0),
             accepted: 1200,
             rejected: 2,
+            not_pilot: Some(5),
             rate_hz: 120.0,
         }],
         faults: vec![Fault {
@@ -400,6 +401,8 @@ fn golden_event() {
             level: EventLevel::Warn,
             source: "safety".into(),
             message: "trackers stale: holding".into(),
+            code: None,
+            fields: BTreeMap::new(),
         },
         expect![[
             r#"{"header":{"version":{"major":1,"minor":0},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#
@@ -433,7 +436,10 @@ fn decode_rejects_unknown_major_version() {
     assert!(matches!(
         decode_err::<TrackerFrame>(&json),
         DecodeError::UnsupportedVersion {
-            got: ProtocolVersion { major: 2, minor: 0 }
+            got: ProtocolVersion {
+                major: 2,
+                minor: VERSION.minor
+            }
         }
     ));
 }
@@ -451,7 +457,7 @@ fn decode_reports_version_before_shape() {
 fn decode_accepts_newer_minor_version_with_unknown_fields() {
     let json = String::from_utf8(encode(&tracker_frame()).unwrap())
         .unwrap()
-        .replace(r#""minor":0"#, r#""minor":7"#)
+        .replace(&format!(r#""minor":{}"#, VERSION.minor), r#""minor":7"#)
         .replacen('{', r#"{"future_field":[1,2],"#, 1);
     let frame: TrackerFrame = decode(json.as_bytes()).expect("minor versions are compatible");
     assert_eq!(frame.header.version.minor, 7);
@@ -548,14 +554,149 @@ fn decode_rejects_flex_out_of_range() {
 }
 
 #[test]
-fn decode_rejects_unknown_face_channel() {
+fn decode_keeps_an_unknown_face_channel_as_unknown_and_the_known_ones() {
     let json = format!(
-        r#"{{"header":{{"version":{{"major":1,"minor":0}},"seq":1,"stamp_us":{STAMP}}},"weights":{{"nose_wiggle":0.5}}}}"#
+        r#"{{"header":{{"version":{{"major":1,"minor":2}},"seq":1,"stamp_us":{STAMP}}},"weights":{{"nose_wiggle":0.5,"jaw_open":0.25}}}}"#
+    );
+    let frame = decode::<FaceFrame>(json.as_bytes()).expect("unknown channels are tolerated");
+    assert_eq!(frame.weights.get(&FaceChannel::JawOpen), Some(&0.25));
+    assert_eq!(frame.weights.get(&FaceChannel::Unknown), Some(&0.5));
+}
+
+#[test]
+fn decode_still_rejects_an_unknown_face_channel_out_of_every_range() {
+    let json = format!(
+        r#"{{"header":{{"version":{{"major":1,"minor":2}},"seq":1,"stamp_us":{STAMP}}},"weights":{{"nose_wiggle":5.0}}}}"#
     );
     assert!(matches!(
         decode_err::<FaceFrame>(&json),
-        DecodeError::Malformed { .. }
+        DecodeError::Invalid { .. }
     ));
+}
+
+fn future(body: &str) -> String {
+    format!(r#"{{"header":{{"version":{{"major":1,"minor":9}},"seq":1,"stamp_us":{STAMP}}},{body}}}"#)
+}
+
+#[test]
+fn unknown_enumeration_values_decode_to_unknown() {
+    let request = |command: &str| {
+        decode::<CommandRequest>(
+            future(&format!(r#""client_id":"s-1","request_id":4,"command":{command}"#)).as_bytes(),
+        )
+        .expect("an unknown command type still decodes")
+        .command
+    };
+    assert_eq!(request(r#"{"type":"dance","tempo":3}"#), Command::Unknown);
+    assert_eq!(
+        request(r#"{"type":"set_mode","mode":"dance"}"#),
+        Command::SetMode {
+            mode: RequestedMode::Unknown
+        }
+    );
+    let hello = decode::<OperatorHello>(
+        future(r#""client_id":"s-1","role":"director","software":"x""#).as_bytes(),
+    )
+    .unwrap();
+    assert_eq!(hello.role, Role::Unknown);
+    let state = decode::<JointState>(
+        future(r#""joints":[{"name":"j","position":0.0,"velocity":0.0,"effort":0.0,"temperature_c":20.0,"health":["humid","derated"],"commanded":0.0}]"#).as_bytes(),
+    )
+    .unwrap();
+    assert_eq!(
+        state.joints[0].health,
+        vec![HealthFlag::Unknown, HealthFlag::Derated]
+    );
+    let base = decode::<BaseState>(
+        future(r#""x_m":0.0,"y_m":0.0,"theta_rad":0.0,"linear_mps":0.0,"angular_radps":0.0,"mode":"drifting""#).as_bytes(),
+    )
+    .unwrap();
+    assert_eq!(base.mode, BaseMode::Unknown);
+    let event = decode::<Event>(
+        future(r#""level":"fatal","source":"s","message":"m""#).as_bytes(),
+    )
+    .unwrap();
+    assert_eq!(event.level, EventLevel::Unknown);
+    let reply = decode::<CommandReply>(
+        future(r#""client_id":"s-1","request_id":4,"outcome":{"status":"deferred","until":3}"#).as_bytes(),
+    )
+    .unwrap();
+    assert_eq!(reply.outcome, CommandOutcome::Unknown);
+    let status = String::from_utf8(encode(&status()).unwrap())
+        .unwrap()
+        .replace(r#""mode":"teleop""#, r#""mode":"dancing""#)
+        .replace(r#""state":"fresh""#, r#""state":"frozen""#);
+    let status = decode::<Status>(status.as_bytes()).unwrap();
+    assert_eq!(status.mode, RobotMode::Unknown);
+    assert_eq!(status.watchdogs[0].state, WatchdogState::Unknown);
+}
+
+#[test]
+fn encode_refuses_unknown_values() {
+    let mut reply = CommandReply {
+        header: header(1),
+        client_id: "s-1".into(),
+        request_id: 1,
+        outcome: CommandOutcome::Unknown,
+    };
+    assert!(matches!(
+        encode(&reply),
+        Err(EncodeError::Serialize { .. })
+    ));
+    reply.outcome = CommandOutcome::Accepted;
+    assert!(encode(&reply).is_ok());
+    let request = CommandRequest {
+        header: header(1),
+        client_id: "s-1".into(),
+        request_id: 1,
+        command: Command::SetMode {
+            mode: RequestedMode::Unknown,
+        },
+    };
+    assert!(encode(&request).is_err());
+    let face = FaceFrame {
+        header: header(1),
+        weights: [(FaceChannel::Unknown, 0.5)].into_iter().collect(),
+    };
+    assert!(encode(&face).is_err());
+}
+
+#[test]
+fn peek_request_reads_who_asked_across_major_versions() {
+    let json = r#"{"header":{"version":{"major":2,"minor":0},"seq":1,"stamp_us":1},"client_id":"station-9","request_id":77,"command":{"kind":"new-shape"}}"#;
+    assert_eq!(
+        peek_request(json.as_bytes()),
+        Some(RequestIdentity {
+            version: ProtocolVersion { major: 2, minor: 0 },
+            client_id: "station-9".into(),
+            request_id: 77,
+        })
+    );
+    assert!(matches!(
+        decode_err::<CommandRequest>(json),
+        DecodeError::UnsupportedVersion { .. }
+    ));
+    let bad_id = json.replace("station-9", "a/b");
+    assert_eq!(peek_request(bad_id.as_bytes()), None);
+    assert_eq!(peek_request(b"garbage"), None);
+}
+
+#[test]
+fn golden_event_with_code_and_fields() {
+    check(
+        &Event {
+            header: header(18),
+            level: EventLevel::Info,
+            source: "safety".into(),
+            message: "mode teleop -> hold".into(),
+            code: Some("mode_changed".into()),
+            fields: [("from", "teleop"), ("to", "hold")]
+                .into_iter()
+                .map(|(name, value)| (name.to_owned(), value.to_owned()))
+                .collect(),
+        },
+        expect![[r#""#]],
+    );
 }
 
 #[test]
@@ -691,4 +832,92 @@ proptest! {
         }
         let _ = decode::<TrackerFrame>(&bytes);
     }
+}
+
+/// The golden vectors of protocol 1.0, byte for byte: a 1.1 receiver still reads every one.
+#[test]
+fn protocol_1_0_golden_vectors_still_decode() {
+    fn reads<M: Message>(json: &str) {
+        if let Err(error) = decode::<M>(json.as_bytes()) {
+            panic!("1.0 vector rejected: {error}: {json}");
+        }
+    }
+    reads::<TrackerFrame>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#,
+    );
+    reads::<HmdPose>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":2,"stamp_us":1765000000000000},"pose":{"position":[0.0,0.0,1.6],"orientation":[0.0,0.0,0.0,1.0]},"valid":true}"#,
+    );
+    reads::<GloveFrame>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":3,"stamp_us":1765000000000000},"left":{"thumb":0.0,"index":0.0,"middle":0.0,"ring":0.0,"pinky":0.0,"thumb_roll":0.5,"spread":0.25,"valid":true},"right":{"thumb":0.75,"index":0.75,"middle":0.75,"ring":0.75,"pinky":0.75,"thumb_roll":0.5,"spread":0.25,"valid":true}}"#,
+    );
+    reads::<PedalFrame>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":5,"stamp_us":1765000000000000},"axes":[0.5,0.0,0.25],"deadman":true,"buttons":5}"#,
+    );
+    reads::<FaceFrame>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":6,"stamp_us":1765000000000000},"weights":{"jaw_open":0.4,"blink_left":1.0,"gaze_yaw":-0.2}}"#,
+    );
+    reads::<OperatorHello>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","role":"pilot","software":"asha-operator 0.0.0"}"#,
+    );
+    reads::<Heartbeat>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1"}"#,
+    );
+    reads::<Calibration>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","left_arm_length_m":0.55,"right_arm_length_m":0.56,"left_shoulder_in_chest":[0.0,0.18,0.1],"right_shoulder_in_chest":[0.0,-0.18,0.1],"left_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"right_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"chest_neutral":[0.0,0.0,0.0,1.0],"left_wrist_neutral":[0.0,0.0,0.0,1.0],"right_wrist_neutral":[0.0,0.0,0.0,1.0]}"#,
+    );
+    reads::<JointState>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":10,"stamp_us":1765000000000000},"joints":[{"name":"R_elbow_pitch_joint","position":0.5,"velocity":-0.1,"effort":0.2,"temperature_c":41.0,"health":["derated"],"commanded":0.52}]}"#,
+    );
+    reads::<FingertipPressure>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":11,"stamp_us":1765000000000000},"left":[{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}],"right":[{"grams":120.5,"raw":310},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}]}"#,
+    );
+    reads::<IkStatus>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true}}"#,
+    );
+    reads::<BaseState>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":13,"stamp_us":1765000000000000},"x_m":1.0,"y_m":-0.5,"theta_rad":0.25,"linear_mps":0.3,"angular_radps":0.1,"mode":"driving"}"#,
+    );
+    reads::<BaseCommand>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":14,"stamp_us":1765000000000000},"linear_mps":0.3,"angular_radps":-0.2,"enabled":true}"#,
+    );
+    reads::<Status>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":9,"stamp_us":1765000000000000},"robot_id":"asha-1","mode":"teleop","pilot":"station-1","watchdogs":[{"stream":"trackers","state":"fresh","age_ms":4.0,"accepted":1200,"rejected":2,"rate_hz":120.0}],"faults":[{"code":"overheat","source":"R_elbow_pitch_joint","message":"71 C, derated to 50% speed"}],"buses":[{"name":"right_arm","transactions":1000,"timeouts":3,"checksum_errors":1,"retries":4,"cycle_hz":200.0}],"latency":[{"stage":"ik","p50_us":9.0,"p99_us":30.0,"max_us":80.0}],"echoes":[{"client_id":"station-1","client_seq":7,"client_stamp_us":1765000000000000,"robot_rx_us":1765000000000150}],"recording":false}"#,
+    );
+    reads::<Event>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#,
+    );
+    reads::<CommandReply>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":16,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"outcome":{"status":"rejected","code":"not_pilot","reason":"station-2 holds control"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","request_id":0,"command":{"type":"e_stop"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":1,"stamp_us":1765000000000000},"client_id":"station-1","request_id":1,"command":{"type":"release"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":2,"stamp_us":1765000000000000},"client_id":"station-1","request_id":2,"command":{"type":"torque_on"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":3,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"command":{"type":"torque_off"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","request_id":4,"command":{"type":"set_mode","mode":"park"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":5,"stamp_us":1765000000000000},"client_id":"station-1","request_id":5,"command":{"type":"calibrate"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":6,"stamp_us":1765000000000000},"client_id":"station-1","request_id":6,"command":{"type":"start_recording","name":"session-1"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1","request_id":7,"command":{"type":"stop_recording"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":8,"stamp_us":1765000000000000},"client_id":"station-1","request_id":8,"command":{"type":"take_control"}}"#,
+    );
+    reads::<CommandRequest>(
+        r#"{"header":{"version":{"major":1,"minor":0},"seq":9,"stamp_us":1765000000000000},"client_id":"station-1","request_id":9,"command":{"type":"release_control"}}"#,
+    );
 }

@@ -18,7 +18,7 @@ use asha_protocol::{KeySpace, VERSION};
 use self::shutdown::Shutdown;
 use crate::clock::{Clock, SystemClock};
 use crate::config::robot::RobotConfig;
-use crate::control::law::LawConfig;
+use crate::control::law::{BaseMapping, LawConfig};
 use crate::control::runner::{ControlCounters, ControlParts, Controller};
 use crate::devices::base::{BaseDriver, SimBase, SimBaseConfig};
 use crate::devices::open::{Emulation, open_devices};
@@ -43,6 +43,32 @@ pub struct RobotServer {
     shutdown: Shutdown,
     control: Option<std::thread::JoinHandle<Vec<StopReport>>>,
     publisher: Option<std::thread::JoinHandle<()>>,
+}
+
+/// The pedal mapping as the law applies it (docs/safety.md §6): per axis `[left, middle,
+/// right]`, its deadband and the velocity one unit of deflection adds.
+fn base_json(base: &BaseMapping) -> serde_json::Value {
+    let axes: Vec<serde_json::Value> = base
+        .axes
+        .iter()
+        .enumerate()
+        .map(|(axis, mapping)| {
+            serde_json::json!({
+                "axis": axis,
+                "deadband": mapping.deadband,
+                "linear_m_s": mapping.linear_m_s,
+                "angular_rad_s": mapping.angular_rad_s,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "pedal_axes": axes,
+        "max_linear_m_s": base.max_linear_m_s,
+        "max_angular_rad_s": base.max_angular_rad_s,
+        "max_linear_acc_m_s2": base.max_linear_acc_m_s2,
+        "max_angular_acc_rad_s2": base.max_angular_acc_rad_s2,
+        "require_deadman": base.require_deadman,
+    })
 }
 
 fn config_json(config: &RobotConfig, law: &LawConfig) -> Vec<u8> {
@@ -71,6 +97,7 @@ fn config_json(config: &RobotConfig, law: &LawConfig) -> Vec<u8> {
             "pressure_hz": config.telemetry.pressure_hz,
             "ik_hz": config.telemetry.ik_hz,
             "base_hz": config.telemetry.base_hz,
+            "base_command_hz": config.telemetry.base_command_hz,
             "status_hz": config.telemetry.status_hz,
         },
         "safety": {
@@ -79,6 +106,7 @@ fn config_json(config: &RobotConfig, law: &LawConfig) -> Vec<u8> {
             "soft_start_ms": config.law.soft_start.duration_us as f64 / 1000.0,
         },
         "base_driver": config.base.driver,
+        "base": base_json(&config.law.base),
         "joints": joints,
     });
     serde_json::to_vec(&value).unwrap_or_default()

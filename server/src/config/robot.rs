@@ -86,10 +86,12 @@ pub struct TelemetrySettings {
     pub joint_state_hz: f64,
     /// Fingertip pressure; default 100.
     pub pressure_hz: f64,
-    /// IK status; default 50.
+    /// IK status; default 100.
     pub ik_hz: f64,
-    /// Base state and command; default 50.
+    /// Base state (odometry); default 50.
     pub base_hz: f64,
+    /// Base command for an external base controller (`robot/base_cmd`); default 100.
+    pub base_command_hz: f64,
     /// Status; default 10.
     pub status_hz: f64,
 }
@@ -99,8 +101,9 @@ impl Default for TelemetrySettings {
         Self {
             joint_state_hz: 100.0,
             pressure_hz: 100.0,
-            ik_hz: 50.0,
+            ik_hz: 100.0,
             base_hz: 50.0,
+            base_command_hz: 100.0,
             status_hz: 10.0,
         }
     }
@@ -596,6 +599,7 @@ impl RobotConfig {
             ("telemetry.pressure_hz", raw.telemetry.pressure_hz),
             ("telemetry.ik_hz", raw.telemetry.ik_hz),
             ("telemetry.base_hz", raw.telemetry.base_hz),
+            ("telemetry.base_command_hz", raw.telemetry.base_command_hz),
             ("telemetry.status_hz", raw.telemetry.status_hz),
         ] {
             positive(file, key, value)?;

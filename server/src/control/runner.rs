@@ -12,16 +12,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::time::{Duration, Instant};
 
-use asha_protocol::operator_to_robot::{
-    Calibration, Command, FaceChannel, RequestedMode, TrackerFrame,
-};
+use asha_protocol::operator_to_robot::{Calibration, Command, FaceChannel, TrackerFrame};
+use asha_protocol::robot_to_operator::CommandOutcome;
 use nalgebra::Isometry3;
 
 use super::arm::{ArmController, ArmStep, isometry};
 use super::assembly::{OperatorSamples, Sample, assemble_streams, feedback_from_readings};
+use super::commands::{self, EStopState};
 use super::law::{
     self, IkTarget, JointActivity, LawConfig, LawState, Side, StepInputs, StepOutputs, Stream,
-    TorqueRequest,
 };
 use crate::app::shutdown::Shutdown;
 use crate::clock::Clock;
@@ -343,42 +342,62 @@ impl Controller {
             || self.parts.hub.pilot_generation() != self.last_pilot_generation
     }
 
+    /// Applies the commands queued since the previous step and answers each with its real
+    /// outcome: the law's command set for this step, or a refusal ([`commands::admit`]).
     fn drain_commands(&mut self) {
         self.inputs.commands = law::Commands::default();
+        let estop = EStopState {
+            latched: self.law_state.estop_latched(),
+            asserted: self.inputs.estop_asserted,
+        };
         while let Ok(queued) = self.commands.try_recv() {
-            let commands = &mut self.inputs.commands;
-            match queued.request.command {
-                Command::EStop => commands.estop = true,
-                Command::Release => commands.release = true,
-                Command::TorqueOn => commands.torque = Some(TorqueRequest::On),
-                Command::TorqueOff => commands.torque = Some(TorqueRequest::Off),
-                Command::SetMode {
-                    mode: RequestedMode::Park,
-                } => commands.park = true,
-                Command::SetMode {
-                    mode: RequestedMode::Teleop,
-                } => commands.resume = true,
-                // A refused calibration is counted as such by `apply_calibration`.
-                Command::Calibrate => match self.parts.hub.calibration.latest() {
-                    Some(latest) => {
-                        self.apply_calibration(&latest.value);
+            let outcome = match &queued.request.command {
+                Command::Calibrate => self.calibrate_now(),
+                command => match commands::admit(command, estop, &mut self.inputs.commands) {
+                    Ok(()) => CommandOutcome::Accepted,
+                    Err(refusal) => {
+                        self.rejected_commands += 1;
+                        refusal.outcome()
                     }
-                    None => self.rejected_commands += 1,
                 },
-                _ => self.rejected_commands += 1,
-            }
+            };
+            queued.answer(outcome);
+        }
+    }
+
+    /// `calibrate`: re-applies the pilot's latest calibration to every arm.
+    fn calibrate_now(&mut self) -> CommandOutcome {
+        let Some(latest) = self.parts.hub.calibration.latest() else {
+            self.rejected_commands += 1;
+            return CommandOutcome::Rejected {
+                code: "invalid".to_owned(),
+                reason: "no calibration has been received yet".to_owned(),
+            };
+        };
+        // A refused calibration is counted as such by `apply_calibration`.
+        match self.apply_calibration(&latest.value) {
+            0 => CommandOutcome::Accepted,
+            refused => CommandOutcome::Rejected {
+                code: "invalid".to_owned(),
+                reason: format!(
+                    "{refused} arm(s) refused the calibration and keep their previous one"
+                ),
+            },
         }
     }
 
     /// Gives `calibration` to every arm; an arm that refuses it keeps its previous one
-    /// (counted in `rejected_calibrations`).
-    fn apply_calibration(&mut self, calibration: &Calibration) {
+    /// (counted in `rejected_calibrations`). Returns how many arms refused it.
+    fn apply_calibration(&mut self, calibration: &Calibration) -> u64 {
+        let mut refused = 0;
         for arm in &mut self.arms {
             if arm.controller.calibrate(calibration).is_err() {
-                self.rejected_calibrations += 1;
+                refused += 1;
             }
         }
+        self.rejected_calibrations += refused;
         self.last_calibration_seq = Some(calibration.header.seq);
+        refused
     }
 
     fn tracker_inputs(&mut self, frame: &TrackerFrame, stopwatch: &WallStopwatch) {

@@ -150,6 +150,31 @@ fn ik_arm(arm: &ArmTelemetry) -> IkArmStatus {
     }
 }
 
+/// A protocol enumeration value as written on the wire (`snake_case`).
+pub fn wire_name<T: serde::Serialize>(value: &T) -> String {
+    match serde_json::to_value(value) {
+        Ok(serde_json::Value::String(name)) => name,
+        _ => "unknown".to_owned(),
+    }
+}
+
+/// Input streams reported in `status.watchdogs`: the law's five, then heartbeat, command and
+/// operator audio.
+const WATCHED_STREAMS: usize = 8;
+
+/// The heartbeat's own freshness threshold: three missed 10 Hz heartbeats.
+const HEARTBEAT_STALE_US: u64 = 300_000;
+
+/// The state of a stream the law does not watch, from the age of its latest sample.
+fn unwatched_state(age_us: Option<u64>, stale_after_us: Option<u64>, lost_after_us: u64) -> WireWatchdog {
+    match (age_us, stale_after_us) {
+        (None, _) => WireWatchdog::Waiting,
+        (Some(age_us), _) if age_us >= lost_after_us => WireWatchdog::Lost,
+        (Some(age_us), Some(stale_us)) if age_us >= stale_us => WireWatchdog::Stale,
+        _ => WireWatchdog::Fresh,
+    }
+}
+
 fn finite_or(value: f64, fallback: f64) -> f64 {
     if value.is_finite() { value } else { fallback }
 }
@@ -160,6 +185,7 @@ struct Publisher {
     pressure_rate: Rate,
     ik_rate: Rate,
     base_rate: Rate,
+    base_command_rate: Rate,
     status_rate: Rate,
     seq: [u64; 8],
     latency: Vec<StageLatency>,
@@ -196,13 +222,27 @@ impl Publisher {
         }
     }
 
-    fn event(&mut self, level: EventLevel, source: &str, message: String) {
+    /// Publishes an event: `message` for people, `code` and `fields` (snake_case values) for
+    /// parsers, as documented in docs/protocol.md §7.7.
+    fn event(
+        &mut self,
+        level: EventLevel,
+        source: &str,
+        code: &str,
+        fields: &[(&str, String)],
+        message: String,
+    ) {
         let header = Header::new(self.next_seq(7), self.parts.clock.wall_us());
         let event = Event {
             header,
             level,
             source: source.to_owned(),
             message,
+            code: Some(code.to_owned()),
+            fields: fields
+                .iter()
+                .map(|(name, value)| ((*name).to_owned(), value.clone()))
+                .collect(),
         };
         match level {
             EventLevel::Error => tracing::error!(source, "{}", event.message),
@@ -265,36 +305,67 @@ impl Publisher {
 
     fn stream_health(&mut self, frame: &TelemetryFrame, now_us: u64) -> Vec<StreamHealth> {
         let hub = self.parts.hub.clone();
-        fn slot<'a, T>(
-            name: &'static str,
-            stream: Stream,
-            slot: &'a Slot<T>,
-        ) -> (&'static str, Stream, &'a StreamCounters, Option<u64>) {
-            (
-                name,
-                stream,
-                &slot.counters,
-                slot.latest().map(|sample| sample.rx_us),
-            )
-        }
-        let slots = [
-            slot("trackers", Stream::Trackers, &hub.trackers),
-            slot("hmd", Stream::Hmd, &hub.hmd),
-            slot("gloves", Stream::Gloves, &hub.gloves),
-            slot("pedals", Stream::Pedals, &hub.pedals),
-            slot("face", Stream::Face, &hub.face),
-        ];
         let monotonic = self.parts.clock.monotonic_us();
+        let age_us = |rx_us: Option<u64>| rx_us.map(|rx| monotonic.saturating_sub(rx));
+        let watchdog = |stream: Stream| &self.parts.config.law.watchdogs[stream.index()];
+        fn slot<T>(slot: &Slot<T>) -> (&StreamCounters, Option<u64>) {
+            (&slot.counters, slot.latest().map(|sample| sample.rx_us))
+        }
+        // The law's streams: its watchdog state and rejections.
+        let law_stream = |name: &'static str, stream: Stream, (counters, rx_us)| {
+            let state = wire_watchdog(frame.outputs.watchdogs[stream.index()]);
+            let law_rejected = frame.outputs.rejected.per_stream[stream.index()];
+            (name, counters, rx_us, state, law_rejected)
+        };
+        // Heartbeat, command and audio: counted here, their state from their age.
+        let control = watchdog(Stream::Trackers);
+        let heartbeat_rx = hub.heartbeat.last_rx_us();
+        let audio_rx = hub.audio.last_rx_us();
+        let command_rx = hub.command.last_rx_us();
+        let entries: [(&str, &StreamCounters, Option<u64>, WireWatchdog, u64); WATCHED_STREAMS] = [
+            law_stream("trackers", Stream::Trackers, slot(&hub.trackers)),
+            law_stream("hmd", Stream::Hmd, slot(&hub.hmd)),
+            law_stream("gloves", Stream::Gloves, slot(&hub.gloves)),
+            law_stream("pedals", Stream::Pedals, slot(&hub.pedals)),
+            law_stream("face", Stream::Face, slot(&hub.face)),
+            (
+                "heartbeat",
+                &hub.heartbeat.counters,
+                heartbeat_rx,
+                unwatched_state(
+                    age_us(heartbeat_rx),
+                    Some(HEARTBEAT_STALE_US),
+                    control.park_after_us,
+                ),
+                0,
+            ),
+            (
+                "command",
+                &hub.command.counters,
+                command_rx,
+                // On demand: never stale.
+                unwatched_state(age_us(command_rx), None, u64::MAX),
+                0,
+            ),
+            (
+                "audio",
+                &hub.audio.counters,
+                audio_rx,
+                unwatched_state(
+                    age_us(audio_rx),
+                    Some(control.hold_after_us),
+                    control.park_after_us,
+                ),
+                0,
+            ),
+        ];
         let elapsed_s = (now_us.saturating_sub(self.last_rate_us)) as f64 / 1e6;
         let update_rates = elapsed_s >= 0.5;
-        let health = slots
+        let health = entries
             .iter()
             .enumerate()
-            .map(|(idx, (name, stream, counters, rx_us))| {
+            .map(|(idx, (name, counters, rx_us, state, law_rejected))| {
                 let accepted = counters.accepted.load(Ordering::Relaxed);
-                let rejected = counters.rejected.load(Ordering::Relaxed)
-                    + counters.not_pilot.load(Ordering::Relaxed)
-                    + frame.outputs.rejected.per_stream[stream.index()];
                 if update_rates {
                     self.rates_hz[idx] =
                         accepted.saturating_sub(self.last_accepted[idx]) as f64 / elapsed_s;
@@ -302,10 +373,11 @@ impl Publisher {
                 }
                 StreamHealth {
                     stream: (*name).to_owned(),
-                    state: wire_watchdog(frame.outputs.watchdogs[stream.index()]),
-                    age_ms: rx_us.map(|rx| monotonic.saturating_sub(rx) as f64 / 1000.0),
+                    state: *state,
+                    age_ms: age_us(*rx_us).map(|age| age as f64 / 1000.0),
                     accepted,
-                    rejected,
+                    rejected: counters.rejected.load(Ordering::Relaxed) + law_rejected,
+                    not_pilot: Some(counters.not_pilot.load(Ordering::Relaxed)),
                     rate_hz: self.rates_hz[idx],
                 }
             })
@@ -398,21 +470,24 @@ impl Publisher {
                 Mode::EStop => EventLevel::Warn,
                 _ => EventLevel::Info,
             };
-            self.event(
-                level,
-                "safety",
-                format!(
-                    "mode {:?} -> {:?}",
-                    previous.map(wire_mode),
-                    wire_mode(frame.outputs.mode)
-                ),
-            );
+            let to = wire_name(&wire_mode(frame.outputs.mode));
+            let (fields, message) = match previous {
+                Some(previous) => {
+                    let from = wire_name(&wire_mode(previous));
+                    let message = format!("mode {from} -> {to}");
+                    (vec![("from", from), ("to", to)], message)
+                }
+                None => (vec![("to", to.clone())], format!("mode {to}")),
+            };
+            self.event(level, "safety", "mode_changed", &fields, message);
         }
         if let Some(count) = increase(&mut self.last_rejected_commands, frame.rejected_commands) {
             self.event(
                 EventLevel::Warn,
                 "control",
-                format!("{count} command(s) could not be applied"),
+                "commands_refused",
+                &[("count", count.to_string())],
+                format!("{count} command(s) refused by the control thread"),
             );
         }
         if let Some(count) = increase(
@@ -422,6 +497,8 @@ impl Publisher {
             self.event(
                 EventLevel::Warn,
                 "calibration",
+                "calibration_refused",
+                &[("count", count.to_string())],
                 format!(
                     "{count} arm calibration(s) refused; those arms keep their previous calibration"
                 ),
@@ -431,6 +508,8 @@ impl Publisher {
             self.event(
                 EventLevel::Warn,
                 "telemetry",
+                "telemetry_dropped",
+                &[("count", count.to_string())],
                 format!("{count} telemetry frame(s) dropped: publisher behind"),
             );
         }
@@ -457,12 +536,19 @@ impl Publisher {
                 .get(joint_idx)
                 .map_or("?", |joint| joint.name.as_str())
                 .to_owned();
-            let (level, verb) = if is_raised {
-                (EventLevel::Warn, "on")
+            let (level, event_code, verb) = if is_raised {
+                (EventLevel::Warn, "fault_raised", "on")
             } else {
-                (EventLevel::Info, "cleared on")
+                (EventLevel::Info, "fault_cleared", "cleared on")
             };
-            self.event(level, "safety", format!("fault {code} {verb} {joint}"));
+            let message = format!("fault {code} {verb} {joint}");
+            self.event(
+                level,
+                "safety",
+                event_code,
+                &[("fault", code.to_owned()), ("joint", joint)],
+                message,
+            );
         }
         self.active_faults = current;
 
@@ -514,6 +600,8 @@ impl Publisher {
                 mode,
             };
             self.publish(&publishers.base, &base);
+        }
+        if self.base_command_rate.due(now_us) {
             let command = BaseCommand {
                 header: Header::new(self.next_seq(5), now_us),
                 linear_mps: finite_or(frame.outputs.base.linear_m_s, 0.0).clamp(-10.0, 10.0),
@@ -546,6 +634,7 @@ pub fn run(
         pressure_rate: Rate::new(telemetry.pressure_hz),
         ik_rate: Rate::new(telemetry.ik_hz),
         base_rate: Rate::new(telemetry.base_hz),
+        base_command_rate: Rate::new(telemetry.base_command_hz),
         status_rate: Rate::new(telemetry.status_hz),
         seq: [0; 8],
         latency: Vec::new(),
@@ -555,9 +644,9 @@ pub fn run(
         last_rejected_calibrations: 0,
         last_telemetry_dropped: 0,
         active_faults: BTreeSet::new(),
-        last_accepted: vec![0; 5],
+        last_accepted: vec![0; WATCHED_STREAMS],
         last_rate_us: 0,
-        rates_hz: vec![0.0; 5],
+        rates_hz: vec![0.0; WATCHED_STREAMS],
         parts,
     };
     while let Ok(frame) = frames.recv() {

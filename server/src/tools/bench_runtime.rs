@@ -97,47 +97,36 @@ struct IkCounts {
     misses: [Vec<(f64, f64)>; 2],
 }
 
-/// Subscribes, over its own Zenoh session, to the robot's `robot/ik` stream and counts stages.
+/// Subscribes, over its own Zenoh session (the transport's), to the robot's `robot/ik` stream
+/// and counts stages.
 async fn watch_ik(
     endpoint: &str,
     robot: &asha_protocol::RobotId,
     counts: std::sync::Arc<std::sync::Mutex<IkCounts>>,
-) -> anyhow::Result<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
-    use asha_protocol::key::{KeySpace, Stream};
+) -> anyhow::Result<crate::transport::StreamWatcher> {
+    use asha_protocol::key::KeySpace;
     use asha_protocol::robot_to_operator::IkStatus;
-    let config = crate::transport::zenoh_config(&crate::config::ZenohSettings {
+    let settings = crate::config::ZenohSettings {
         connect: vec![endpoint.to_owned()],
         ..crate::config::ZenohSettings::default()
-    })?;
-    let session = zenoh::open(config)
-        .await
-        .map_err(|error| anyhow::anyhow!("opening the IK watcher session: {error}"))?;
+    };
     let keys = KeySpace::new(robot.clone());
-    let subscriber = session
-        .declare_subscriber(keys.stream(Stream::Ik))
-        .callback(move |sample| {
-            let Ok(status) = asha_protocol::decode::<IkStatus>(&sample.payload().to_bytes()) else {
-                return;
-            };
-            let Ok(mut counts) = counts.lock() else {
-                return;
-            };
-            for (arm_idx, arm) in [&status.left, &status.right].into_iter().enumerate() {
-                if arm.active {
-                    counts.active[arm_idx] += 1;
-                    counts.tight[arm_idx] +=
-                        u64::from(arm.stage == crate::ik::Stage::Tight.as_u8());
-                    counts.limited[arm_idx] += u64::from(arm.limited);
-                    if arm.stage != crate::ik::Stage::Tight.as_u8() {
-                        counts.misses[arm_idx]
-                            .push((arm.position_error_m, arm.orientation_error_rad));
-                    }
+    crate::transport::watch_stream(&settings, &keys, move |status: IkStatus| {
+        let Ok(mut counts) = counts.lock() else {
+            return;
+        };
+        for (arm_idx, arm) in [&status.left, &status.right].into_iter().enumerate() {
+            if arm.active {
+                counts.active[arm_idx] += 1;
+                counts.tight[arm_idx] += u64::from(arm.stage == crate::ik::Stage::Tight.as_u8());
+                counts.limited[arm_idx] += u64::from(arm.limited);
+                if arm.stage != crate::ik::Stage::Tight.as_u8() {
+                    counts.misses[arm_idx].push((arm.position_error_m, arm.orientation_error_rad));
                 }
             }
-        })
-        .await
-        .map_err(|error| anyhow::anyhow!("subscribing to robot/ik: {error}"))?;
-    Ok((session, subscriber))
+        }
+    })
+    .await
 }
 
 /// Runs the benchmark and returns its JSON report.

@@ -22,7 +22,8 @@ use asha_protocol::operator_to_robot::{
     Calibration, CommandRequest, FaceFrame, GloveFrame, Heartbeat, HmdPose, OperatorHello,
     PedalFrame, TrackerFrame,
 };
-use asha_protocol::robot_to_operator::HeartbeatEcho;
+use asha_protocol::media::{AudioPacket, MediaError};
+use asha_protocol::robot_to_operator::{CommandOutcome, HeartbeatEcho};
 
 /// Capacity of the command queue; a full queue rejects the command with `busy`.
 pub const COMMAND_QUEUE: usize = 64;
@@ -49,6 +50,50 @@ pub struct StreamCounters {
     pub out_of_order: AtomicU64,
 }
 
+/// A stream the robot counts but does not hold in a slot (heartbeat, command, operator audio):
+/// its counters and when it last accepted a sample.
+#[derive(Debug, Default)]
+pub struct StreamActivity {
+    /// The stream's counters.
+    pub counters: StreamCounters,
+    /// When the latest sample was accepted, monotonic µs + 1 (0: never).
+    last_rx_us: AtomicU64,
+}
+
+impl StreamActivity {
+    /// Counts an accepted sample at `rx_us`.
+    pub fn accept(&self, rx_us: u64) {
+        self.counters.accepted.fetch_add(1, Ordering::Relaxed);
+        self.last_rx_us.store(rx_us.saturating_add(1), Ordering::Relaxed);
+    }
+
+    /// When the latest sample was accepted (monotonic µs), if ever.
+    pub fn last_rx_us(&self) -> Option<u64> {
+        match self.last_rx_us.load(Ordering::Relaxed) {
+            0 => None,
+            stored => Some(stored - 1),
+        }
+    }
+}
+
+/// Why a client may not take control.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControlRefusal {
+    /// Another live client holds control.
+    #[error("{pilot} holds control")]
+    Busy {
+        /// The current pilot.
+        pilot: String,
+    },
+    /// The client has no liveliness token, so losing it could never release control.
+    #[error("{client} has no liveliness token; declare alive/operator/{client} first")]
+    NotAlive {
+        /// The client.
+        client: String,
+    },
+}
+
 /// Why an input sample was dropped.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -56,6 +101,9 @@ pub enum IngestError {
     /// Failed to decode or validate.
     #[error(transparent)]
     Decode(#[from] DecodeError),
+    /// A media frame failed to decode or validate.
+    #[error(transparent)]
+    Media(#[from] MediaError),
     /// Sent by a client that does not hold control (or carried no client id).
     #[error("sample from {sender:?}, who is not the pilot")]
     NotPilot {
@@ -101,13 +149,23 @@ impl<T> Slot<T> {
     }
 }
 
-/// A command to be carried out by the control thread.
-#[derive(Debug, Clone)]
+/// A command to be carried out by the control thread, which answers it on `reply`.
+#[derive(Debug)]
 pub struct QueuedCommand {
     /// The request.
     pub request: CommandRequest,
     /// When it arrived, monotonic µs.
     pub rx_us: u64,
+    /// Where the control thread sends the outcome (a send never blocks; the transport may have
+    /// stopped waiting).
+    pub reply: tokio::sync::oneshot::Sender<CommandOutcome>,
+}
+
+impl QueuedCommand {
+    /// Answers the request (ignored when nobody waits any more).
+    pub fn answer(self, outcome: CommandOutcome) {
+        let _ = self.reply.send(outcome);
+    }
 }
 
 /// Everything the operator side sends, as the control thread sees it.
@@ -125,8 +183,14 @@ pub struct InputHub {
     pub face: Slot<FaceFrame>,
     /// Operator calibration.
     pub calibration: Slot<Calibration>,
-    /// Counters of hello, heartbeat and command samples.
+    /// Counters of hello samples (and of samples on keys that are no stream).
     pub session_counters: StreamCounters,
+    /// Heartbeats from any client.
+    pub heartbeat: StreamActivity,
+    /// Command requests, on either path.
+    pub command: StreamActivity,
+    /// The pilot's operator audio (checked and counted; not played on this robot yet).
+    pub audio: StreamActivity,
     pilot: ArcSwap<PilotState>,
     /// Known clients; locked by the writers (Zenoh callbacks) and telemetry, never by the control
     /// thread. Every change of the pilot happens under this lock, so writers never race.
@@ -183,6 +247,9 @@ impl InputHub {
             face: Slot::default(),
             calibration: Slot::default(),
             session_counters: StreamCounters::default(),
+            heartbeat: StreamActivity::default(),
+            command: StreamActivity::default(),
+            audio: StreamActivity::default(),
             pilot: ArcSwap::from_pointee(PilotState::default()),
             operators: Mutex::new(BTreeMap::new()),
             commands_tx,
@@ -270,15 +337,23 @@ impl InputHub {
         }
     }
 
-    /// Gives control to `client` if nobody else holds it. Returns the current pilot on refusal.
-    pub fn take_control(&self, client: &str) -> Result<(), String> {
+    /// Gives control to `client` if its liveliness token is present and no other live client
+    /// holds it.
+    pub fn take_control(&self, client: &str) -> Result<(), ControlRefusal> {
         let ops = self.lock_operators();
+        if !ops.get(client).is_some_and(|info| info.alive) {
+            return Err(ControlRefusal::NotAlive {
+                client: client.to_owned(),
+            });
+        }
         let current = self.pilot.load();
         if let Some(pilot) = current.client.as_deref()
             && pilot != client
             && current.alive
         {
-            return Err(pilot.to_owned());
+            return Err(ControlRefusal::Busy {
+                pilot: pilot.to_owned(),
+            });
         }
         self.publish_pilot(&ops, Some(client.to_owned()));
         drop(ops);
@@ -376,12 +451,31 @@ impl InputHub {
         Ok(hello)
     }
 
+    /// Checks and counts an operator audio packet from the pilot (not played on this robot yet).
+    pub fn ingest_audio(
+        &self,
+        payload: &[u8],
+        sender: Option<&str>,
+        rx_us: u64,
+    ) -> Result<(), IngestError> {
+        AudioPacket::decode(payload).map_err(|error| {
+            self.audio.counters.rejected.fetch_add(1, Ordering::Relaxed);
+            IngestError::Media(error)
+        })?;
+        self.check_pilot(&self.audio.counters, sender)?;
+        self.audio.accept(rx_us);
+        Ok(())
+    }
+
     /// Handles a heartbeat from any client: remembered for the status echo.
-    pub fn ingest_heartbeat(&self, payload: &[u8], rx_wall_us: u64) -> Result<(), IngestError> {
-        let heartbeat = decode_counted::<Heartbeat>(&self.session_counters, payload)?;
-        self.session_counters
-            .accepted
-            .fetch_add(1, Ordering::Relaxed);
+    pub fn ingest_heartbeat(
+        &self,
+        payload: &[u8],
+        rx_us: u64,
+        rx_wall_us: u64,
+    ) -> Result<(), IngestError> {
+        let heartbeat = decode_counted::<Heartbeat>(&self.heartbeat.counters, payload)?;
+        self.heartbeat.accept(rx_us);
         self.lock_operators()
             .entry(heartbeat.client_id.clone())
             .or_default()
@@ -394,16 +488,21 @@ impl InputHub {
         Ok(())
     }
 
-    /// Queues a command for the control thread.
+    /// Queues a command for the control thread; its outcome arrives on the returned receiver.
     pub fn queue_command(
         &self,
         request: CommandRequest,
         rx_us: u64,
-    ) -> Result<(), CommandQueueFull> {
-        match self.commands_tx.try_send(QueuedCommand { request, rx_us }) {
+    ) -> Result<tokio::sync::oneshot::Receiver<CommandOutcome>, CommandQueueFull> {
+        let (reply, outcome) = tokio::sync::oneshot::channel();
+        match self.commands_tx.try_send(QueuedCommand {
+            request,
+            rx_us,
+            reply,
+        }) {
             Ok(()) => {
                 self.wake();
-                Ok(())
+                Ok(outcome)
             }
             Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => Err(CommandQueueFull),
         }

@@ -7,8 +7,12 @@
 pub mod inputs;
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
 
 use arc_swap::ArcSwap;
+use asha_protocol::DecodeError;
+use asha_protocol::codec::{RequestIdentity, peek_request};
 use asha_protocol::key::{KeyKind, Query};
 use asha_protocol::operator_to_robot::{Command, CommandRequest};
 use asha_protocol::qos::{self, Congestion, Priority as WirePriority};
@@ -21,7 +25,7 @@ use zenoh::sample::SampleKind;
 
 use crate::clock::Clock;
 use crate::config::ZenohSettings;
-use inputs::InputHub;
+use inputs::{ControlRefusal, InputHub};
 
 /// Builds the Zenoh configuration from the resolved settings.
 pub fn zenoh_config(settings: &ZenohSettings) -> anyhow::Result<zenoh::Config> {
@@ -178,68 +182,237 @@ fn attachment_client(sample_attachment: Option<&zenoh::bytes::ZBytes>) -> Option
     asha_protocol::validate::is_identifier(text).then(|| text.to_owned())
 }
 
-/// Decides a command's fate: control arbitration here, everything else queued for the control thread.
-pub fn handle_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> CommandOutcome {
-    let rejected = |code: &str, reason: String| CommandOutcome::Rejected {
+/// How long the transport waits for the control thread to answer a queued command before it
+/// replies `busy`.
+pub const COMMAND_ANSWER_TIMEOUT: Duration = Duration::from_millis(500);
+
+fn rejected(code: &str, reason: String) -> CommandOutcome {
+    CommandOutcome::Rejected {
         code: code.to_owned(),
         reason,
-    };
-    let client = request.client_id.clone();
-    match &request.command {
-        Command::TakeControl => {
-            return match hub.take_control(&client) {
-                Ok(()) => CommandOutcome::Accepted,
-                Err(pilot) => rejected("busy", format!("{pilot} holds control")),
-            };
-        }
-        Command::ReleaseControl => {
-            return if hub.release_control(&client) {
-                CommandOutcome::Accepted
-            } else {
-                rejected("not_pilot", format!("{client} does not hold control"))
-            };
-        }
-        Command::StartRecording { .. } | Command::StopRecording => {
-            return rejected(
-                "unsupported",
-                "this server build has no session recorder".to_owned(),
-            );
-        }
-        // Anyone may stop the robot.
-        Command::EStop => {}
-        // The pilot check comes first: a non-pilot hears `not_pilot` whatever else is wrong.
-        Command::Calibrate
-            if hub.calibration.latest().is_none()
-                && hub.pilot().as_deref() == Some(client.as_str()) =>
-        {
-            return rejected("invalid", "no calibration has been received yet".to_owned());
-        }
-        _ => {
-            if hub.pilot().as_deref() != Some(client.as_str()) {
-                return rejected(
-                    "not_pilot",
-                    format!("{client} does not hold control; send take_control first"),
-                );
-            }
-        }
-    }
-    match hub.queue_command(request, rx_us) {
-        Ok(()) => CommandOutcome::Accepted,
-        Err(full) => rejected("busy", full.to_string()),
     }
 }
 
-fn reply_to(
-    request: &CommandRequest,
-    outcome: CommandOutcome,
-    seq: u64,
-    stamp_us: u64,
-) -> CommandReply {
-    CommandReply {
-        header: Header::new(seq, stamp_us),
-        client_id: request.client_id.clone(),
-        request_id: request.request_id,
-        outcome,
+/// What the transport decided about a command before the control thread sees it.
+#[derive(Debug)]
+pub enum Admission {
+    /// Answered here: control arbitration, recording, or a refusal before queueing.
+    Answered(CommandOutcome),
+    /// Queued for the control thread, which applies it and sends the real outcome.
+    Queued(tokio::sync::oneshot::Receiver<CommandOutcome>),
+}
+
+/// Decides a command's fate: control arbitration here, everything else queued for the control
+/// thread, which answers with the outcome of applying it.
+pub fn admit_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Admission {
+    let client = request.client_id.clone();
+    let answered = |outcome| Admission::Answered(outcome);
+    match &request.command {
+        Command::TakeControl => {
+            return answered(match hub.take_control(&client) {
+                Ok(()) => CommandOutcome::Accepted,
+                Err(refusal @ ControlRefusal::NotAlive { .. }) => {
+                    rejected("not_alive", refusal.to_string())
+                }
+                Err(refusal) => rejected("busy", refusal.to_string()),
+            });
+        }
+        Command::ReleaseControl => {
+            return answered(if hub.release_control(&client) {
+                CommandOutcome::Accepted
+            } else {
+                rejected("not_pilot", format!("{client} does not hold control"))
+            });
+        }
+        // Anyone may stop the robot.
+        Command::EStop => {}
+        _ if hub.pilot().as_deref() != Some(client.as_str()) => {
+            // The pilot check comes first: a non-pilot hears `not_pilot` whatever else is wrong.
+            return answered(rejected(
+                "not_pilot",
+                format!("{client} does not hold control; send take_control first"),
+            ));
+        }
+        Command::StartRecording { .. } | Command::StopRecording => {
+            return answered(rejected(
+                "unsupported",
+                "this server build has no session recorder".to_owned(),
+            ));
+        }
+        Command::Calibrate if hub.calibration.latest().is_none() => {
+            return answered(rejected(
+                "invalid",
+                "no calibration has been received yet".to_owned(),
+            ));
+        }
+        _ => {}
+    }
+    match hub.queue_command(request, rx_us) {
+        Ok(outcome) => Admission::Queued(outcome),
+        Err(full) => answered(rejected("busy", full.to_string())),
+    }
+}
+
+/// The outcome of an admitted command: at once, or when the control thread answers (`busy` if
+/// it does not within `timeout`).
+pub async fn command_outcome(admission: Admission, timeout: Duration) -> CommandOutcome {
+    match admission {
+        Admission::Answered(outcome) => outcome,
+        Admission::Queued(receiver) => match tokio::time::timeout(timeout, receiver).await {
+            Ok(Ok(outcome)) => outcome,
+            Ok(Err(_)) => rejected("busy", "the control thread has stopped".to_owned()),
+            Err(_) => rejected(
+                "busy",
+                format!(
+                    "the control thread did not answer within {} ms",
+                    timeout.as_millis()
+                ),
+            ),
+        },
+    }
+}
+
+/// A command payload, read as far as it goes.
+enum Incoming {
+    /// A valid request of this major version.
+    Request(CommandRequest),
+    /// Another major version, with a readable sender and request id: answered `version_mismatch`.
+    Mismatch(RequestIdentity),
+    /// Unreadable: no reply can be addressed.
+    Undecodable(DecodeError),
+}
+
+fn read_request(payload: &[u8]) -> Incoming {
+    match asha_protocol::decode::<CommandRequest>(payload) {
+        Ok(request) => Incoming::Request(request),
+        Err(error @ DecodeError::UnsupportedVersion { .. }) => match peek_request(payload) {
+            Some(identity) => Incoming::Mismatch(identity),
+            None => Incoming::Undecodable(error),
+        },
+        Err(error) => Incoming::Undecodable(error),
+    }
+}
+
+/// Serves command requests from both paths: counts them, admits them and builds the reply.
+#[derive(Clone)]
+struct CommandService {
+    hub: Arc<InputHub>,
+    clock: Arc<dyn Clock>,
+    reply_seq: Arc<AtomicU64>,
+    runtime: tokio::runtime::Handle,
+}
+
+impl CommandService {
+    /// Reads, counts and admits a payload; the reply (or the decode error) is awaited later, so
+    /// the Zenoh callback never blocks.
+    fn admit(&self, payload: &[u8]) -> Result<(String, u64, Admission), DecodeError> {
+        let rx_us = self.clock.monotonic_us();
+        let counters = &self.hub.command.counters;
+        match read_request(payload) {
+            Incoming::Request(request) => {
+                self.hub.command.accept(rx_us);
+                let (client, request_id) = (request.client_id.clone(), request.request_id);
+                Ok((
+                    client,
+                    request_id,
+                    admit_command(&self.hub, request, rx_us),
+                ))
+            }
+            Incoming::Mismatch(identity) => {
+                counters.rejected.fetch_add(1, Ordering::Relaxed);
+                let outcome = rejected(
+                    "version_mismatch",
+                    format!(
+                        "the request speaks protocol {}, this robot {}",
+                        identity.version,
+                        asha_protocol::VERSION
+                    ),
+                );
+                Ok((
+                    identity.client_id,
+                    identity.request_id,
+                    Admission::Answered(outcome),
+                ))
+            }
+            Incoming::Undecodable(error) => {
+                counters.rejected.fetch_add(1, Ordering::Relaxed);
+                Err(error)
+            }
+        }
+    }
+
+    async fn reply(&self, client_id: String, request_id: u64, admission: Admission) -> Vec<u8> {
+        let outcome = command_outcome(admission, COMMAND_ANSWER_TIMEOUT).await;
+        let reply = CommandReply {
+            header: Header::new(
+                self.reply_seq.fetch_add(1, Ordering::Relaxed),
+                self.clock.wall_us(),
+            ),
+            client_id,
+            request_id,
+            outcome,
+        };
+        asha_protocol::encode(&reply).unwrap_or_else(|error| {
+            tracing::warn!(%error, "cannot encode command reply");
+            Vec::new()
+        })
+    }
+}
+
+/// Shared state of the operator-stream subscriber.
+struct OperatorIngest {
+    hub: Arc<InputHub>,
+    keys: KeySpace,
+    clock: Arc<dyn Clock>,
+    commands: CommandService,
+    reply_publisher: Arc<StreamPublisher>,
+}
+
+impl OperatorIngest {
+    fn sample(&self, sample: &zenoh::sample::Sample) {
+        let hub = &self.hub;
+        let rx_us = self.clock.monotonic_us();
+        let payload = sample.payload().to_bytes();
+        let sender = attachment_client(sample.attachment());
+        let Ok(KeyKind::Stream { stream, .. }) = self.keys.parse(sample.key_expr().as_str()) else {
+            hub.session_counters
+                .rejected
+                .fetch_add(1, Ordering::Relaxed);
+            return;
+        };
+        let sender = sender.as_deref();
+        let result = match stream {
+            Stream::Trackers => hub.ingest(&hub.trackers, &payload, sender, rx_us),
+            Stream::Hmd => hub.ingest(&hub.hmd, &payload, sender, rx_us),
+            Stream::Gloves => hub.ingest(&hub.gloves, &payload, sender, rx_us),
+            Stream::Pedals => hub.ingest(&hub.pedals, &payload, sender, rx_us),
+            Stream::Face => hub.ingest(&hub.face, &payload, sender, rx_us),
+            Stream::Calibration => hub.ingest(&hub.calibration, &payload, sender, rx_us),
+            Stream::OperatorAudio => hub.ingest_audio(&payload, sender, rx_us),
+            Stream::Hello => hub.ingest_hello(&payload).map(|_| ()),
+            Stream::Heartbeat => hub.ingest_heartbeat(&payload, rx_us, self.clock.wall_us()),
+            Stream::Command => {
+                match self.commands.admit(&payload) {
+                    Ok((client, request_id, admission)) => {
+                        let (commands, publisher) =
+                            (self.commands.clone(), self.reply_publisher.clone());
+                        self.commands.runtime.spawn(async move {
+                            let bytes = commands.reply(client, request_id, admission).await;
+                            if !bytes.is_empty() {
+                                let _ = publisher.put(bytes);
+                            }
+                        });
+                    }
+                    Err(error) => tracing::debug!(%error, "rejected command sample"),
+                }
+                Ok(())
+            }
+            // Robot streams are not operator input.
+            _ => Ok(()),
+        };
+        if let Err(error) = result {
+            tracing::debug!(stream = %stream, %error, "dropped operator sample");
+        }
     }
 }
 
@@ -257,210 +430,44 @@ impl Transport {
         replies: Arc<QueryReplies>,
         clock: Arc<dyn Clock>,
     ) -> anyhow::Result<Transport> {
-        let config = zenoh_config(settings)?;
-        let session = zenoh::open(config)
-            .await
-            .map_err(|error| anyhow::anyhow!("opening zenoh: {error}"))?;
+        let session = open_session(settings).await?;
         let token = session
             .liveliness()
             .declare_token(keys.server_alive())
             .await
             .map_err(|error| anyhow::anyhow!("declaring liveliness token: {error}"))?;
-
-        let reply_seq = Arc::new(std::sync::atomic::AtomicU64::new(0));
-        let publishers = RobotPublishers {
-            joint_state: declare_publisher(
-                &session,
-                keys.stream(Stream::JointState),
-                Stream::JointState,
-            )
-            .await?,
-            pressure: declare_publisher(&session, keys.stream(Stream::Pressure), Stream::Pressure)
-                .await?,
-            ik: declare_publisher(&session, keys.stream(Stream::Ik), Stream::Ik).await?,
-            base: declare_publisher(&session, keys.stream(Stream::Base), Stream::Base).await?,
-            base_command: declare_publisher(
-                &session,
-                keys.stream(Stream::BaseCommand),
-                Stream::BaseCommand,
-            )
-            .await?,
-            status: declare_publisher(&session, keys.stream(Stream::Status), Stream::Status)
-                .await?,
-            events: declare_publisher(&session, keys.stream(Stream::Events), Stream::Events)
-                .await?,
-            command_reply: declare_publisher(
-                &session,
-                keys.stream(Stream::CommandReply),
-                Stream::CommandReply,
-            )
-            .await?,
+        let publishers = RobotPublishers::declare(&session, &keys).await?;
+        let commands = CommandService {
+            hub: hub.clone(),
+            clock: clock.clone(),
+            reply_seq: Arc::new(AtomicU64::new(0)),
+            runtime: tokio::runtime::Handle::current(),
         };
-        let reply_publisher = declare_publisher(
-            &session,
-            keys.stream(Stream::CommandReply),
-            Stream::CommandReply,
-        )
-        .await?;
-
-        let subscriber = {
-            let hub = hub.clone();
-            let keys = keys.clone();
-            let clock = clock.clone();
-            let reply_seq = reply_seq.clone();
-            session
-                .declare_subscriber(keys.all_operator_streams())
-                .callback(move |sample| {
-                    let rx_us = clock.monotonic_us();
-                    let payload = sample.payload().to_bytes();
-                    let sender = attachment_client(sample.attachment());
-                    let Ok(KeyKind::Stream { stream, .. }) = keys.parse(sample.key_expr().as_str())
-                    else {
-                        hub.session_counters
-                            .rejected
-                            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        return;
-                    };
-                    let sender = sender.as_deref();
-                    let result = match stream {
-                        Stream::Trackers => hub.ingest(&hub.trackers, &payload, sender, rx_us),
-                        Stream::Hmd => hub.ingest(&hub.hmd, &payload, sender, rx_us),
-                        Stream::Gloves => hub.ingest(&hub.gloves, &payload, sender, rx_us),
-                        Stream::Pedals => hub.ingest(&hub.pedals, &payload, sender, rx_us),
-                        Stream::Face => hub.ingest(&hub.face, &payload, sender, rx_us),
-                        Stream::Calibration => {
-                            hub.ingest(&hub.calibration, &payload, sender, rx_us)
-                        }
-                        Stream::Hello => hub.ingest_hello(&payload).map(|_| ()),
-                        Stream::Heartbeat => hub.ingest_heartbeat(&payload, clock.wall_us()),
-                        Stream::Command => {
-                            match asha_protocol::decode::<CommandRequest>(&payload) {
-                                Ok(request) => {
-                                    let outcome = handle_command(&hub, request.clone(), rx_us);
-                                    let seq = reply_seq
-                                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                                    let reply = reply_to(&request, outcome, seq, clock.wall_us());
-                                    if let Ok(bytes) = asha_protocol::encode(&reply) {
-                                        let _ = reply_publisher.put(bytes);
-                                    }
-                                }
-                                Err(error) => {
-                                    hub.session_counters
-                                        .rejected
-                                        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                                    tracing::debug!(%error, "rejected command sample");
-                                }
-                            }
-                            Ok(())
-                        }
-                        // Operator audio is not played on this robot yet; it is neither an error nor an input.
-                        _ => Ok(()),
-                    };
-                    if let Err(error) = result {
-                        tracing::debug!(stream = %stream, %error, "dropped operator sample");
-                    }
-                })
-                .await
-                .map_err(|error| anyhow::anyhow!("declaring operator subscriber: {error}"))?
+        let ingest = OperatorIngest {
+            hub: hub.clone(),
+            keys: keys.clone(),
+            clock,
+            commands: commands.clone(),
+            reply_publisher: Arc::new(
+                declare_publisher(
+                    &session,
+                    keys.stream(Stream::CommandReply),
+                    Stream::CommandReply,
+                )
+                .await?,
+            ),
         };
-
-        let liveliness = {
-            let hub = hub.clone();
-            let keys = keys.clone();
-            session
-                .liveliness()
-                .declare_subscriber(keys.all_operators_alive())
-                .history(true)
-                .callback(move |sample| {
-                    if let Ok(KeyKind::OperatorAlive(client)) =
-                        keys.parse(sample.key_expr().as_str())
-                    {
-                        let alive = sample.kind() == SampleKind::Put;
-                        tracing::info!(client = client.as_str(), alive, "operator liveliness");
-                        hub.operator_liveliness(client.as_str(), alive);
-                    }
-                })
-                .await
-                .map_err(|error| anyhow::anyhow!("declaring liveliness subscriber: {error}"))?
-        };
-
-        let mut queryables = Vec::new();
-        {
-            let replies = replies.clone();
-            let key = keys.query(Query::Status);
-            queryables.push(
-                session
-                    .declare_queryable(key.clone())
-                    .callback(move |query| {
-                        let bytes: Vec<u8> = replies.status.load().as_ref().clone();
-                        let _ = query
-                            .reply(query.key_expr().clone(), bytes)
-                            .encoding(Encoding::APPLICATION_JSON)
-                            .wait();
-                    })
-                    .await
-                    .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))?,
-            );
-        }
-        {
-            let replies = replies.clone();
-            let key = keys.query(Query::Config);
-            queryables.push(
-                session
-                    .declare_queryable(key.clone())
-                    .callback(move |query| {
-                        let _ = query
-                            .reply(query.key_expr().clone(), replies.config.clone())
-                            .encoding(Encoding::APPLICATION_JSON)
-                            .wait();
-                    })
-                    .await
-                    .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))?,
-            );
-        }
-        {
-            let hub = hub.clone();
-            let clock = clock.clone();
-            let key = keys.query(Query::Command);
-            queryables.push(
-                session
-                    .declare_queryable(key.clone())
-                    .callback(move |query| {
-                        let payload = query
-                            .payload()
-                            .map(|payload| payload.to_bytes().into_owned())
-                            .unwrap_or_default();
-                        let rx_us = clock.monotonic_us();
-                        match asha_protocol::decode::<CommandRequest>(&payload) {
-                            Ok(request) => {
-                                let outcome = handle_command(&hub, request.clone(), rx_us);
-                                let seq =
-                                    reply_seq.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                                let reply = reply_to(&request, outcome, seq, clock.wall_us());
-                                match asha_protocol::encode(&reply) {
-                                    Ok(bytes) => {
-                                        let _ = query
-                                            .reply(query.key_expr().clone(), bytes)
-                                            .encoding(Encoding::APPLICATION_JSON)
-                                            .wait();
-                                    }
-                                    Err(error) => {
-                                        tracing::warn!(%error, "cannot encode command reply")
-                                    }
-                                }
-                            }
-                            Err(error) => {
-                                hub.session_counters
-                                    .rejected
-                                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                                let _ = query.reply_err(error.to_string()).wait();
-                            }
-                        }
-                    })
-                    .await
-                    .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))?,
-            );
-        }
+        let subscriber = session
+            .declare_subscriber(keys.all_operator_streams())
+            .callback(move |sample| ingest.sample(&sample))
+            .await
+            .map_err(|error| anyhow::anyhow!("declaring operator subscriber: {error}"))?;
+        let liveliness = declare_liveliness(&session, &keys, hub).await?;
+        let queryables = vec![
+            declare_status_queryable(&session, &keys, replies.clone()).await?,
+            declare_config_queryable(&session, &keys, replies).await?,
+            declare_command_queryable(&session, &keys, commands).await?,
+        ];
         Ok(Transport {
             session,
             publishers: Some(publishers),
@@ -470,6 +477,159 @@ impl Transport {
             _queryables: queryables,
         })
     }
+}
+
+/// Opens a Zenoh session with the resolved settings (the one place that calls `zenoh::open`,
+/// also for the tools).
+pub async fn open_session(settings: &ZenohSettings) -> anyhow::Result<zenoh::Session> {
+    let config = zenoh_config(settings)?;
+    zenoh::open(config)
+        .await
+        .map_err(|error| anyhow::anyhow!("opening zenoh: {error}"))
+}
+
+/// A subscription to one robot stream over a session of its own (for the tools, which watch a
+/// robot like any client); dropping it closes both.
+pub struct StreamWatcher {
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+    _session: zenoh::Session,
+}
+
+/// Opens a session with `settings` and calls `on_message` with every sample of `M`'s stream of
+/// the robot `keys` that decodes (the others are dropped).
+pub async fn watch_stream<M: asha_protocol::Message + Send + 'static>(
+    settings: &ZenohSettings,
+    keys: &KeySpace,
+    on_message: impl Fn(M) + Send + Sync + 'static,
+) -> anyhow::Result<StreamWatcher> {
+    let session = open_session(settings).await?;
+    let key = keys.stream(M::STREAM);
+    let subscriber = session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            if let Ok(message) = asha_protocol::decode::<M>(&sample.payload().to_bytes()) {
+                on_message(message);
+            }
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))?;
+    Ok(StreamWatcher {
+        _subscriber: subscriber,
+        _session: session,
+    })
+}
+
+impl RobotPublishers {
+    async fn declare(session: &zenoh::Session, keys: &KeySpace) -> anyhow::Result<Self> {
+        let publisher = |stream| declare_publisher(session, keys.stream(stream), stream);
+        Ok(RobotPublishers {
+            joint_state: publisher(Stream::JointState).await?,
+            pressure: publisher(Stream::Pressure).await?,
+            ik: publisher(Stream::Ik).await?,
+            base: publisher(Stream::Base).await?,
+            base_command: publisher(Stream::BaseCommand).await?,
+            status: publisher(Stream::Status).await?,
+            events: publisher(Stream::Events).await?,
+            command_reply: publisher(Stream::CommandReply).await?,
+        })
+    }
+}
+
+async fn declare_liveliness(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    hub: Arc<InputHub>,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let keys_for_callback = keys.clone();
+    session
+        .liveliness()
+        .declare_subscriber(keys.all_operators_alive())
+        .history(true)
+        .callback(move |sample| {
+            if let Ok(KeyKind::OperatorAlive(client)) =
+                keys_for_callback.parse(sample.key_expr().as_str())
+            {
+                let alive = sample.kind() == SampleKind::Put;
+                tracing::info!(client = client.as_str(), alive, "operator liveliness");
+                hub.operator_liveliness(client.as_str(), alive);
+            }
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("declaring liveliness subscriber: {error}"))
+}
+
+async fn declare_status_queryable(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    replies: Arc<QueryReplies>,
+) -> anyhow::Result<zenoh::query::Queryable<()>> {
+    let key = keys.query(Query::Status);
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let bytes: Vec<u8> = replies.status.load().as_ref().clone();
+            let _ = query
+                .reply(query.key_expr().clone(), bytes)
+                .encoding(Encoding::APPLICATION_JSON)
+                .wait();
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))
+}
+
+async fn declare_config_queryable(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    replies: Arc<QueryReplies>,
+) -> anyhow::Result<zenoh::query::Queryable<()>> {
+    let key = keys.query(Query::Config);
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let _ = query
+                .reply(query.key_expr().clone(), replies.config.clone())
+                .encoding(Encoding::APPLICATION_JSON)
+                .wait();
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))
+}
+
+async fn declare_command_queryable(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    commands: CommandService,
+) -> anyhow::Result<zenoh::query::Queryable<()>> {
+    let key = keys.query(Query::Command);
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let payload = query
+                .payload()
+                .map(|payload| payload.to_bytes().into_owned())
+                .unwrap_or_default();
+            match commands.admit(&payload) {
+                Ok((client, request_id, admission)) => {
+                    let commands = commands.clone();
+                    commands.runtime.clone().spawn(async move {
+                        let bytes = commands.reply(client, request_id, admission).await;
+                        if bytes.is_empty() {
+                            let _ = query.reply_err("cannot encode the reply").await;
+                        } else {
+                            let _ = query
+                                .reply(query.key_expr().clone(), bytes)
+                                .encoding(Encoding::APPLICATION_JSON)
+                                .await;
+                        }
+                    });
+                }
+                Err(error) => {
+                    let _ = query.reply_err(error.to_string()).wait();
+                }
+            }
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))
 }
 
 #[cfg(test)]

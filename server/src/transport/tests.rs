@@ -164,16 +164,87 @@ async fn pilot_streams_reach_the_hub_and_others_are_refused() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn estop_is_accepted_from_anyone_and_queued() {
+async fn queued_commands_are_answered_by_the_control_thread_with_its_outcome() {
     let rig = rig().await;
     let receiver = rig.hub.take_command_receiver().unwrap();
+    // A stand-in control thread: refuses the first command, then goes silent.
+    let control = std::thread::spawn(move || {
+        let queued = receiver.recv().unwrap();
+        assert_eq!(queued.request.command, Command::EStop);
+        queued.answer(CommandOutcome::Rejected {
+            code: "estop_latched".into(),
+            reason: "test".into(),
+        });
+        receiver
+    });
     let reply = command(&rig, "bystander", Command::EStop).await;
-    assert_eq!(reply.outcome, CommandOutcome::Accepted);
-    let queued = receiver.try_recv().unwrap();
-    assert_eq!(queued.request.command, Command::EStop);
+    assert!(
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "estop_latched"),
+        "{reply:?}"
+    );
+    let _receiver = control.join().unwrap();
+    let reply = command(&rig, "bystander", Command::EStop).await;
+    assert!(
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "busy"),
+        "a silent control thread: {reply:?}"
+    );
     let reply = command(&rig, "bystander", Command::StartRecording { name: None }).await;
     assert!(
-        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "unsupported")
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "not_pilot")
+    );
+}
+
+fn major_2_request() -> Vec<u8> {
+    br#"{"header":{"version":{"major":2,"minor":0},"seq":1,"stamp_us":1765000000000000},"client_id":"future-1","request_id":99,"command":{"type":"e_stop","scope":"all"}}"#.to_vec()
+}
+
+/// Issue 12, item 3: a readable request of another major version is answered
+/// `version_mismatch` on both paths.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn another_major_version_is_answered_version_mismatch_on_both_paths() {
+    let rig = rig().await;
+    let replies = rig
+        .client
+        .get(rig.keys.query(Query::Command))
+        .payload(major_2_request())
+        .timeout(Duration::from_secs(5))
+        .await
+        .unwrap();
+    let reply = replies.recv_async().await.unwrap();
+    let bytes = reply.result().unwrap().payload().to_bytes().into_owned();
+    let reply: CommandReply = asha_protocol::decode(&bytes).unwrap();
+    assert_eq!((reply.client_id.as_str(), reply.request_id), ("future-1", 99));
+    assert!(
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "version_mismatch")
+    );
+
+    let (tx, rx) = std::sync::mpsc::channel();
+    let _subscriber = rig
+        .client
+        .declare_subscriber(rig.keys.stream(Stream::CommandReply))
+        .callback(move |sample| {
+            let _ = tx.send(sample.payload().to_bytes().into_owned());
+        })
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    rig.client
+        .put(rig.keys.stream(Stream::Command), major_2_request())
+        .wait()
+        .unwrap();
+    let bytes = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+    let reply: CommandReply = asha_protocol::decode(&bytes).unwrap();
+    assert_eq!(reply.request_id, 99);
+    assert!(
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "version_mismatch")
+    );
+    assert_eq!(
+        rig.hub
+            .command
+            .counters
+            .rejected
+            .load(std::sync::atomic::Ordering::Relaxed),
+        2
     );
 }
 
@@ -188,16 +259,31 @@ fn calibrate_without_control_is_not_pilot_even_before_any_calibration() {
         request_id: 7,
         command: Command::Calibrate,
     };
-    let code = |outcome: CommandOutcome| match outcome {
-        CommandOutcome::Rejected { code, .. } => code,
+    let code = |admission: Admission| match admission {
+        Admission::Answered(CommandOutcome::Rejected { code, .. }) => code,
         other => panic!("expected a rejection, got {other:?}"),
     };
     assert_eq!(
-        code(handle_command(&hub, request("station-2"), 1)),
+        code(admit_command(&hub, request("station-2"), 1)),
         "not_pilot"
     );
     assert_eq!(
-        code(handle_command(&hub, request("station-1"), 1)),
+        code(admit_command(&hub, request("station-1"), 1)),
         "invalid"
     );
+}
+
+#[test]
+fn take_control_without_a_token_is_not_alive() {
+    let hub = InputHub::new();
+    let request = CommandRequest {
+        header: Header::new(1, 1_765_000_000_000_000),
+        client_id: "ghost".to_owned(),
+        request_id: 1,
+        command: Command::TakeControl,
+    };
+    match admit_command(&hub, request, 1) {
+        Admission::Answered(CommandOutcome::Rejected { code, .. }) => assert_eq!(code, "not_alive"),
+        other => panic!("expected not_alive, got {other:?}"),
+    }
 }

@@ -54,7 +54,7 @@ pub enum Mode {
     SoftStart,
     /// Following the operator (each stream's joints per that stream's watchdog).
     Teleop,
-    /// No stream is fresh (or the operator left): hold.
+    /// No stream is fresh (or the operator left), or a hold was requested: hold.
     Hold,
     /// Every stream with data is lost, or a park was requested: moving to the rest pose.
     Parking,
@@ -116,9 +116,12 @@ pub struct Commands {
     pub release: bool,
     /// Switch torque on or off.
     pub torque: Option<TorqueRequest>,
-    /// Park now and stay parked until `resume`.
+    /// Park now and stay parked until `resume` (cancels a requested hold).
     pub park: bool,
-    /// Leave a requested park.
+    /// Hold the current pose and ignore operator motion until `resume` (cancels a requested
+    /// park).
+    pub hold: bool,
+    /// Leave a requested park or hold.
     pub resume: bool,
 }
 
@@ -323,6 +326,7 @@ pub struct LawState {
     estop_latched: bool,
     torque_on: bool,
     park_latched: bool,
+    hold_latched: bool,
     operator_seen: bool,
     soft_start_began_us: u64,
     watchdogs: [Watchdog; Stream::COUNT],
@@ -342,6 +346,7 @@ impl LawState {
             estop_latched: false,
             torque_on: true,
             park_latched: false,
+            hold_latched: false,
             operator_seen: false,
             soft_start_began_us: 0,
             watchdogs: [Watchdog::default(); Stream::COUNT],
@@ -360,6 +365,11 @@ impl LawState {
     /// The e-stop is latched.
     pub fn estop_latched(&self) -> bool {
         self.estop_latched
+    }
+
+    /// A hold was requested and not yet left with `resume`.
+    pub fn hold_requested(&self) -> bool {
+        self.hold_latched
     }
 }
 
@@ -533,8 +543,13 @@ fn apply_commands(state: &mut LawState, inputs: &StepInputs, flags: &mut StepFla
     }
     if commands.park {
         state.park_latched = true;
+        state.hold_latched = false;
+    } else if commands.hold {
+        state.hold_latched = true;
+        state.park_latched = false;
     } else if commands.resume {
         state.park_latched = false;
+        state.hold_latched = false;
     }
 }
 
@@ -613,6 +628,9 @@ fn next_mode(state: &mut LawState, streams: &StreamData, config: &LawConfig, now
     };
     if state.park_latched {
         return park_or_parked();
+    }
+    if state.hold_latched {
+        return Mode::Hold;
     }
     let best = streams
         .effective
@@ -741,6 +759,8 @@ fn step_joint(
             None,
         ),
         Mode::Parking => (JointActivity::Park, None),
+        // A requested hold: every joint brakes to a standstill, whatever its stream says.
+        Mode::Hold if state.hold_latched => (JointActivity::Hold, None),
         Mode::Parked => (
             policy_activity(settings.torque.parked, JointActivity::Park),
             None,

@@ -500,6 +500,36 @@ fn torque_off_then_on_ramps_from_measured() {
 }
 
 #[test]
+fn hold_request_holds_every_joint_against_fresh_input_until_resume() {
+    let mut rig = teleop_rig();
+    rig.inputs.commands.hold = true;
+    check_mode(&mut rig, 1, Mode::Hold);
+    let held = rig.joint(R_SHOULDER).position_rad;
+    // The operator moves: the requested hold ignores it (the brake settles within a few steps).
+    rig.inputs.ik[Side::Right.index()].positions_rad[0] = held + 0.8;
+    check_mode(&mut rig, 400, Mode::Hold);
+    let braked = rig.joint(R_SHOULDER).position_rad;
+    assert!((braked - held).abs() < 0.05, "{held} -> {braked}");
+    assert!(rig.out.joints.iter().all(|joint| joint.activity == JointActivity::Hold));
+    assert!(!rig.out.base_active);
+    rig.inputs.commands.resume = true;
+    check_mode(&mut rig, 1, Mode::SoftStart);
+    check_mode(&mut rig, 400, Mode::Teleop);
+    assert!(rig.joint(R_SHOULDER).position_rad > braked + 0.5);
+}
+
+#[test]
+fn park_and_hold_requests_replace_each_other() {
+    let mut rig = teleop_rig();
+    rig.inputs.commands.hold = true;
+    check_mode(&mut rig, 1, Mode::Hold);
+    rig.inputs.commands.park = true;
+    check_mode(&mut rig, 1, Mode::Parking);
+    rig.inputs.commands.hold = true;
+    check_mode(&mut rig, 1, Mode::Hold);
+}
+
+#[test]
 fn park_request_latches_until_resume() {
     let mut rig = teleop_rig();
     rig.inputs.commands.park = true;
@@ -829,6 +859,10 @@ fn apply_random(rig: &mut Rig, tick: &RandomTick) {
         },
         8 => Commands {
             resume: true,
+            ..Commands::default()
+        },
+        9 => Commands {
+            hold: true,
             ..Commands::default()
         },
         _ => Commands::default(),

@@ -87,12 +87,51 @@ fn older_samples_are_dropped_but_a_restart_is_accepted() {
 fn control_is_exclusive_while_the_pilot_is_alive() {
     let hub = hub_with_pilot("station-1");
     hub.operator_liveliness("station-2", true);
-    assert_eq!(hub.take_control("station-2"), Err("station-1".to_owned()));
+    assert_eq!(
+        hub.take_control("station-2"),
+        Err(ControlRefusal::Busy {
+            pilot: "station-1".to_owned()
+        })
+    );
     assert!(!hub.release_control("station-2"));
     hub.operator_liveliness("station-1", false);
     assert_eq!(hub.pilot(), None);
     hub.take_control("station-2").unwrap();
     assert_eq!(hub.pilot().as_deref(), Some("station-2"));
+}
+
+/// Issue 12, item 10: a pilot must be a live client, or losing its token could never release
+/// control.
+#[test]
+fn take_control_without_a_liveliness_token_is_refused() {
+    let hub = InputHub::new();
+    assert_eq!(
+        hub.take_control("ghost"),
+        Err(ControlRefusal::NotAlive {
+            client: "ghost".to_owned()
+        })
+    );
+    assert_eq!(hub.pilot(), None);
+    hub.operator_liveliness("ghost", true);
+    hub.operator_liveliness("ghost", false);
+    assert!(hub.take_control("ghost").is_err(), "a token that went away");
+    hub.operator_liveliness("ghost", true);
+    hub.take_control("ghost").unwrap();
+}
+
+#[test]
+fn queued_commands_carry_their_reply() {
+    let hub = InputHub::new();
+    let request = CommandRequest {
+        header: Header::new(0, STAMP),
+        client_id: "station-1".into(),
+        request_id: 3,
+        command: Command::EStop,
+    };
+    let mut outcome = hub.queue_command(request, 0).unwrap();
+    let queued = hub.take_command_receiver().unwrap().try_recv().unwrap();
+    queued.answer(CommandOutcome::Accepted);
+    assert_eq!(outcome.try_recv().unwrap(), CommandOutcome::Accepted);
 }
 
 #[test]
