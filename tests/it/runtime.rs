@@ -18,13 +18,12 @@ fn start_robot() -> (Proc, String) {
     asha_tests::start_demo_robot(120)
 }
 
-async fn pilot(endpoint: &str, client_id: &str) -> Client {
+pub(crate) async fn pilot(endpoint: &str, client_id: &str) -> Client {
     let deadline = Instant::now() + WAIT;
     loop {
         if let Ok(mut client) = Client::connect(endpoint, client_id).await
-            && let Ok(reply) = client.command(Command::TakeControl).await
+            && client.take_control(Duration::from_secs(3)).await.is_ok()
         {
-            assert_eq!(reply.outcome, CommandOutcome::Accepted, "take_control");
             return client;
         }
         assert!(
@@ -35,7 +34,7 @@ async fn pilot(endpoint: &str, client_id: &str) -> Client {
     }
 }
 
-fn right_arm() -> ArmController {
+pub(crate) fn right_arm() -> ArmController {
     let config = RobotConfig::builtin_demo().unwrap();
     let arm = config.ik.arm(Side::Right).unwrap();
     ArmController::new(&config.urdf, arm, &config.ik, &config.retarget).unwrap()
@@ -52,7 +51,7 @@ fn pose(position: Vector3<f64>, rotation: UnitQuaternion<f64>) -> TrackerPose {
 
 /// An operator wrist pose (chest at the origin, identity) whose retargeted hand target is the
 /// robot's hand at joint values `q`.
-fn wrist_for(arm: &ArmController, q: &[f64]) -> (TrackerPose, Isometry3<f64>) {
+pub(crate) fn wrist_for(arm: &ArmController, q: &[f64]) -> (TrackerPose, Isometry3<f64>) {
     let target = arm.hand_in_torso(q).unwrap();
     let wrist = arm.operator_wrist_for(&target);
     (pose(wrist.translation.vector, wrist.rotation), target)
@@ -76,7 +75,7 @@ fn joint_values(state: &JointState, names: &[String]) -> Vec<f64> {
     field(state, names, |joint| joint.position)
 }
 
-fn commanded(state: &JointState, names: &[String]) -> Vec<f64> {
+pub(crate) fn commanded(state: &JointState, names: &[String]) -> Vec<f64> {
     field(state, names, |joint| joint.commanded)
 }
 

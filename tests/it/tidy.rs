@@ -60,6 +60,7 @@ fn pure_modules_do_no_io() {
         "protocol/src",
         "server/src/ik",
         "server/src/control/law",
+        "server/src/control/commands",
         "server/src/devices/servo/packet",
         "server/src/devices/maestro/packet",
         "server/src/devices/transmission",
@@ -75,6 +76,7 @@ fn pure_modules_do_no_io() {
         "server/src/devices/maestro/packet.rs",
         "server/src/control/law/mod.rs",
         "server/src/control/arm.rs",
+        "server/src/control/commands.rs",
         "server/src/devices/transmission.rs",
         "server/src/devices/robot/map.rs",
     ] {

@@ -216,6 +216,50 @@ impl Client {
         Ok(asha_protocol::decode(&sample.payload().to_bytes())?)
     }
 
+    /// Sends `payload` as a query on `query` and returns the first reply's payload, or the error
+    /// reply's text.
+    pub async fn query_raw(
+        &self,
+        query: Query,
+        payload: Vec<u8>,
+    ) -> anyhow::Result<Result<Vec<u8>, String>> {
+        let replies = self
+            .session
+            .get(self.keys.query(query))
+            .payload(payload)
+            .timeout(Duration::from_secs(5))
+            .await
+            .map_err(|error| anyhow::anyhow!("get: {error}"))?;
+        let reply = replies
+            .recv_async()
+            .await
+            .map_err(|error| anyhow::anyhow!("no reply: {error}"))?;
+        Ok(match reply.result() {
+            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+            Err(error) => Err(String::from_utf8_lossy(&error.payload().to_bytes()).into_owned()),
+        })
+    }
+
+    /// Takes control, retrying while the robot does not see this client's liveliness token yet
+    /// (`not_alive`) or is still starting; fails on any other refusal.
+    pub async fn take_control(&mut self, timeout: Duration) -> anyhow::Result<()> {
+        use asha_protocol::robot_to_operator::CommandOutcome;
+        let deadline = Instant::now() + timeout;
+        loop {
+            match self.command(RobotCommand::TakeControl).await {
+                Ok(reply) => match reply.outcome {
+                    CommandOutcome::Accepted => return Ok(()),
+                    CommandOutcome::Rejected { code, .. } if code == "not_alive" => {}
+                    other => anyhow::bail!("take_control refused: {other:?}"),
+                },
+                Err(error) if Instant::now() >= deadline => return Err(error),
+                Err(_) => {}
+            }
+            anyhow::ensure!(Instant::now() < deadline, "take_control: timed out");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+
     /// Subscribes to a robot stream, decoding into a channel.
     pub async fn subscribe<M: Message + Send + 'static>(&self) -> anyhow::Result<Subscription<M>> {
         let (tx, rx) = std::sync::mpsc::channel();

@@ -81,6 +81,10 @@ fn shipped_config_covers_every_urdf_actuated_joint() {
     for girdle in &hardware.girdles {
         names.insert(girdle.joint.clone());
     }
+    // The neck and face hobby servos (issue 12, item 5: the head is in the URDF).
+    for pwm in &hardware.pwms {
+        names.insert(pwm.joint.clone());
+    }
     let urdf = std::fs::read_to_string(repo_file("open_arms.urdf")).unwrap();
     for line in urdf
         .lines()
