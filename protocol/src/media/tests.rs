@@ -42,15 +42,29 @@ fn audio() -> AudioPacket {
 #[test]
 fn golden_video_frame() {
     let bytes = video().encode().unwrap();
-    expect_test::expect!["41 53 48 4d 01 00 01 01 03 00 00 00 07 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 00 0a d0 02 00 00 00 00 05 00 00 00 00 00 00 01 67"].assert_eq(&hex(&bytes));
+    expect_test::expect!["41 53 48 4d 01 01 01 01 03 00 00 00 07 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 00 0a d0 02 00 00 00 00 05 00 00 00 00 00 00 01 67"].assert_eq(&hex(&bytes));
     assert_eq!(VideoFrame::decode(&bytes).unwrap(), video());
 }
 
 #[test]
 fn golden_audio_packet() {
     let bytes = audio().encode().unwrap();
-    expect_test::expect!["41 53 48 4d 01 00 02 01 00 00 00 00 03 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 01 00 c0 03 80 bb 00 00 03 00 00 00 fc ff fe"].assert_eq(&hex(&bytes));
+    expect_test::expect!["41 53 48 4d 01 01 02 01 00 00 00 00 03 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 01 00 c0 03 80 bb 00 00 03 00 00 00 fc ff fe"].assert_eq(&hex(&bytes));
     assert_eq!(AudioPacket::decode(&bytes).unwrap(), audio());
+}
+
+/// The media golden vectors of protocol 1.0, byte for byte: a 1.1 receiver still reads them.
+#[test]
+fn protocol_1_0_media_vectors_still_decode() {
+    fn bytes(hex: &str) -> Vec<u8> {
+        hex.split(' ')
+            .map(|byte| u8::from_str_radix(byte, 16).unwrap())
+            .collect()
+    }
+    let video = VideoFrame::decode(&bytes("41 53 48 4d 01 00 01 01 03 00 00 00 07 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 00 0a d0 02 00 00 00 00 05 00 00 00 00 00 00 01 67")).unwrap();
+    assert_eq!(video, self::video());
+    let audio = AudioPacket::decode(&bytes("41 53 48 4d 01 00 02 01 00 00 00 00 03 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 01 00 c0 03 80 bb 00 00 03 00 00 00 fc ff fe")).unwrap();
+    assert_eq!(audio, self::audio());
 }
 
 #[test]
