@@ -8,7 +8,7 @@ use asha_protocol::operator_to_robot::{Command, Heartbeat, PedalFrame, Requested
 use asha_protocol::robot_to_operator::{
     BaseCommand, CommandOutcome, CommandReply, Event, IkStatus, JointState, RobotMode, Status,
 };
-use asha_protocol::{Header, Stream};
+use asha_protocol::Stream;
 use asha_tests::{Client, TrackerStreamer};
 use zenoh::Wait as _;
 
