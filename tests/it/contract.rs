@@ -3,12 +3,12 @@
 
 use std::time::{Duration, Instant};
 
+use asha_protocol::Stream;
 use asha_protocol::key::Query;
 use asha_protocol::operator_to_robot::{Command, Heartbeat, PedalFrame, RequestedMode};
 use asha_protocol::robot_to_operator::{
     BaseCommand, CommandOutcome, CommandReply, Event, IkStatus, JointState, RobotMode, Status,
 };
-use asha_protocol::Stream;
 use asha_tests::{Client, TrackerStreamer};
 use zenoh::Wait as _;
 
@@ -145,7 +145,10 @@ async fn major_2_requests_are_answered_version_mismatch_on_both_paths() {
         .unwrap()
         .expect("a reply, not a Zenoh error");
     let reply: CommandReply = asha_protocol::decode(&bytes).unwrap();
-    assert_eq!((reply.client_id.as_str(), reply.request_id), ("e2e-future", 41));
+    assert_eq!(
+        (reply.client_id.as_str(), reply.request_id),
+        ("e2e-future", 41)
+    );
     assert_eq!(code_of(&reply), "version_mismatch");
 
     let replies = client.subscribe::<CommandReply>().await.unwrap();
@@ -219,7 +222,12 @@ async fn joint_names_are_urdf_joints_and_query_config_shows_the_pedal_mapping() 
         "joints not in the URDF: {missing:?} (of {})",
         state.joints.len()
     );
-    assert!(state.joints.iter().any(|joint| joint.name == "eyes_pitch_joint"));
+    assert!(
+        state
+            .joints
+            .iter()
+            .any(|joint| joint.name == "eyes_pitch_joint")
+    );
 
     let bytes = client
         .query_raw(Query::Config, Vec::new())

@@ -141,7 +141,9 @@ fn decode_err<M: Message + std::fmt::Debug>(json: &str) -> DecodeError {
 fn golden_tracker_frame() {
     check(
         &tracker_frame(),
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#
+        ]],
     );
 }
 
@@ -156,7 +158,9 @@ fn golden_hmd_pose() {
             },
             valid: true,
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":2,"stamp_us":1765000000000000},"pose":{"position":[0.0,0.0,1.6],"orientation":[0.0,0.0,0.0,1.0]},"valid":true}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":2,"stamp_us":1765000000000000},"pose":{"position":[0.0,0.0,1.6],"orientation":[0.0,0.0,0.0,1.0]},"valid":true}"#
+        ]],
     );
 }
 
@@ -168,7 +172,9 @@ fn golden_glove_frame() {
             left: hand(0.0),
             right: hand(0.75),
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":3,"stamp_us":1765000000000000},"left":{"thumb":0.0,"index":0.0,"middle":0.0,"ring":0.0,"pinky":0.0,"thumb_roll":0.5,"spread":0.25,"valid":true},"right":{"thumb":0.75,"index":0.75,"middle":0.75,"ring":0.75,"pinky":0.75,"thumb_roll":0.5,"spread":0.25,"valid":true}}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":3,"stamp_us":1765000000000000},"left":{"thumb":0.0,"index":0.0,"middle":0.0,"ring":0.0,"pinky":0.0,"thumb_roll":0.5,"spread":0.25,"valid":true},"right":{"thumb":0.75,"index":0.75,"middle":0.75,"ring":0.75,"pinky":0.75,"thumb_roll":0.5,"spread":0.25,"valid":true}}"#
+        ]],
     );
 }
 
@@ -181,7 +187,9 @@ fn golden_pedal_frame() {
             deadman: true,
             buttons: 0b101,
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":5,"stamp_us":1765000000000000},"axes":[0.5,0.0,0.25],"deadman":true,"buttons":5}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":5,"stamp_us":1765000000000000},"axes":[0.5,0.0,0.25],"deadman":true,"buttons":5}"#
+        ]],
     );
 }
 
@@ -197,7 +205,9 @@ fn golden_face_frame() {
             header: header(6),
             weights,
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":6,"stamp_us":1765000000000000},"weights":{"jaw_open":0.4,"blink_left":1.0,"gaze_yaw":-0.2}}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":6,"stamp_us":1765000000000000},"weights":{"jaw_open":0.4,"blink_left":1.0,"gaze_yaw":-0.2}}"#
+        ]],
     );
 }
 
@@ -210,7 +220,9 @@ fn golden_hello() {
             role: Role::Pilot,
             software: "asha-operator 0.0.0".into(),
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","role":"pilot","software":"asha-operator 0.0.0"}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","role":"pilot","software":"asha-operator 0.0.0"}"#
+        ]],
     );
 }
 
@@ -221,7 +233,9 @@ fn golden_heartbeat() {
             header: header(7),
             client_id: "station-1".into(),
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1"}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1"}"#
+        ]],
     );
 }
 
@@ -229,7 +243,9 @@ fn golden_heartbeat() {
 fn golden_calibration() {
     check(
         &calibration(),
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","left_arm_length_m":0.55,"right_arm_length_m":0.56,"left_shoulder_in_chest":[0.0,0.18,0.1],"right_shoulder_in_chest":[0.0,-0.18,0.1],"left_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"right_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"chest_neutral":[0.0,0.0,0.0,1.0],"left_wrist_neutral":[0.0,0.0,0.0,1.0],"right_wrist_neutral":[0.0,0.0,0.0,1.0]}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","left_arm_length_m":0.55,"right_arm_length_m":0.56,"left_shoulder_in_chest":[0.0,0.18,0.1],"right_shoulder_in_chest":[0.0,-0.18,0.1],"left_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"right_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"chest_neutral":[0.0,0.0,0.0,1.0],"left_wrist_neutral":[0.0,0.0,0.0,1.0],"right_wrist_neutral":[0.0,0.0,0.0,1.0]}"#
+        ]],
     );
 }
 
@@ -295,7 +311,9 @@ fn golden_joint_state() {
                 commanded: 0.52,
             }],
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":10,"stamp_us":1765000000000000},"joints":[{"name":"R_elbow_pitch_joint","position":0.5,"velocity":-0.1,"effort":0.2,"temperature_c":41.0,"health":["derated"],"commanded":0.52}]}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":10,"stamp_us":1765000000000000},"joints":[{"name":"R_elbow_pitch_joint","position":0.5,"velocity":-0.1,"effort":0.2,"temperature_c":41.0,"health":["derated"],"commanded":0.52}]}"#
+        ]],
     );
 }
 
@@ -312,7 +330,9 @@ fn golden_fingertip_pressure() {
             left: [zero; 5],
             right: [pad, zero, zero, zero, zero],
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":11,"stamp_us":1765000000000000},"left":[{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}],"right":[{"grams":120.5,"raw":310},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}]}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":11,"stamp_us":1765000000000000},"left":[{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}],"right":[{"grams":120.5,"raw":310},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}]}"#
+        ]],
     );
 }
 
@@ -324,7 +344,9 @@ fn golden_ik_status() {
             left: ik_arm(),
             right: ik_arm(),
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true}}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true}}"#
+        ]],
     );
 }
 
@@ -340,7 +362,9 @@ fn golden_base_state() {
             angular_radps: 0.1,
             mode: BaseMode::Driving,
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":13,"stamp_us":1765000000000000},"x_m":1.0,"y_m":-0.5,"theta_rad":0.25,"linear_mps":0.3,"angular_radps":0.1,"mode":"driving"}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":13,"stamp_us":1765000000000000},"x_m":1.0,"y_m":-0.5,"theta_rad":0.25,"linear_mps":0.3,"angular_radps":0.1,"mode":"driving"}"#
+        ]],
     );
 }
 
@@ -353,7 +377,9 @@ fn golden_base_command() {
             angular_radps: -0.2,
             enabled: true,
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":14,"stamp_us":1765000000000000},"linear_mps":0.3,"angular_radps":-0.2,"enabled":true}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":14,"stamp_us":1765000000000000},"linear_mps":0.3,"angular_radps":-0.2,"enabled":true}"#
+        ]],
     );
 }
 
@@ -361,7 +387,9 @@ fn golden_base_command() {
 fn golden_status() {
     check(
         &status(),
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":9,"stamp_us":1765000000000000},"robot_id":"asha-1","mode":"teleop","pilot":"station-1","watchdogs":[{"stream":"trackers","state":"fresh","age_ms":4.0,"accepted":1200,"rejected":2,"not_pilot":5,"rate_hz":120.0}],"faults":[{"code":"overheat","source":"R_elbow_pitch_joint","message":"71 C, derated to 50% speed"}],"buses":[{"name":"right_arm","transactions":1000,"timeouts":3,"checksum_errors":1,"retries":4,"cycle_hz":200.0}],"latency":[{"stage":"ik","p50_us":9.0,"p99_us":30.0,"max_us":80.0}],"echoes":[{"client_id":"station-1","client_seq":7,"client_stamp_us":1765000000000000,"robot_rx_us":1765000000000150}],"recording":false}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":9,"stamp_us":1765000000000000},"robot_id":"asha-1","mode":"teleop","pilot":"station-1","watchdogs":[{"stream":"trackers","state":"fresh","age_ms":4.0,"accepted":1200,"rejected":2,"not_pilot":5,"rate_hz":120.0}],"faults":[{"code":"overheat","source":"R_elbow_pitch_joint","message":"71 C, derated to 50% speed"}],"buses":[{"name":"right_arm","transactions":1000,"timeouts":3,"checksum_errors":1,"retries":4,"cycle_hz":200.0}],"latency":[{"stage":"ik","p50_us":9.0,"p99_us":30.0,"max_us":80.0}],"echoes":[{"client_id":"station-1","client_seq":7,"client_stamp_us":1765000000000000,"robot_rx_us":1765000000000150}],"recording":false}"#
+        ]],
     );
 }
 
@@ -376,7 +404,9 @@ fn golden_event() {
             code: None,
             fields: BTreeMap::new(),
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#
+        ]],
     );
 }
 
@@ -392,7 +422,9 @@ fn golden_command_reply() {
                 reason: "station-2 holds control".into(),
             },
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":16,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"outcome":{"status":"rejected","code":"not_pilot","reason":"station-2 holds control"}}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":16,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"outcome":{"status":"rejected","code":"not_pilot","reason":"station-2 holds control"}}"#
+        ]],
     );
 }
 
@@ -540,14 +572,19 @@ fn decode_still_rejects_an_unknown_face_channel_out_of_every_range() {
 }
 
 fn future(body: &str) -> String {
-    format!(r#"{{"header":{{"version":{{"major":1,"minor":9}},"seq":1,"stamp_us":{STAMP}}},{body}}}"#)
+    format!(
+        r#"{{"header":{{"version":{{"major":1,"minor":9}},"seq":1,"stamp_us":{STAMP}}},{body}}}"#
+    )
 }
 
 #[test]
 fn unknown_enumeration_values_decode_to_unknown() {
     let request = |command: &str| {
         decode::<CommandRequest>(
-            future(&format!(r#""client_id":"s-1","request_id":4,"command":{command}"#)).as_bytes(),
+            future(&format!(
+                r#""client_id":"s-1","request_id":4,"command":{command}"#
+            ))
+            .as_bytes(),
         )
         .expect("an unknown command type still decodes")
         .command
@@ -577,13 +614,12 @@ fn unknown_enumeration_values_decode_to_unknown() {
     )
     .unwrap();
     assert_eq!(base.mode, BaseMode::Unknown);
-    let event = decode::<Event>(
-        future(r#""level":"fatal","source":"s","message":"m""#).as_bytes(),
-    )
-    .unwrap();
+    let event = decode::<Event>(future(r#""level":"fatal","source":"s","message":"m""#).as_bytes())
+        .unwrap();
     assert_eq!(event.level, EventLevel::Unknown);
     let reply = decode::<CommandReply>(
-        future(r#""client_id":"s-1","request_id":4,"outcome":{"status":"deferred","until":3}"#).as_bytes(),
+        future(r#""client_id":"s-1","request_id":4,"outcome":{"status":"deferred","until":3}"#)
+            .as_bytes(),
     )
     .unwrap();
     assert_eq!(reply.outcome, CommandOutcome::Unknown);
@@ -604,10 +640,7 @@ fn encode_refuses_unknown_values() {
         request_id: 1,
         outcome: CommandOutcome::Unknown,
     };
-    assert!(matches!(
-        encode(&reply),
-        Err(EncodeError::Serialize { .. })
-    ));
+    assert!(matches!(encode(&reply), Err(EncodeError::Serialize { .. })));
     reply.outcome = CommandOutcome::Accepted;
     assert!(encode(&reply).is_ok());
     let request = CommandRequest {
@@ -660,7 +693,9 @@ fn golden_event_with_code_and_fields() {
                 .map(|(name, value)| (name.to_owned(), value.to_owned()))
                 .collect(),
         },
-        expect![[r#"{"header":{"version":{"major":1,"minor":1},"seq":18,"stamp_us":1765000000000000},"level":"info","source":"safety","message":"mode teleop -> hold","code":"mode_changed","fields":{"from":"teleop","to":"hold"}}"#]],
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":1},"seq":18,"stamp_us":1765000000000000},"level":"info","source":"safety","message":"mode teleop -> hold","code":"mode_changed","fields":{"from":"teleop","to":"hold"}}"#
+        ]],
     );
 }
 

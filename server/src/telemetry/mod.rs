@@ -166,7 +166,11 @@ const WATCHED_STREAMS: usize = 8;
 const HEARTBEAT_STALE_US: u64 = 300_000;
 
 /// The state of a stream the law does not watch, from the age of its latest sample.
-fn unwatched_state(age_us: Option<u64>, stale_after_us: Option<u64>, lost_after_us: u64) -> WireWatchdog {
+fn unwatched_state(
+    age_us: Option<u64>,
+    stale_after_us: Option<u64>,
+    lost_after_us: u64,
+) -> WireWatchdog {
     match (age_us, stale_after_us) {
         (None, _) => WireWatchdog::Waiting,
         (Some(age_us), _) if age_us >= lost_after_us => WireWatchdog::Lost,

@@ -18,11 +18,11 @@ use std::thread::Thread;
 
 use arc_swap::{ArcSwap, ArcSwapOption};
 use asha_protocol::codec::{DecodeError, Message};
+use asha_protocol::media::{AudioPacket, MediaError};
 use asha_protocol::operator_to_robot::{
     Calibration, CommandRequest, FaceFrame, GloveFrame, Heartbeat, HmdPose, OperatorHello,
     PedalFrame, TrackerFrame,
 };
-use asha_protocol::media::{AudioPacket, MediaError};
 use asha_protocol::robot_to_operator::{CommandOutcome, HeartbeatEcho};
 
 /// Capacity of the command queue; a full queue rejects the command with `busy`.
@@ -64,7 +64,8 @@ impl StreamActivity {
     /// Counts an accepted sample at `rx_us`.
     pub fn accept(&self, rx_us: u64) {
         self.counters.accepted.fetch_add(1, Ordering::Relaxed);
-        self.last_rx_us.store(rx_us.saturating_add(1), Ordering::Relaxed);
+        self.last_rx_us
+            .store(rx_us.saturating_add(1), Ordering::Relaxed);
     }
 
     /// When the latest sample was accepted (monotonic µs), if ever.

@@ -312,11 +312,7 @@ impl CommandService {
             Incoming::Request(request) => {
                 self.hub.command.accept(rx_us);
                 let (client, request_id) = (request.client_id.clone(), request.request_id);
-                Ok((
-                    client,
-                    request_id,
-                    admit_command(&self.hub, request, rx_us),
-                ))
+                Ok((client, request_id, admit_command(&self.hub, request, rx_us)))
             }
             Incoming::Mismatch(identity) => {
                 counters.rejected.fetch_add(1, Ordering::Relaxed);

@@ -213,7 +213,10 @@ async fn another_major_version_is_answered_version_mismatch_on_both_paths() {
     let reply = replies.recv_async().await.unwrap();
     let bytes = reply.result().unwrap().payload().to_bytes().into_owned();
     let reply: CommandReply = asha_protocol::decode(&bytes).unwrap();
-    assert_eq!((reply.client_id.as_str(), reply.request_id), ("future-1", 99));
+    assert_eq!(
+        (reply.client_id.as_str(), reply.request_id),
+        ("future-1", 99)
+    );
     assert!(
         matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "version_mismatch")
     );

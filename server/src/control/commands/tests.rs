@@ -53,14 +53,22 @@ fn motion_commands_are_refused_while_the_estop_is_latched() {
 
 #[test]
 fn torque_off_and_estop_are_accepted_while_latched() {
-    let commands = check(LATCHED, &[Command::TorqueOff, Command::EStop], &["ok", "ok"]);
+    let commands = check(
+        LATCHED,
+        &[Command::TorqueOff, Command::EStop],
+        &["ok", "ok"],
+    );
     assert!(commands.estop);
     assert_eq!(commands.torque, Some(TorqueRequest::Off));
 }
 
 #[test]
 fn a_release_earlier_in_the_step_lets_torque_on_through() {
-    let commands = check(LATCHED, &[Command::Release, Command::TorqueOn], &["ok", "ok"]);
+    let commands = check(
+        LATCHED,
+        &[Command::Release, Command::TorqueOn],
+        &["ok", "ok"],
+    );
     assert!(commands.release);
     assert_eq!(commands.torque, Some(TorqueRequest::On));
 }

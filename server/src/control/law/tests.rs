@@ -510,7 +510,12 @@ fn hold_request_holds_every_joint_against_fresh_input_until_resume() {
     check_mode(&mut rig, 400, Mode::Hold);
     let braked = rig.joint(R_SHOULDER).position_rad;
     assert!((braked - held).abs() < 0.05, "{held} -> {braked}");
-    assert!(rig.out.joints.iter().all(|joint| joint.activity == JointActivity::Hold));
+    assert!(
+        rig.out
+            .joints
+            .iter()
+            .all(|joint| joint.activity == JointActivity::Hold)
+    );
     assert!(!rig.out.base_active);
     rig.inputs.commands.resume = true;
     check_mode(&mut rig, 1, Mode::SoftStart);
