@@ -181,13 +181,13 @@ pub struct BaseCommand {
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum RobotMode {
-    /// No pilot: holding.
+    /// No operator has driven the robot since it started: holding.
     Idle,
     /// Ramping from the measured pose to the commanded one.
     SoftStart,
     /// Following the pilot.
     Teleop,
-    /// Holding the current pose (stale input or requested).
+    /// Holding the current pose: no fresh stream, no pilot, or `set_mode` `hold` requested.
     Hold,
     /// Moving slowly to the rest pose.
     Parking,
