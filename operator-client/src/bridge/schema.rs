@@ -232,7 +232,42 @@ struct WireFace {
     #[serde(rename = "type")]
     _kind: String,
     stamp_us: Option<u64>,
-    weights: BTreeMap<FaceChannel, f64>,
+    weights: BTreeMap<KnownChannel, f64>,
+}
+
+/// The wire names of the face channels this station knows.
+const FACE_CHANNEL_NAMES: &[&str] = &[
+    "jaw_open",
+    "lip_corner_left",
+    "lip_corner_right",
+    "lip_pucker",
+    "upper_lip_raise",
+    "lower_lip_depress",
+    "blink_left",
+    "blink_right",
+    "brow_left",
+    "brow_right",
+    "brow_frown",
+    "gaze_yaw",
+    "gaze_pitch",
+];
+
+/// A face channel the bridge knows. The protocol reads unknown channel names as
+/// `FaceChannel::Unknown` (for newer senders); the bridge input is this station's own schema, so
+/// an unknown name there is a mistake and is refused.
+#[derive(PartialEq, Eq, PartialOrd, Ord)]
+struct KnownChannel(FaceChannel);
+
+impl<'de> Deserialize<'de> for KnownChannel {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(deserializer)?;
+        match serde_json::from_value::<FaceChannel>(serde_json::Value::String(name.clone())) {
+            Ok(FaceChannel::Unknown) | Err(_) => {
+                Err(serde::de::Error::unknown_variant(&name, FACE_CHANNEL_NAMES))
+            }
+            Ok(channel) => Ok(KnownChannel(channel)),
+        }
+    }
 }
 
 fn yes() -> bool {
@@ -351,7 +386,11 @@ pub fn parse_value(
                 wire.stamp_us,
                 OperatorSample::Face(FaceFrame {
                     header: Header::new(0, 0),
-                    weights: wire.weights,
+                    weights: wire
+                        .weights
+                        .into_iter()
+                        .map(|(channel, weight)| (channel.0, weight))
+                        .collect(),
                 }),
             )
         }

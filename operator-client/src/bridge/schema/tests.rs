@@ -242,3 +242,18 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn the_bridge_knows_every_protocol_face_channel() {
+    let names: Vec<String> = FaceChannel::ALL
+        .iter()
+        .map(|channel| {
+            serde_json::to_value(channel)
+                .unwrap()
+                .as_str()
+                .unwrap()
+                .to_owned()
+        })
+        .collect();
+    assert_eq!(names, FACE_CHANNEL_NAMES);
+}
