@@ -80,9 +80,10 @@ async fn robot_of_another_major_version_is_refused() {
     )
     .await;
     let error = Link::connect(options("link-v2", port)).await.unwrap_err();
+    let minor = asha_protocol::VERSION.minor;
     assert_eq!(
         error.to_string(),
-        "robot link-v2 speaks protocol 2.0, this client speaks 1.0"
+        format!("robot link-v2 speaks protocol 2.{minor}, this client speaks 1.{minor}")
     );
     // A robot we cannot speak to never sees our token or hello.
     robot.seen(|seen| assert!(seen.hellos.is_empty()));
