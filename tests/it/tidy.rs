@@ -176,7 +176,9 @@ fn only_the_demo_uses_the_operator_crate() {
             .unwrap()
             .to_string_lossy()
             .replace('\\', "/");
-        if relative == "server/src/app/demo.rs" {
+        // Tests may drive the robot with the operator's scripts; the robot's own code may not.
+        let is_test = relative.ends_with("/tests.rs") || relative.contains("/tests/");
+        if relative == "server/src/app/demo.rs" || is_test {
             continue;
         }
         for line in code_lines(file) {
