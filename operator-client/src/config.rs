@@ -43,6 +43,16 @@ pub enum ConfigError {
         /// The parser error.
         source: Box<toml::de::Error>,
     },
+    /// A command-line flag's value is malformed (the message names the flag as typed).
+    #[error("{flag} {value:?}: {reason}")]
+    Flag {
+        /// The flag, e.g. `--robot`.
+        flag: &'static str,
+        /// The value as typed.
+        value: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// A value is out of range or malformed.
     #[error("config file {path}: key {key}: {reason}")]
     Invalid {
@@ -493,16 +503,30 @@ impl RawConfig {
                 base.join(file)
             }
         };
-        let robot_id = overrides.robot.as_deref().unwrap_or(&self.robot.id);
-        let robot =
-            RobotId::new(robot_id).map_err(|error| invalid("robot.id", error.to_string()))?;
-        let client_id = overrides.client_id.as_deref().unwrap_or(&self.client.id);
-        let client =
-            ClientId::new(client_id).map_err(|error| invalid("client.id", error.to_string()))?;
+        let flag = |flag: &'static str, value: &str, reason: String| ConfigError::Flag {
+            flag,
+            value: value.to_owned(),
+            reason,
+        };
+        let robot = match overrides.robot.as_deref() {
+            Some(robot_id) => RobotId::new(robot_id)
+                .map_err(|error| flag("--robot", robot_id, error.to_string()))?,
+            None => RobotId::new(&self.robot.id)
+                .map_err(|error| invalid("robot.id", error.to_string()))?,
+        };
+        let client = match overrides.client_id.as_deref() {
+            Some(client_id) => ClientId::new(client_id)
+                .map_err(|error| flag("--client-id", client_id, error.to_string()))?,
+            None => ClientId::new(&self.client.id)
+                .map_err(|error| invalid("client.id", error.to_string()))?,
+        };
 
         let connect = if overrides.connect.is_empty() {
             self.zenoh.connect.clone()
         } else {
+            for endpoint in &overrides.connect {
+                check_endpoint(endpoint).map_err(|reason| flag("--connect", endpoint, reason))?;
+            }
             overrides.connect.clone()
         };
         if connect.is_empty() {
@@ -600,24 +624,31 @@ impl RawConfig {
                 })?,
         };
 
-        let listen = overrides
-            .bridge_listen
-            .as_deref()
-            .unwrap_or(&self.bridge.listen);
-        let listen: SocketAddr = listen
-            .parse()
-            .map_err(|error| invalid("bridge.listen", format!("{listen:?}: {error}")))?;
-        let haptics_to = overrides
-            .haptics_to
-            .as_deref()
-            .unwrap_or(&self.bridge.haptics_to);
-        let haptics_to = match haptics_to {
-            "" => None,
-            text => Some(
-                text.parse::<SocketAddr>()
-                    .map_err(|error| invalid("bridge.haptics_to", format!("{text:?}: {error}")))?,
-            ),
+        let listen: SocketAddr = match overrides.bridge_listen.as_deref() {
+            Some(listen) => listen
+                .parse()
+                .map_err(|error| flag("--bridge-listen", listen, format!("{error}")))?,
+            None => {
+                let listen = &self.bridge.listen;
+                listen
+                    .parse()
+                    .map_err(|error| invalid("bridge.listen", format!("{listen:?}: {error}")))?
+            }
         };
+        let haptics_to =
+            match overrides.haptics_to.as_deref() {
+                Some("") => None,
+                Some(text) => Some(
+                    text.parse::<SocketAddr>()
+                        .map_err(|error| flag("--haptics-to", text, format!("{error}")))?,
+                ),
+                None => match self.bridge.haptics_to.as_str() {
+                    "" => None,
+                    text => Some(text.parse::<SocketAddr>().map_err(|error| {
+                        invalid("bridge.haptics_to", format!("{text:?}: {error}"))
+                    })?),
+                },
+            };
         if !(1..=600_000).contains(&self.bridge.max_stamp_skew_ms) {
             return Err(invalid(
                 "bridge.max_stamp_skew_ms",
@@ -743,6 +774,10 @@ impl RawConfig {
     }
 }
 
+/// How errors name the built-in configuration ([`DEFAULT_TOML`]); its relative paths (none by
+/// default) resolve against the working directory.
+pub const BUILTIN_PATH: &str = "<built-in operator.toml>";
+
 /// Reads, parses and resolves the config file at `path`.
 pub fn load(path: &Path, overrides: &Overrides) -> Result<OperatorConfig, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
@@ -750,6 +785,13 @@ pub fn load(path: &Path, overrides: &Overrides) -> Result<OperatorConfig, Config
         source,
     })?;
     RawConfig::parse(&text, path)?.resolve(path, overrides, std::env::var(PASSWORD_ENV).ok())
+}
+
+/// Resolves the built-in default configuration ([`DEFAULT_TOML`], the checked-in
+/// `config/operator.toml`) with `overrides`: what `asha-operator` uses without `--config`.
+pub fn load_builtin(overrides: &Overrides) -> Result<OperatorConfig, ConfigError> {
+    let path = Path::new(BUILTIN_PATH);
+    RawConfig::parse(DEFAULT_TOML, path)?.resolve(path, overrides, std::env::var(PASSWORD_ENV).ok())
 }
 
 /// Checks an endpoint's shape: `<protocol>/<address>` with a transport this build supports.

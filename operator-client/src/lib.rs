@@ -4,6 +4,7 @@
 //! [`calibration`] (body measurements), the bridge schema in [`bridge::schema`], [`clock`] (round trip
 //! and clock offset), [`link::monitor`] (link state), [`rate`], [`replay`] parsing and the views of
 //! [`tui`].
+//! [`report`] formats logs and errors for both binaries.
 //! I/O adapters: [`link`] (zenoh), [`bridge`] sockets, [`gamepad`] (gilrs) and [`station`] (the run
 //! loop that ties them together).
 
@@ -16,6 +17,7 @@ pub mod haptics;
 pub mod link;
 pub mod rate;
 pub mod replay;
+pub mod report;
 pub mod script;
 pub mod station;
 pub mod tui;

@@ -1,6 +1,7 @@
 //! `asha-operator`: command-line entry point of the operator station.
 //!
-//! Run with `cargo run --release -p asha-operator -- run --config config/operator.toml`.
+//! Run with `cargo run --release -p asha-operator -- run` (the built-in `config/operator.toml`)
+//! or `asha-operator run --config FILE`.
 //! Each subcommand lives in the library; this file only parses flags and maps errors to exit codes.
 
 use std::path::PathBuf;
@@ -8,6 +9,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use asha_operator::config::{self, Overrides, SourceKind};
+use asha_operator::report;
 use asha_operator::script::ScriptKind;
 use asha_operator::station::{self, CalibrateOptions, RunOptions};
 use clap::{Parser, Subcommand};
@@ -22,9 +24,10 @@ struct Cli {
 
 #[derive(Debug, clap::Args)]
 struct Common {
-    /// The config file (see config/operator.toml).
-    #[arg(long)]
-    config: PathBuf,
+    /// The config file (default: the built-in copy of config/operator.toml, printed by
+    /// `asha-operator default-config`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Robot id (replaces robot.id).
     #[arg(long)]
     robot: Option<String>,
@@ -80,6 +83,10 @@ enum Command {
         /// Save only; do not send to the robot.
         #[arg(long)]
         no_send: bool,
+        /// Where the trackers come from: bridge (a VR app), replay, or scripted (the scripted
+        /// operator holds both poses); replaces sources.trackers.
+        #[arg(long, value_parser = parse_source)]
+        source: Option<SourceKind>,
     },
     /// Print the default configuration.
     DefaultConfig,
@@ -109,6 +116,17 @@ fn overrides(common: &Common) -> Overrides {
     }
 }
 
+/// The config file at `--config`, or the built-in default.
+fn load_config(
+    common: &Common,
+    overrides: &Overrides,
+) -> Result<config::OperatorConfig, config::ConfigError> {
+    match &common.config {
+        Some(path) => config::load(path, overrides),
+        None => config::load_builtin(overrides),
+    }
+}
+
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -135,7 +153,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 record_bridge,
                 ..overrides(&common)
             };
-            let config = config::load(&common.config, &overrides)?;
+            let config = load_config(&common, &overrides)?;
             let duration = match duration_s {
                 Some(seconds) if seconds.is_finite() && seconds > 0.0 => {
                     Some(Duration::from_secs_f64(seconds.min(1e9)))
@@ -160,8 +178,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             common,
             out,
             no_send,
+            source,
         } => {
-            let config = config::load(&common.config, &overrides(&common))?;
+            let overrides = Overrides {
+                source: source
+                    .map(|kind| vec![("trackers".to_owned(), kind)])
+                    .unwrap_or_default(),
+                ..overrides(&common)
+            };
+            let config = load_config(&common, &overrides)?;
             runtime()?
                 .block_on(station::calibrate(
                     config,
@@ -183,19 +208,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(asha_operator::tui::log_writer)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
-        )
-        .init();
+    report::init_logging(asha_operator::tui::log_writer);
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
-            tracing::error!("{error:#}");
-            eprintln!("asha-operator: {error:#}");
+            // One line on standard error (the live view has restored the terminal by now).
+            let hints = [
+                report::Hint {
+                    when: "cannot bind bridge socket",
+                    say: "another station or VR app holds that port: choose another with --bridge-listen",
+                },
+                report::Hint {
+                    when: report::ADDRESS_IN_USE,
+                    say: "another process holds that port",
+                },
+            ];
+            eprintln!("asha-operator: {}", report::error_line(&error, &hints));
             std::process::ExitCode::FAILURE
         }
     }

@@ -22,6 +22,8 @@ use asha_protocol::operator_to_robot::{
 };
 use nalgebra::{UnitQuaternion, Vector3};
 
+use crate::calibration::CapturePose;
+
 /// Height of the chest tracker above the floor, metres.
 pub const CHEST_HEIGHT_M: f64 = 1.30;
 /// Left shoulder in the chest tracker's frame, metres (the right one mirrors it in y).
@@ -32,6 +34,9 @@ pub const HMD_IN_CHEST: [f64; 3] = [0.02, 0.0, 0.33];
 pub const MIN_REACH_M: f64 = 0.25;
 /// Longest shoulder-to-wrist distance any script produces, metres.
 pub const MAX_REACH_M: f64 = 0.55;
+/// The scripted operator's straight-arm length (shoulder to wrist centre), metres: what a
+/// calibration from [`calibration_trackers`] measures.
+pub const ARM_LENGTH_M: f64 = 0.55;
 
 const WAVE_S: f64 = 6.0;
 const REACH_S: f64 = 6.0;
@@ -399,6 +404,46 @@ fn body(phase: Phase) -> Body {
         left_wrist_orientation: chest_orientation * left_rotation,
         right_wrist_orientation: chest_orientation * right_rotation,
         head_orientation: head,
+    }
+}
+
+/// The scripted operator holding a calibration pose (see [`crate::calibration`]): standing
+/// upright facing +x, arms straight down with the palms against the thighs (neutral) or straight
+/// out to the sides, palms down (T-pose); the wrist trackers sit `tracker_thickness_m` out from the
+/// wrist centres on the back of the wrists.
+/// `index` moves every tracker by a deterministic sub-millimetre wobble, as a person holding
+/// still would.
+pub fn calibration_trackers(
+    pose: CapturePose,
+    tracker_thickness_m: f64,
+    index: u64,
+    header: Header,
+) -> TrackerFrame {
+    let chest_position = Vector3::new(0.0, 0.0, CHEST_HEIGHT_M);
+    let phase = index as f64;
+    let wobble = Vector3::new(phase.sin(), (1.7 * phase).cos(), 0.0) * 0.0005;
+    let wrist = |side: Side| {
+        let (direction, rotation) = match pose {
+            CapturePose::Neutral => (-Vector3::z(), UnitQuaternion::identity()),
+            // The arm abducts 90° about +x (left) or −x (right).
+            _ => (
+                Vector3::y() * side.sign(),
+                UnitQuaternion::from_euler_angles(
+                    side.sign() * std::f64::consts::FRAC_PI_2,
+                    0.0,
+                    0.0,
+                ),
+            ),
+        };
+        let centre = side.shoulder_in_chest() + direction * ARM_LENGTH_M;
+        let outward = rotation * Vector3::new(0.0, side.sign() * tracker_thickness_m, 0.0);
+        tracker(chest_position + centre + outward + wobble, rotation)
+    };
+    TrackerFrame {
+        header,
+        chest: tracker(chest_position + wobble, UnitQuaternion::identity()),
+        left_wrist: wrist(Side::Left),
+        right_wrist: wrist(Side::Right),
     }
 }
 

@@ -683,14 +683,47 @@ async fn capture(
     frames
 }
 
+/// The scripted operator holding whichever pose `pose` names, at the trackers' nominal rate.
+fn spawn_scripted_calibration(
+    tracker_thickness_m: f64,
+    pose: tokio::sync::watch::Receiver<crate::calibration::CapturePose>,
+    tx: mpsc::Sender<OperatorSample>,
+) {
+    let period = Duration::from_secs_f64(1.0 / asha_protocol::qos::qos(Stream::Trackers).rate_hz);
+    tokio::spawn(async move {
+        let mut interval = tokio::time::interval(period);
+        interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        for index in 0u64.. {
+            interval.tick().await;
+            let header = asha_protocol::Header::new(index, now_us());
+            let frame = crate::script::calibration_trackers(
+                *pose.borrow(),
+                tracker_thickness_m,
+                index,
+                header,
+            );
+            if tx.send(OperatorSample::Trackers(frame)).await.is_err() {
+                return;
+            }
+        }
+    });
+}
+
 /// The guided neutral/T-pose capture: prompts on standard output, captures the trackers from the
-/// bridge (or a replay), computes the calibration, saves it and, if asked, sends it to the robot.
+/// bridge, a replay or the scripted operator (per `sources.trackers`), computes the calibration,
+/// saves it and, if asked, sends it to the robot.
 pub async fn calibrate(
     config: OperatorConfig,
     options: CalibrateOptions,
 ) -> Result<Calibration, CalibrateError> {
     let (tx, mut samples) = mpsc::channel(SOURCE_CAPACITY);
+    let (pose_tx, pose_rx) = tokio::sync::watch::channel(crate::calibration::CapturePose::Neutral);
     let _bridge = match config.sources.trackers {
+        SourceKind::Scripted => {
+            say("calibration: trackers from the scripted operator (no one needs to move)");
+            spawn_scripted_calibration(config.calibration.tracker_thickness_m, pose_rx, tx.clone());
+            None
+        }
         SourceKind::Bridge => {
             Some(Bridge::start(&config.bridge, config.sources, tx.clone()).await?)
         }
@@ -719,6 +752,7 @@ pub async fn calibrate(
             "arms straight out to the sides at shoulder height, palms down",
         ),
     ] {
+        let _ = pose_tx.send(pose);
         say(&format!("calibration: {pose}: {instruction}"));
         let mut remaining = config.calibration.countdown.as_secs_f64().ceil() as u64;
         while remaining > 0 {
@@ -771,8 +805,8 @@ pub async fn calibrate(
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum CalibrateError {
-    /// Trackers come from neither the bridge nor a replay.
-    #[error("calibration needs live trackers: set sources.trackers to \"bridge\" (or \"replay\")")]
+    /// Trackers come from neither the bridge, a replay nor the script.
+    #[error("calibration needs trackers: use --source bridge (or replay, or scripted)")]
     NoTrackers,
     /// The bridge could not start.
     #[error(transparent)]

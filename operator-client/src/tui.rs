@@ -310,17 +310,46 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
     );
 }
 
+/// Smallest terminal the live view draws in (below it the panels have no room for text).
+pub const MIN_COLUMNS: u16 = 40;
+/// See [`MIN_COLUMNS`].
+pub const MIN_ROWS: u16 = 12;
+
+/// Whether a terminal of `(columns, rows)` can show the live view.
+pub fn fits((columns, rows): (u16, u16)) -> bool {
+    columns >= MIN_COLUMNS && rows >= MIN_ROWS
+}
+
 /// The terminal in raw mode while the live view runs; restored on drop.
 pub struct Terminal {
     terminal: ratatui::DefaultTerminal,
 }
 
 impl Terminal {
-    /// Enters the alternate screen and raw mode.
+    /// Enters the alternate screen and raw mode; refuses when standard output is not a terminal
+    /// or the terminal is too small to draw in (the caller then prints summaries).
     pub fn start() -> std::io::Result<Terminal> {
-        let terminal = ratatui::try_init()?;
+        use std::io::IsTerminal as _;
+        if !std::io::stdout().is_terminal() {
+            return Err(std::io::Error::other("standard output is not a terminal"));
+        }
+        let size = ratatui::crossterm::terminal::size()?;
+        if !fits(size) {
+            return Err(std::io::Error::other(format!(
+                "the terminal is {}x{}, the live view needs at least {MIN_COLUMNS}x{MIN_ROWS}",
+                size.0, size.1
+            )));
+        }
+        // Log lines go to the log panel from before the screen is taken until after it is
+        // given back, so none lands on the raw screen.
         LIVE_VIEW.store(true, Ordering::Relaxed);
-        Ok(Terminal { terminal })
+        match ratatui::try_init() {
+            Ok(terminal) => Ok(Terminal { terminal }),
+            Err(error) => {
+                LIVE_VIEW.store(false, Ordering::Relaxed);
+                Err(error)
+            }
+        }
     }
 
     /// Draws `view`.

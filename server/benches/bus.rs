@@ -56,7 +56,7 @@ fn model_cycle() -> Duration {
 fn bus_cycle(c: &mut Criterion) {
     let model = model_cycle();
     eprintln!(
-        "wire-time model, 14 servos, state block {STATE_BLOCK_LEN} B, 1 Mbps, RDT 0: {:.2} ms = {:.0} cycles/s (protocols.md §3.4 adds ~1.5 ms USB: ~{:.0} Hz)",
+        "wire-time model, 14 servos, state block {STATE_BLOCK_LEN} B, 1 Mbps, RDT 0: {:.2} ms = {:.0} cycles/s (+ ~1.5 ms of USB round trip, docs/hardware.md \"Bus timing budget\": ~{:.0} Hz)",
         model.as_secs_f64() * 1e3,
         1.0 / model.as_secs_f64(),
         1.0 / (model.as_secs_f64() + 1.5e-3)

@@ -134,12 +134,7 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 }
 
 fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+    asha_operator::report::init_logging(std::io::stderr);
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -238,11 +233,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 corrupt,
             };
             serve_until_signal(move |stop| {
-                sim::pty::run_sim_bus(&options, stop).context("sim-bus failed")
+                sim::pty::run_sim_bus(&options, stop, &mut std::io::stdout())
+                    .context("sim-bus failed")
             })
         }
         Command::SimMaestro { link } => serve_until_signal(move |stop| {
-            sim::pty::run_sim_maestro(&link, stop).context("sim-maestro failed")
+            sim::pty::run_sim_maestro(&link, stop, &mut std::io::stdout())
+                .context("sim-maestro failed")
         }),
         Command::CalibrateZero { hardware, out } => {
             let clock = std::sync::Arc::new(sim::clock::RealClock::new());
@@ -263,7 +260,12 @@ fn main() -> std::process::ExitCode {
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("asha-server: {error:#}");
+            use asha_operator::report::{ADDRESS_IN_USE, Hint, error_line};
+            let hints = [Hint {
+                when: ADDRESS_IN_USE,
+                say: "another asha-server or demo holds that port: stop it, or choose another endpoint with --listen tcp/127.0.0.1:PORT",
+            }];
+            eprintln!("asha-server: {}", error_line(&error, &hints));
             std::process::ExitCode::FAILURE
         }
     }

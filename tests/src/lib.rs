@@ -61,22 +61,71 @@ pub fn start_demo_robot(duration_s: u32) -> (Proc, String) {
 pub struct Proc {
     /// The child.
     pub child: Child,
+    /// Where its standard output and standard error go.
+    pub log: PathBuf,
 }
 
+static SPAWNED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
 impl Proc {
-    /// Spawns `binary args…` with stdout and stderr captured to files in the temp dir.
+    /// Spawns `binary args…` with stdout and stderr captured to a file in the temp dir, and
+    /// `RUST_LOG=info,zenoh=warn`.
     pub fn spawn(name: &str, args: &[&str]) -> Proc {
-        let log = std::env::temp_dir().join(format!("asha-it-{name}-{}.log", std::process::id()));
+        Proc::spawn_inner(name, args, &[("RUST_LOG", "info,zenoh=warn")], false, None)
+    }
+
+    /// Spawns `binary args…` as a user would, in `dir` (or here): without `RUST_LOG`, so the
+    /// binary's own default log filter applies, and with its output piped to a file.
+    pub fn spawn_as_user(name: &str, args: &[&str], dir: Option<&std::path::Path>) -> Proc {
+        Proc::spawn_inner(name, args, &[], true, dir)
+    }
+
+    fn spawn_inner(
+        name: &str,
+        args: &[&str],
+        env: &[(&str, &str)],
+        no_rust_log: bool,
+        dir: Option<&std::path::Path>,
+    ) -> Proc {
+        let index = SPAWNED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let log =
+            std::env::temp_dir().join(format!("asha-it-{name}-{}-{index}.log", std::process::id()));
         let file = std::fs::File::create(&log).expect("log file");
-        let child = Command::new(binary(name))
-            .args(args)
-            .env("RUST_LOG", "info,zenoh=warn")
+        let mut command = Command::new(binary(name));
+        command.args(args);
+        if no_rust_log {
+            command.env_remove("RUST_LOG");
+        }
+        if let Some(dir) = dir {
+            command.current_dir(dir);
+        }
+        let child = command
+            .envs(env.iter().copied())
             .stdin(Stdio::null())
             .stdout(file.try_clone().expect("log file"))
             .stderr(file)
             .spawn()
             .expect("spawning the binary");
-        Proc { child }
+        Proc { child, log }
+    }
+
+    /// Everything the process wrote so far (standard output and standard error, interleaved).
+    pub fn output(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Waits up to `timeout` for a line of output containing `needle` and returns it.
+    pub fn wait_for_line(&self, needle: &str, timeout: Duration) -> Option<String> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(line) = self.output().lines().find(|line| line.contains(needle)) {
+                return Some(line.to_owned());
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
     }
 
     /// Sends SIGKILL: the process cannot clean up (a crashed or unplugged operator station).

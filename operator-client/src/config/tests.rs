@@ -236,3 +236,56 @@ fn unknown_stream_in_source_flag_is_refused() {
         "{error}"
     );
 }
+
+#[test]
+fn a_bad_flag_is_named_as_typed_not_as_a_config_key() {
+    let check = |overrides: Overrides, expected: &str| {
+        let error = resolve(DEFAULT_TOML, &overrides).unwrap_err().to_string();
+        assert!(error.starts_with(expected), "{error}");
+        assert!(!error.contains("config file"), "{error}");
+    };
+    check(
+        Overrides {
+            robot: Some("a/b".into()),
+            ..Overrides::default()
+        },
+        r#"--robot "a/b": robot id "a/b" is not an identifier"#,
+    );
+    check(
+        Overrides {
+            client_id: Some("x y".into()),
+            ..Overrides::default()
+        },
+        r#"--client-id "x y": "#,
+    );
+    check(
+        Overrides {
+            connect: vec!["http://robot".into()],
+            ..Overrides::default()
+        },
+        r#"--connect "http://robot": "#,
+    );
+    check(
+        Overrides {
+            bridge_listen: Some("nowhere".into()),
+            ..Overrides::default()
+        },
+        r#"--bridge-listen "nowhere": "#,
+    );
+}
+
+#[test]
+fn the_built_in_config_is_the_shipped_file() {
+    let config = load_builtin(&Overrides::default()).unwrap();
+    let shipped = load(
+        Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/operator.toml"
+        )),
+        &Overrides::default(),
+    )
+    .unwrap();
+    assert_eq!(config.robot.as_str(), "asha-1");
+    assert_eq!(config.zenoh, shipped.zenoh);
+    assert_eq!(config.sources, shipped.sources);
+}

@@ -226,3 +226,29 @@ fn neutral_pose_snapshot() {
         right [0.26, -0.15, 1.16]"#]]
     .assert_eq(&text);
 }
+
+#[test]
+fn calibration_from_the_scripted_poses_measures_the_scripted_operator() {
+    let capture = |pose| {
+        (0..30)
+            .map(|index| calibration_trackers(pose, 0.03, index, Header::new(index, STAMP_US)))
+            .collect::<Vec<_>>()
+    };
+    let calibration = crate::calibration::compute(
+        &capture(CapturePose::Neutral),
+        &capture(CapturePose::TPose),
+        0.03,
+        Header::new(0, STAMP_US),
+        "station-1",
+    )
+    .unwrap();
+    assert!((calibration.left_arm_length_m - ARM_LENGTH_M).abs() < 0.005);
+    assert!((calibration.right_arm_length_m - ARM_LENGTH_M).abs() < 0.005);
+    for (measured, scripted) in calibration
+        .left_shoulder_in_chest
+        .iter()
+        .zip(LEFT_SHOULDER_IN_CHEST)
+    {
+        assert!((measured - scripted).abs() < 0.005, "{calibration:?}");
+    }
+}

@@ -70,3 +70,11 @@ fn live_view_shows_link_pressure_and_faults() {
 fn ansi_colours_are_stripped_from_log_lines() {
     assert_eq!(strip_ansi("\u{1b}[33m WARN\u{1b}[0m lost"), " WARN lost");
 }
+
+#[test]
+fn a_zero_size_terminal_gets_the_summaries_instead_of_the_live_view() {
+    assert!(!fits((0, 0)));
+    assert!(!fits((80, 0)));
+    assert!(!fits((0, 24)));
+    assert!(fits((80, 24)));
+}

@@ -33,6 +33,21 @@ pub struct DemoOptions {
 /// Where the demo tells the user things: stdout of the binary.
 pub type Announce<'a> = &'a mut dyn std::io::Write;
 
+/// Where the `asha-operator` binary of this build is, for the banner.
+fn operator_whereabouts() -> String {
+    let sibling = std::env::current_exe()
+        .ok()
+        .map(|exe| exe.with_file_name("asha-operator"))
+        .filter(|path| path.exists());
+    match sibling {
+        Some(path) => format!(
+            "asha-operator is {} (`cargo install --path operator-client` puts it on PATH)",
+            path.display()
+        ),
+        None => "build asha-operator first: cargo build --release -p asha-operator".to_owned(),
+    }
+}
+
 /// Runs the demo until the duration elapses or a shutdown signal arrives.
 pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> {
     let mut config = RobotConfig::builtin_demo().context("built-in demo configuration")?;
@@ -70,6 +85,7 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             "asha demo: no built-in operator; connect one with: asha-operator run --connect {}",
             options.listen
         )?;
+        writeln!(out, "asha demo: {}", operator_whereabouts())?;
         None
     } else {
         let path = std::path::Path::new("<builtin>/operator.toml");

@@ -1,4 +1,4 @@
-//! Byte-exact Feetech bus emulator (protocols.md §7): one 256-byte register image per servo,
+//! Byte-exact Feetech bus emulator (docs/hardware.md, Emulators): one 256-byte register image per servo,
 //! initialised from its series' factory map, simulated motion, load, voltage and temperature,
 //! the bus's wire time plus each servo's return delay, and fault injection.
 //!

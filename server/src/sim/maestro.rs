@@ -1,4 +1,4 @@
-//! Pololu Mini Maestro 24 command-port emulator (protocols.md §4 and §7).
+//! Pololu Mini Maestro 24 command-port emulator (docs/hardware.md, Emulators).
 //!
 //! Per channel: mode (servo output or input), min/max/home, speed and acceleration limits,
 //! target and ramped position. Servo outputs ramp at `speed` (0.25 µs)/(10 ms) with

@@ -59,6 +59,7 @@ pub struct PtyLink {
     master: TTYPort,
     _slave: TTYPort,
     link: PathBuf,
+    slave_path: PathBuf,
 }
 
 impl std::fmt::Debug for PtyLink {
@@ -90,12 +91,18 @@ impl PtyLink {
             master,
             _slave: slave,
             link: link.to_path_buf(),
+            slave_path: PathBuf::from(slave_path),
         })
     }
 
     /// The symlink path.
     pub fn link(&self) -> &Path {
         &self.link
+    }
+
+    /// The pseudo-terminal the symlink points at (`/dev/pts/N`).
+    pub fn slave_path(&self) -> &Path {
+        &self.slave_path
     }
 }
 
@@ -288,7 +295,11 @@ fn check_probability(name: &str, p: f64) -> Result<f64, PtyError> {
 }
 
 /// Runs `sim-bus` until `stop` is set (SIGTERM), then removes the link.
-pub fn run_sim_bus(options: &SimBusOptions, stop: &AtomicBool) -> Result<(), PtyError> {
+pub fn run_sim_bus(
+    options: &SimBusOptions,
+    stop: &AtomicBool,
+    out: &mut dyn std::io::Write,
+) -> Result<(), PtyError> {
     if crate::devices::servo::reg::code_from_baud(options.baud).is_none() {
         return Err(PtyError::Usage(format!(
             "--baud {} is not a Feetech baud rate",
@@ -307,16 +318,50 @@ pub fn run_sim_bus(options: &SimBusOptions, stop: &AtomicBool) -> Result<(), Pty
     });
     let bus = Arc::new(Mutex::new(emulator));
     let mut pty = PtyLink::create(&options.link)?;
+    let ids = options.ids.clone();
+    announce(
+        out,
+        &format!(
+            "asha-server sim-bus: {} emulated {} servos, ids {}-{}, at {} baud (drop {}, corrupt {}) on {} -> {}; Ctrl-C or SIGTERM stops",
+            ids.clone().count(),
+            options.series.name(),
+            ids.start(),
+            ids.end(),
+            options.baud,
+            options.drop,
+            options.corrupt,
+            pty.link().display(),
+            pty.slave_path().display(),
+        ),
+    );
     serve_feetech(&mut pty, &bus, &RealClock::new(), stop)
+}
+
+/// Tells the user what runs where (a closed output is no reason to stop emulating).
+fn announce(out: &mut dyn std::io::Write, line: &str) {
+    let _ = writeln!(out, "{line}");
+    let _ = out.flush();
 }
 
 /// Runs `sim-maestro` until `stop` is set. Channels 12–23 are servo outputs (e.g. L12
 /// actuators); inputs 0–11 read fixed mid-scale values (no simulated robot in this process).
-pub fn run_sim_maestro(link: &Path, stop: &AtomicBool) -> Result<(), PtyError> {
+pub fn run_sim_maestro(
+    link: &Path,
+    stop: &AtomicBool,
+    out: &mut dyn std::io::Write,
+) -> Result<(), PtyError> {
     let inputs = Arc::new(FixedInputs::uniform(512));
     let outputs: Vec<u8> = (12..24).collect();
     let board = Arc::new(Mutex::new(MaestroEmulator::new(&outputs, inputs)));
     let mut pty = PtyLink::create(link)?;
+    announce(
+        out,
+        &format!(
+            "asha-server sim-maestro: an emulated Pololu Mini Maestro 24 (outputs 12-23, inputs 0-11 at mid-scale 512) on {} -> {}; Ctrl-C or SIGTERM stops",
+            pty.link().display(),
+            pty.slave_path().display(),
+        ),
+    );
     serve_maestro(&mut pty, &board, &RealClock::new(), stop)
 }
 

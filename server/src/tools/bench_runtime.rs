@@ -105,8 +105,10 @@ async fn watch_ik(
 ) -> anyhow::Result<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
     use asha_protocol::key::{KeySpace, Stream};
     use asha_protocol::robot_to_operator::IkStatus;
+    // It only connects: the default settings would also listen on the demo's 7447.
     let config = crate::transport::zenoh_config(&crate::config::ZenohSettings {
         connect: vec![endpoint.to_owned()],
+        listen: Vec::new(),
         ..crate::config::ZenohSettings::default()
     })?;
     let session = zenoh::open(config)

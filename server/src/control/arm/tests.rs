@@ -137,3 +137,91 @@ fn the_robot_elbow_swivels_towards_the_operators() {
     // Turning the forearm inwards (+z) puts the elbow further out (−y for the right arm).
     assert!(sides[0] < sides[1] - 0.01, "elbow y: {sides:?}");
 }
+
+/// Tight share per arm `[left, right]` of the scripted `kind` played at 120 Hz through the arm
+/// pipeline, with ideal servos (each solution is the next step's measured posture), and the
+/// shares per part of the demo `(part, [left, right])`.
+fn scripted_tight_shares(
+    kind: asha_operator::script::ScriptKind,
+) -> ([f64; 2], Vec<(&'static str, [f64; 2])>) {
+    use asha_operator::script::{Script, ScriptKind};
+    let config = RobotConfig::builtin_demo().unwrap();
+    let script = Script::new(kind);
+    let rate_hz = 120.0;
+    let n_steps = (kind.period_s() * rate_hz) as usize;
+    let parts: Vec<(&'static str, f64)> = match kind {
+        ScriptKind::Demo => [
+            ScriptKind::Wave,
+            ScriptKind::Reach,
+            ScriptKind::Grasp,
+            ScriptKind::Drive,
+        ]
+        .iter()
+        .map(|part| (part.name(), part.period_s()))
+        .collect(),
+        _ => vec![(kind.name(), kind.period_s())],
+    };
+    let mut tight = [0usize; 2];
+    let mut per_part = vec![[0usize; 2]; parts.len()];
+    let mut per_part_steps = vec![0usize; parts.len()];
+    for (side_idx, side) in [Side::Left, Side::Right].into_iter().enumerate() {
+        let arm_settings = config.ik.arm(side).unwrap();
+        let mut arm =
+            ArmController::new(&config.urdf, arm_settings, &config.ik, &config.retarget).unwrap();
+        let mut current: Vec<f64> = config
+            .retarget
+            .robot_neutral_deg
+            .iter()
+            .map(|deg| deg.to_radians())
+            .collect();
+        let mut out = vec![0.0; current.len()];
+        for step_idx in 0..n_steps {
+            let t_s = step_idx as f64 / rate_hz;
+            let frame = script.trackers_at(t_s, asha_protocol::Header::new(0, 0));
+            let chest = isometry(frame.chest.position, frame.chest.orientation);
+            let wrist = match side {
+                Side::Left => frame.left_wrist,
+                Side::Right => frame.right_wrist,
+            };
+            let wrist_in_chest = chest.inverse() * isometry(wrist.position, wrist.orientation);
+            let step = arm
+                .step(&wrist_in_chest, t_s, &current, &mut out, &NoClock)
+                .unwrap();
+            let is_tight = usize::from(step.report.stage == crate::ik::Stage::Tight);
+            tight[side_idx] += is_tight;
+            let mut start_s = 0.0;
+            for (part_idx, (_, period_s)) in parts.iter().enumerate() {
+                if t_s < start_s + period_s || part_idx + 1 == parts.len() {
+                    per_part[part_idx][side_idx] += is_tight;
+                    if side_idx == 0 {
+                        per_part_steps[part_idx] += 1;
+                    }
+                    break;
+                }
+                start_s += period_s;
+            }
+            current.copy_from_slice(&out);
+        }
+    }
+    let share = |count: usize, of: usize| count as f64 / of.max(1) as f64;
+    (
+        tight.map(|count| share(count, n_steps)),
+        parts
+            .iter()
+            .zip(per_part.iter().zip(&per_part_steps))
+            .map(|((name, _), (counts, steps))| (*name, counts.map(|count| share(count, *steps))))
+            .collect(),
+    )
+}
+
+/// Issue 19 (https://github.com/asha-robotics/asha/issues/19): the demo's scripted operator
+/// asks for poses this robot reaches, so the demo shows the arms following.
+#[test]
+fn the_scripted_demo_operator_asks_for_reachable_poses() {
+    let (shares, parts) = scripted_tight_shares(asha_operator::script::ScriptKind::Demo);
+    eprintln!("tight shares [left, right]: {shares:?}; per part: {parts:?}");
+    assert!(
+        shares[0] >= 0.99 && shares[1] >= 0.99,
+        "{shares:?} {parts:?}"
+    );
+}

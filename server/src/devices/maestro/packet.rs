@@ -1,4 +1,4 @@
-//! Pure Pololu Maestro command codec (protocols.md §4): compact protocol (`cmd, data…`),
+//! Pure Pololu Maestro command codec (docs/hardware.md, Frames): compact protocol (`cmd, data…`),
 //! Pololu protocol (`0xAA, device, cmd & 0x7F, data…`), Mini-SSC (`0xFF, ch, 0–254`) and the
 //! optional CRC-7 (polynomial 0x91, LSB first). Data bytes carry 7 bits; 14-bit values are
 //! sent low 7 bits first. Replies are plain little-endian and never carry a CRC.
@@ -43,7 +43,7 @@ pub mod cmd {
 /// Factory device number for the Pololu protocol.
 pub const DEFAULT_DEVICE_NUMBER: u8 = 12;
 
-/// Error-register bits (protocols.md §4.5).
+/// Error-register bits (the Pololu Maestro User's Guide §4.e).
 pub mod error_bit {
     /// Bad stop bit.
     pub const SERIAL_SIGNAL: u16 = 1 << 0;

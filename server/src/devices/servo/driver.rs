@@ -2,7 +2,7 @@
 //! SYNC_READ of the state block (per-servo READs for SCS, which has no SYNC_READ), per-servo
 //! health and bus statistics.
 //!
-//! Fault policy (protocols.md §3.5): every transaction has a timeout of wire time plus a
+//! Fault policy (docs/hardware.md, Failures and retries): every transaction has a timeout of wire time plus a
 //! margin; a sync read is retried (2 times by default) for the servos that did not answer;
 //! a servo that misses `dead_after` consecutive cycles is marked offline, dropped from the sync
 //! read (so it never stalls the others) and probed with one short READ every `probe_interval`

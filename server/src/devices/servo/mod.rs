@@ -4,7 +4,7 @@
 //! [`packet`] and [`reg`] are pure (framing, checksums, register maps, value encodings),
 //! [`bus`] is the narrow byte-level I/O trait plus its `serialport` implementation, and
 //! [`driver`] is the bus driver the control loop calls once per step.
-//! The byte-level reference is `docs/hardware.md` and the research notes in `protocols.md`.
+//! The byte-level reference is `docs/hardware.md`.
 
 pub mod bus;
 pub mod driver;
@@ -121,7 +121,7 @@ impl Series {
         }
     }
 
-    /// Whether the series answers SYNC_READ (SCS does not; see protocols.md §1.4).
+    /// Whether the series answers SYNC_READ (SCS does not; see docs/hardware.md, Frames).
     pub fn supports_sync_read(self) -> bool {
         !matches!(self, Self::Scs)
     }

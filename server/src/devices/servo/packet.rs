@@ -23,7 +23,7 @@ pub const MAX_PARAMS: usize = MAX_LENGTH as usize - 2;
 /// Bytes a status packet adds around its data (header, ID, LENGTH, ERROR, CHECKSUM).
 pub const STATUS_OVERHEAD: usize = 6;
 
-/// Instruction codes (protocols.md §1.4). Implemented by number: 0x06 and 0x0A are both called
+/// Instruction codes (docs/hardware.md, Frames). Implemented by number: 0x06 and 0x0A are both called
 /// "reset" in different Feetech documents.
 pub mod instr {
     /// Ping; the reply carries no data.
@@ -566,7 +566,7 @@ pub enum RxError {
 /// Capacity kept in the receive buffer; garbage beyond it is dropped.
 const RECEIVER_CAPACITY: usize = 4096;
 
-/// Streaming packet parser implementing the SDK's resynchronisation rules (protocols.md §1.6):
+/// Streaming packet parser implementing the SDK's resynchronisation rules (docs/hardware.md, Frames):
 /// search `FF FF`, reject impossible IDs/lengths/error bytes by dropping one byte, verify the
 /// checksum, never panic on any input.
 #[derive(Debug, Clone)]

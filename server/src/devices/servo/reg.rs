@@ -3,7 +3,7 @@
 //!
 //! Addresses shared by every series live at the top level (`reg::GOAL_POSITION`); the
 //! series-specific ones are in [`RegisterMap`] (e.g. the EEPROM lock is at 55 on STS but at 48
-//! on SCS and SMCL). Source: protocols.md §2.3 (Feetech C++/Python SDK headers).
+//! on SCS and SMCL). Source: the Feetech C++ and Python SDK headers (docs/hardware.md).
 
 use super::Series;
 
