@@ -11,12 +11,18 @@ use std::io::IsTerminal as _;
 
 use tracing_subscriber::fmt::MakeWriter;
 
-/// The log filter when `RUST_LOG` is not set.
+/// The log filter when `RUST_LOG` is not set (`RUST_LOG=info,zenoh=warn` shows everything
+/// Zenoh warns about).
 ///
-/// Zenoh's peer router warns "Gossip is disabled: cannot de-duplicate data traversing region
-/// gateways" at every start in peer mode: asha disables gossip on purpose (robots are not found
-/// by accident) and runs no region gateways, so that module logs errors only.
-pub const DEFAULT_LOG_FILTER: &str = "info,zenoh=warn,zenoh::net::routing::hat::peer=error";
+/// Two Zenoh modules log errors only:
+/// - the peer router warns "Gossip is disabled: cannot de-duplicate data traversing region
+///   gateways" at every start in peer mode: asha disables gossip on purpose (robots are not found
+///   by accident) and runs no region gateways;
+/// - the orchestrator warns about every listener or connection it cannot open, with source
+///   paths: a listener that cannot open fails the start and becomes the error line, and a robot
+///   that cannot be reached is the station's "robot … not found" error or its link state.
+pub const DEFAULT_LOG_FILTER: &str =
+    "info,zenoh=warn,zenoh::net::routing::hat::peer=error,zenoh::net::runtime::orchestrator=error";
 
 /// Installs the global log subscriber writing to `writer` (colour only on a terminal).
 pub fn init_logging<W>(writer: W)
@@ -91,12 +97,14 @@ fn strip_locations(text: &str) -> String {
         let after = &rest[at + 4..];
         let token_end = after.find(' ').unwrap_or(after.len());
         let token = &after[..token_end];
-        let location = token.trim_end_matches('.');
+        let location = token.trim_end_matches(['.', ']', ')']);
         let is_location = location.rsplit_once(':').is_some_and(|(file, line)| {
             file.ends_with(".rs") && !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit())
         });
         if is_location {
             out.push_str(&rest[..at]);
+            // Keep the brackets that closed around the location, not its full stop.
+            out.extend(token[location.len()..].chars().filter(|c| *c != '.'));
             rest = &after[token_end..];
         } else {
             out.push_str(&rest[..at + 4]);

@@ -370,8 +370,11 @@ fn body(phase: Phase) -> Body {
             let sway = (tau * 1.5 * t).sin();
             let target = Vector3::new(0.18, -0.18 + 0.08 * sway, 0.30);
             right = reach_towards(Side::Right, target, weight);
+            // The raised forearm tilts the wrist tracker up by about 70°, as a person's does; a
+            // hand that high but tilted only 34° is beyond the robot's ±22.5° wrist pitch
+            // (issue 19: the right arm missed the tight IK stage in 80 % of the wave).
             right_rotation =
-                UnitQuaternion::from_euler_angles(0.5 * sway * weight, -0.6 * weight, 0.0);
+                UnitQuaternion::from_euler_angles(0.5 * sway * weight, -1.2 * weight, 0.0);
             head = UnitQuaternion::from_euler_angles(0.0, -0.1 * weight, -0.3 * weight);
         }
         ScriptKind::Reach => {

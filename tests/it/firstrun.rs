@@ -249,3 +249,36 @@ async fn a_port_in_use_says_so_and_how_to_choose_another() {
         "no source paths: {line}"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_grasp_demo_logs_no_warning_and_no_colour_when_piped() {
+    let _serial = asha_tests::serial().await;
+    let endpoint = asha_tests::free_endpoint();
+    let demo = Proc::spawn_as_user(
+        "asha-server",
+        &[
+            "demo",
+            "--listen",
+            &endpoint,
+            "--script",
+            "grasp",
+            "--duration-s",
+            "12",
+        ],
+        None,
+    );
+    let (exit, output) = finished(demo);
+    assert!(exit.success(), "{exit:?}: {output}");
+    assert!(
+        output.contains("mode Some(SoftStart) -> Teleop"),
+        "{output}"
+    );
+    assert!(!output.contains('\u{1b}'), "no colour in a pipe: {output}");
+    // A loaded test machine can still starve the telemetry publisher (a real, counted loss);
+    // nothing else may warn: no overdriven fingers, no Zenoh gossip notice.
+    let warnings: Vec<&str> = output
+        .lines()
+        .filter(|line| line.contains("WARN") && !line.contains("telemetry frame(s) dropped"))
+        .collect();
+    assert!(warnings.is_empty(), "{warnings:#?}");
+}

@@ -45,10 +45,11 @@ fn multi_line_messages_keep_their_first_and_last_line() {
 
 #[test]
 fn zenoh_source_locations_are_dropped_and_the_port_hint_added() {
-    let zenoh = "Can not create a new TCP listener bound to tcp/127.0.0.1:7447: [Os { code: 98, kind: AddrInUse, message: \"Address already in use\" }] at /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/zenoh-link-tcp-1.10.2/src/unicast.rs:339.";
+    // As zenoh 1.10 reports it.
+    let zenoh = "Can not create a new TCP listener bound to tcp/127.0.0.1:40703: [127.0.0.1:40703: Address already in use (os error 98) at /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/zenoh-link-commons-1.10.2/src/tcp.rs:61.] at /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/zenoh-link-tcp-1.10.2/src/unicast.rs:338.";
     check(
         anyhow::anyhow!("{zenoh}").context("opening zenoh"),
-        "opening zenoh: Can not create a new TCP listener bound to tcp/127.0.0.1:7447: [Os { code: 98, kind: AddrInUse, message: \"Address already in use\" }] (choose another with --listen)",
+        "opening zenoh: Can not create a new TCP listener bound to tcp/127.0.0.1:40703: [127.0.0.1:40703: Address already in use (os error 98)] (choose another with --listen)",
     );
 }
 

@@ -28,8 +28,10 @@ use crate::telemetry::{self, TelemetryParts};
 use crate::transport::inputs::InputHub;
 use crate::transport::{QueryReplies, Transport};
 
-/// Frames in flight between the control thread and the publisher.
-const TELEMETRY_QUEUE: usize = 16;
+/// Frames in flight between the control thread and the publisher: 320 ms of steps at 200 Hz,
+/// so a publisher stalled by a loaded machine or by Zenoh (a new subscriber joining) catches up
+/// instead of dropping frames; frames are allocated only when the queue fills that far.
+const TELEMETRY_QUEUE: usize = 64;
 
 /// A running robot server.
 pub struct RobotServer {

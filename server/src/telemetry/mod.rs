@@ -97,6 +97,37 @@ pub fn wire_mode(mode: Mode) -> RobotMode {
     }
 }
 
+/// Why the law holds, for the mode event: ` (no fresh operator input: trackers stale, …)`, or
+/// empty when some stream is still fresh (a requested hold).
+pub fn stale_streams(watchdogs: &[WatchdogState; Stream::COUNT]) -> String {
+    if watchdogs.contains(&WatchdogState::Fresh) {
+        return String::new();
+    }
+    let streams: Vec<String> = Stream::ALL
+        .iter()
+        .zip(watchdogs)
+        .filter(|(_, state)| **state != WatchdogState::NoData)
+        .map(|(stream, state)| {
+            let name = match stream {
+                Stream::Trackers => "trackers",
+                Stream::Hmd => "hmd",
+                Stream::Gloves => "gloves",
+                Stream::Pedals => "pedals",
+                Stream::Face => "face",
+            };
+            let state = match state {
+                WatchdogState::Lost => "lost",
+                _ => "stale",
+            };
+            format!("{name} {state}")
+        })
+        .collect();
+    format!(
+        " (no fresh operator input: {}; the robot holds until input is fresh again, then soft-starts)",
+        streams.join(", ")
+    )
+}
+
 fn wire_watchdog(state: WatchdogState) -> WireWatchdog {
     match state {
         WatchdogState::NoData => WireWatchdog::Waiting,
@@ -398,11 +429,15 @@ impl Publisher {
                 Mode::EStop => EventLevel::Warn,
                 _ => EventLevel::Info,
             };
+            let why = match frame.outputs.mode {
+                Mode::Hold => stale_streams(&frame.outputs.watchdogs),
+                _ => String::new(),
+            };
             self.event(
                 level,
                 "safety",
                 format!(
-                    "mode {:?} -> {:?}",
+                    "mode {:?} -> {:?}{why}",
                     previous.map(wire_mode),
                     wire_mode(frame.outputs.mode)
                 ),
@@ -431,7 +466,9 @@ impl Publisher {
             self.event(
                 EventLevel::Warn,
                 "telemetry",
-                format!("{count} telemetry frame(s) dropped: publisher behind"),
+                format!(
+                    "{count} telemetry frame(s) dropped: publisher behind (telemetry only: the control loop is unaffected; if this repeats, the robot's computer is overloaded)"
+                ),
             );
         }
         let current: BTreeSet<(usize, &'static str)> = frame
@@ -572,3 +609,6 @@ fn increase(last: &mut u64, current: u64) -> Option<u64> {
     *last = current;
     Some(grown)
 }
+
+#[cfg(test)]
+mod tests;
