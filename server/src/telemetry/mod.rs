@@ -430,6 +430,9 @@ impl Publisher {
                 _ => EventLevel::Info,
             };
             let why = match frame.outputs.mode {
+                Mode::Hold if self.parts.hub.pilot().is_none() => {
+                    " (no pilot: the operator left or released control; the robot parks if nobody takes control)".to_owned()
+                }
                 Mode::Hold => stale_streams(&frame.outputs.watchdogs),
                 _ => String::new(),
             };
