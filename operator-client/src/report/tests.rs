@@ -1,3 +1,5 @@
+//! Tests of the one-line error reports.
+
 use super::*;
 
 fn check(error: anyhow::Error, expected: &str) {

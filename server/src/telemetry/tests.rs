@@ -1,3 +1,5 @@
+//! Tests of the telemetry events.
+
 use super::*;
 
 fn check(watchdogs: [WatchdogState; Stream::COUNT], expected: &str) {
