@@ -20,7 +20,10 @@ fn the_demo_parks_the_arms_then_reports_torque_off_per_bus_when_it_ends() {
         .stderr(std::fs::File::create(&stderr_path).unwrap())
         .spawn()
         .expect("spawning asha-server demo");
-    let mut demo = Proc { child };
+    let mut demo = Proc {
+        child,
+        log: stderr_path.clone(),
+    };
     // 8 s of demo, at most 5 s of parking, then the workers stop.
     let status = demo
         .wait_exit(Duration::from_secs(60))

@@ -178,7 +178,9 @@ fn only_the_demo_uses_the_operator_crate() {
             .replace('\\', "/");
         // Tests may drive the robot with the operator's scripts; the robot's own code may not.
         let is_test = relative.ends_with("/tests.rs") || relative.contains("/tests/");
-        if relative == "server/src/app/demo.rs" || is_test {
+        // The binary's edge shares the station's log set-up and one-line error reports.
+        let shared_edge = relative == "server/src/main.rs";
+        if relative == "server/src/app/demo.rs" || shared_edge || is_test {
             continue;
         }
         for line in code_lines(file) {

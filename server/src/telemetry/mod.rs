@@ -97,6 +97,37 @@ pub fn wire_mode(mode: Mode) -> RobotMode {
     }
 }
 
+/// Why the law holds, for the mode event: ` (no fresh operator input: trackers stale, …)`, or
+/// empty when some stream is still fresh (a requested hold).
+pub fn stale_streams(watchdogs: &[WatchdogState; Stream::COUNT]) -> String {
+    if watchdogs.contains(&WatchdogState::Fresh) {
+        return String::new();
+    }
+    let streams: Vec<String> = Stream::ALL
+        .iter()
+        .zip(watchdogs)
+        .filter(|(_, state)| **state != WatchdogState::NoData)
+        .map(|(stream, state)| {
+            let name = match stream {
+                Stream::Trackers => "trackers",
+                Stream::Hmd => "hmd",
+                Stream::Gloves => "gloves",
+                Stream::Pedals => "pedals",
+                Stream::Face => "face",
+            };
+            let state = match state {
+                WatchdogState::Lost => "lost",
+                _ => "stale",
+            };
+            format!("{name} {state}")
+        })
+        .collect();
+    format!(
+        " (no fresh operator input: {}; the robot holds until input is fresh again, then soft-starts)",
+        streams.join(", ")
+    )
+}
+
 fn wire_watchdog(state: WatchdogState) -> WireWatchdog {
     match state {
         WatchdogState::NoData => WireWatchdog::Waiting,
@@ -475,13 +506,20 @@ impl Publisher {
                 _ => EventLevel::Info,
             };
             let to = wire_name(&wire_mode(frame.outputs.mode));
+            let why = match frame.outputs.mode {
+                Mode::Hold if self.parts.hub.pilot().is_none() => {
+                    " (no pilot: the operator left or released control; the robot parks if nobody takes control)".to_owned()
+                }
+                Mode::Hold => stale_streams(&frame.outputs.watchdogs),
+                _ => String::new(),
+            };
             let (fields, message) = match previous {
                 Some(previous) => {
                     let from = wire_name(&wire_mode(previous));
-                    let message = format!("mode {from} -> {to}");
+                    let message = format!("mode {from} -> {to}{why}");
                     (vec![("from", from), ("to", to)], message)
                 }
-                None => (vec![("to", to.clone())], format!("mode {to}")),
+                None => (vec![("to", to.clone())], format!("mode {to}{why}")),
             };
             self.event(level, "safety", "mode_changed", &fields, message);
         }
@@ -514,7 +552,9 @@ impl Publisher {
                 "telemetry",
                 "telemetry_dropped",
                 &[("count", count.to_string())],
-                format!("{count} telemetry frame(s) dropped: publisher behind"),
+                format!(
+                    "{count} telemetry frame(s) dropped: publisher behind (telemetry only: the control loop is unaffected; if this repeats, the robot's computer is overloaded)"
+                ),
             );
         }
         let current: BTreeSet<(usize, &'static str)> = frame
@@ -665,3 +705,6 @@ fn increase(last: &mut u64, current: u64) -> Option<u64> {
     *last = current;
     Some(grown)
 }
+
+#[cfg(test)]
+mod tests;

@@ -93,8 +93,10 @@ async fn watch_ik(
 ) -> anyhow::Result<crate::transport::StreamWatcher> {
     use asha_protocol::key::KeySpace;
     use asha_protocol::robot_to_operator::IkStatus;
+    // It only connects: the default settings would also listen on the demo's 7447.
     let settings = crate::transport::ZenohSettings {
         connect: vec![endpoint.to_owned()],
+        listen: Vec::new(),
         ..crate::transport::ZenohSettings::default()
     };
     let keys = KeySpace::new(robot.clone());
