@@ -513,6 +513,9 @@ impl RobotConfig {
             |name| match name.to_str() {
                 Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
                 Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
+                // The emulated servos rest at their nominal zeros: the demo's calibration is
+                // empty (no warning about a missing file, which a real robot would get).
+                Some("calibration.toml") => Ok(String::new()),
                 _ => Err(ConfigError::Read {
                     path: name.to_owned(),
                     source: std::io::Error::new(std::io::ErrorKind::NotFound, "not compiled in"),

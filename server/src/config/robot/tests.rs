@@ -168,3 +168,9 @@ fn an_error_in_the_hardware_file_is_nested_under_its_key() {
         "{text}"
     );
 }
+
+#[test]
+fn the_built_in_demo_has_no_warnings() {
+    let config = RobotConfig::builtin_demo().unwrap();
+    assert!(config.warnings.is_empty(), "{:?}", config.warnings);
+}
