@@ -269,10 +269,7 @@ async fn the_grasp_demo_logs_no_warning_and_no_colour_when_piped() {
     );
     let (exit, output) = finished(demo);
     assert!(exit.success(), "{exit:?}: {output}");
-    assert!(
-        output.contains("mode soft_start -> teleop"),
-        "{output}"
-    );
+    assert!(output.contains("mode soft_start -> teleop"), "{output}");
     assert!(!output.contains('\u{1b}'), "no colour in a pipe: {output}");
     // A loaded test machine can still starve the telemetry publisher (a real, counted loss);
     // nothing else may warn: no overdriven fingers, no Zenoh gossip notice.
