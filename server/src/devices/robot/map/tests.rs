@@ -4,6 +4,21 @@
 use super::*;
 use crate::config::robot::RobotConfig;
 
+/// The servo ids of each bus, in the order its driver reports states.
+fn bus_ids(hardware: &crate::config::hardware::HardwareConfig) -> Vec<Vec<ServoId>> {
+    hardware
+        .buses
+        .iter()
+        .map(|bus| {
+            hardware
+                .servos_on(&bus.name)
+                .iter()
+                .map(|servo| servo.spec.id)
+                .collect()
+        })
+        .collect()
+}
+
 struct Rig {
     map: JointMap,
     names: Vec<String>,
@@ -19,17 +34,7 @@ fn rig() -> Rig {
         .iter()
         .map(|joint| joint.name.clone())
         .collect();
-    let bus_ids = hardware
-        .buses
-        .iter()
-        .map(|bus| {
-            hardware
-                .servos_on(&bus.name)
-                .iter()
-                .map(|servo| servo.spec.id)
-                .collect()
-        })
-        .collect();
+    let bus_ids = bus_ids(hardware);
     let map = JointMap::new(hardware, &names, bus_ids, config.hands.pad_calibration()).unwrap();
     let goals = map.goal_buffers();
     Rig { map, names, goals }
@@ -257,19 +262,7 @@ fn an_actuator_for_an_uncontrolled_joint_is_refused() {
         .map(|joint| joint.name.clone())
         .filter(|name| name != "L_elbow_pitch_joint")
         .collect();
-    let bus_ids = config
-        .hardware
-        .buses
-        .iter()
-        .map(|bus| {
-            config
-                .hardware
-                .servos_on(&bus.name)
-                .iter()
-                .map(|servo| servo.spec.id)
-                .collect()
-        })
-        .collect();
+    let bus_ids = bus_ids(&config.hardware);
     let error = JointMap::new(
         &config.hardware,
         &names,
