@@ -14,14 +14,12 @@ use std::sync::mpsc::sync_channel;
 use std::time::Duration;
 
 use asha_operator::script::{Script, ScriptKind};
+use asha_server::app::open_robot_devices;
 use asha_server::app::shutdown::Shutdown;
 use asha_server::clock::{Clock, SystemClock};
 use asha_server::config::robot::RobotConfig;
 use asha_server::control::law::{LawConfig, Mode};
 use asha_server::control::runner::{ControlCounters, ControlParts, Controller};
-use asha_server::devices::open::open_devices;
-use asha_server::devices::robot::RobotDevices;
-use asha_server::sim::clock::RealClock;
 use asha_server::transport::inputs::InputHub;
 
 thread_local! {
@@ -95,21 +93,8 @@ const PILOT: &str = "pilot-station";
 fn steady_state_control_steps_do_not_allocate() {
     let config = Arc::new(RobotConfig::builtin_demo().unwrap());
     let law = LawConfig::new(config.law.clone()).unwrap();
-    let names: Vec<String> = law
-        .joints()
-        .iter()
-        .map(|joint| joint.name.clone())
-        .collect();
     let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
-    let opened = open_devices(&config.hardware, Arc::new(RealClock::new())).unwrap();
-    let robot = RobotDevices::start(
-        &config.hardware,
-        &names,
-        config.hands.pad_calibration(),
-        opened,
-        clock.clone(),
-    )
-    .unwrap();
+    let robot = open_robot_devices(&config, &law, clock.clone()).unwrap();
     let hub = Arc::new(InputHub::new());
     hub.operator_liveliness(PILOT, true);
     hub.take_control(PILOT).unwrap();

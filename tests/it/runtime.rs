@@ -135,8 +135,11 @@ async fn tracker_poses_drive_the_arm_onto_the_retargeted_target_then_loss_holds_
         matches!(hold.mode, RobotMode::Hold | RobotMode::Idle),
         "{hold:?}"
     );
+    // The law holds 100 ms after the streams go stale; status is published at 10 Hz. The bound
+    // here only separates "held first" from "went straight to park" (2 s): under CPU load a
+    // tighter bound measured the machine, not the robot (the release benchmark measures timing).
     assert!(
-        left_at.elapsed() < Duration::from_millis(400),
+        left_at.elapsed() < Duration::from_millis(1500),
         "hold took {:?}",
         left_at.elapsed()
     );

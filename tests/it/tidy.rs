@@ -111,37 +111,13 @@ fn code_lines(file: &Path) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn the_control_thread_takes_no_lock() {
-    // Its inputs are lock-free slots and the pilot state an atomic swap; the device exchanges
-    // (workers' mutexes, not shared with async code) live in `devices::robot::workers`.
+/// Code lines (as `path: line`) of the Rust files under `dir` that contain one of `words`,
+/// skipping test files and the files whose workspace-relative path starts with one of `allowed`.
+fn offending_lines(dir: &str, words: &[&str], allowed: &[&str]) -> Vec<String> {
+    let root = workspace().join(dir);
+    assert!(root.is_dir(), "{dir} is missing");
     let mut files = Vec::new();
-    let control = workspace().join("server/src/control");
-    assert!(control.is_dir(), "server/src/control is missing");
-    rust_files(&control, &mut files);
-    let mut offenders = Vec::new();
-    for file in &files {
-        for line in code_lines(file) {
-            for word in ["Mutex", "RwLock", ".lock()", "Condvar"] {
-                if line.contains(word) {
-                    offenders.push(format!("{}: {}", file.display(), line.trim()));
-                }
-            }
-        }
-    }
-    assert!(offenders.is_empty(), "locks in control/: {offenders:?}");
-}
-
-#[test]
-fn only_the_device_opener_and_the_process_assembly_see_the_emulators() {
-    let mut files = Vec::new();
-    rust_files(&workspace().join("server/src"), &mut files);
-    let allowed = [
-        "server/src/sim/",
-        "server/src/devices/open",
-        "server/src/app/",
-        "server/src/main.rs",
-    ];
+    rust_files(&root, &mut files);
     let mut offenders = Vec::new();
     for file in &files {
         let relative = file
@@ -149,16 +125,41 @@ fn only_the_device_opener_and_the_process_assembly_see_the_emulators() {
             .unwrap()
             .to_string_lossy()
             .replace('\\', "/");
+        // Tests may use anything (emulators, the operator's scripts); the robot's own code may not.
         let is_test = relative.ends_with("/tests.rs") || relative.contains("/tests/");
         if is_test || allowed.iter().any(|prefix| relative.starts_with(prefix)) {
             continue;
         }
         for line in code_lines(file) {
-            if line.contains("sim::") {
+            if words.iter().any(|word| line.contains(word)) {
                 offenders.push(format!("{relative}: {}", line.trim()));
             }
         }
     }
+    offenders
+}
+
+#[test]
+fn the_control_thread_takes_no_lock() {
+    // Its inputs are lock-free slots and the pilot state an atomic swap; the device exchanges
+    // (workers' mutexes, not shared with async code) live in `devices::robot::workers`.
+    let offenders = offending_lines(
+        "server/src/control",
+        &["Mutex", "RwLock", ".lock()", "Condvar"],
+        &[],
+    );
+    assert!(offenders.is_empty(), "locks in control/: {offenders:?}");
+}
+
+#[test]
+fn only_the_device_opener_and_the_process_assembly_see_the_emulators() {
+    let allowed = [
+        "server/src/sim/",
+        "server/src/devices/open",
+        "server/src/app/",
+        "server/src/main.rs",
+    ];
+    let offenders = offending_lines("server/src", &["sim::"], &allowed);
     assert!(
         offenders.is_empty(),
         "emulators imported by production code: {offenders:?}"
@@ -167,28 +168,9 @@ fn only_the_device_opener_and_the_process_assembly_see_the_emulators() {
 
 #[test]
 fn only_the_demo_uses_the_operator_crate() {
-    let mut files = Vec::new();
-    rust_files(&workspace().join("server/src"), &mut files);
-    let mut offenders = Vec::new();
-    for file in &files {
-        let relative = file
-            .strip_prefix(workspace())
-            .unwrap()
-            .to_string_lossy()
-            .replace('\\', "/");
-        // Tests may drive the robot with the operator's scripts; the robot's own code may not.
-        let is_test = relative.ends_with("/tests.rs") || relative.contains("/tests/");
-        // The binary's edge shares the station's log set-up and one-line error reports.
-        let shared_edge = relative == "server/src/main.rs";
-        if relative == "server/src/app/demo.rs" || shared_edge || is_test {
-            continue;
-        }
-        for line in code_lines(file) {
-            if line.contains("asha_operator") {
-                offenders.push(format!("{relative}: {}", line.trim()));
-            }
-        }
-    }
+    // The binary's edge shares the station's log set-up and one-line error reports.
+    let allowed = ["server/src/app/demo.rs", "server/src/main.rs"];
+    let offenders = offending_lines("server/src", &["asha_operator"], &allowed);
     assert!(
         offenders.is_empty(),
         "the robot needs the operator crate: {offenders:?}"

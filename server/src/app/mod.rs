@@ -114,6 +114,30 @@ fn config_json(config: &RobotConfig, law: &LawConfig) -> Vec<u8> {
     serde_json::to_vec(&value).unwrap_or_default()
 }
 
+/// Opens the configured devices (real ports, or emulators per hardware.toml) and starts their
+/// worker threads, mapped to the law's joints.
+pub fn open_robot_devices(
+    config: &RobotConfig,
+    law: &LawConfig,
+    clock: Arc<dyn Clock>,
+) -> anyhow::Result<RobotDevices> {
+    let joint_names: Vec<String> = law
+        .joints()
+        .iter()
+        .map(|joint| joint.name.clone())
+        .collect();
+    let opened = open_devices(&config.hardware, Arc::new(RealClock::new()))
+        .context("opening the robot's devices")?;
+    RobotDevices::start(
+        &config.hardware,
+        &joint_names,
+        config.hands.pad_calibration(),
+        opened,
+        clock,
+    )
+    .context("starting the robot's devices")
+}
+
 impl RobotServer {
     /// Starts everything described by `config`; the server stops when `shutdown` is
     /// requested and [`RobotServer::shutdown`] is called (which also requests it).
@@ -140,21 +164,7 @@ impl RobotServer {
         .await
         .context("opening the zenoh transport")?;
 
-        let joint_names: Vec<String> = law_config
-            .joints()
-            .iter()
-            .map(|joint| joint.name.clone())
-            .collect();
-        let opened = open_devices(&config.hardware, Arc::new(RealClock::new()))
-            .context("opening the robot's devices")?;
-        let robot = RobotDevices::start(
-            &config.hardware,
-            &joint_names,
-            config.hands.pad_calibration(),
-            opened,
-            clock.clone(),
-        )
-        .context("starting the robot's devices")?;
+        let robot = open_robot_devices(&config, &law_config, clock.clone())?;
         let emulation = robot.emulation().cloned();
         let base: Option<Box<dyn BaseDriver>> = match config.base.driver {
             BaseDriverKind::Sim => {

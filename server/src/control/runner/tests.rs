@@ -8,10 +8,9 @@ use std::time::Duration;
 use asha_operator::script::{Script, ScriptKind};
 
 use super::*;
+use crate::app::open_robot_devices;
 use crate::clock::SystemClock;
 use crate::config::robot::RobotConfig;
-use crate::devices::open::open_devices;
-use crate::sim::clock::RealClock;
 
 const PILOT: &str = "pilot";
 
@@ -31,21 +30,8 @@ fn rig(shutdown_park_s: f64) -> Rig {
     let mut config = RobotConfig::builtin_demo().unwrap();
     config.control.shutdown_park_s = shutdown_park_s;
     let law = LawConfig::new(config.law.clone()).unwrap();
-    let names: Vec<String> = law
-        .joints()
-        .iter()
-        .map(|joint| joint.name.clone())
-        .collect();
     let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
-    let opened = open_devices(&config.hardware, Arc::new(RealClock::new())).unwrap();
-    let robot = RobotDevices::start(
-        &config.hardware,
-        &names,
-        config.hands.pad_calibration(),
-        opened,
-        clock.clone(),
-    )
-    .unwrap();
+    let robot = open_robot_devices(&config, &law, clock.clone()).unwrap();
     let hub = Arc::new(InputHub::new());
     let (telemetry, frames) = sync_channel(64);
     let (recycle, recycled) = sync_channel(64);
