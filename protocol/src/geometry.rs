@@ -11,6 +11,7 @@ pub const MAX_POSITION_M: f64 = 100.0;
 
 /// A pose: position in metres and a unit quaternion `[x, y, z, w]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Pose {
     /// Position `[x, y, z]` in metres.
     pub position: [f64; 3],

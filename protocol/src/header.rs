@@ -7,6 +7,7 @@ use crate::version::{ProtocolVersion, VERSION};
 
 /// Common header of every structured message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Header {
     /// Protocol version the sender speaks.
     pub version: ProtocolVersion,

@@ -17,6 +17,8 @@ pub mod media;
 pub mod operator_to_robot;
 pub mod qos;
 pub mod robot_to_operator;
+#[cfg(feature = "schema")]
+pub mod schema;
 pub mod validate;
 pub mod version;
 

@@ -13,6 +13,7 @@ use crate::validate::{ValidationError, check_identifier, check_len, check_range}
 
 /// One tracked point: pose in the operator's tracking space and whether the tracker sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct TrackerPose {
     /// Position `[x, y, z]` in metres in the tracking space.
     pub position: [f64; 3],
@@ -43,6 +44,7 @@ impl TrackerPose {
 
 /// The three body trackers (chest, left wrist, right wrist), sampled together.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct TrackerFrame {
     /// Common header.
     pub header: Header,
@@ -56,6 +58,7 @@ pub struct TrackerFrame {
 
 /// The head-mounted display's pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct HmdPose {
     /// Common header.
     pub header: Header,
@@ -67,6 +70,7 @@ pub struct HmdPose {
 
 /// Flex and abduction of one hand, each normalised to `0..=1`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct HandFlex {
     /// Thumb flexion, 0 = straight, 1 = fully curled.
     pub thumb: f64,
@@ -110,6 +114,7 @@ impl HandFlex {
 
 /// Both haptic gloves' flex sensors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct GloveFrame {
     /// Common header.
     pub header: Header,
@@ -121,6 +126,7 @@ pub struct GloveFrame {
 
 /// The foot pedals (Logitech G27-style: three axes) and the buttons.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PedalFrame {
     /// Common header.
     pub header: Header,
@@ -135,6 +141,7 @@ pub struct PedalFrame {
 
 /// A face-tracking channel; all are `0..=1` except the gaze angles, which are `-1..=1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum FaceChannel {
@@ -200,6 +207,7 @@ impl FaceChannel {
 /// Facial expression weights from the headset's face tracker.
 /// Channels left out keep their previous value on the robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct FaceFrame {
     /// Common header.
     pub header: Header,
@@ -209,6 +217,7 @@ pub struct FaceFrame {
 
 /// What a connecting client intends to do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum Role {
@@ -223,6 +232,7 @@ pub enum Role {
 
 /// Sent once when a client connects (and again after a reconnect).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct OperatorHello {
     /// Common header; its version is the one the client speaks.
     pub header: Header,
@@ -236,6 +246,7 @@ pub struct OperatorHello {
 
 /// Periodic presence and clock-offset probe; the robot echoes the latest one per client in its status.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Heartbeat {
     /// Common header; `stamp_us` is the client's send time.
     pub header: Header,
@@ -245,6 +256,7 @@ pub struct Heartbeat {
 
 /// Operator body measurements and tracker offsets, from a neutral/T-pose capture.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Calibration {
     /// Common header.
     pub header: Header,
@@ -272,6 +284,7 @@ pub struct Calibration {
 
 /// Robot operating mode an operator may request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum RequestedMode {
@@ -288,6 +301,7 @@ pub enum RequestedMode {
 
 /// A command an operator asks the robot to carry out.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "type", rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum Command {
@@ -325,6 +339,7 @@ pub enum Command {
 
 /// A command request; answered by a [`crate::robot_to_operator::CommandReply`] with the same `request_id`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CommandRequest {
     /// Common header.
     pub header: Header,

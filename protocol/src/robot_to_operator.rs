@@ -21,6 +21,7 @@ pub const MAX_EVENT_FIELDS: usize = 16;
 
 /// A joint's health condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum HealthFlag {
@@ -49,6 +50,7 @@ pub enum HealthFlag {
 
 /// One joint's measured and commanded state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct JointSample {
     /// Joint name as in the robot description (e.g. `R_elbow_pitch_joint`).
     pub name: String,
@@ -68,6 +70,7 @@ pub struct JointSample {
 
 /// Every joint's state, sampled in one control step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct JointState {
     /// Common header.
     pub header: Header,
@@ -77,6 +80,7 @@ pub struct JointState {
 
 /// One fingertip pressure pad.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PressurePad {
     /// Calibrated force, grams (0..=5000).
     pub grams: f64,
@@ -86,6 +90,7 @@ pub struct PressurePad {
 
 /// The ten fingertip pads, per hand in the order thumb, index, middle, ring, pinky.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct FingertipPressure {
     /// Common header.
     pub header: Header,
@@ -97,6 +102,7 @@ pub struct FingertipPressure {
 
 /// What the IK solver achieved for one arm in one step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct IkArmStatus {
     /// 0 = no solution within tolerance (the arm follows the solver's bounded step: a move
     /// towards a far solution, flagged `limited`, or the position-first best effort),
@@ -118,6 +124,7 @@ pub struct IkArmStatus {
 
 /// IK status of both arms.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct IkStatus {
     /// Common header.
     pub header: Header,
@@ -129,6 +136,7 @@ pub struct IkStatus {
 
 /// Mobile base state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum BaseMode {
@@ -145,6 +153,7 @@ pub enum BaseMode {
 
 /// Differential-drive base odometry and velocity.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct BaseState {
     /// Common header.
     pub header: Header,
@@ -165,6 +174,7 @@ pub struct BaseState {
 /// The velocity command the robot sends to its base controller (for an external base, e.g. a
 /// ROS 2 base behind a Zenoh bridge).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct BaseCommand {
     /// Common header.
     pub header: Header,
@@ -178,6 +188,7 @@ pub struct BaseCommand {
 
 /// Robot operating mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum RobotMode {
@@ -204,6 +215,7 @@ pub enum RobotMode {
 
 /// Freshness of one input stream.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum WatchdogState {
@@ -222,6 +234,7 @@ pub enum WatchdogState {
 
 /// One input stream's watchdog entry.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct StreamHealth {
     /// Stream name (`trackers`, `hmd`, `gloves`, `pedals`, `face`, …).
     pub stream: String,
@@ -242,6 +255,7 @@ pub struct StreamHealth {
 
 /// An active fault.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Fault {
     /// Stable machine-readable code (e.g. `overheat`, `bus_timeout`).
     pub code: String,
@@ -253,6 +267,7 @@ pub struct Fault {
 
 /// One servo bus's counters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct BusStatistics {
     /// Bus name from the hardware config.
     pub name: String,
@@ -270,6 +285,7 @@ pub struct BusStatistics {
 
 /// Latency percentiles of one pipeline stage, microseconds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct StageLatency {
     /// Stage name (`ik`, `bus_write`, `bus_read`, `step`, `input_to_write`, …).
     pub stage: String,
@@ -284,6 +300,7 @@ pub struct StageLatency {
 /// The robot's echo of one client's latest heartbeat, for round-trip and clock-offset estimates
 /// (NTP style: offset ≈ ((robot_rx − client_tx) + (robot_tx − client_rx)) / 2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct HeartbeatEcho {
     /// The client.
     pub client_id: String,
@@ -297,6 +314,7 @@ pub struct HeartbeatEcho {
 
 /// Status and health, published at ≥ 10 Hz and served by the status queryable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Status {
     /// Common header.
     pub header: Header,
@@ -322,6 +340,7 @@ pub struct Status {
 
 /// Severity of an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum EventLevel {
@@ -338,6 +357,7 @@ pub enum EventLevel {
 
 /// A log-worthy event (mode change, fault raised or cleared, operator joined).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Event {
     /// Common header.
     pub header: Header,
@@ -358,6 +378,7 @@ pub struct Event {
 
 /// The outcome of a command.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "status", rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum CommandOutcome {
@@ -378,6 +399,7 @@ pub enum CommandOutcome {
 
 /// Reply to a [`crate::operator_to_robot::CommandRequest`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CommandReply {
     /// Common header.
     pub header: Header,

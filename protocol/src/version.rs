@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 /// A protocol version, `major.minor`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ProtocolVersion {
     /// Incompatible changes bump the major version.
     pub major: u16,

@@ -5,7 +5,8 @@
 //! ([`devices`]: servo and Maestro drivers through transmissions) → telemetry
 //! ([`telemetry`]) back out through [`transport`].
 //! [`config`] is the one home of configuration; [`app`] assembles the process (and the demo);
-//! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks.
+//! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks;
+//! `record` (feature `record`) writes and reads MCAP recordings.
 
 pub mod app;
 pub mod clock;
@@ -13,6 +14,8 @@ pub mod config;
 pub mod control;
 pub mod devices;
 pub mod ik;
+#[cfg(feature = "record")]
+pub mod record;
 pub mod sim;
 pub mod telemetry;
 pub mod tools;

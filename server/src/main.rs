@@ -100,6 +100,36 @@ enum Command {
         #[arg(long, value_name = "PATH")]
         link: std::path::PathBuf,
     },
+    /// Record every stream of a robot into an MCAP file (a Zenoh client; runs on any machine).
+    Record {
+        /// Zenoh endpoint of the robot (or of a router), e.g. tcp/127.0.0.1:7447.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: String,
+        /// The robot's id.
+        #[arg(long, value_name = "ID")]
+        robot: String,
+        /// The recording (never overwritten; split files get -001, -002… before the extension).
+        #[arg(long, value_name = "FILE.mcap")]
+        out: std::path::PathBuf,
+        /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
+        #[arg(long, value_name = "S")]
+        duration_s: Option<f64>,
+        /// Start a new file when the current one reaches N MB.
+        #[arg(long, value_name = "N")]
+        split_size_mb: Option<f64>,
+        /// Start a new file every S seconds.
+        #[arg(long, value_name = "S")]
+        split_duration_s: Option<f64>,
+    },
+    /// Show what a recording holds: channels, schemas, counts, rates, time range, gaps.
+    Inspect {
+        /// The recording.
+        #[arg(value_name = "FILE.mcap")]
+        file: std::path::PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Record every servo's present position as its zero offset (robot held in the zero pose).
     CalibrateZero {
         /// Hardware description.
@@ -241,6 +271,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             sim::pty::run_sim_maestro(&link, stop, &mut std::io::stdout())
                 .context("sim-maestro failed")
         }),
+        Command::Record {
+            connect,
+            robot,
+            out,
+            duration_s,
+            split_size_mb,
+            split_duration_s,
+        } => {
+            init_logging();
+            record(
+                connect,
+                robot,
+                out,
+                duration_s,
+                split_size_mb,
+                split_duration_s,
+            )
+        }
+        Command::Inspect { file, json } => inspect(&file, json),
         Command::CalibrateZero { hardware, out } => {
             let clock = std::sync::Arc::new(sim::clock::RealClock::new());
             let offsets = asha_server::devices::open::calibrate_zero(&hardware, &out, clock)
@@ -253,6 +302,96 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+#[cfg(feature = "record")]
+fn positive_seconds(flag: &str, value: Option<f64>) -> anyhow::Result<Option<std::time::Duration>> {
+    match value {
+        Some(seconds) if seconds.is_finite() && seconds > 0.0 => {
+            Ok(Some(std::time::Duration::from_secs_f64(seconds)))
+        }
+        Some(seconds) => {
+            anyhow::bail!("{flag} must be a positive number of seconds, not {seconds}")
+        }
+        None => Ok(None),
+    }
+}
+
+#[cfg(feature = "record")]
+fn record(
+    connect: String,
+    robot: String,
+    out: std::path::PathBuf,
+    duration_s: Option<f64>,
+    split_size_mb: Option<f64>,
+    split_duration_s: Option<f64>,
+) -> anyhow::Result<()> {
+    use asha_server::record;
+    let robot =
+        asha_protocol::RobotId::new(&robot).map_err(|error| anyhow::anyhow!("--robot: {error}"))?;
+    let split_bytes = match split_size_mb {
+        Some(mb) if mb.is_finite() && mb > 0.0 => Some((mb * 1e6) as u64),
+        Some(mb) => anyhow::bail!("--split-size-mb must be a positive number, not {mb}"),
+        None => None,
+    };
+    let split_duration_ns = positive_seconds("--split-duration-s", split_duration_s)?
+        .map(|duration| u64::try_from(duration.as_nanos()).unwrap_or(u64::MAX));
+    let options = record::RecordOptions {
+        connect,
+        robot,
+        out,
+        duration: positive_seconds("--duration-s", duration_s)?,
+        writer: record::WriterOptions {
+            split_bytes,
+            split_duration_ns,
+            ..record::WriterOptions::default()
+        },
+    };
+    let report = runtime()?.block_on(async {
+        let shutdown = Shutdown::new();
+        shutdown.cancel_on_signals();
+        record::run(options, shutdown, &mut std::io::stderr()).await
+    })?;
+    writeln!(
+        std::io::stdout().lock(),
+        "{}",
+        serde_json::to_string_pretty(&report)?
+    )
+    .context("writing the report")?;
+    Ok(())
+}
+
+#[cfg(feature = "record")]
+fn inspect(file: &std::path::Path, json: bool) -> anyhow::Result<()> {
+    use asha_server::record::inspect;
+    let inspection = inspect::inspect(file)?;
+    if let Some(warning) = inspect::incomplete_warning(&inspection) {
+        eprintln!("asha-server: warning: {warning}");
+    }
+    let mut out = std::io::stdout().lock();
+    if json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&inspection)?)
+    } else {
+        inspect::render(&inspection, &mut out)
+    }
+    .context("writing the report")
+}
+
+#[cfg(not(feature = "record"))]
+fn record(
+    _: String,
+    _: String,
+    _: std::path::PathBuf,
+    _: Option<f64>,
+    _: Option<f64>,
+    _: Option<f64>,
+) -> anyhow::Result<()> {
+    anyhow::bail!("this asha-server was built without the `record` feature")
+}
+
+#[cfg(not(feature = "record"))]
+fn inspect(_: &std::path::Path, _: bool) -> anyhow::Result<()> {
+    anyhow::bail!("this asha-server was built without the `record` feature")
 }
 
 fn main() -> std::process::ExitCode {

@@ -5,6 +5,7 @@
 mod contract;
 mod firstrun;
 mod operator;
+mod record;
 mod runtime;
 mod shutdown;
 mod tidy;

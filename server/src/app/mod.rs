@@ -92,6 +92,7 @@ fn config_json(config: &RobotConfig, law: &LawConfig) -> Vec<u8> {
     let watchdog = &config.law.watchdogs[0];
     let value = serde_json::json!({
         "robot_id": config.robot_id.as_str(),
+        "server_version": env!("CARGO_PKG_VERSION"),
         "protocol_version": { "major": VERSION.major, "minor": VERSION.minor },
         "control_rate_hz": config.control.rate_hz,
         "telemetry": {

@@ -15,8 +15,8 @@ mod solver;
 mod tracking;
 
 pub use model::{
-    Chain, Jacobian, JointKind, JointLimits, JointVector, MAX_CHAIN_JOINTS, MAX_DOF, MimicRelation,
-    ModelError, RobotModel,
+    Chain, Jacobian, JointKind, JointLimits, JointVector, LinkTransform, MAX_CHAIN_JOINTS, MAX_DOF,
+    MimicRelation, ModelError, RobotModel,
 };
 pub use retarget::{
     Calibration, NeutralPose, RetargetError, RetargetOutput, Retargeter, Workspace,

@@ -252,6 +252,17 @@ struct ChainJoint {
     offset: f64,
 }
 
+/// One joint's transform from its parent link to its child link ([`RobotModel::link_transforms`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkTransform {
+    /// The parent link.
+    pub parent: String,
+    /// The child link.
+    pub child: String,
+    /// Child frame expressed in the parent frame.
+    pub transform: Isometry3<f64>,
+}
+
 /// A parsed URDF, from which several chains and the mimic relations can be taken.
 #[derive(Debug, Clone)]
 pub struct RobotModel {
@@ -288,6 +299,47 @@ impl RobotModel {
             .links
             .iter()
             .map(|link| link.name.clone())
+            .collect()
+    }
+
+    /// Every joint's transform from its parent link to its child link, with the joint positions
+    /// `position(joint name)` (metres for prismatic joints; a joint without a position sits at 0,
+    /// a mimic joint follows its master). For the whole robot's link tree (e.g. recordings).
+    pub fn link_transforms(&self, position: impl Fn(&str) -> Option<f64>) -> Vec<LinkTransform> {
+        let value = |joint: &urdf_rs::Joint| match &joint.mimic {
+            Some(mimic) => {
+                position(&mimic.joint).unwrap_or(0.0) * mimic.multiplier.unwrap_or(1.0)
+                    + mimic.offset.unwrap_or(0.0)
+            }
+            None => position(&joint.name).unwrap_or(0.0),
+        };
+        self.robot
+            .joints
+            .iter()
+            .map(|joint| {
+                let origin = Frame::from_urdf_pose(&joint.origin);
+                let [x, y, z] = joint.axis.xyz.0;
+                let axis = Vector3::new(x, y, z);
+                let axis = axis.try_normalize(1e-12).unwrap_or_else(Vector3::x);
+                let q = value(joint);
+                let q = if q.is_finite() { q } else { 0.0 };
+                let motion = match joint.joint_type {
+                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Frame {
+                        rotation: axis_rotation(&axis, q),
+                        translation: Vector3::zeros(),
+                    },
+                    urdf_rs::JointType::Prismatic => Frame {
+                        rotation: Matrix3::identity(),
+                        translation: axis * q,
+                    },
+                    _ => Frame::identity(),
+                };
+                LinkTransform {
+                    parent: joint.parent.link.clone(),
+                    child: joint.child.link.clone(),
+                    transform: origin.compose(&motion).to_isometry(),
+                }
+            })
             .collect()
     }
 

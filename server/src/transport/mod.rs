@@ -516,6 +516,73 @@ pub async fn watch_stream<M: asha_protocol::Message + Send + 'static>(
     })
 }
 
+/// A client session watching one robot as a whole (for the recorder): every sample under
+/// `asha/<robot>/**`, and the robot's queryables.
+pub struct RobotWatcher {
+    keys: KeySpace,
+    session: zenoh::Session,
+    subscriber: Option<zenoh::pubsub::Subscriber<()>>,
+}
+
+impl RobotWatcher {
+    /// Opens a session with `settings` for the robot `keys` (nothing subscribed yet).
+    pub async fn open(settings: &ZenohSettings, keys: &KeySpace) -> anyhow::Result<Self> {
+        Ok(Self {
+            keys: keys.clone(),
+            session: open_session(settings).await?,
+            subscriber: None,
+        })
+    }
+
+    /// The robot's reply to `query` (its payload bytes), or `None` if nothing answered within
+    /// `timeout`.
+    pub async fn query(&self, query: Query, timeout: Duration) -> Option<Vec<u8>> {
+        let replies = self
+            .session
+            .get(self.keys.query(query))
+            .timeout(timeout)
+            .await
+            .ok()?;
+        let reply = replies.recv_async().await.ok()?;
+        reply
+            .result()
+            .ok()
+            .map(|sample| sample.payload().to_bytes().into_owned())
+    }
+
+    /// Calls `on_sample(key, payload)` for every sample put under `asha/<robot>/**`, on Zenoh's
+    /// threads (keep it short: hand the bytes over and return). Deletions are ignored.
+    pub async fn subscribe_all(
+        &mut self,
+        on_sample: impl Fn(&str, &[u8]) + Send + Sync + 'static,
+    ) -> anyhow::Result<()> {
+        let key = format!(
+            "{}/{}/**",
+            asha_protocol::key::ROOT,
+            self.keys.robot().as_str()
+        );
+        let subscriber = self
+            .session
+            .declare_subscriber(key.clone())
+            .callback(move |sample| {
+                if sample.kind() == SampleKind::Put {
+                    on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
+                }
+            })
+            .await
+            .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))?;
+        self.subscriber = Some(subscriber);
+        Ok(())
+    }
+
+    /// Stops the subscription (no more callbacks after this returns).
+    pub async fn unsubscribe(&mut self) {
+        if let Some(subscriber) = self.subscriber.take() {
+            let _ = subscriber.undeclare().await;
+        }
+    }
+}
+
 impl RobotPublishers {
     async fn declare(session: &zenoh::Session, keys: &KeySpace) -> anyhow::Result<Self> {
         let publisher = |stream| declare_publisher(session, keys.stream(stream), stream);
