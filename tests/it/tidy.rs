@@ -81,6 +81,7 @@ fn pure_modules_do_no_io() {
         "server/src/devices/transmission.rs",
         "server/src/devices/robot/map.rs",
         "server/src/control/assembly.rs",
+        "server/src/record/classify.rs",
     ] {
         let path = workspace().join(file);
         assert!(path.is_file(), "pure module {file} is missing");

@@ -1,3 +1,5 @@
+//! Tests of the classifier: schemas, Foxglove types, link transforms, unknown keys.
+
 use asha_protocol::media::{AudioCodec, AudioPacket, StereoLayout, VideoCodec, VideoFrame};
 use asha_protocol::robot_to_operator::{JointSample, JointState};
 use asha_protocol::{Header, KeySpace, RobotId};

@@ -1,3 +1,5 @@
+//! Tests of the reader: bad files, truncation and corruption never panic.
+
 use std::collections::BTreeMap;
 
 use super::super::classify::{ChannelSpec, Entry};

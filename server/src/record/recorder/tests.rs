@@ -1,3 +1,5 @@
+//! Tests of the recorder thread: offered samples end up in a finished file.
+
 use std::collections::BTreeMap;
 
 use asha_protocol::{KeySpace, RobotId};

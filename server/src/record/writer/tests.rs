@@ -1,3 +1,5 @@
+//! Tests of the writer: finished, flushed-but-killed and split files.
+
 use std::collections::BTreeMap;
 
 use super::super::classify::{ChannelSpec, Entry, SchemaSpec};
