@@ -296,3 +296,39 @@ fn inspect_refuses_bad_files_with_one_clear_line() {
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_stops_cleanly_and_splits_by_size() {
+    let _serial = asha_tests::serial().await;
+    let endpoint = free_endpoint();
+    let _demo = start_demo(&endpoint);
+    let dir = out_dir("sigterm");
+    let file = dir.join("split.mcap");
+    let mut recorder = start_record(&endpoint, &file, &["--split-size-mb", "0.1"]);
+    assert!(
+        recorder
+            .wait_for_line("recording robot", Duration::from_secs(30))
+            .is_some(),
+        "{}",
+        recorder.output()
+    );
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let status = recorder.terminate(Duration::from_secs(20));
+    assert!(
+        status.is_some_and(|status| status.success()),
+        "{}",
+        recorder.output()
+    );
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|entry| entry.unwrap().path())
+        .collect();
+    files.sort();
+    assert!(files.len() >= 2, "no split: {files:?}");
+    assert!(files.contains(&file), "{files:?}");
+    for part in &files {
+        let inspection = inspect::inspect(part).unwrap();
+        assert!(inspection.complete, "{part:?} has no summary after SIGTERM");
+        assert!(inspection.metadata.contains_key("asha"), "{part:?}");
+    }
+}
