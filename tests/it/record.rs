@@ -100,9 +100,10 @@ async fn a_demo_run_is_recorded_with_schemas_and_plausible_counts() {
     let dir = out_dir("clean");
     let file = dir.join("demo.mcap");
     let mut recorder = start_record(&endpoint, &file, &["--duration-s", "6"]);
-    // Operator samples reach a remote recorder when the network routes them to it: the demo's
-    // station is a peer of the robot (peer-to-peer samples go to the robot only), so a station
-    // in client mode publishes here, through the robot's router role.
+    // Operator samples reach a remote recorder only when the network routes them to it. Here the
+    // recorder may subscribe before the demo's station (a peer of the robot) has connected, and
+    // then it did not get the station's samples (docs/recording.md); a station in client mode
+    // publishes through the robot, which forwards to its clients.
     let station = client_station(&endpoint).await;
     let heartbeats = tokio::spawn(async move {
         for seq in 1..=40u64 {
