@@ -3,7 +3,9 @@
 //! ```text
 //! asha/<robot>/operator/<stream>     operator → robot samples
 //! asha/<robot>/robot/<stream>        robot → operator samples
-//! asha/<robot>/robot/video/<camera>  video per camera
+//! asha/<robot>/robot/video/<camera>  video per camera (H.264)
+//! asha/<robot>/robot/depth/<camera>  depth per camera (16-bit millimetres, lossless)
+//! asha/<robot>/robot/preview/<camera> JPEG preview per camera
 //! asha/<robot>/query/<name>          queryables (status, config, command)
 //! asha/<robot>/alive/server          the server's liveliness token
 //! asha/<robot>/alive/operator/<id>   each client's liveliness token
@@ -111,6 +113,10 @@ pub enum Stream {
     BaseCommand,
     /// Robot video (binary [`crate::media`] video), one key per camera.
     Video,
+    /// Robot depth (binary [`crate::media`] video, codec raw 16-bit depth), one key per camera.
+    Depth,
+    /// Reduced-size JPEG preview (binary [`crate::media`] video, codec JPEG), one key per camera.
+    Preview,
     /// Robot microphone (binary [`crate::media`] audio).
     RobotAudio,
     /// Status and health ([`crate::robot_to_operator::Status`]).
@@ -123,7 +129,7 @@ pub enum Stream {
 
 impl Stream {
     /// Every stream.
-    pub const ALL: [Stream; 20] = [
+    pub const ALL: [Stream; 22] = [
         Stream::Trackers,
         Stream::Hmd,
         Stream::Gloves,
@@ -140,13 +146,15 @@ impl Stream {
         Stream::Base,
         Stream::BaseCommand,
         Stream::Video,
+        Stream::Depth,
+        Stream::Preview,
         Stream::RobotAudio,
         Stream::Status,
         Stream::Events,
         Stream::CommandReply,
     ];
 
-    /// The key suffix after `asha/<robot>/` (for video, before `/<camera>`).
+    /// The key suffix after `asha/<robot>/` (for per-camera streams, before `/<camera>`).
     pub fn suffix(self) -> &'static str {
         match self {
             Stream::Trackers => "operator/trackers",
@@ -165,11 +173,18 @@ impl Stream {
             Stream::Base => "robot/base",
             Stream::BaseCommand => "robot/base_cmd",
             Stream::Video => "robot/video",
+            Stream::Depth => "robot/depth",
+            Stream::Preview => "robot/preview",
             Stream::RobotAudio => "robot/audio",
             Stream::Status => "robot/status",
             Stream::Events => "robot/events",
             Stream::CommandReply => "robot/command_reply",
         }
+    }
+
+    /// Whether the stream has one key per camera (`<suffix>/<camera>`): video, depth, preview.
+    pub fn per_camera(self) -> bool {
+        matches!(self, Stream::Video | Stream::Depth | Stream::Preview)
     }
 
     /// Whether the operator publishes this stream (otherwise the robot does).
@@ -217,7 +232,7 @@ impl Query {
 #[derive(Debug, Clone, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum KeyKind {
-    /// A data stream (`camera` is set for video).
+    /// A data stream (`camera` is set for the per-camera streams: video, depth, preview).
     Stream {
         /// The stream.
         stream: Stream,
@@ -251,19 +266,25 @@ impl KeySpace {
         &self.robot
     }
 
-    /// `asha/<robot>/<stream suffix>`; for video use [`KeySpace::video`].
+    /// `asha/<robot>/<stream suffix>`; for per-camera streams use [`KeySpace::camera`].
     pub fn stream(&self, stream: Stream) -> String {
         format!("{}/{}", self.prefix, stream.suffix())
     }
 
     /// `asha/<robot>/robot/video/<camera>`.
     pub fn video(&self, camera: &str) -> Result<String, KeyError> {
+        self.camera(Stream::Video, camera)
+    }
+
+    /// `asha/<robot>/<suffix>/<camera>` of a per-camera stream (video, depth, preview); other
+    /// streams get their plain key.
+    pub fn camera(&self, stream: Stream, camera: &str) -> Result<String, KeyError> {
         let camera = identifier("camera", camera)?;
-        Ok(format!(
-            "{}/{}/{camera}",
-            self.prefix,
-            Stream::Video.suffix()
-        ))
+        if stream.per_camera() {
+            Ok(format!("{}/{}/{camera}", self.prefix, stream.suffix()))
+        } else {
+            Ok(self.stream(stream))
+        }
     }
 
     /// `asha/<robot>/robot/video/*`: every camera.
@@ -305,18 +326,23 @@ impl KeySpace {
             .strip_prefix(self.prefix.as_str())
             .and_then(|rest| rest.strip_prefix('/'))
             .ok_or_else(unknown)?;
-        if let Some(stream) = Stream::from_suffix(rest).filter(|stream| *stream != Stream::Video) {
+        if let Some(stream) = Stream::from_suffix(rest).filter(|stream| !stream.per_camera()) {
             return Ok(KeyKind::Stream {
                 stream,
                 camera: None,
             });
         }
-        if let Some(camera) = rest.strip_prefix("robot/video/") {
-            let camera = identifier("camera", camera)?;
-            return Ok(KeyKind::Stream {
-                stream: Stream::Video,
-                camera: Some(camera),
-            });
+        for stream in [Stream::Video, Stream::Depth, Stream::Preview] {
+            if let Some(camera) = rest
+                .strip_prefix(stream.suffix())
+                .and_then(|rest| rest.strip_prefix('/'))
+            {
+                let camera = identifier("camera", camera)?;
+                return Ok(KeyKind::Stream {
+                    stream,
+                    camera: Some(camera),
+                });
+            }
         }
         for query in [Query::Status, Query::Config, Query::Command] {
             if rest == query.suffix() {

@@ -5,7 +5,7 @@
 //! [`key::KeySpace`] builds; receivers [`codec::decode`] and get either a validated message or a typed
 //! [`codec::DecodeError`].
 //! Structured messages are JSON (Zenoh encoding `application/json`); video and audio use the compact
-//! binary framing of [`media`].
+//! binary framing of [`media`]; every video frame carries a [`stamp`] in its pixels.
 //! `docs/protocol.md` is the human-readable specification of the same contract.
 #![warn(missing_docs)]
 
@@ -17,6 +17,7 @@ pub mod media;
 pub mod operator_to_robot;
 pub mod qos;
 pub mod robot_to_operator;
+pub mod stamp;
 pub mod validate;
 pub mod version;
 

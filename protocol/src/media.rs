@@ -6,7 +6,8 @@
 //!  4     1    major version
 //!  5     1    minor version
 //!  6     1    kind   1 = video, 2 = audio
-//!  7     1    codec  video: 1 = H.264 Annex B, 2 = JPEG, 3 = raw I420; audio: 1 = Opus, 2 = PCM s16le
+//!  7     1    codec  video: 1 = H.264 Annex B, 2 = JPEG, 3 = raw I420, 4 = raw depth u16le mm;
+//!                     audio: 1 = Opus, 2 = PCM s16le
 //!  8     1    flags  bit 0 keyframe; bits 1-2 stereo layout (video: 0 mono, 1 side-by-side, 2 top-bottom)
 //!  9     3    reserved, zero
 //! 12     8    seq       u64
@@ -43,6 +44,9 @@ pub enum VideoCodec {
     Jpeg,
     /// Raw planar I420.
     RawI420,
+    /// Raw depth: `width × height` little-endian u16 millimetres, row-major, 0 = no reading
+    /// (lossless; the payload is exactly `2 × width × height` bytes).
+    Depth16,
 }
 
 /// How a stereo pair is packed in one frame.
@@ -286,6 +290,7 @@ impl VideoFrame {
             VideoCodec::H264 => 1,
             VideoCodec::Jpeg => 2,
             VideoCodec::RawI420 => 3,
+            VideoCodec::Depth16 => 4,
         };
         let layout = match self.layout {
             StereoLayout::Mono => 0,
@@ -313,6 +318,7 @@ impl VideoFrame {
             1 => VideoCodec::H264,
             2 => VideoCodec::Jpeg,
             3 => VideoCodec::RawI420,
+            4 => VideoCodec::Depth16,
             codec => return Err(MediaError::UnknownCodec { codec }),
         };
         if header.flags & !0b111 != 0 || header.dword != 0 {
@@ -349,6 +355,14 @@ impl VideoFrame {
             return Err(MediaError::Oversized {
                 len: self.payload.len(),
                 max: MAX_VIDEO_PAYLOAD,
+            });
+        }
+        if self.codec == VideoCodec::Depth16
+            && (self.layout != StereoLayout::Mono
+                || self.payload.len() != usize::from(self.width) * usize::from(self.height) * 2)
+        {
+            return Err(MediaError::BadFormat {
+                what: "depth payload length or layout",
             });
         }
         if !(MIN_STAMP_US..=MAX_STAMP_US).contains(&self.stamp_us) {

@@ -317,6 +317,13 @@ pub enum Command {
     TakeControl,
     /// Give up control.
     ReleaseControl,
+    /// Ask camera `camera` for a keyframe (H.264 IDR with SPS/PPS) on its next frame (since
+    /// 1.1). Accepted from any client: it moves nothing. Answered by the media side:
+    /// `invalid` for a camera this robot does not have.
+    RequestKeyframe {
+        /// The camera (an identifier, as in `robot/video/<camera>`).
+        camera: String,
+    },
     /// A command type this side does not know (sent by a newer minor version): the robot
     /// replies `unsupported`; never encoded.
     #[serde(other, skip_serializing)]
@@ -442,6 +449,9 @@ impl CommandRequest {
         check_identifier("client_id", &self.client_id)?;
         if let Command::StartRecording { name: Some(name) } = &self.command {
             check_identifier("command.name", name)?;
+        }
+        if let Command::RequestKeyframe { camera } = &self.command {
+            check_identifier("command.camera", camera)?;
         }
         Ok(())
     }

@@ -84,6 +84,8 @@ pub fn qos(stream: Stream) -> Qos {
         Stream::Base => (BestEffort, Drop, DataHigh, false, 50.0),
         Stream::BaseCommand => (BestEffort, Drop, RealTime, true, 100.0),
         Stream::Video => (BestEffort, Drop, Data, false, 30.0),
+        Stream::Depth => (BestEffort, Drop, DataLow, false, 5.0),
+        Stream::Preview => (BestEffort, Drop, DataLow, false, 5.0),
         Stream::RobotAudio => (BestEffort, Drop, InteractiveLow, true, 50.0),
         Stream::Status => (Reliable, Drop, DataHigh, false, 10.0),
         Stream::Events => (Reliable, Block, DataLow, false, 0.0),

@@ -318,6 +318,40 @@ pub struct Status {
     pub echoes: Vec<HeartbeatEcho>,
     /// Whether a recording is running.
     pub recording: bool,
+    /// Per camera: what its capture and encoder threads did (since 1.1; absent when the robot
+    /// serves no camera).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<CameraStatus>,
+}
+
+/// One camera's media counters, as the robot's capture and encoder threads count them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraStatus {
+    /// Camera name (as in `robot/video/<camera>`).
+    pub name: String,
+    /// Whether frames are flowing (false: the device failed; see `error`).
+    pub running: bool,
+    /// Frames captured.
+    pub captured: u64,
+    /// Frames encoded and published on `robot/video/<camera>`.
+    pub published: u64,
+    /// Keyframes among them.
+    pub keyframes: u64,
+    /// Captured frames dropped because the encoder was still busy (the hand-off keeps the newest).
+    pub dropped: u64,
+    /// Capture, encode or publish errors, and bad input frames refused.
+    pub errors: u64,
+    /// Published frames per second over the last status period.
+    pub fps: f64,
+    /// Median encode time over the last status period, milliseconds.
+    pub encode_ms: f64,
+    /// Depth frames published on `robot/depth/<camera>`.
+    pub depth_published: u64,
+    /// JPEG previews published on `robot/preview/<camera>`.
+    pub preview_published: u64,
+    /// The latest device or encoder error, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// Severity of an event.

@@ -3,7 +3,8 @@
 //! Data flow: Zenoh samples ([`transport`]) → latest-value slots → the control thread
 //! ([`control`]) → IK ([`ik`]) and the safety law ([`control::law`]) → the devices
 //! ([`devices`]: servo and Maestro drivers through transmissions) → telemetry
-//! ([`telemetry`]) back out through [`transport`].
+//! ([`telemetry`]) back out through [`transport`]. [`media`] runs the cameras (H.264, depth,
+//! preview) on their own threads, beside the control path.
 //! [`config`] is the one home of configuration; [`app`] assembles the process (and the demo);
 //! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks.
 
@@ -13,6 +14,7 @@ pub mod config;
 pub mod control;
 pub mod devices;
 pub mod ik;
+pub mod media;
 pub mod sim;
 pub mod telemetry;
 pub mod tools;

@@ -47,6 +47,7 @@ fn status_bytes(major: u16) -> Vec<u8> {
         latency: vec![],
         echoes: vec![],
         recording: false,
+        cameras: Vec::new(),
     };
     status.header.version.major = major;
     serde_json::to_vec(&status).unwrap()

@@ -104,6 +104,7 @@ fn status(robot: &str, major: u16, seq: u64, seen: &Seen) -> Status {
             })
             .collect(),
         recording: false,
+        cameras: Vec::new(),
     };
     status.header.version.major = major;
     status

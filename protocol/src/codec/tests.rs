@@ -123,6 +123,7 @@ fn status() -> Status {
             robot_rx_us: STAMP + 150,
         }],
         recording: false,
+        cameras: Vec::new(),
     }
 }
 

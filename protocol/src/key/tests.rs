@@ -14,7 +14,7 @@ fn check(key: &str, expected: KeyKind) {
 fn every_stream_key_round_trips() {
     for stream in Stream::ALL
         .into_iter()
-        .filter(|stream| *stream != Stream::Video)
+        .filter(|stream| !stream.per_camera())
     {
         check(
             &keys().stream(stream),
@@ -50,6 +50,8 @@ fn stream_keys_are_stable() {
         asha/asha-1/robot/base
         asha/asha-1/robot/base_cmd
         asha/asha-1/robot/video
+        asha/asha-1/robot/depth
+        asha/asha-1/robot/preview
         asha/asha-1/robot/audio
         asha/asha-1/robot/status
         asha/asha-1/robot/events
@@ -95,6 +97,8 @@ fn parse_rejects_other_robots_and_unknown_keys() {
         "asha/asha-1",
         "",
         "asha/asha-1/robot/video/",
+        "asha/asha-1/robot/depth/",
+        "asha/asha-1/robot/preview/a/b",
     ] {
         assert!(keys().parse(key).is_err(), "{key}");
     }
@@ -131,4 +135,22 @@ proptest::proptest! {
     fn parse_never_panics(key in ".{0,120}") {
         let _ = keys().parse(&key);
     }
+}
+
+#[test]
+fn depth_and_preview_keys_carry_the_camera() {
+    for (stream, key) in [
+        (Stream::Depth, "asha/asha-1/robot/depth/head_stereo"),
+        (Stream::Preview, "asha/asha-1/robot/preview/head_stereo"),
+    ] {
+        assert_eq!(keys().camera(stream, "head_stereo").unwrap(), key);
+        check(
+            key,
+            KeyKind::Stream {
+                stream,
+                camera: Some("head_stereo".into()),
+            },
+        );
+    }
+    assert!(keys().camera(Stream::Preview, "a/b").is_err());
 }

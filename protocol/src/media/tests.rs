@@ -187,3 +187,41 @@ proptest! {
         let _ = AudioPacket::decode(&bytes);
     }
 }
+
+fn depth() -> VideoFrame {
+    VideoFrame {
+        seq: 2,
+        stamp_us: STAMP,
+        codec: VideoCodec::Depth16,
+        keyframe: true,
+        layout: StereoLayout::Mono,
+        width: 2,
+        height: 1,
+        payload: vec![0xe8, 0x03, 0x00, 0x00],
+    }
+}
+
+#[test]
+fn golden_depth_frame() {
+    let bytes = depth().encode().unwrap();
+    expect_test::expect!["41 53 48 4d 01 01 01 04 01 00 00 00 02 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 02 00 01 00 00 00 00 00 04 00 00 00 e8 03 00 00"].assert_eq(&hex(&bytes));
+    assert_eq!(VideoFrame::decode(&bytes).unwrap(), depth());
+}
+
+#[test]
+fn depth_frames_must_hold_two_bytes_per_pixel_in_one_view() {
+    let mut short = depth();
+    short.payload.pop();
+    assert!(matches!(short.encode(), Err(MediaError::BadFormat { .. })));
+    let mut stereo = depth();
+    stereo.layout = StereoLayout::SideBySide;
+    assert!(matches!(stereo.encode(), Err(MediaError::BadFormat { .. })));
+    // What the encoder refuses, the decoder rejects: patch the length out of a good frame.
+    let mut bytes = depth().encode().unwrap();
+    bytes.pop();
+    bytes[36] = 3;
+    assert!(matches!(
+        VideoFrame::decode(&bytes),
+        Err(MediaError::BadFormat { .. })
+    ));
+}

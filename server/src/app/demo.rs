@@ -58,6 +58,7 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let n_joints = config.law.joints.len();
     let n_buses = config.hardware.buses.len();
     let n_boards = config.hardware.maestros.len();
+    let cameras: Vec<crate::media::CameraSettings> = config.media.cameras.clone();
     let shutdown = Shutdown::new();
     shutdown.cancel_on_signals();
     let server = RobotServer::start(config, shutdown.clone())
@@ -79,6 +80,23 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)",
         options.listen
     )?;
+    for camera in &cameras {
+        let (view_w, view_h) = camera.left_view();
+        writeln!(
+            out,
+            "asha demo: camera {name} ({w}x{h} {layout:?}, {fps} fps, {source:?}): H.264 on asha/{robot_id}/robot/video/{name}, depth on asha/{robot_id}/robot/depth/{name} ({dw}x{dh} mm, {dhz} Hz), JPEG preview on asha/{robot_id}/robot/preview/{name} ({dw}x{dh}, {phz} Hz)",
+            name = camera.name,
+            w = camera.width,
+            h = camera.height,
+            layout = camera.layout,
+            fps = camera.fps,
+            source = camera.source,
+            dw = view_w / 2,
+            dh = view_h / 2,
+            dhz = camera.depth_hz,
+            phz = camera.preview_hz,
+        )?;
+    }
 
     let operator = if options.no_operator {
         writeln!(

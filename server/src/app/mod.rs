@@ -23,6 +23,7 @@ use crate::control::runner::{ControlCounters, ControlParts, Controller};
 use crate::devices::base::{BaseDriver, SimBase, SimBaseConfig};
 use crate::devices::open::{Emulation, open_devices};
 use crate::devices::robot::{RobotDevices, StopReport};
+use crate::media::Media;
 use crate::sim::clock::RealClock;
 use crate::telemetry::{self, TelemetryParts};
 use crate::transport::inputs::InputHub;
@@ -41,6 +42,8 @@ pub struct RobotServer {
     pub transport: Transport,
     /// The emulators and simulated world of an emulated robot (none on real hardware).
     pub emulation: Option<Emulation>,
+    /// The cameras.
+    pub media: Media,
     replies: Arc<QueryReplies>,
     shutdown: Shutdown,
     control: Option<std::thread::JoinHandle<Vec<StopReport>>>,
@@ -132,13 +135,15 @@ impl RobotServer {
         let keys = KeySpace::new(config.robot_id.clone());
         let mut transport = Transport::open(
             &config.zenoh,
-            keys,
+            keys.clone(),
             hub.clone(),
             replies.clone(),
             clock.clone(),
         )
         .await
         .context("opening the zenoh transport")?;
+        let media = Media::start(&config.media, &transport.session, &keys, clock.clone()).await;
+        hub.keyframes.register(Arc::new(media.handle()));
 
         let joint_names: Vec<String> = law_config
             .joints()
@@ -208,6 +213,10 @@ impl RobotServer {
             publishers,
             replies,
             bus_reports,
+            camera_reports: {
+                let media = media.handle();
+                Box::new(move || media.reports())
+            },
         };
         let publisher = std::thread::Builder::new()
             .name("telemetry".to_owned())
@@ -218,6 +227,7 @@ impl RobotServer {
             hub,
             transport,
             emulation,
+            media,
             replies: status_replies,
             shutdown,
             control: Some(control),
@@ -258,6 +268,7 @@ impl RobotServer {
         if let Some(publisher) = self.publisher.take() {
             let _ = publisher.join();
         }
+        self.media.stop();
         reports
     }
 }

@@ -19,6 +19,7 @@ use crate::control::law::{
 pub use crate::control::settings::{
     ArmSettings, ControlSettings, ControllerSettings, IkSettings, RetargetSettings,
 };
+use crate::media::settings::{CameraSettings, CameraSource, MediaSettings};
 
 /// The default robot configuration, compiled in for `asha-server demo`.
 pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");
@@ -56,6 +57,184 @@ struct RawRobot {
     face: Vec<RawFace>,
     #[serde(default)]
     joint: Vec<RawJointOverride>,
+    #[serde(default)]
+    camera: Vec<RawCamera>,
+}
+
+/// `[[camera]]`: one camera (docs/media.md).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    name: String,
+    /// `pattern` or `v4l2`.
+    source: String,
+    #[serde(default)]
+    device: Option<PathBuf>,
+    width: u16,
+    height: u16,
+    #[serde(default = "default_fps")]
+    fps: f64,
+    /// `mono`, `side_by_side` or `top_bottom`.
+    #[serde(default = "default_stereo")]
+    stereo: String,
+    #[serde(default = "default_bitrate")]
+    bitrate_kbps: u32,
+    #[serde(default = "default_keyframe_interval")]
+    keyframe_interval_s: f64,
+    #[serde(default)]
+    depth_hz: f64,
+    #[serde(default = "default_preview_hz")]
+    preview_hz: f64,
+    #[serde(default = "default_preview_quality")]
+    preview_quality: u8,
+}
+
+fn default_fps() -> f64 {
+    30.0
+}
+fn default_stereo() -> String {
+    "mono".to_owned()
+}
+fn default_bitrate() -> u32 {
+    6000
+}
+fn default_keyframe_interval() -> f64 {
+    2.0
+}
+fn default_preview_hz() -> f64 {
+    5.0
+}
+fn default_preview_quality() -> u8 {
+    70
+}
+
+fn resolve_cameras(file: &Path, raw: &[RawCamera]) -> Result<MediaSettings, ConfigError> {
+    use asha_protocol::media::StereoLayout;
+    let mut cameras: Vec<CameraSettings> = Vec::new();
+    for (idx, camera) in raw.iter().enumerate() {
+        let key = |field: &str| format!("camera[{idx}].{field}");
+        if !asha_protocol::validate::is_identifier(&camera.name) {
+            return Err(invalid(
+                file,
+                key("name"),
+                format!(
+                    "{:?} is not an identifier (1-64 characters of A-Z a-z 0-9 _ -)",
+                    camera.name
+                ),
+            ));
+        }
+        if cameras.iter().any(|other| other.name == camera.name) {
+            return Err(invalid(
+                file,
+                key("name"),
+                format!("camera {:?} is defined twice", camera.name),
+            ));
+        }
+        let source = match (camera.source.as_str(), &camera.device) {
+            ("pattern", None) => CameraSource::Pattern,
+            ("pattern", Some(_)) => {
+                return Err(invalid(
+                    file,
+                    key("device"),
+                    "a pattern camera has no device",
+                ));
+            }
+            ("v4l2", Some(device)) => CameraSource::V4l2 {
+                device: device.clone(),
+            },
+            ("v4l2", None) => {
+                return Err(invalid(
+                    file,
+                    key("device"),
+                    "a v4l2 camera needs `device`, e.g. \"/dev/video0\"",
+                ));
+            }
+            (other, _) => {
+                return Err(invalid(
+                    file,
+                    key("source"),
+                    format!("{other:?} is not a camera source (pattern or v4l2)"),
+                ));
+            }
+        };
+        let layout = match camera.stereo.as_str() {
+            "mono" => StereoLayout::Mono,
+            "side_by_side" => StereoLayout::SideBySide,
+            "top_bottom" => StereoLayout::TopBottom,
+            other => {
+                return Err(invalid(
+                    file,
+                    key("stereo"),
+                    format!("{other:?} is not a stereo layout (mono, side_by_side or top_bottom)"),
+                ));
+            }
+        };
+        for (field, value) in [("width", camera.width), ("height", camera.height)] {
+            if !(64..=4096).contains(&value) || value % 16 != 0 {
+                return Err(invalid(
+                    file,
+                    key(field),
+                    format!("{value} must be a multiple of 16 between 64 and 4096"),
+                ));
+            }
+        }
+        if !(camera.fps.is_finite() && (1.0..=120.0).contains(&camera.fps)) {
+            return Err(invalid(
+                file,
+                key("fps"),
+                format!("{} must be 1 to 120", camera.fps),
+            ));
+        }
+        if !(100..=100_000).contains(&camera.bitrate_kbps) {
+            return Err(invalid(
+                file,
+                key("bitrate_kbps"),
+                format!("{} must be 100 to 100000", camera.bitrate_kbps),
+            ));
+        }
+        if !(camera.keyframe_interval_s.is_finite()
+            && (0.1..=60.0).contains(&camera.keyframe_interval_s))
+        {
+            return Err(invalid(
+                file,
+                key("keyframe_interval_s"),
+                format!("{} must be 0.1 to 60 seconds", camera.keyframe_interval_s),
+            ));
+        }
+        for (field, value) in [
+            ("depth_hz", camera.depth_hz),
+            ("preview_hz", camera.preview_hz),
+        ] {
+            if !(value.is_finite() && (0.0..=30.0).contains(&value)) {
+                return Err(invalid(
+                    file,
+                    key(field),
+                    format!("{value} must be 0 to 30"),
+                ));
+            }
+        }
+        if !(1..=100).contains(&camera.preview_quality) {
+            return Err(invalid(
+                file,
+                key("preview_quality"),
+                format!("{} must be 1 to 100", camera.preview_quality),
+            ));
+        }
+        cameras.push(CameraSettings {
+            name: camera.name.clone(),
+            source,
+            width: camera.width,
+            height: camera.height,
+            fps: camera.fps,
+            layout,
+            bitrate_bps: camera.bitrate_kbps * 1000,
+            keyframe_interval_s: camera.keyframe_interval_s,
+            depth_hz: camera.depth_hz,
+            preview_hz: camera.preview_hz,
+            preview_quality: camera.preview_quality,
+        });
+    }
+    Ok(MediaSettings { cameras })
 }
 
 /// `[telemetry]`: publish rates (Hz).
@@ -398,6 +577,8 @@ pub struct RobotConfig {
     pub base: BaseSettings,
     /// The control law's settings (joint list included).
     pub law: LawSettings,
+    /// Cameras (`[[camera]]`).
+    pub media: MediaSettings,
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
@@ -573,6 +754,7 @@ impl RobotConfig {
         apply_overrides(file, &raw.joint, &mut joints)?;
         check_pwm_outputs(file, &hardware, &joints)?;
         let law = law_settings(file, &raw, joints, face_weight_names)?;
+        let media = resolve_cameras(file, &raw.camera)?;
         Ok(RobotConfig {
             file: file.to_owned(),
             robot_id,
@@ -586,6 +768,7 @@ impl RobotConfig {
             hands: raw.hands,
             base: raw.base,
             law,
+            media,
             warnings,
         })
     }

@@ -46,6 +46,8 @@ pub struct TelemetryParts {
     pub replies: Arc<QueryReplies>,
     /// Bus statistics source.
     pub bus_reports: Box<dyn Fn() -> Vec<BusReport> + Send>,
+    /// Camera counters source.
+    pub camera_reports: Box<dyn Fn() -> Vec<asha_protocol::robot_to_operator::CameraStatus> + Send>,
 }
 
 struct Rate {
@@ -485,6 +487,7 @@ impl Publisher {
             latency,
             echoes,
             recording: false,
+            cameras: (self.parts.camera_reports)(),
         }
     }
 

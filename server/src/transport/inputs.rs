@@ -169,6 +169,55 @@ impl QueuedCommand {
     }
 }
 
+/// Why a keyframe request was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum KeyframeRefusal {
+    /// No camera of that name.
+    #[error("this robot has no camera named {camera:?}")]
+    UnknownCamera {
+        /// The camera asked for.
+        camera: String,
+    },
+    /// The camera exists but is not running.
+    #[error("camera {camera:?} is not running: {reason}")]
+    NotRunning {
+        /// The camera.
+        camera: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// What applies `request_keyframe`: the media side.
+pub trait KeyframeSink: Send + Sync + std::fmt::Debug {
+    /// Makes `camera`'s next frame a keyframe.
+    fn request_keyframe(&self, camera: &str) -> Result<(), KeyframeRefusal>;
+}
+
+/// The registered [`KeyframeSink`], if any.
+#[derive(Debug, Default)]
+pub struct KeyframeRequests {
+    sink: OnceLock<Arc<dyn KeyframeSink>>,
+}
+
+impl KeyframeRequests {
+    /// Registers the media side (once; later calls are ignored).
+    pub fn register(&self, sink: Arc<dyn KeyframeSink>) {
+        let _ = self.sink.set(sink);
+    }
+
+    /// Applies a request: `UnknownCamera` when no media side runs.
+    pub fn request(&self, camera: &str) -> Result<(), KeyframeRefusal> {
+        match self.sink.get() {
+            Some(sink) => sink.request_keyframe(camera),
+            None => Err(KeyframeRefusal::UnknownCamera {
+                camera: camera.to_owned(),
+            }),
+        }
+    }
+}
+
 /// Everything the operator side sends, as the control thread sees it.
 #[derive(Debug)]
 pub struct InputHub {
@@ -192,6 +241,8 @@ pub struct InputHub {
     pub command: StreamActivity,
     /// The pilot's operator audio (checked and counted; not played on this robot yet).
     pub audio: StreamActivity,
+    /// Where `request_keyframe` commands go (the media side registers itself when it runs).
+    pub keyframes: KeyframeRequests,
     pilot: ArcSwap<PilotState>,
     /// Known clients; locked by the writers (Zenoh callbacks) and telemetry, never by the control
     /// thread. Every change of the pilot happens under this lock, so writers never race.
@@ -251,6 +302,7 @@ impl InputHub {
             heartbeat: StreamActivity::default(),
             command: StreamActivity::default(),
             audio: StreamActivity::default(),
+            keyframes: KeyframeRequests::default(),
             pilot: ArcSwap::from_pointee(PilotState::default()),
             operators: Mutex::new(BTreeMap::new()),
             commands_tx,

@@ -113,7 +113,11 @@ pub async fn declare_publisher(
     let qos = qos::qos(stream);
     let encoding = if matches!(
         stream,
-        Stream::Video | Stream::RobotAudio | Stream::OperatorAudio
+        Stream::Video
+            | Stream::Depth
+            | Stream::Preview
+            | Stream::RobotAudio
+            | Stream::OperatorAudio
     ) {
         Encoding::APPLICATION_OCTET_STREAM
     } else {
@@ -128,6 +132,48 @@ pub async fn declare_publisher(
         .await
         .map_err(|error| anyhow::anyhow!("declaring publisher {key}: {error}"))?;
     Ok(StreamPublisher { publisher })
+}
+
+/// The publishers of one camera, each with its stream's documented QoS.
+pub struct CameraPublishers {
+    /// `robot/video/<camera>`.
+    pub video: StreamPublisher,
+    /// `robot/depth/<camera>`.
+    pub depth: StreamPublisher,
+    /// `robot/preview/<camera>`.
+    pub preview: StreamPublisher,
+}
+
+/// Declares the publishers of `camera`; `on_first_subscriber` runs whenever the video key goes
+/// from no subscriber to some (a Zenoh matching listener), so a first viewer gets a keyframe at
+/// once. Later viewers ask with `request_keyframe`.
+pub async fn declare_camera_publishers(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    camera: &str,
+    on_first_subscriber: Arc<dyn Fn() + Send + Sync>,
+) -> anyhow::Result<CameraPublishers> {
+    let key = |stream| {
+        keys.camera(stream, camera)
+            .map_err(|error| anyhow::anyhow!("camera key: {error}"))
+    };
+    let video = declare_publisher(session, key(Stream::Video)?, Stream::Video).await?;
+    video
+        .publisher
+        .matching_listener()
+        .callback(move |status| {
+            if status.matching() {
+                on_first_subscriber();
+            }
+        })
+        .background()
+        .await
+        .map_err(|error| anyhow::anyhow!("video matching listener: {error}"))?;
+    Ok(CameraPublishers {
+        video,
+        depth: declare_publisher(session, key(Stream::Depth)?, Stream::Depth).await?,
+        preview: declare_publisher(session, key(Stream::Preview)?, Stream::Preview).await?,
+    })
 }
 
 /// Shared, latest encoded replies for the status and config queryables.
@@ -227,6 +273,13 @@ pub fn admit_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Adm
         }
         // Anyone may stop the robot.
         Command::EStop => {}
+        // Anyone may ask for a keyframe: it moves nothing. The media side answers.
+        Command::RequestKeyframe { camera } => {
+            return answered(match hub.keyframes.request(camera) {
+                Ok(()) => CommandOutcome::Accepted,
+                Err(refusal) => rejected("invalid", refusal.to_string()),
+            });
+        }
         _ if hub.pilot().as_deref() != Some(client.as_str()) => {
             // The pilot check comes first: a non-pilot hears `not_pilot` whatever else is wrong.
             return answered(rejected(
