@@ -291,6 +291,31 @@ struct RawTui {
     enabled: bool,
 }
 
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawVideo {
+    cameras: Vec<String>,
+    forward: String,
+}
+
+impl Default for RawVideo {
+    fn default() -> Self {
+        Self {
+            cameras: vec!["head_stereo".to_owned()],
+            forward: String::new(),
+        }
+    }
+}
+
+/// `[video]`: which cameras to decode, and the hand-off to the VR app.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VideoSettings {
+    /// Cameras to subscribe to and decode (`robot/video/<camera>`).
+    pub cameras: Vec<String>,
+    /// Where the VR app connects for the encoded frames (TCP), if anywhere.
+    pub forward: Option<std::net::SocketAddr>,
+}
+
 /// The configuration file as written, before any value is checked.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -307,6 +332,8 @@ pub struct RawConfig {
     replay: RawReplay,
     calibration: RawCalibration,
     tui: RawTui,
+    #[serde(default)]
+    video: RawVideo,
 }
 
 /// Command-line values that replace the file's.
@@ -334,6 +361,8 @@ pub struct Overrides {
     pub client_id: Option<String>,
     /// `--no-tui`.
     pub no_tui: bool,
+    /// `--no-video`: decode no camera.
+    pub no_video: bool,
 }
 
 /// Zenoh session settings.
@@ -470,9 +499,41 @@ pub struct OperatorConfig {
     pub calibration: CalibrationSettings,
     /// Whether the terminal view is shown.
     pub tui: bool,
+    /// Video.
+    pub video: VideoSettings,
 }
 
 impl RawConfig {
+    fn video(&self, path: &Path, overrides: &Overrides) -> Result<VideoSettings, ConfigError> {
+        for camera in &self.video.cameras {
+            if !asha_protocol::validate::is_identifier(camera) {
+                return Err(ConfigError::Invalid {
+                    path: path.to_owned(),
+                    key: "video.cameras",
+                    reason: format!(
+                        "{camera:?} is not an identifier (1-64 characters of A-Z a-z 0-9 _ -)"
+                    ),
+                });
+            }
+        }
+        let forward = match self.video.forward.as_str() {
+            "" => None,
+            text => Some(text.parse().map_err(|_| ConfigError::Invalid {
+                path: path.to_owned(),
+                key: "video.forward",
+                reason: format!("{text:?} is not an address like 127.0.0.1:7720"),
+            })?),
+        };
+        Ok(VideoSettings {
+            cameras: if overrides.no_video {
+                Vec::new()
+            } else {
+                self.video.cameras.clone()
+            },
+            forward,
+        })
+    }
+
     /// Parses TOML text; `path` is only used in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
         toml::from_str(text).map_err(|source| ConfigError::Parse {
@@ -489,6 +550,7 @@ impl RawConfig {
         overrides: &Overrides,
         password_env: Option<String>,
     ) -> Result<OperatorConfig, ConfigError> {
+        let video = self.video(path, overrides)?;
         let invalid = |key: &'static str, reason: String| ConfigError::Invalid {
             path: path.to_owned(),
             key,
@@ -770,6 +832,7 @@ impl RawConfig {
             replay,
             calibration,
             tui: self.tui.enabled && !overrides.no_tui,
+            video,
         })
     }
 }

@@ -5,7 +5,7 @@
 //! and clock offset), [`link::monitor`] (link state), [`rate`], [`replay`] parsing and the views of
 //! [`tui`].
 //! [`report`] formats logs and errors for both binaries.
-//! I/O adapters: [`link`] (zenoh), [`bridge`] sockets, [`gamepad`] (gilrs) and [`station`] (the run
+//! I/O adapters: [`link`] (zenoh), [`media`] (video decoding and the VR hand-off), [`bridge`] sockets, [`gamepad`] (gilrs) and [`station`] (the run
 //! loop that ties them together).
 
 pub mod bridge;
@@ -15,6 +15,7 @@ pub mod config;
 pub mod gamepad;
 pub mod haptics;
 pub mod link;
+pub mod media;
 pub mod rate;
 pub mod replay;
 pub mod report;

@@ -386,6 +386,27 @@ impl Link {
         Ok(link)
     }
 
+    /// Subscribes to `robot/video/<camera>`; `on_frame` gets each sample's bytes (and must not
+    /// block: it runs on Zenoh's thread).
+    pub async fn subscribe_video(
+        &mut self,
+        camera: &str,
+        on_frame: impl Fn(Vec<u8>) + Send + Sync + 'static,
+    ) -> Result<(), LinkError> {
+        let key = self.keys.video(camera).map_err(|error| LinkError::Config {
+            key: "video.cameras",
+            reason: error.to_string(),
+        })?;
+        let subscriber = self
+            .session
+            .declare_subscriber(key)
+            .callback(move |sample| on_frame(sample.payload().to_bytes().into_owned()))
+            .await
+            .map_err(zenoh_error("declare subscriber"))?;
+        self._subscribers.push(subscriber);
+        Ok(())
+    }
+
     /// Publishes the hello and, for a pilot, takes control: after connect and after every recovery.
     pub async fn rejoin(&mut self) -> Result<(), LinkError> {
         let hello = OperatorHello {

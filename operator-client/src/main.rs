@@ -72,6 +72,13 @@ enum Command {
         /// Append every accepted bridge datagram to this JSON-lines file.
         #[arg(long)]
         record_bridge: Option<PathBuf>,
+        /// Decode no camera (`[video] cameras` ignored).
+        #[arg(long)]
+        no_video: bool,
+        /// At the end, write the video numbers (glass-to-glass latency, decode time, counters)
+        /// to this JSON file.
+        #[arg(long, value_name = "FILE")]
+        media_report: Option<PathBuf>,
     },
     /// Guided neutral/T-pose calibration: capture, compute, save and send to the robot.
     Calibrate {
@@ -144,6 +151,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_tui,
             duration_s,
             record_bridge,
+            no_video,
+            media_report,
         } => {
             let overrides = Overrides {
                 source_all,
@@ -151,6 +160,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 script,
                 no_tui,
                 record_bridge,
+                no_video,
                 ..overrides(&common)
             };
             let config = load_config(&common, &overrides)?;
@@ -165,6 +175,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .block_on(async {
                     let options = RunOptions {
                         duration,
+                        media_report,
                         ..RunOptions::default()
                     };
                     station::cancel_on_signals(options.shutdown.clone());

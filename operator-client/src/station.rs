@@ -68,6 +68,8 @@ pub struct RunOptions {
     /// The process's shutdown: the binary cancels it on Ctrl-C or SIGTERM
     /// ([`cancel_on_signals`]); the robot's demo hands in its own.
     pub shutdown: CancellationToken,
+    /// Write the run's video numbers (latency, decode time, counters) here as JSON at the end.
+    pub media_report: Option<std::path::PathBuf>,
 }
 
 /// What happened during a run.
@@ -189,6 +191,135 @@ struct State {
     summary: RunSummary,
     refusal: Option<String>,
     last_control_attempt: Instant,
+    #[cfg(feature = "media")]
+    video: Vec<VideoCamera>,
+}
+
+/// A decoded camera and when the station last asked for its keyframe.
+#[cfg(feature = "media")]
+struct VideoCamera {
+    receiver: crate::media::video::VideoReceiver,
+    forwarder: Option<crate::media::video::forward::Forwarder>,
+    last_request: Option<Instant>,
+}
+
+/// How often a camera's keyframe may be asked for.
+#[cfg(feature = "media")]
+const KEYFRAME_RETRY: Duration = Duration::from_millis(300);
+
+#[cfg(feature = "media")]
+async fn start_video(
+    config: &OperatorConfig,
+    link: &mut Link,
+) -> Result<Vec<VideoCamera>, StationError> {
+    use crate::media::video::{VideoReceiver, forward::Forwarder};
+    let mut cameras = Vec::new();
+    for (idx, camera) in config.video.cameras.iter().enumerate() {
+        // The hand-off carries the first camera.
+        let forwarder = match config.video.forward.filter(|_| idx == 0) {
+            Some(addr) => {
+                let forwarder = Forwarder::listen(addr).map_err(|error| {
+                    StationError::Unavailable(format!("video hand-off on {addr}: {error}"))
+                })?;
+                tracing::info!(camera = %camera, listen = %forwarder.local_addr(), "video hand-off listening");
+                Some(forwarder)
+            }
+            None => None,
+        };
+        let receiver = VideoReceiver::start(camera, forwarder.clone())
+            .map_err(|error| StationError::Unavailable(format!("video decoder thread: {error}")))?;
+        link.subscribe_video(camera, receiver.sink()).await?;
+        cameras.push(VideoCamera {
+            receiver,
+            forwarder,
+            last_request: None,
+        });
+    }
+    Ok(cameras)
+}
+
+/// Asks for the keyframes the decoders or the VR clients need (rate limited per camera).
+#[cfg(feature = "media")]
+async fn request_keyframes(link: &Link, state: &mut State) {
+    for camera in &mut state.video {
+        let wanted = camera.receiver.take_keyframe_request()
+            | camera
+                .forwarder
+                .as_ref()
+                .is_some_and(|forwarder| forwarder.take_keyframe_request());
+        if !wanted
+            || camera
+                .last_request
+                .is_some_and(|last| last.elapsed() < KEYFRAME_RETRY)
+        {
+            continue;
+        }
+        camera.last_request = Some(Instant::now());
+        camera.receiver.stats().keyframe_requests += 1;
+        let command = Command::RequestKeyframe {
+            camera: camera.receiver.camera().to_owned(),
+        };
+        match tokio::time::timeout(
+            Duration::from_millis(500),
+            link.command(command, "request_keyframe"),
+        )
+        .await
+        {
+            Ok(Ok(())) => {}
+            Ok(Err(error)) => tracing::warn!(%error, "keyframe request refused"),
+            Err(_) => tracing::warn!("keyframe request: no answer within 500 ms"),
+        }
+    }
+}
+
+#[cfg(feature = "media")]
+fn video_lines(state: &mut State) -> Vec<tui::VideoLine> {
+    let now = state.start.elapsed();
+    state
+        .video
+        .iter_mut()
+        .map(|camera| {
+            let mut stats = camera.receiver.stats();
+            let snapshot = stats.snapshot(now);
+            tui::VideoLine {
+                camera: camera.receiver.camera().to_owned(),
+                fps: snapshot.fps,
+                decode_ms: snapshot.decode_ms.p50,
+                latency_ms: (snapshot.latency_ms.count > 0)
+                    .then_some((snapshot.latency_ms.p50, snapshot.latency_ms.p99)),
+                bad: stats.bad_frames + stats.decode_errors,
+                dropped: stats.dropped,
+            }
+        })
+        .collect()
+}
+
+#[cfg(feature = "media")]
+fn video_report(state: &State) -> serde_json::Value {
+    let cameras: Vec<serde_json::Value> = state
+        .video
+        .iter()
+        .map(|camera| {
+            let stats = camera.receiver.stats();
+            let (decode_ms, latency_ms) = stats.run_spreads();
+            serde_json::json!({
+                "camera": camera.receiver.camera(),
+                "received": stats.received,
+                "decoded": stats.decoded,
+                "keyframes": stats.keyframes,
+                "bad_frames": stats.bad_frames,
+                "decode_errors": stats.decode_errors,
+                "dropped": stats.dropped,
+                "unstamped": stats.unstamped,
+                "keyframe_requests": stats.keyframe_requests,
+                "size": stats.size,
+                "decode_ms": decode_ms,
+                "glass_to_glass_ms": latency_ms,
+                "warmup_excluded_s": crate::media::video::stats::RUN_WARMUP.as_secs_f64(),
+            })
+        })
+        .collect();
+    serde_json::json!({ "cameras": cameras })
 }
 
 impl State {
@@ -211,6 +342,10 @@ impl State {
     }
 
     fn view(&mut self, config: &OperatorConfig, bridge: Option<&Bridge>) -> StationView {
+        #[cfg(feature = "media")]
+        let video = video_lines(self);
+        #[cfg(not(feature = "media"))]
+        let video = Vec::new();
         let now = self.now();
         let link = self.monitor.state(now);
         let estimate = self.clock.estimate();
@@ -261,6 +396,7 @@ impl State {
             }),
             losses: self.summary.losses,
             log: tui::recent_log(4),
+            video,
         }
     }
 }
@@ -305,6 +441,8 @@ pub async fn run(
     if let Some(calibration) = &calibration {
         send_calibration(&mut link, calibration).await?;
     }
+    #[cfg(feature = "media")]
+    let video = start_video(&config, &mut link).await?;
     let mut robot_rx = link.take_input().ok_or_else(|| {
         StationError::Unavailable("the link's input channel was already taken".into())
     })?;
@@ -360,6 +498,8 @@ pub async fn run(
         summary: RunSummary::default(),
         refusal: None,
         last_control_attempt: Instant::now(),
+        #[cfg(feature = "media")]
+        video,
     };
     // The handshake saw the token and a status: the link is up from the start.
     state.monitor.server_alive(true);
@@ -471,6 +611,10 @@ pub async fn run(
                     state.last_control_attempt = Instant::now();
                     take_control(&link, &mut state).await;
                 }
+                #[cfg(feature = "media")]
+                if link_state.is_up() {
+                    request_keyframes(&link, &mut state).await;
+                }
             }
             _ = view_tick.tick() => {
                 let view = state.view(&config, bridge.as_ref());
@@ -516,6 +660,13 @@ pub async fn run(
         .clock
         .estimate()
         .map(|estimate| estimate.rtt_us / 1000.0);
+    #[cfg(feature = "media")]
+    if let Some(path) = &options.media_report {
+        let report = video_report(&state);
+        if let Err(error) = std::fs::write(path, report.to_string()) {
+            tracing::warn!(%error, path = %path.display(), "cannot write the media report");
+        }
+    }
     link.close().await;
     Ok(state.summary)
 }

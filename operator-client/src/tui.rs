@@ -56,6 +56,40 @@ pub struct StationView {
     pub losses: u64,
     /// The latest log lines (shown by the live view only).
     pub log: Vec<String>,
+    /// Per decoded camera.
+    pub video: Vec<VideoLine>,
+}
+
+/// One camera's video numbers for the views.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct VideoLine {
+    /// Camera.
+    pub camera: String,
+    /// Decoded pictures per second.
+    pub fps: f64,
+    /// Median decode time since the previous view, ms.
+    pub decode_ms: f64,
+    /// Glass-to-glass latency (capture stamp in the pixels → decoded here), p50 and p99 since
+    /// the previous view, ms.
+    pub latency_ms: Option<(f64, f64)>,
+    /// Frames refused (bad header, undecodable) and dropped (decoder busy).
+    pub bad: u64,
+    /// Frames dropped because the decoder was busy.
+    pub dropped: u64,
+}
+
+impl VideoLine {
+    /// `video[head_stereo fps=30 decode=4.1ms g2g=25.0/31.2ms bad=0 dropped=0]`.
+    pub fn summary(&self) -> String {
+        let latency = match self.latency_ms {
+            Some((p50, p99)) => format!("{p50:.1}/{p99:.1}ms"),
+            None => "-".to_owned(),
+        };
+        format!(
+            "video[{} fps={:.0} decode={:.1}ms g2g={} bad={} dropped={}]",
+            self.camera, self.fps, self.decode_ms, latency, self.bad, self.dropped
+        )
+    }
 }
 
 /// Log lines kept for the live view.
@@ -169,6 +203,10 @@ pub fn summary_line(view: &StationView) -> String {
     if let Some((accepted, rejected)) = view.bridge {
         line.push_str(&format!(" bridge_ok={accepted} bridge_rejected={rejected}"));
     }
+    for video in &view.video {
+        line.push(' ');
+        line.push_str(&video.summary());
+    }
     if !view.faults.is_empty() {
         line.push_str(&format!(" faults={}", view.faults.len()));
     }
@@ -191,7 +229,7 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
         .direction(Direction::Vertical)
         .constraints([
             Constraint::Length(5),
-            Constraint::Length(4),
+            Constraint::Length(4 + view.video.len() as u16),
             Constraint::Min(7),
             Constraint::Length(4),
             Constraint::Length(6),
@@ -249,6 +287,20 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
             "recv: {}   bridge ok {accepted} rejected {rejected}",
             rates(&view.received_hz)
         ));
+    }
+    for video in &view.video {
+        rate_lines.push(Line::raw(format!(
+            "video {}: {:.0} fps  decode {:.1} ms  glass-to-glass {}  bad {}  dropped {}",
+            video.camera,
+            video.fps,
+            video.decode_ms,
+            video
+                .latency_ms
+                .map(|(p50, p99)| format!("p50 {p50:.1} ms p99 {p99:.1} ms"))
+                .unwrap_or_else(|| "-".to_owned()),
+            video.bad,
+            video.dropped
+        )));
     }
     frame.render_widget(
         Paragraph::new(rate_lines).block(Block::default().borders(Borders::ALL).title("streams")),

@@ -8,3 +8,4 @@ mod operator;
 mod runtime;
 mod shutdown;
 mod tidy;
+mod video;

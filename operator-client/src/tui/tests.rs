@@ -28,6 +28,7 @@ fn view() -> StationView {
         bridge: Some((10, 2)),
         losses: 1,
         log: vec!["WARN link to robot asha lost".into()],
+        video: Vec::new(),
     }
 }
 

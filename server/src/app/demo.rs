@@ -131,6 +131,7 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             RunOptions {
                 duration: options.duration,
                 shutdown: token.clone(),
+                media_report: None,
             },
         ));
         Some((station, token))
