@@ -49,6 +49,20 @@ enum Command {
         /// Override `[ik] best_effort_orientation_m_per_rad` (1 = the plain pose error).
         #[arg(long, value_name = "M_PER_RAD")]
         best_effort_orientation: Option<f64>,
+        /// Run without the demo's camera (and the operator without video).
+        #[arg(long)]
+        no_media: bool,
+    },
+    /// Benchmark the camera path in release: capture → H.264 → Zenoh → decoded in a separate
+    /// asha-operator process, latency read from the frame stamp; once with media off and once on,
+    /// so the control loop's numbers can be compared.
+    BenchMedia {
+        /// Measurement time of each run, seconds (after a 4 s warm-up).
+        #[arg(long, default_value_t = 20.0)]
+        duration_s: f64,
+        /// The asha-operator binary (default: next to this one).
+        #[arg(long, value_name = "FILE")]
+        operator: Option<std::path::PathBuf>,
     },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
@@ -160,6 +174,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             lookahead_steps,
             elbow_follow,
             best_effort_orientation,
+            no_media,
         } => {
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 anyhow::bail!("--duration-s must be a positive number of seconds");
@@ -170,8 +185,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 lookahead_steps,
                 elbow_follow,
                 best_effort_orientation_m_per_rad: best_effort_orientation,
+                media: !no_media,
             };
             let report = runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?;
+            writeln!(
+                std::io::stdout().lock(),
+                "{}",
+                serde_json::to_string_pretty(&report)?
+            )
+            .context("writing the report")?;
+            Ok(())
+        }
+        Command::BenchMedia {
+            duration_s,
+            operator,
+        } => {
+            if !(duration_s.is_finite() && duration_s > 0.0) {
+                anyhow::bail!("--duration-s must be a positive number of seconds");
+            }
+            let report = runtime()?.block_on(asha_server::tools::bench_media::run(
+                std::time::Duration::from_secs_f64(duration_s),
+                operator,
+            ))?;
             writeln!(
                 std::io::stdout().lock(),
                 "{}",

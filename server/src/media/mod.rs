@@ -75,6 +75,22 @@ impl MediaHandle {
     }
 }
 
+impl MediaHandle {
+    /// Per camera, every encode time (ms) since the previous call (for benchmarks).
+    pub fn take_encode_times(&self) -> Vec<(String, Vec<f32>)> {
+        self.cameras
+            .iter()
+            .filter_map(|camera| match camera {
+                #[cfg(feature = "media")]
+                CameraState::Running(shared) => {
+                    Some((shared.settings.name.clone(), shared.take_encode_times()))
+                }
+                CameraState::Failed { .. } => None,
+            })
+            .collect()
+    }
+}
+
 impl KeyframeSink for MediaHandle {
     fn request_keyframe(&self, camera: &str) -> Result<(), KeyframeRefusal> {
         for state in self.cameras.iter() {

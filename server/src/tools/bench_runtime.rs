@@ -34,14 +34,23 @@ pub struct RuntimeBenchOptions {
     pub elbow_follow: bool,
     /// Overrides `[ik] best_effort_orientation_m_per_rad`.
     pub best_effort_orientation_m_per_rad: Option<f64>,
+    /// Run the demo's camera and decode it at the operator (false: no camera, `--no-video`).
+    pub media: bool,
 }
 
 /// CPU seconds per thread group of this process (from `/proc/self/task/*/stat`, in the
 /// kernel's clock ticks).
 fn thread_cpu() -> BTreeMap<String, f64> {
+    process_thread_cpu(procfs::process::Process::myself())
+}
+
+/// CPU seconds per thread group of process `process`.
+fn process_thread_cpu(
+    process: procfs::ProcResult<procfs::process::Process>,
+) -> BTreeMap<String, f64> {
     let mut totals = BTreeMap::new();
     let ticks_per_s = procfs::ticks_per_second() as f64;
-    let Ok(tasks) = procfs::process::Process::myself().and_then(|process| process.tasks()) else {
+    let Ok(tasks) = process.and_then(|process| process.tasks()) else {
         return totals;
     };
     for task in tasks.flatten() {
@@ -50,7 +59,10 @@ fn thread_cpu() -> BTreeMap<String, f64> {
         };
         let group = if stat.comm.starts_with("bus-") || stat.comm == "maestro" {
             "bus workers + emulators".to_owned()
-        } else if stat.comm == "control" || stat.comm == "telemetry" {
+        } else if stat.comm == "control"
+            || stat.comm == "telemetry"
+            || stat.comm.starts_with("video-")
+        {
             stat.comm.clone()
         } else {
             "zenoh + tokio + other".to_owned()
@@ -131,6 +143,20 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if let Some(weight) = options.best_effort_orientation_m_per_rad {
         config.ik.best_effort_orientation_m_per_rad = weight;
     }
+    if !options.media {
+        config.media.cameras.clear();
+    }
+    let media_report =
+        std::env::temp_dir().join(format!("asha-bench-media-{}.json", std::process::id()));
+    let _ = std::fs::remove_file(&media_report);
+    let video_args: Vec<String> = if options.media {
+        vec![
+            "--media-report".to_owned(),
+            media_report.display().to_string(),
+        ]
+    } else {
+        vec!["--no-video".to_owned()]
+    };
     let server = RobotServer::start(config, crate::app::shutdown::Shutdown::new()).await?;
     let operator = match options.operator {
         Some(path) => path,
@@ -160,6 +186,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             "--duration-s",
             &format!("{total_s}"),
         ])
+        .args(&video_args)
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
@@ -178,11 +205,31 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if let Ok(mut counts) = ik_counts.lock() {
         *counts = IkCounts::default();
     }
+    let child_process = || procfs::process::Process::new(child.id() as i32);
+    let media = server.media.handle();
+    let _ = media.take_encode_times();
     let cpu_start = thread_cpu();
+    let operator_cpu_start = process_thread_cpu(child_process());
     let wall_start = Instant::now();
     tokio::time::sleep(options.duration).await;
     let wall_s = wall_start.elapsed().as_secs_f64();
     let cpu_end = thread_cpu();
+    let operator_cpu_end = process_thread_cpu(child_process());
+    let encode_ms: Vec<serde_json::Value> = media
+        .take_encode_times()
+        .into_iter()
+        .map(|(camera, times)| {
+            let mut times: Vec<f64> = times.into_iter().map(f64::from).collect();
+            times.sort_by(f64::total_cmp);
+            serde_json::json!({
+                "camera": camera,
+                "frames": times.len(),
+                "p50": crate::telemetry::latency::percentile(&times, 0.5),
+                "p99": crate::telemetry::latency::percentile(&times, 0.99),
+                "max": times.last(),
+            })
+        })
+        .collect();
     let (rss, peak) = rss_mb();
     let status_bytes = server.replies_status();
     let ik = ik_counts
@@ -190,8 +237,21 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         .map(|counts| counts.clone())
         .unwrap_or_default();
     drop(watcher);
+    // The station ends by itself a second later and writes its media report.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while options.media && Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
     let _ = child.kill();
     let _ = child.wait();
+    let operator_video: serde_json::Value = std::fs::read(&media_report)
+        .ok()
+        .and_then(|bytes| serde_json::from_slice(&bytes).ok())
+        .unwrap_or(serde_json::Value::Null);
+    let _ = std::fs::remove_file(&media_report);
     let _ = std::fs::remove_file(&operator_config);
     server.shutdown();
 
@@ -219,6 +279,13 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         })
         .collect();
     let trackers = status.watchdog("trackers");
+    let operator_cpu: serde_json::Map<String, serde_json::Value> = operator_cpu_end
+        .iter()
+        .map(|(group, end)| {
+            let used = end - operator_cpu_start.get(group).copied().unwrap_or(0.0);
+            (group.clone(), serde_json::json!(100.0 * used / wall_s))
+        })
+        .collect();
     let ik_reports: Vec<serde_json::Value> = ["left", "right"]
         .iter()
         .enumerate()
@@ -254,6 +321,10 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             "by_thread_group": cpu,
         },
         "ik_reports": ik_reports,
+        "operator_cpu_percent_of_one_core": operator_cpu,
+        "cameras": status.cameras,
+        "encode_ms": encode_ms,
+        "operator_video": operator_video,
         "rss_mb": rss,
         "peak_rss_mb": peak,
         "buses": status.buses.iter().map(|bus| serde_json::json!({"name": bus.name, "cycle_hz": bus.cycle_hz, "timeouts": bus.timeouts, "retries": bus.retries})).collect::<Vec<_>>(),

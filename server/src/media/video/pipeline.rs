@@ -41,6 +41,7 @@ pub struct CameraShared {
     preview_published: AtomicU64,
     running: AtomicBool,
     encode_ms: Mutex<Vec<f32>>,
+    run_encode_ms: Mutex<Vec<f32>>,
     error: Mutex<Option<String>>,
     last_report: Mutex<(Instant, u64)>,
 }
@@ -60,6 +61,7 @@ impl CameraShared {
             preview_published: AtomicU64::new(0),
             running: AtomicBool::new(false),
             encode_ms: Mutex::new(Vec::new()),
+            run_encode_ms: Mutex::new(Vec::new()),
             error: Mutex::new(None),
             last_report: Mutex::new((Instant::now(), 0)),
         }
@@ -128,6 +130,20 @@ impl CameraShared {
                 times.push(ms);
             }
         }
+        if let Ok(mut times) = self.run_encode_ms.lock()
+            && times.len() < 200_000
+        {
+            times.push(ms);
+        }
+    }
+
+    /// Every encode time (ms) since the start or the previous call, which empties the list (for
+    /// benchmarks).
+    pub fn take_encode_times(&self) -> Vec<f32> {
+        self.run_encode_ms
+            .lock()
+            .map(|mut times| std::mem::take(&mut *times))
+            .unwrap_or_default()
     }
 }
 
