@@ -78,6 +78,9 @@ enum Command {
         /// Robot only: drive it with an external operator.
         #[arg(long)]
         no_operator: bool,
+        /// No camera (the demo's `head_stereo` pattern camera is on by default).
+        #[arg(long)]
+        no_media: bool,
     },
     /// Time one control-law step on a 43-joint example robot.
     LawBench {
@@ -220,6 +223,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             duration_s,
             script,
             no_operator,
+            no_media,
         } => {
             init_logging();
             let duration = match duration_s {
@@ -239,6 +243,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 duration,
                 script,
                 no_operator,
+                no_media,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
         }

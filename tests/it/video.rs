@@ -68,7 +68,7 @@ fn first_keyframe(frames: &mpsc::Receiver<(Instant, VideoFrame)>, since: Instant
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn late_joiners_see_a_keyframe_within_one_second() {
     let _serial = asha_tests::serial().await;
-    let (_robot, endpoint) = asha_tests::start_demo_robot(90);
+    let (_robot, endpoint) = asha_tests::start_demo_robot_with(90, &[]);
     let mut first = connect(&endpoint, "viewer-1").await;
     // The camera has been running with nobody watching for a while (past any startup keyframe).
     let status = first.subscribe::<Status>().await.unwrap();

@@ -38,22 +38,28 @@ pub fn free_endpoint() -> String {
     )
 }
 
-/// Spawns `asha-server demo --no-operator` on a free loopback endpoint (stops by itself after
-/// `duration_s`); returns the process and the endpoint.
+/// Spawns `asha-server demo --no-operator --no-media` on a free loopback endpoint (stops by
+/// itself after `duration_s`); returns the process and the endpoint. The camera is left out so
+/// the control-path tests' timing has the machine's cores to itself (`tests/it/video.rs` starts
+/// the demo with its camera).
 pub fn start_demo_robot(duration_s: u32) -> (Proc, String) {
+    start_demo_robot_with(duration_s, &["--no-media"])
+}
+
+/// [`start_demo_robot`] with extra arguments instead of `--no-media`.
+pub fn start_demo_robot_with(duration_s: u32, extra: &[&str]) -> (Proc, String) {
     let endpoint = free_endpoint();
     let duration = duration_s.to_string();
-    let robot = Proc::spawn(
-        "asha-server",
-        &[
-            "demo",
-            "--no-operator",
-            "--listen",
-            &endpoint,
-            "--duration-s",
-            &duration,
-        ],
-    );
+    let mut args = vec![
+        "demo",
+        "--no-operator",
+        "--listen",
+        &endpoint,
+        "--duration-s",
+        &duration,
+    ];
+    args.extend_from_slice(extra);
+    let robot = Proc::spawn("asha-server", &args);
     (robot, endpoint)
 }
 

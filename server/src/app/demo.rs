@@ -29,6 +29,8 @@ pub struct DemoOptions {
     pub script: ScriptKind,
     /// Run the robot only (an external operator drives it).
     pub no_operator: bool,
+    /// Run without the camera.
+    pub no_media: bool,
 }
 
 /// Where the demo tells the user things: stdout of the binary.
@@ -54,6 +56,9 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let mut config = RobotConfig::builtin_demo().context("built-in demo configuration")?;
     config.zenoh.listen = vec![options.listen.clone()];
     config.zenoh.connect.clear();
+    if options.no_media {
+        config.media.cameras.clear();
+    }
     let robot_id = config.robot_id.as_str().to_owned();
     let n_joints = config.law.joints.len();
     let n_buses = config.hardware.buses.len();

@@ -174,3 +174,46 @@ fn the_built_in_demo_has_no_warnings() {
     let config = RobotConfig::builtin_demo().unwrap();
     assert!(config.warnings.is_empty(), "{:?}", config.warnings);
 }
+
+#[test]
+fn the_shipped_config_has_the_head_stereo_pattern_camera() {
+    let config = load_text(DEFAULT_ROBOT_TOML).unwrap();
+    let camera = &config.media.cameras[0];
+    assert_eq!(camera.name, "head_stereo");
+    assert_eq!(camera.source, crate::media::CameraSource::Pattern);
+    assert_eq!((camera.width, camera.height, camera.fps), (2560, 720, 30.0));
+    assert_eq!(camera.left_view(), (1280, 720));
+    assert_eq!(camera.bitrate_bps, 6_000_000);
+}
+
+#[test]
+fn bad_camera_values_name_the_key_and_file() {
+    for (from, to, key) in [
+        (
+            "stereo = \"side_by_side\"",
+            "stereo = \"diagonal\"",
+            "camera[0].stereo",
+        ),
+        (
+            "source = \"pattern\"",
+            "source = \"webcam\"",
+            "camera[0].source",
+        ),
+        (
+            "source = \"pattern\"",
+            "source = \"v4l2\"",
+            "camera[0].device",
+        ),
+        ("width = 2560 ", "width = 2561 ", "camera[0].width"),
+        ("fps = 30\n", "fps = 0\n", "camera[0].fps"),
+        (
+            "name = \"head_stereo\"",
+            "name = \"head/stereo\"",
+            "camera[0].name",
+        ),
+    ] {
+        let error = error_of(from, to);
+        assert!(error.contains(key), "{to}: {error}");
+        assert!(error.contains("robot.toml"), "{error}");
+    }
+}
