@@ -57,7 +57,11 @@ pub fn for_stream(stream: Stream) -> Option<MessageSchema> {
         Stream::Status => of::<Status>(),
         Stream::Events => of::<Event>(),
         Stream::CommandReply => of::<CommandReply>(),
-        Stream::OperatorAudio | Stream::Video | Stream::RobotAudio => return None,
+        Stream::OperatorAudio
+        | Stream::Video
+        | Stream::Depth
+        | Stream::Preview
+        | Stream::RobotAudio => return None,
     })
 }
 

@@ -49,6 +49,20 @@ enum Command {
         /// Override `[ik] best_effort_orientation_m_per_rad` (1 = the plain pose error).
         #[arg(long, value_name = "M_PER_RAD")]
         best_effort_orientation: Option<f64>,
+        /// Run without the demo's camera (and the operator without video).
+        #[arg(long)]
+        no_media: bool,
+    },
+    /// Benchmark the camera path in release: capture → H.264 → Zenoh → decoded in a separate
+    /// asha-operator process, latency read from the frame stamp; once with media off and once on,
+    /// so the control loop's numbers can be compared.
+    BenchMedia {
+        /// Measurement time of each run, seconds (after a 4 s warm-up).
+        #[arg(long, default_value_t = 20.0)]
+        duration_s: f64,
+        /// The asha-operator binary (default: next to this one).
+        #[arg(long, value_name = "FILE")]
+        operator: Option<std::path::PathBuf>,
     },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
@@ -64,6 +78,9 @@ enum Command {
         /// Robot only: drive it with an external operator.
         #[arg(long)]
         no_operator: bool,
+        /// No camera (the demo's `head_stereo` pattern camera is on by default).
+        #[arg(long)]
+        no_media: bool,
     },
     /// Time one control-law step on a 43-joint example robot.
     LawBench {
@@ -190,6 +207,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             lookahead_steps,
             elbow_follow,
             best_effort_orientation,
+            no_media,
         } => {
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 anyhow::bail!("--duration-s must be a positive number of seconds");
@@ -200,8 +218,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 lookahead_steps,
                 elbow_follow,
                 best_effort_orientation_m_per_rad: best_effort_orientation,
+                media: !no_media,
             };
             let report = runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?;
+            writeln!(
+                std::io::stdout().lock(),
+                "{}",
+                serde_json::to_string_pretty(&report)?
+            )
+            .context("writing the report")?;
+            Ok(())
+        }
+        Command::BenchMedia {
+            duration_s,
+            operator,
+        } => {
+            if !(duration_s.is_finite() && duration_s > 0.0) {
+                anyhow::bail!("--duration-s must be a positive number of seconds");
+            }
+            let report = runtime()?.block_on(asha_server::tools::bench_media::run(
+                std::time::Duration::from_secs_f64(duration_s),
+                operator,
+            ))?;
             writeln!(
                 std::io::stdout().lock(),
                 "{}",
@@ -215,6 +253,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             duration_s,
             script,
             no_operator,
+            no_media,
         } => {
             init_logging();
             let duration = match duration_s {
@@ -234,6 +273,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 duration,
                 script,
                 no_operator,
+                no_media,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
         }

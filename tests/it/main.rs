@@ -9,3 +9,4 @@ mod record;
 mod runtime;
 mod shutdown;
 mod tidy;
+mod video;
