@@ -5,12 +5,14 @@
 //! ([`devices`]: servo and Maestro drivers through transmissions) → telemetry
 //! ([`telemetry`]) back out through [`transport`].
 //! [`config`] is the one home of configuration; [`app`] assembles the process (and the demo);
-//! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks.
+//! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks;
+//! [`dashboard`] serves the web dashboard (HTTP and WebSocket) from the telemetry in-process.
 
 pub mod app;
 pub mod clock;
 pub mod config;
 pub mod control;
+pub mod dashboard;
 pub mod devices;
 pub mod ik;
 pub mod sim;

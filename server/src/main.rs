@@ -64,6 +64,15 @@ enum Command {
         /// Robot only: drive it with an external operator.
         #[arg(long)]
         no_operator: bool,
+        /// Dashboard address (default 127.0.0.1:8080 or the next free port; port 0: any).
+        #[arg(long, value_name = "ADDRESS:PORT")]
+        dashboard_listen: Option<std::net::SocketAddr>,
+    },
+    /// Make a dashboard token: prints a fresh token and the salted hash to put in robot.toml.
+    DashboardToken {
+        /// The role it grants: viewer or supervisor.
+        #[arg(long, default_value = "viewer")]
+        role: String,
     },
     /// Time one control-law step on a 43-joint example robot.
     LawBench {
@@ -185,6 +194,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             duration_s,
             script,
             no_operator,
+            dashboard_listen,
         } => {
             init_logging();
             let duration = match duration_s {
@@ -204,8 +214,30 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 duration,
                 script,
                 no_operator,
+                dashboard_listen,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
+        }
+        Command::DashboardToken { role } => {
+            let key = match role.as_str() {
+                "viewer" => "viewer_tokens",
+                "supervisor" => "supervisor_tokens",
+                other => anyhow::bail!("--role must be viewer or supervisor, not {other}"),
+            };
+            let token =
+                asha_server::dashboard::settings::generate_token().context("generating a token")?;
+            let hash =
+                asha_server::dashboard::TokenHash::new(&token).context("hashing the token")?;
+            let mut stdout = std::io::stdout().lock();
+            writeln!(
+                stdout,
+                "{role} token (give it to the user; it is not stored): {token}"
+            )?;
+            writeln!(
+                stdout,
+                "add to [dashboard] in robot.toml: {key} = [\"{hash}\"]"
+            )?;
+            Ok(())
         }
         Command::LawBench { steps } => {
             let report = asha_server::tools::law_bench::run_law_bench(steps)

@@ -15,6 +15,7 @@ use asha_operator::station::{self, RunOptions};
 use crate::app::RobotServer;
 use crate::app::shutdown::Shutdown;
 use crate::config::robot::RobotConfig;
+use crate::dashboard::settings::{DashboardSettings, Role, TokenHash, generate_token};
 use crate::devices::robot::StopReport;
 use crate::sim::world::VirtualObject;
 
@@ -29,6 +30,29 @@ pub struct DemoOptions {
     pub script: ScriptKind,
     /// Run the robot only (an external operator drives it).
     pub no_operator: bool,
+    /// Where the dashboard listens (default 127.0.0.1:8080, or the next free port).
+    pub dashboard_listen: Option<std::net::SocketAddr>,
+}
+
+/// The demo dashboard's default address.
+pub const DEMO_DASHBOARD: std::net::SocketAddr =
+    std::net::SocketAddr::new(std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST), 8080);
+
+/// A dashboard with a fresh viewer and supervisor token (returned in the clear, to print).
+fn demo_dashboard(
+    listen: Option<std::net::SocketAddr>,
+) -> anyhow::Result<(DashboardSettings, String, String)> {
+    let mut settings = DashboardSettings::new(listen.unwrap_or(DEMO_DASHBOARD));
+    if listen.is_none() {
+        settings.fallback_ports = 20;
+    }
+    let viewer = generate_token().context("generating the dashboard tokens")?;
+    let supervisor = generate_token().context("generating the dashboard tokens")?;
+    for (role, token) in [(Role::Viewer, &viewer), (Role::Supervisor, &supervisor)] {
+        let hash = TokenHash::new(token).context("hashing the dashboard tokens")?;
+        settings.tokens.push((role, hash));
+    }
+    Ok((settings, viewer, supervisor))
 }
 
 /// Where the demo tells the user things: stdout of the binary.
@@ -54,6 +78,8 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let mut config = RobotConfig::builtin_demo().context("built-in demo configuration")?;
     config.zenoh.listen = vec![options.listen.clone()];
     config.zenoh.connect.clear();
+    let (dashboard, viewer_token, supervisor_token) = demo_dashboard(options.dashboard_listen)?;
+    config.dashboard = Some(dashboard);
     let robot_id = config.robot_id.as_str().to_owned();
     let n_joints = config.law.joints.len();
     let n_buses = config.hardware.buses.len();
@@ -79,6 +105,18 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)",
         options.listen
     )?;
+    if let Some(dashboard) = &server.dashboard {
+        writeln!(
+            out,
+            "asha demo: dashboard (docs/dashboard.md), open in a browser:"
+        )?;
+        writeln!(out, "{}", dashboard.url())?;
+        writeln!(out, "asha demo: dashboard viewer token: {viewer_token}")?;
+        writeln!(
+            out,
+            "asha demo: dashboard supervisor token: {supervisor_token}"
+        )?;
+    }
 
     let operator = if options.no_operator {
         writeln!(

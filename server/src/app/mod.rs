@@ -20,11 +20,12 @@ use crate::clock::{Clock, SystemClock};
 use crate::config::robot::{BaseDriverKind, RobotConfig};
 use crate::control::law::{BaseMapping, LawConfig};
 use crate::control::runner::{ControlCounters, ControlParts, Controller};
+use crate::dashboard::{self, DashboardParts, DashboardServer};
 use crate::devices::base::{BaseDriver, SimBase, SimBaseConfig};
 use crate::devices::open::{Emulation, open_devices};
 use crate::devices::robot::{RobotDevices, StopReport};
 use crate::sim::clock::RealClock;
-use crate::telemetry::{self, TelemetryParts};
+use crate::telemetry::{self, EventSender, Latest, TelemetryParts};
 use crate::transport::inputs::InputHub;
 use crate::transport::{QueryReplies, Transport};
 
@@ -41,6 +42,9 @@ pub struct RobotServer {
     pub transport: Transport,
     /// The emulators and simulated world of an emulated robot (none on real hardware).
     pub emulation: Option<Emulation>,
+    /// The web dashboard (none without `[dashboard]`).
+    pub dashboard: Option<DashboardServer>,
+    _previews: Option<zenoh::pubsub::Subscriber<()>>,
     replies: Arc<QueryReplies>,
     shutdown: Shutdown,
     control: Option<std::thread::JoinHandle<Vec<StopReport>>>,
@@ -114,6 +118,42 @@ fn config_json(config: &RobotConfig, law: &LawConfig) -> Vec<u8> {
     serde_json::to_vec(&value).unwrap_or_default()
 }
 
+/// The configuration for `GET /api/config`: the queryable's, plus the Zenoh and dashboard
+/// settings with every secret (passwords, token hashes) redacted.
+fn redacted_config(config: &RobotConfig, config_json: &[u8]) -> serde_json::Value {
+    let mut value: serde_json::Value =
+        serde_json::from_slice(config_json).unwrap_or_else(|_| serde_json::json!({}));
+    if let Some(object) = value.as_object_mut() {
+        let zenoh = &config.zenoh;
+        object.insert(
+            "zenoh".to_owned(),
+            serde_json::json!({
+                "mode": zenoh.mode.as_str(),
+                "listen": zenoh.listen,
+                "connect": zenoh.connect,
+                "credentials": zenoh.credentials.as_ref().map(|_| "<redacted>"),
+            }),
+        );
+        if let Some(settings) = &config.dashboard {
+            let tokens = |role| format!("<{} redacted>", settings.count(role));
+            object.insert(
+                "dashboard".to_owned(),
+                serde_json::json!({
+                    "listen": settings.listen.to_string(),
+                    "rate_hz": settings.rate_hz,
+                    "client_queue": settings.client_queue,
+                    "max_body_bytes": settings.max_body_bytes,
+                    "max_failed_logins": settings.max_failed_logins,
+                    "lockout_window_s": settings.lockout_window_s,
+                    "viewer_tokens": tokens(dashboard::Role::Viewer),
+                    "supervisor_tokens": tokens(dashboard::Role::Supervisor),
+                }),
+            );
+        }
+    }
+    value
+}
+
 impl RobotServer {
     /// Starts everything described by `config`; the server stops when `shutdown` is
     /// requested and [`RobotServer::shutdown`] is called (which also requests it).
@@ -132,13 +172,44 @@ impl RobotServer {
         let keys = KeySpace::new(config.robot_id.clone());
         let mut transport = Transport::open(
             &config.zenoh,
-            keys,
+            keys.clone(),
             hub.clone(),
             replies.clone(),
             clock.clone(),
         )
         .await
         .context("opening the zenoh transport")?;
+        let (latest_tx, latest_rx) = tokio::sync::watch::channel(Latest::default());
+        let (events, external_events) = EventSender::channel();
+        let redacted = redacted_config(&config, &replies.config);
+        // The dashboard binds before the devices start, so a taken port stops nothing half-way.
+        let (dashboard, previews) = match &config.dashboard {
+            Some(settings) => {
+                let parts = DashboardParts {
+                    settings: settings.clone(),
+                    hub: hub.clone(),
+                    clock: clock.clone(),
+                    latest: latest_rx,
+                    events,
+                    config: redacted,
+                    urdf: Arc::from(config.urdf.as_str()),
+                };
+                let server = dashboard::start(parts, shutdown.child_token())
+                    .await
+                    .context("starting the dashboard")?;
+                let store = server.state.previews.clone();
+                let subscriber = crate::transport::subscribe_previews(
+                    &transport.session,
+                    &keys,
+                    move |camera, payload| {
+                        store.ingest(camera, &payload);
+                    },
+                )
+                .await?;
+                (Some(server), Some(subscriber))
+            }
+            None => (None, None),
+        };
 
         let joint_names: Vec<String> = law_config
             .joints()
@@ -204,10 +275,12 @@ impl RobotServer {
             config: config.clone(),
             law_config,
             hub: hub.clone(),
-            clock,
+            clock: clock.clone(),
             publishers,
             replies,
             bus_reports,
+            latest: latest_tx,
+            external_events,
         };
         let publisher = std::thread::Builder::new()
             .name("telemetry".to_owned())
@@ -218,6 +291,8 @@ impl RobotServer {
             hub,
             transport,
             emulation,
+            dashboard,
+            _previews: previews,
             replies: status_replies,
             shutdown,
             control: Some(control),

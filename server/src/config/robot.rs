@@ -19,6 +19,7 @@ use crate::control::law::{
 pub use crate::control::settings::{
     ArmSettings, ControlSettings, ControllerSettings, IkSettings, RetargetSettings,
 };
+use crate::dashboard::settings::{DashboardSettings, Role, TokenHash};
 
 /// The default robot configuration, compiled in for `asha-server demo`.
 pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");
@@ -56,6 +57,105 @@ struct RawRobot {
     face: Vec<RawFace>,
     #[serde(default)]
     joint: Vec<RawJointOverride>,
+    #[serde(default)]
+    dashboard: Option<RawDashboard>,
+}
+
+/// `[dashboard]` (docs/dashboard.md).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDashboard {
+    #[serde(default = "yes")]
+    enabled: bool,
+    listen: String,
+    #[serde(default)]
+    rate_hz: Option<f64>,
+    #[serde(default)]
+    client_queue: Option<usize>,
+    #[serde(default)]
+    max_body_bytes: Option<usize>,
+    #[serde(default)]
+    max_failed_logins: Option<u32>,
+    #[serde(default)]
+    lockout_window_s: Option<f64>,
+    #[serde(default)]
+    viewer_tokens: Vec<String>,
+    #[serde(default)]
+    supervisor_tokens: Vec<String>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn resolve_dashboard(
+    file: &Path,
+    raw: Option<&RawDashboard>,
+) -> Result<Option<DashboardSettings>, ConfigError> {
+    let Some(raw) = raw.filter(|raw| raw.enabled) else {
+        return Ok(None);
+    };
+    let listen: std::net::SocketAddr = raw.listen.parse().map_err(|_| {
+        invalid(
+            file,
+            "dashboard.listen",
+            format!(
+                "{:?} is not an address:port such as 127.0.0.1:8080",
+                raw.listen
+            ),
+        )
+    })?;
+    let mut settings = DashboardSettings::new(listen);
+    if let Some(rate_hz) = raw.rate_hz {
+        settings.rate_hz = positive(file, "dashboard.rate_hz", rate_hz)?;
+        if rate_hz > 100.0 {
+            return Err(invalid(file, "dashboard.rate_hz", "at most 100 Hz"));
+        }
+    }
+    if let Some(queue) = raw.client_queue {
+        if !(1..=1024).contains(&queue) {
+            return Err(invalid(
+                file,
+                "dashboard.client_queue",
+                "between 1 and 1024 frames",
+            ));
+        }
+        settings.client_queue = queue;
+    }
+    if let Some(bytes) = raw.max_body_bytes {
+        if !(256..=16 * 1024 * 1024).contains(&bytes) {
+            return Err(invalid(
+                file,
+                "dashboard.max_body_bytes",
+                "between 256 B and 16 MiB",
+            ));
+        }
+        settings.max_body_bytes = bytes;
+    }
+    if let Some(count) = raw.max_failed_logins {
+        if count == 0 {
+            return Err(invalid(file, "dashboard.max_failed_logins", "at least 1"));
+        }
+        settings.max_failed_logins = count;
+    }
+    if let Some(window_s) = raw.lockout_window_s {
+        settings.lockout_window_s = positive(file, "dashboard.lockout_window_s", window_s)?;
+    }
+    for (key, role, tokens) in [
+        ("dashboard.viewer_tokens", Role::Viewer, &raw.viewer_tokens),
+        (
+            "dashboard.supervisor_tokens",
+            Role::Supervisor,
+            &raw.supervisor_tokens,
+        ),
+    ] {
+        for (idx, text) in tokens.iter().enumerate() {
+            let hash = TokenHash::parse(text)
+                .map_err(|error| invalid(file, format!("{key}[{idx}]"), error.to_string()))?;
+            settings.tokens.push((role, hash));
+        }
+    }
+    Ok(Some(settings))
 }
 
 /// `[telemetry]`: publish rates (Hz).
@@ -398,6 +498,8 @@ pub struct RobotConfig {
     pub base: BaseSettings,
     /// The control law's settings (joint list included).
     pub law: LawSettings,
+    /// The dashboard (`[dashboard]`; none when the table is absent or `enabled = false`).
+    pub dashboard: Option<DashboardSettings>,
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
@@ -523,6 +625,8 @@ impl RobotConfig {
             },
         )?;
         config.hardware = config.hardware.with_all_emulated();
+        // The demo and the benchmarks start their own dashboard (with tokens of their own).
+        config.dashboard = None;
         Ok(config)
     }
 
@@ -573,6 +677,7 @@ impl RobotConfig {
         apply_overrides(file, &raw.joint, &mut joints)?;
         check_pwm_outputs(file, &hardware, &joints)?;
         let law = law_settings(file, &raw, joints, face_weight_names)?;
+        let dashboard = resolve_dashboard(file, raw.dashboard.as_ref())?;
         Ok(RobotConfig {
             file: file.to_owned(),
             robot_id,
@@ -586,6 +691,7 @@ impl RobotConfig {
             hands: raw.hands,
             base: raw.base,
             law,
+            dashboard,
             warnings,
         })
     }

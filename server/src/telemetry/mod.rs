@@ -4,13 +4,16 @@
 //! publishes each stream at its configured rate, builds the status (also served by the status
 //! queryable) and emits events on mode changes and faults, then hands the frame back for reuse.
 //! [`latency`] holds the fixed-size latency windows the control thread fills.
+//! In-process readers (the dashboard) get the latest of each stream and the recent events from a
+//! [`Latest`] watch, and submit their own events (a dashboard command) through an
+//! [`EventSender`]; this thread publishes them with its other events.
 
 pub mod latency;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, VecDeque};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use std::sync::mpsc::{Receiver, SyncSender};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 
 use asha_protocol::Header;
 use asha_protocol::robot_to_operator::{
@@ -30,6 +33,82 @@ use crate::telemetry::latency::{LatencyWindow, Percentiles};
 use crate::transport::inputs::{InputHub, Slot, StreamCounters};
 use crate::transport::{QueryReplies, RobotPublishers};
 
+/// How many recent events [`Latest::events`] keeps.
+pub const EVENT_LOG: usize = 64;
+
+/// The latest message of each robot stream and the recent events, as published (for in-process
+/// readers such as the dashboard; `None` until the first is built).
+#[derive(Debug, Clone, Default)]
+pub struct Latest {
+    /// Joint state.
+    pub joint_state: Option<JointState>,
+    /// Fingertip pressure.
+    pub pressure: Option<FingertipPressure>,
+    /// IK status.
+    pub ik: Option<IkStatus>,
+    /// Base odometry and velocity.
+    pub base: Option<BaseState>,
+    /// Status.
+    pub status: Option<Status>,
+    /// The last [`EVENT_LOG`] events, oldest first.
+    pub events: VecDeque<Event>,
+}
+
+/// An event from another part of the server, published by the telemetry thread with its own.
+#[derive(Debug, Clone)]
+pub struct ExternalEvent {
+    /// Severity.
+    pub level: EventLevel,
+    /// Subsystem (`dashboard`).
+    pub source: String,
+    /// Machine-readable code.
+    pub code: String,
+    /// Fields (snake_case values).
+    pub fields: Vec<(String, String)>,
+    /// For people.
+    pub message: String,
+}
+
+/// Events queued for the telemetry thread; beyond this, [`EventSender::send`] drops.
+pub const EXTERNAL_EVENT_QUEUE: usize = 256;
+
+/// Where other parts of the server hand events to the telemetry thread (bounded: when it is
+/// full the event is dropped, counted and logged, never waited for).
+#[derive(Clone)]
+pub struct EventSender {
+    sender: SyncSender<ExternalEvent>,
+    dropped: Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl EventSender {
+    /// A sender and the receiver the telemetry thread drains.
+    pub fn channel() -> (EventSender, Receiver<ExternalEvent>) {
+        let (sender, receiver) = std::sync::mpsc::sync_channel(EXTERNAL_EVENT_QUEUE);
+        let dropped = Arc::new(std::sync::atomic::AtomicU64::new(0));
+        (EventSender { sender, dropped }, receiver)
+    }
+
+    /// Queues `event`; logs it at once, so a dropped event still reaches the log.
+    pub fn send(&self, event: ExternalEvent) {
+        match self.sender.try_send(event) {
+            Ok(()) => {}
+            Err(TrySendError::Full(event) | TrySendError::Disconnected(event)) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(
+                    source = event.source,
+                    "event not published (queue full or telemetry stopped): {}",
+                    event.message
+                );
+            }
+        }
+    }
+
+    /// Events dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
 /// What the publisher needs besides the frames.
 pub struct TelemetryParts {
     /// Resolved configuration.
@@ -46,6 +125,10 @@ pub struct TelemetryParts {
     pub replies: Arc<QueryReplies>,
     /// Bus statistics source.
     pub bus_reports: Box<dyn Fn() -> Vec<BusReport> + Send>,
+    /// The latest messages, for in-process readers.
+    pub latest: tokio::sync::watch::Sender<Latest>,
+    /// Events from other parts of the server.
+    pub external_events: Receiver<ExternalEvent>,
 }
 
 struct Rate {
@@ -286,6 +369,35 @@ impl Publisher {
         }
         let publishers = self.parts.publishers.clone();
         self.publish(&publishers.events, &event);
+        self.parts.latest.send_modify(|latest| {
+            if latest.events.len() >= EVENT_LOG {
+                latest.events.pop_front();
+            }
+            latest.events.push_back(event);
+        });
+    }
+
+    /// Publishes the events other parts of the server queued (already logged by the sender).
+    fn external_events(&mut self) {
+        while let Ok(external) = self.parts.external_events.try_recv() {
+            let header = Header::new(self.next_seq(7), self.parts.clock.wall_us());
+            let event = Event {
+                header,
+                level: external.level,
+                source: external.source,
+                message: external.message,
+                code: Some(external.code),
+                fields: external.fields.into_iter().collect(),
+            };
+            let publishers = self.parts.publishers.clone();
+            self.publish(&publishers.events, &event);
+            self.parts.latest.send_modify(|latest| {
+                if latest.events.len() >= EVENT_LOG {
+                    latest.events.pop_front();
+                }
+                latest.events.push_back(event);
+            });
+        }
     }
 
     fn joint_state(&mut self, frame: &TelemetryFrame) -> JointState {
@@ -491,6 +603,7 @@ impl Publisher {
     fn handle(&mut self, frame: &TelemetryFrame) {
         let now_us = frame.stamp_us;
         let publishers = self.parts.publishers.clone();
+        self.external_events();
         if frame.with_latency {
             self.latency = vec![
                 percentiles_entry("ik", &frame.ik_latency, &mut self.scratch),
@@ -599,6 +712,9 @@ impl Publisher {
         if self.joint_rate.due(now_us) {
             let state = self.joint_state(frame);
             self.publish(&publishers.joint_state, &state);
+            self.parts
+                .latest
+                .send_modify(|latest| latest.joint_state = Some(state));
         }
         if self.pressure_rate.due(now_us) {
             let pad = |index: usize| PressurePad {
@@ -611,6 +727,9 @@ impl Publisher {
                 right: [pad(5), pad(6), pad(7), pad(8), pad(9)],
             };
             self.publish(&publishers.pressure, &pressure);
+            self.parts
+                .latest
+                .send_modify(|latest| latest.pressure = Some(pressure));
         }
         if self.ik_rate.due(now_us) {
             let ik = IkStatus {
@@ -619,6 +738,7 @@ impl Publisher {
                 right: ik_arm(&frame.arms[1]),
             };
             self.publish(&publishers.ik, &ik);
+            self.parts.latest.send_modify(|latest| latest.ik = Some(ik));
         }
         if self.base_rate.due(now_us) {
             let odometry = frame.odometry;
@@ -644,6 +764,9 @@ impl Publisher {
                 mode,
             };
             self.publish(&publishers.base, &base);
+            self.parts
+                .latest
+                .send_modify(|latest| latest.base = Some(base));
         }
         if self.base_command_rate.due(now_us) {
             let command = BaseCommand {
@@ -662,6 +785,9 @@ impl Publisher {
                     tracing::debug!(%error, "status publish failed");
                 }
             }
+            self.parts
+                .latest
+                .send_modify(|latest| latest.status = Some(status));
         }
     }
 }

@@ -203,11 +203,33 @@ pub enum Admission {
     Queued(tokio::sync::oneshot::Receiver<CommandOutcome>),
 }
 
+/// Who sends a command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Authority {
+    /// A Zenoh client: only the pilot commands the robot (anyone may e-stop).
+    Client,
+    /// The dashboard's supervisor, a person at the robot: commands the robot without holding
+    /// control, and `release_control` releases whichever client holds it. Everything else is
+    /// the same path: queued for the control thread, which applies its rules.
+    Supervisor,
+}
+
 /// Decides a command's fate: control arbitration here, everything else queued for the control
 /// thread, which answers with the outcome of applying it.
 pub fn admit_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Admission {
+    admit_command_as(hub, request, rx_us, Authority::Client)
+}
+
+/// [`admit_command`] for a sender of the given authority.
+pub fn admit_command_as(
+    hub: &InputHub,
+    request: CommandRequest,
+    rx_us: u64,
+    authority: Authority,
+) -> Admission {
     let client = request.client_id.clone();
     let answered = |outcome| Admission::Answered(outcome);
+    let supervisor = authority == Authority::Supervisor;
     match &request.command {
         Command::TakeControl => {
             return answered(match hub.take_control(&client) {
@@ -216,6 +238,15 @@ pub fn admit_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Adm
                     rejected("not_alive", refusal.to_string())
                 }
                 Err(refusal) => rejected("busy", refusal.to_string()),
+            });
+        }
+        Command::ReleaseControl if supervisor => {
+            return answered(match hub.pilot() {
+                Some(pilot) if hub.release_control(&pilot) => {
+                    tracing::info!(pilot, "the supervisor released the pilot's control");
+                    CommandOutcome::Accepted
+                }
+                _ => rejected("not_pilot", "no client holds control".to_owned()),
             });
         }
         Command::ReleaseControl => {
@@ -227,7 +258,7 @@ pub fn admit_command(hub: &InputHub, request: CommandRequest, rx_us: u64) -> Adm
         }
         // Anyone may stop the robot.
         Command::EStop => {}
-        _ if hub.pilot().as_deref() != Some(client.as_str()) => {
+        _ if !supervisor && hub.pilot().as_deref() != Some(client.as_str()) => {
             // The pilot check comes first: a non-pilot hears `not_pilot` whatever else is wrong.
             return answered(rejected(
                 "not_pilot",
@@ -514,6 +545,34 @@ pub async fn watch_stream<M: asha_protocol::Message + Send + 'static>(
         _subscriber: subscriber,
         _session: session,
     })
+}
+
+/// `asha/<robot>/robot/preview/*`: the JPEG previews of every camera (docs/protocol.md §8).
+fn all_previews(keys: &KeySpace) -> String {
+    format!("asha/{}/robot/preview/*", keys.robot().as_str())
+}
+
+/// Subscribes, on the server's session, to every camera's JPEG preview and calls `on_preview`
+/// with the camera name and the payload (the 40-byte media header and the JPEG), undecoded;
+/// dropping the subscriber stops it.
+pub async fn subscribe_previews(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    on_preview: impl Fn(&str, Vec<u8>) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let key = all_previews(keys);
+    let prefix = key.trim_end_matches('*').to_owned();
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            if let Some(camera) = sample.key_expr().as_str().strip_prefix(prefix.as_str())
+                && asha_protocol::validate::is_identifier(camera)
+            {
+                on_preview(camera, sample.payload().to_bytes().into_owned());
+            }
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
 }
 
 impl RobotPublishers {
