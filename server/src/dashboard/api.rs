@@ -118,6 +118,11 @@ pub async fn status(State(state): State<Arc<AppState>>) -> Result<Response, ApiE
     Ok(json_bytes(bytes))
 }
 
+/// `GET /api/session`: the caller's role (the page greys out what it may not do).
+pub async fn session(Extension(role): Extension<Role>) -> Response {
+    no_store(axum::Json(serde_json::json!({ "role": role.as_str() })).into_response())
+}
+
 /// `GET /api/config`: the read-only configuration, secrets redacted.
 pub async fn config(State(state): State<Arc<AppState>>) -> Response {
     no_store(axum::Json(state.parts.config.clone()).into_response())

@@ -92,6 +92,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/ws", get(live::upgrade))
         .route("/api/status", get(api::status))
         .route("/api/config", get(api::config))
+        .route("/api/session", get(api::session))
         .route("/api/urdf", get(api::urdf))
         .route("/api/command", post(api::command))
         .route("/api/recordings", get(api::recordings))
