@@ -4,6 +4,6 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 . scripts/setup.sh
-asha_setup
+asha_setup tests
 cargo build --workspace --bins
 cargo test --workspace "$@"

@@ -11,16 +11,23 @@ asha_missing_packages() {
   command -v cc >/dev/null 2>&1 || missing+=(build-essential)
   # asha-operator's gamepad support (gilrs) links libudev on Linux.
   pkg-config --exists libudev 2>/dev/null || missing+=(libudev-dev)
+  # The dashboard's browser test (tests/it/dashboard.rs): headless Chromium driven from Node.
+  if [ "${1:-}" = tests ]; then
+    [ -x /usr/bin/chromium ] || missing+=(chromium)
+    command -v chromedriver >/dev/null 2>&1 || missing+=(chromium-driver)
+    command -v node >/dev/null 2>&1 || missing+=(nodejs)
+  fi
   printf '%s\n' "${missing[@]}"
 }
 
+# `asha_setup tests` also installs what the tests need beyond the build (the browser test's).
 asha_setup() {
   if ! command -v cargo >/dev/null 2>&1; then
     echo "asha: cargo not found; install a Rust toolchain (https://rustup.rs) first" >&2
     exit 1
   fi
   local missing
-  missing=$(asha_missing_packages | tr '\n' ' ' | sed 's/ *$//')
+  missing=$(asha_missing_packages "${1:-}" | tr '\n' ' ' | sed 's/ *$//')
   [ -z "$missing" ] && return 0
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     echo "asha: installing system packages: $missing" >&2

@@ -49,6 +49,9 @@ enum Command {
         /// Override `[ik] best_effort_orientation_m_per_rad` (1 = the plain pose error).
         #[arg(long, value_name = "M_PER_RAD")]
         best_effort_orientation: Option<f64>,
+        /// Also serve the dashboard to this many WebSocket clients reading at the full rate.
+        #[arg(long, default_value_t = 0)]
+        dashboard_clients: usize,
     },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
@@ -169,6 +172,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             lookahead_steps,
             elbow_follow,
             best_effort_orientation,
+            dashboard_clients,
         } => {
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 anyhow::bail!("--duration-s must be a positive number of seconds");
@@ -179,6 +183,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 lookahead_steps,
                 elbow_follow,
                 best_effort_orientation_m_per_rad: best_effort_orientation,
+                dashboard_clients,
             };
             let report = runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?;
             writeln!(

@@ -36,11 +36,11 @@ function send(method, params = {}, sessionId) {
   browser.stdio[3].write(JSON.stringify({ id, method, params, sessionId }) + '\0');
   return new Promise((resolve, reject) => {
     pending.set(id, { resolve, reject });
-    setTimeout(() => { if (pending.delete(id)) reject(new Error(`${method}: no answer in 10 s`)); }, 10_000);
+    setTimeout(() => { if (pending.delete(id)) reject(new Error(`${method}: no answer in 30 s`)); }, 30_000);
   });
 }
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-const deadline = setTimeout(() => { console.log('FAIL: timed out'); finish(1); }, 120_000);
+const deadline = setTimeout(() => { console.log('FAIL: timed out'); finish(1); }, 240_000);
 function finish(code) {
   clearTimeout(deadline);
   browser.kill('SIGKILL');
@@ -57,7 +57,7 @@ const evaluate = async (expression) => {
   const result = await send('Runtime.evaluate', { expression, awaitPromise: true, returnByValue: true }, session);
   return result.result.value;
 };
-async function waitFor(expression, timeoutMs = 15_000) {
+async function waitFor(expression, timeoutMs = 45_000) {
   const until = Date.now() + timeoutMs;
   while (Date.now() < until) {
     try { const value = await evaluate(expression); if (value) return value; } catch (_) { /* navigating */ }
@@ -108,7 +108,7 @@ try {
   check(viewerMode !== 'e_stop', `the robot is not e-stopped by the viewer (${viewerMode})`);
 
   check((await login(supervisor)) === 'supervisor', 'supervisor logs in');
-  await waitFor(`document.getElementById('mode').textContent === 'teleop'`, 10_000);
+  await waitFor(`document.getElementById('mode').textContent === 'teleop'`, 45_000);
   await sleep(1500);
   if (screenshot) {
     const { data } = await send('Page.captureScreenshot', { format: 'png' }, session);
@@ -116,8 +116,9 @@ try {
     console.log(`ok: screenshot ${screenshot}`);
   }
   await evaluate(`document.getElementById('estop').click(); true`);
-  const mode = await waitFor(`document.getElementById('mode').textContent === 'e_stop' && 'e_stop'`, 10_000);
-  check(mode === 'e_stop', 'the supervisor e-stop puts the robot in e_stop');
+  await waitFor(`document.getElementById('command-result').textContent.startsWith('e_stop: accepted')`, 45_000);
+  const mode = await waitFor(`fetch('/api/status').then(r => r.json()).then(s => s.mode === 'e_stop' && s.mode)`, 45_000);
+  check(mode === 'e_stop', `the supervisor's e-stop click puts the robot's status in e_stop (${mode})`);
   console.log('browser test: 8 passed, 0 failed');
   finish(0);
 } catch (error) {

@@ -34,6 +34,60 @@ pub struct RuntimeBenchOptions {
     pub elbow_follow: bool,
     /// Overrides `[ik] best_effort_orientation_m_per_rad`.
     pub best_effort_orientation_m_per_rad: Option<f64>,
+    /// WebSocket clients reading the dashboard's live stream at its full rate (0: no dashboard).
+    pub dashboard_clients: usize,
+}
+
+/// Frames the benchmark's dashboard clients received.
+#[derive(Debug, Default)]
+struct ClientCounts {
+    frames: std::sync::atomic::AtomicU64,
+    bytes: std::sync::atomic::AtomicU64,
+    failed: std::sync::atomic::AtomicU64,
+}
+
+/// Connects `n` WebSocket clients to the dashboard's `/ws` and reads every frame until
+/// `stop` is cancelled.
+fn spawn_dashboard_clients(
+    n: usize,
+    address: std::net::SocketAddr,
+    token: &str,
+    counts: std::sync::Arc<ClientCounts>,
+    stop: tokio_util::sync::CancellationToken,
+) {
+    use futures_util::StreamExt as _;
+    use std::sync::atomic::Ordering;
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
+    for _ in 0..n {
+        let (counts, stop) = (counts.clone(), stop.clone());
+        let url = format!("ws://{address}/ws");
+        let bearer = format!("Bearer {token}");
+        tokio::spawn(async move {
+            let Ok(mut request) = url.into_client_request() else {
+                counts.failed.fetch_add(1, Ordering::Relaxed);
+                return;
+            };
+            if let Ok(value) = bearer.parse() {
+                request.headers_mut().insert("authorization", value);
+            }
+            let Ok((mut socket, _)) = tokio_tungstenite::connect_async(request).await else {
+                counts.failed.fetch_add(1, Ordering::Relaxed);
+                return;
+            };
+            loop {
+                tokio::select! {
+                    () = stop.cancelled() => break,
+                    message = socket.next() => match message {
+                        Some(Ok(message)) => {
+                            counts.frames.fetch_add(1, Ordering::Relaxed);
+                            counts.bytes.fetch_add(message.len() as u64, Ordering::Relaxed);
+                        }
+                        _ => break,
+                    },
+                }
+            }
+        });
+    }
 }
 
 /// CPU seconds per thread group of this process (from `/proc/self/task/*/stat`, in the
@@ -131,7 +185,30 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if let Some(weight) = options.best_effort_orientation_m_per_rad {
         config.ik.best_effort_orientation_m_per_rad = weight;
     }
+    let token = crate::dashboard::settings::generate_token().context("dashboard token")?;
+    if options.dashboard_clients > 0 {
+        let mut dashboard = crate::dashboard::DashboardSettings::new(std::net::SocketAddr::from((
+            [127, 0, 0, 1],
+            0,
+        )));
+        dashboard.tokens.push((
+            crate::dashboard::Role::Viewer,
+            crate::dashboard::TokenHash::new(&token).context("dashboard token")?,
+        ));
+        config.dashboard = Some(dashboard);
+    }
     let server = RobotServer::start(config, crate::app::shutdown::Shutdown::new()).await?;
+    let client_counts = std::sync::Arc::new(ClientCounts::default());
+    let stop_clients = tokio_util::sync::CancellationToken::new();
+    if let Some(dashboard) = &server.dashboard {
+        spawn_dashboard_clients(
+            options.dashboard_clients,
+            dashboard.local_addr,
+            &token,
+            client_counts.clone(),
+            stop_clients.clone(),
+        );
+    }
     let operator = match options.operator {
         Some(path) => path,
         None => std::env::current_exe()?.with_file_name("asha-operator"),
@@ -178,6 +255,12 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if let Ok(mut counts) = ik_counts.lock() {
         *counts = IkCounts::default();
     }
+    let frames_start = client_counts
+        .frames
+        .load(std::sync::atomic::Ordering::Relaxed);
+    let bytes_start = client_counts
+        .bytes
+        .load(std::sync::atomic::Ordering::Relaxed);
     let cpu_start = thread_cpu();
     let wall_start = Instant::now();
     tokio::time::sleep(options.duration).await;
@@ -185,6 +268,25 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     let cpu_end = thread_cpu();
     let (rss, peak) = rss_mb();
     let status_bytes = server.replies_status();
+    let frames = client_counts
+        .frames
+        .load(std::sync::atomic::Ordering::Relaxed)
+        - frames_start;
+    let bytes = client_counts
+        .bytes
+        .load(std::sync::atomic::Ordering::Relaxed)
+        - bytes_start;
+    let dashboard_report = server.dashboard.as_ref().map(|dashboard| {
+        let live = &dashboard.state.live;
+        serde_json::json!({
+            "clients": options.dashboard_clients,
+            "clients_failed": client_counts.failed.load(std::sync::atomic::Ordering::Relaxed),
+            "frames_per_client_per_s": frames as f64 / options.dashboard_clients.max(1) as f64 / wall_s,
+            "mb_per_s_all_clients": bytes as f64 / 1e6 / wall_s,
+            "frames_dropped_for_slow_clients": live.dropped.load(std::sync::atomic::Ordering::Relaxed),
+        })
+    });
+    stop_clients.cancel();
     let ik = ik_counts
         .lock()
         .map(|counts| counts.clone())
@@ -254,6 +356,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             "by_thread_group": cpu,
         },
         "ik_reports": ik_reports,
+        "dashboard": dashboard_report,
         "rss_mb": rss,
         "peak_rss_mb": peak,
         "buses": status.buses.iter().map(|bus| serde_json::json!({"name": bus.name, "cycle_hz": bus.cycle_hz, "timeouts": bus.timeouts, "retries": bus.retries})).collect::<Vec<_>>(),
