@@ -8,11 +8,13 @@
 //! [`config`] is the one home of configuration; [`app`] assembles the process (and the demo);
 //! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks;
 //! `record` (feature `record`) writes and reads MCAP recordings.
+//! [`dashboard`] serves the web dashboard (HTTP and WebSocket) from the telemetry in-process.
 
 pub mod app;
 pub mod clock;
 pub mod config;
 pub mod control;
+pub mod dashboard;
 pub mod devices;
 pub mod ik;
 pub mod media;

@@ -52,6 +52,9 @@ enum Command {
         /// Run without the demo's camera (and the operator without video).
         #[arg(long)]
         no_media: bool,
+        /// Also serve the dashboard to this many WebSocket clients reading at the full rate.
+        #[arg(long, default_value_t = 0)]
+        dashboard_clients: usize,
     },
     /// Benchmark the camera path in release: capture → H.264 → Zenoh → decoded in a separate
     /// asha-operator process, latency read from the frame stamp; once with media off and once on,
@@ -81,6 +84,15 @@ enum Command {
         /// No camera (the demo's `head_stereo` pattern camera is on by default).
         #[arg(long)]
         no_media: bool,
+        /// Dashboard address (default 127.0.0.1:8080 or the next free port; port 0: any).
+        #[arg(long, value_name = "ADDRESS:PORT")]
+        dashboard_listen: Option<std::net::SocketAddr>,
+    },
+    /// Make a dashboard token: prints a fresh token and the salted hash to put in robot.toml.
+    DashboardToken {
+        /// The role it grants: viewer or supervisor.
+        #[arg(long, default_value = "viewer")]
+        role: String,
     },
     /// Time one control-law step on a 43-joint example robot.
     LawBench {
@@ -208,6 +220,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             elbow_follow,
             best_effort_orientation,
             no_media,
+            dashboard_clients,
         } => {
             if !(duration_s.is_finite() && duration_s > 0.0) {
                 anyhow::bail!("--duration-s must be a positive number of seconds");
@@ -219,6 +232,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 elbow_follow,
                 best_effort_orientation_m_per_rad: best_effort_orientation,
                 media: !no_media,
+                dashboard_clients,
             };
             let report = runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?;
             writeln!(
@@ -254,6 +268,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             script,
             no_operator,
             no_media,
+            dashboard_listen,
         } => {
             init_logging();
             let duration = match duration_s {
@@ -274,8 +289,30 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 script,
                 no_operator,
                 no_media,
+                dashboard_listen,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
+        }
+        Command::DashboardToken { role } => {
+            let key = match role.as_str() {
+                "viewer" => "viewer_tokens",
+                "supervisor" => "supervisor_tokens",
+                other => anyhow::bail!("--role must be viewer or supervisor, not {other}"),
+            };
+            let token =
+                asha_server::dashboard::settings::generate_token().context("generating a token")?;
+            let hash =
+                asha_server::dashboard::TokenHash::new(&token).context("hashing the token")?;
+            let mut stdout = std::io::stdout().lock();
+            writeln!(
+                stdout,
+                "{role} token (give it to the user; it is not stored): {token}"
+            )?;
+            writeln!(
+                stdout,
+                "add to [dashboard] in robot.toml: {key} = [\"{hash}\"]"
+            )?;
+            Ok(())
         }
         Command::LawBench { steps } => {
             let report = asha_server::tools::law_bench::run_law_bench(steps)

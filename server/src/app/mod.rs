@@ -20,12 +20,13 @@ use crate::clock::{Clock, SystemClock};
 use crate::config::robot::{BaseDriverKind, RobotConfig};
 use crate::control::law::{BaseMapping, LawConfig};
 use crate::control::runner::{ControlCounters, ControlParts, Controller};
+use crate::dashboard::{self, DashboardParts, DashboardServer};
 use crate::devices::base::{BaseDriver, SimBase, SimBaseConfig};
 use crate::devices::open::{Emulation, open_devices};
 use crate::devices::robot::{RobotDevices, StopReport};
 use crate::media::Media;
 use crate::sim::clock::RealClock;
-use crate::telemetry::{self, TelemetryParts};
+use crate::telemetry::{self, EventSender, Latest, TelemetryParts};
 use crate::transport::inputs::InputHub;
 use crate::transport::{QueryReplies, Transport};
 
@@ -44,6 +45,9 @@ pub struct RobotServer {
     pub emulation: Option<Emulation>,
     /// The cameras.
     pub media: Media,
+    /// The web dashboard (none without `[dashboard]`).
+    pub dashboard: Option<DashboardServer>,
+    _previews: Option<zenoh::pubsub::Subscriber<()>>,
     replies: Arc<QueryReplies>,
     shutdown: Shutdown,
     control: Option<std::thread::JoinHandle<Vec<StopReport>>>,
@@ -142,6 +146,42 @@ pub fn open_robot_devices(
     .context("starting the robot's devices")
 }
 
+/// The configuration for `GET /api/config`: the queryable's, plus the Zenoh and dashboard
+/// settings with every secret (passwords, token hashes) redacted.
+fn redacted_config(config: &RobotConfig, config_json: &[u8]) -> serde_json::Value {
+    let mut value: serde_json::Value =
+        serde_json::from_slice(config_json).unwrap_or_else(|_| serde_json::json!({}));
+    if let Some(object) = value.as_object_mut() {
+        let zenoh = &config.zenoh;
+        object.insert(
+            "zenoh".to_owned(),
+            serde_json::json!({
+                "mode": zenoh.mode.as_str(),
+                "listen": zenoh.listen,
+                "connect": zenoh.connect,
+                "credentials": zenoh.credentials.as_ref().map(|_| "<redacted>"),
+            }),
+        );
+        if let Some(settings) = &config.dashboard {
+            let tokens = |role| format!("<{} redacted>", settings.count(role));
+            object.insert(
+                "dashboard".to_owned(),
+                serde_json::json!({
+                    "listen": settings.listen.to_string(),
+                    "rate_hz": settings.rate_hz,
+                    "client_queue": settings.client_queue,
+                    "max_body_bytes": settings.max_body_bytes,
+                    "max_failed_logins": settings.max_failed_logins,
+                    "lockout_window_s": settings.lockout_window_s,
+                    "viewer_tokens": tokens(dashboard::Role::Viewer),
+                    "supervisor_tokens": tokens(dashboard::Role::Supervisor),
+                }),
+            );
+        }
+    }
+    value
+}
+
 impl RobotServer {
     /// Starts everything described by `config`; the server stops when `shutdown` is
     /// requested and [`RobotServer::shutdown`] is called (which also requests it).
@@ -169,6 +209,37 @@ impl RobotServer {
         .context("opening the zenoh transport")?;
         let media = Media::start(&config.media, &transport.session, &keys, clock.clone()).await;
         hub.keyframes.register(Arc::new(media.handle()));
+        let (latest_tx, latest_rx) = tokio::sync::watch::channel(Latest::default());
+        let (events, external_events) = EventSender::channel();
+        let redacted = redacted_config(&config, &replies.config);
+        // The dashboard binds before the devices start, so a taken port stops nothing half-way.
+        let (dashboard, previews) = match &config.dashboard {
+            Some(settings) => {
+                let parts = DashboardParts {
+                    settings: settings.clone(),
+                    hub: hub.clone(),
+                    clock: clock.clone(),
+                    latest: latest_rx,
+                    events,
+                    config: redacted,
+                    urdf: Arc::from(config.urdf.as_str()),
+                };
+                let server = dashboard::start(parts, shutdown.child_token())
+                    .await
+                    .context("starting the dashboard")?;
+                let store = server.state.previews.clone();
+                let subscriber = crate::transport::subscribe_previews(
+                    &transport.session,
+                    &keys,
+                    move |camera, payload| {
+                        store.ingest(camera, &payload);
+                    },
+                )
+                .await?;
+                (Some(server), Some(subscriber))
+            }
+            None => (None, None),
+        };
 
         let robot = open_robot_devices(&config, &law_config, clock.clone())?;
         let emulation = robot.emulation().cloned();
@@ -220,7 +291,7 @@ impl RobotServer {
             config: config.clone(),
             law_config,
             hub: hub.clone(),
-            clock,
+            clock: clock.clone(),
             publishers,
             replies,
             bus_reports,
@@ -228,6 +299,8 @@ impl RobotServer {
                 let media = media.handle();
                 Box::new(move || media.reports())
             },
+            latest: latest_tx,
+            external_events,
         };
         let publisher = std::thread::Builder::new()
             .name("telemetry".to_owned())
@@ -239,6 +312,8 @@ impl RobotServer {
             transport,
             emulation,
             media,
+            dashboard,
+            _previews: previews,
             replies: status_replies,
             shutdown,
             control: Some(control),

@@ -39,6 +39,7 @@ pub async fn run(
         elbow_follow: false,
         best_effort_orientation_m_per_rad: None,
         media,
+        dashboard_clients: 0,
     };
     let off = run_runtime(options(false)).await?;
     let on = run_runtime(options(true)).await?;
