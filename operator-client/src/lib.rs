@@ -5,6 +5,7 @@
 //! and clock offset), [`link::monitor`] (link state), [`rate`], [`replay`] parsing and the views of
 //! [`tui`].
 //! [`report`] formats logs and errors for both binaries.
+//! Media (feature `media`): `media::audio`, the audio codec, jitter buffer, sources and sinks.
 //! I/O adapters: [`link`] (zenoh), [`bridge`] sockets, [`gamepad`] (gilrs) and [`station`] (the run
 //! loop that ties them together).
 
@@ -15,6 +16,8 @@ pub mod config;
 pub mod gamepad;
 pub mod haptics;
 pub mod link;
+#[cfg(feature = "media")]
+pub mod media;
 pub mod rate;
 pub mod replay;
 pub mod report;

@@ -1,0 +1,189 @@
+//! The jitter buffer (pure): packets arrive in any order and with any delay; playout takes one
+//! 20 ms frame per tick, in sequence order, after a configured pre-buffer.
+//!
+//! A missing packet becomes [`Playout::Lost`] (with the following packet when it is already here,
+//! so the decoder can use its in-band FEC); a packet older than the playout point is late and
+//! dropped; the buffer never holds more than `max_packets`, dropping the oldest, so latency stays
+//! bounded after a burst. When it runs dry it stops and pre-buffers again.
+//! No clock and no I/O: the caller ticks [`JitterBuffer::pop`] at the frame rate.
+
+use std::collections::BTreeMap;
+
+/// A sequence number this far behind the playout point means the sender restarted.
+const RESTART_GAP: u64 = 250;
+
+/// How deep the buffer runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JitterSettings {
+    /// Packets buffered before playout starts (and after every underrun), at least 1.
+    pub depth_packets: usize,
+    /// Packets held at most; older ones are dropped (at least `depth_packets`).
+    pub max_packets: usize,
+}
+
+impl Default for JitterSettings {
+    fn default() -> Self {
+        Self {
+            depth_packets: 2,
+            max_packets: 6,
+        }
+    }
+}
+
+/// What the buffer did, since it was made.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct JitterStats {
+    /// Packets accepted.
+    pub received: u64,
+    /// Packets played in order.
+    pub played: u64,
+    /// Frames whose packet had not arrived when they were due (concealed).
+    pub lost: u64,
+    /// Packets that arrived after their frame was played or concealed.
+    pub late: u64,
+    /// Packets received twice.
+    pub duplicate: u64,
+    /// Packets dropped because the buffer was full.
+    pub overflow: u64,
+    /// Times the buffer ran dry and pre-buffered again.
+    pub underruns: u64,
+}
+
+/// What to play this tick.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Playout<P = Vec<u8>> {
+    /// The due packet.
+    Packet(P),
+    /// The due packet is missing: conceal it (with FEC from `next`, the following packet, when
+    /// it is here).
+    Lost {
+        /// The following packet, if already buffered.
+        next: Option<P>,
+    },
+    /// Not playing (pre-buffering or no stream): play nothing.
+    Idle,
+}
+
+/// What happened to a pushed packet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PushOutcome {
+    /// Buffered.
+    Accepted,
+    /// Its frame was already played or concealed.
+    Late,
+    /// Already buffered.
+    Duplicate,
+}
+
+/// The jitter buffer.
+#[derive(Debug, Clone)]
+pub struct JitterBuffer<P = Vec<u8>> {
+    settings: JitterSettings,
+    packets: BTreeMap<u64, P>,
+    next_seq: Option<u64>,
+    playing: bool,
+    stats: JitterStats,
+}
+
+impl<P: Clone> JitterBuffer<P> {
+    /// An empty buffer (settings are clamped to depth ≥ 1 and max ≥ depth).
+    pub fn new(settings: JitterSettings) -> Self {
+        let depth_packets = settings.depth_packets.max(1);
+        Self {
+            settings: JitterSettings {
+                depth_packets,
+                max_packets: settings.max_packets.max(depth_packets),
+            },
+            packets: BTreeMap::new(),
+            next_seq: None,
+            playing: false,
+            stats: JitterStats::default(),
+        }
+    }
+
+    /// Packets buffered now.
+    pub fn depth(&self) -> usize {
+        self.packets.len()
+    }
+
+    /// Whether playout is running (not pre-buffering).
+    pub fn playing(&self) -> bool {
+        self.playing
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> JitterStats {
+        self.stats
+    }
+
+    /// Buffers packet `seq`.
+    pub fn push(&mut self, seq: u64, payload: P) -> PushOutcome {
+        if let Some(next_seq) = self.next_seq
+            && seq < next_seq
+        {
+            if next_seq - seq < RESTART_GAP {
+                self.stats.late += 1;
+                return PushOutcome::Late;
+            }
+            // The sender restarted its sequence numbers: start over.
+            self.packets.clear();
+            self.next_seq = None;
+            self.playing = false;
+        }
+        if self.packets.contains_key(&seq) {
+            self.stats.duplicate += 1;
+            return PushOutcome::Duplicate;
+        }
+        self.packets.insert(seq, payload);
+        self.stats.received += 1;
+        while self.packets.len() > self.settings.max_packets {
+            if let Some((oldest, _)) = self.packets.pop_first() {
+                self.stats.overflow += 1;
+                if self.next_seq.is_some_and(|next| next <= oldest) {
+                    self.next_seq = Some(oldest + 1);
+                }
+            }
+        }
+        PushOutcome::Accepted
+    }
+
+    /// The frame to play this tick.
+    pub fn pop(&mut self) -> Playout<P> {
+        if !self.playing {
+            if self.packets.len() < self.settings.depth_packets {
+                return Playout::Idle;
+            }
+            self.playing = true;
+            self.next_seq = self.packets.keys().next().copied();
+        }
+        let Some(seq) = self.next_seq else {
+            self.playing = false;
+            return Playout::Idle;
+        };
+        // Packets older than the playout point (after an overflow) are dropped as late.
+        while let Some((&first, _)) = self.packets.first_key_value()
+            && first < seq
+        {
+            self.packets.pop_first();
+            self.stats.late += 1;
+        }
+        self.next_seq = Some(seq + 1);
+        if let Some(payload) = self.packets.remove(&seq) {
+            self.stats.played += 1;
+            return Playout::Packet(payload);
+        }
+        self.stats.lost += 1;
+        if self.packets.is_empty() {
+            // Ran dry: conceal this frame, then pre-buffer again.
+            self.stats.underruns += 1;
+            self.playing = false;
+            return Playout::Lost { next: None };
+        }
+        Playout::Lost {
+            next: self.packets.get(&(seq + 1)).cloned(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
