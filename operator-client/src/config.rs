@@ -334,6 +334,12 @@ pub struct Overrides {
     pub client_id: Option<String>,
     /// `--no-tui`.
     pub no_tui: bool,
+    /// `--audio-in`: the microphone (`none`, `silence`, `tone:<Hz>`, `wav:<file>`, a `.wav`
+    /// path, `device[:<name>]`).
+    pub audio_in: Option<String>,
+    /// `--audio-out`: where robot audio goes (`none`, `wav:<file>`, a `.wav` path,
+    /// `device[:<name>]`).
+    pub audio_out: Option<String>,
 }
 
 /// Zenoh session settings.
@@ -470,6 +476,19 @@ pub struct OperatorConfig {
     pub calibration: CalibrationSettings,
     /// Whether the terminal view is shown.
     pub tui: bool,
+    /// The station's microphone (`none`: no `operator/audio`).
+    pub audio_in: String,
+    /// Where robot audio is played (`none`: not subscribed).
+    pub audio_out: String,
+}
+
+/// A `.wav` path on its own means `wav:<path>`.
+fn audio_endpoint(text: &str) -> String {
+    if text.ends_with(".wav") && !text.starts_with("wav:") {
+        format!("wav:{text}")
+    } else {
+        text.to_owned()
+    }
 }
 
 impl RawConfig {
@@ -747,6 +766,20 @@ impl RawConfig {
                 .map_err(|reason| invalid("calibration.countdown_s", reason))?,
         };
 
+        let audio_in = overrides
+            .audio_in
+            .as_deref()
+            .map_or_else(|| "none".to_owned(), audio_endpoint);
+        let audio_out = overrides
+            .audio_out
+            .as_deref()
+            .map_or_else(|| "none".to_owned(), audio_endpoint);
+        #[cfg(feature = "media")]
+        for (key, text) in [("--audio-in", &audio_in), ("--audio-out", &audio_out)] {
+            text.parse::<crate::media::audio::source::Endpoint>()
+                .map_err(|error| invalid(key, error.to_string()))?;
+        }
+
         Ok(OperatorConfig {
             robot,
             client,
@@ -770,6 +803,8 @@ impl RawConfig {
             replay,
             calibration,
             tui: self.tui.enabled && !overrides.no_tui,
+            audio_in,
+            audio_out,
         })
     }
 }

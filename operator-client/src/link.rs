@@ -244,6 +244,31 @@ pub struct Link {
     dropped_inputs: Arc<AtomicU64>,
 }
 
+/// Called with every `robot/audio` payload, on Zenoh's thread.
+#[cfg(feature = "media")]
+pub type RobotAudioHandler = Box<dyn Fn(&[u8]) + Send + Sync>;
+
+/// The station's audio streams on the link (dropping it undeclares them).
+#[cfg(feature = "media")]
+pub struct AudioLink {
+    publisher: Publisher<'static>,
+    client: Vec<u8>,
+    _subscriber: Subscriber<()>,
+}
+
+#[cfg(feature = "media")]
+impl AudioLink {
+    /// Publishes one encoded audio packet on `operator/audio` (from any thread; never awaits).
+    pub fn publish(&self, bytes: Vec<u8>) -> Result<(), LinkError> {
+        use zenoh::Wait as _;
+        self.publisher
+            .put(bytes)
+            .attachment(self.client.clone())
+            .wait()
+            .map_err(zenoh_error("publish"))
+    }
+}
+
 impl std::fmt::Debug for Link {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Link")
@@ -453,6 +478,37 @@ impl Link {
             .attachment(self.options.client.as_str().as_bytes().to_vec())
             .await
             .map_err(zenoh_error("publish"))
+    }
+
+    /// Opens the audio streams: a publisher on `operator/audio` (its samples carry this
+    /// station's client id, like every operator sample) and a subscriber on `robot/audio` that
+    /// hands every payload to `on_robot_audio` (on Zenoh's thread: it must not block).
+    #[cfg(feature = "media")]
+    pub async fn open_audio(
+        &self,
+        on_robot_audio: RobotAudioHandler,
+    ) -> Result<AudioLink, LinkError> {
+        let (congestion, priority, express) = zenoh_qos(Stream::OperatorAudio);
+        let publisher = self
+            .session
+            .declare_publisher(self.keys.stream(Stream::OperatorAudio))
+            .encoding(Encoding::APPLICATION_OCTET_STREAM)
+            .congestion_control(congestion)
+            .priority(priority)
+            .express(express)
+            .await
+            .map_err(zenoh_error("declare publisher"))?;
+        let subscriber = self
+            .session
+            .declare_subscriber(self.keys.stream(Stream::RobotAudio))
+            .callback(move |sample| on_robot_audio(&sample.payload().to_bytes()))
+            .await
+            .map_err(zenoh_error("declare subscriber"))?;
+        Ok(AudioLink {
+            publisher,
+            client: self.options.client.as_str().as_bytes().to_vec(),
+            _subscriber: subscriber,
+        })
     }
 
     /// Sends a heartbeat stamped now; returns its sequence number and stamp.

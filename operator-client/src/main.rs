@@ -69,6 +69,12 @@ enum Command {
         /// Stop after this many seconds.
         #[arg(long)]
         duration_s: Option<f64>,
+        /// Microphone → operator/audio: none, silence, tone:<Hz>, FILE.wav, device[:<name>].
+        #[arg(long, value_name = "SOURCE")]
+        audio_in: Option<String>,
+        /// robot/audio → none, FILE.wav or device[:<name>].
+        #[arg(long, value_name = "SINK")]
+        audio_out: Option<String>,
         /// Append every accepted bridge datagram to this JSON-lines file.
         #[arg(long)]
         record_bridge: Option<PathBuf>,
@@ -144,6 +150,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_tui,
             duration_s,
             record_bridge,
+            audio_in,
+            audio_out,
         } => {
             let overrides = Overrides {
                 source_all,
@@ -151,6 +159,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 script,
                 no_tui,
                 record_bridge,
+                audio_in,
+                audio_out,
                 ..overrides(&common)
             };
             let config = load_config(&common, &overrides)?;

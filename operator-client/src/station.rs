@@ -93,6 +93,8 @@ pub struct RunSummary {
     pub rtt_ms: Option<f64>,
     /// Haptic datagrams sent.
     pub haptics_sent: u64,
+    /// Audio at the end: packets sent, robot-audio buffer and loss.
+    pub audio: Option<String>,
 }
 
 /// The software string sent in the hello.
@@ -189,6 +191,7 @@ struct State {
     summary: RunSummary,
     refusal: Option<String>,
     last_control_attempt: Instant,
+    audio_line: Option<String>,
 }
 
 impl State {
@@ -261,6 +264,7 @@ impl State {
             }),
             losses: self.summary.losses,
             log: tui::recent_log(4),
+            audio: self.audio_line.clone(),
         }
     }
 }
@@ -304,6 +308,20 @@ pub async fn run(
     );
     if let Some(calibration) = &calibration {
         send_calibration(&mut link, calibration).await?;
+    }
+    #[cfg(feature = "media")]
+    let mut audio = crate::media::audio::station::StationAudio::start(
+        &link,
+        &config.audio_in,
+        &config.audio_out,
+    )
+    .await
+    .map_err(|error| StationError::Unavailable(error.to_string()))?;
+    #[cfg(not(feature = "media"))]
+    if config.audio_in != "none" || config.audio_out != "none" {
+        return Err(StationError::Unavailable(
+            "this build has no audio support (build with the `media` feature)".into(),
+        ));
     }
     let mut robot_rx = link.take_input().ok_or_else(|| {
         StationError::Unavailable("the link's input channel was already taken".into())
@@ -360,6 +378,7 @@ pub async fn run(
         summary: RunSummary::default(),
         refusal: None,
         last_control_attempt: Instant::now(),
+        audio_line: None,
     };
     // The handshake saw the token and a status: the link is up from the start.
     state.monitor.server_alive(true);
@@ -473,6 +492,10 @@ pub async fn run(
                 }
             }
             _ = view_tick.tick() => {
+                #[cfg(feature = "media")]
+                {
+                    state.audio_line = audio.as_ref().map(|audio| audio.line());
+                }
                 let view = state.view(&config, bridge.as_ref());
                 match terminal.as_mut() {
                     Some(terminal) => {
@@ -495,6 +518,12 @@ pub async fn run(
     }
     for task in tasks {
         task.abort();
+    }
+    #[cfg(feature = "media")]
+    if let Some(audio) = audio.as_mut() {
+        audio.stop();
+        tracing::info!("audio: {}", audio.line());
+        state.summary.audio = Some(audio.line());
     }
     let now = state.now();
     state.summary.published = state

@@ -56,6 +56,8 @@ pub struct StationView {
     pub losses: u64,
     /// The latest log lines (shown by the live view only).
     pub log: Vec<String>,
+    /// Audio: packets sent, robot-audio buffer depth and loss (absent without audio).
+    pub audio: Option<String>,
 }
 
 /// Log lines kept for the live view.
@@ -175,6 +177,9 @@ pub fn summary_line(view: &StationView) -> String {
     if let Some(refusal) = &view.refusal {
         line.push_str(&format!(" refused=\"{refusal}\""));
     }
+    if let Some(audio) = &view.audio {
+        line.push_str(&format!(" audio=\"{audio}\""));
+    }
     line
 }
 
@@ -218,11 +223,15 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
                 .unwrap_or_default(),
         )),
         Line::raw(format!(
-            "rtt {}  clock offset {}  one-way {}  losses {}",
+            "rtt {}  clock offset {}  one-way {}  losses {}{}",
             format_ms(view.rtt_ms),
             format_ms(view.offset_ms),
             format_ms(view.one_way_ms),
-            view.losses
+            view.losses,
+            view.audio
+                .as_ref()
+                .map(|audio| format!("  audio: {audio}"))
+                .unwrap_or_default(),
         )),
     ];
     frame.render_widget(

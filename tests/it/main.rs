@@ -2,6 +2,7 @@
 //!
 //! Build the binaries first: `cargo build --workspace --bins` (./test.sh does).
 
+mod audio;
 mod contract;
 mod firstrun;
 mod operator;

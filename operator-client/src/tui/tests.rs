@@ -28,7 +28,23 @@ fn view() -> StationView {
         bridge: Some((10, 2)),
         losses: 1,
         log: vec!["WARN link to robot asha lost".into()],
+        audio: None,
     }
+}
+
+#[test]
+fn summary_line_shows_audio_buffer_and_loss() {
+    let view = StationView {
+        audio: Some("mic sent 50, robot audio buffer 2 lost 1.0% (1 fec, 0 rejected)".into()),
+        ..view()
+    };
+    assert!(
+        summary_line(&view).ends_with(
+            " audio=\"mic sent 50, robot audio buffer 2 lost 1.0% (1 fec, 0 rejected)\""
+        ),
+        "{}",
+        summary_line(&view)
+    );
 }
 
 #[test]

@@ -79,6 +79,13 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)",
         options.listen
     )?;
+    #[cfg(feature = "media")]
+    if server.audio_stats().is_some() {
+        writeln!(
+            out,
+            "asha demo: audio streams: robot/audio (robot microphone, Opus 48 kHz mono 20 ms; the demo sends silence) and operator/audio (the pilot's voice: played, and it moves the jaw and lips through lip sync)"
+        )?;
+    }
 
     let operator = if options.no_operator {
         writeln!(

@@ -45,6 +45,8 @@ pub struct RobotServer {
     shutdown: Shutdown,
     control: Option<std::thread::JoinHandle<Vec<StopReport>>>,
     publisher: Option<std::thread::JoinHandle<()>>,
+    #[cfg(feature = "media")]
+    audio: Option<crate::media::audio::robot::RobotAudio>,
 }
 
 /// The pedal mapping as the law applies it (docs/safety.md §6): per axis `[left, middle,
@@ -132,13 +134,17 @@ impl RobotServer {
         let keys = KeySpace::new(config.robot_id.clone());
         let mut transport = Transport::open(
             &config.zenoh,
-            keys,
+            keys.clone(),
             hub.clone(),
             replies.clone(),
             clock.clone(),
         )
         .await
         .context("opening the zenoh transport")?;
+        #[cfg(feature = "media")]
+        let audio = start_audio(&config, &transport, &keys, hub.clone(), clock.clone()).await?;
+        #[cfg(not(feature = "media"))]
+        let _ = &keys;
 
         let joint_names: Vec<String> = law_config
             .joints()
@@ -222,6 +228,8 @@ impl RobotServer {
             shutdown,
             control: Some(control),
             publisher: Some(publisher),
+            #[cfg(feature = "media")]
+            audio,
         })
     }
 
@@ -236,8 +244,27 @@ impl RobotServer {
         self.stop_threads()
     }
 
+    /// The audio threads' counters (`robot/audio` out, `operator/audio` in), when running.
+    #[cfg(feature = "media")]
+    pub fn audio_stats(
+        &self,
+    ) -> Option<(
+        Arc<asha_audio::pipeline::AudioStats>,
+        Arc<asha_audio::pipeline::AudioStats>,
+    )> {
+        self.audio
+            .as_ref()
+            .map(|audio| (audio.outgoing.clone(), audio.incoming.clone()))
+    }
+
     fn stop_threads(&mut self) -> Vec<StopReport> {
         self.shutdown.cancel();
+        #[cfg(feature = "media")]
+        if let Some(mut audio) = self.audio.take() {
+            audio.stop();
+            tracing::info!("robot/audio: {}", audio.outgoing.summary());
+            tracing::info!("operator/audio: {}", audio.incoming.summary());
+        }
         let mut reports = Vec::new();
         if let Some(control) = self.control.take() {
             control.thread().unpark();
@@ -266,6 +293,38 @@ impl Drop for RobotServer {
     fn drop(&mut self) {
         let _ = self.stop_threads();
     }
+}
+
+/// Starts the audio threads when `[audio] enabled`: the robot microphone publishes on
+/// `robot/audio`, and the hub hands the pilot's `operator/audio` to the playback thread.
+#[cfg(feature = "media")]
+async fn start_audio(
+    config: &RobotConfig,
+    transport: &Transport,
+    keys: &KeySpace,
+    hub: Arc<InputHub>,
+    clock: Arc<dyn Clock>,
+) -> anyhow::Result<Option<crate::media::audio::robot::RobotAudio>> {
+    use asha_protocol::key::Stream;
+    if !config.audio.enabled {
+        return Ok(None);
+    }
+    let publisher = crate::transport::declare_publisher(
+        &transport.session,
+        keys.stream(Stream::RobotAudio),
+        Stream::RobotAudio,
+    )
+    .await?;
+    let audio = crate::media::audio::robot::RobotAudio::start(
+        &config.audio,
+        hub,
+        clock,
+        Box::new(move |bytes| {
+            let _ = publisher.put(bytes);
+        }),
+    )?;
+    tracing::info!("audio: {}", audio.description);
+    Ok(Some(audio))
 }
 
 /// `asha-server run --config FILE`: runs until a shutdown signal.

@@ -19,6 +19,7 @@ use crate::control::law::{
 pub use crate::control::settings::{
     ArmSettings, ControlSettings, ControllerSettings, IkSettings, RetargetSettings,
 };
+use crate::media::audio::settings::AudioSettings;
 
 /// The default robot configuration, compiled in for `asha-server demo`.
 pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");
@@ -56,6 +57,8 @@ struct RawRobot {
     face: Vec<RawFace>,
     #[serde(default)]
     joint: Vec<RawJointOverride>,
+    #[serde(default)]
+    audio: AudioSettings,
 }
 
 /// `[telemetry]`: publish rates (Hz).
@@ -398,6 +401,8 @@ pub struct RobotConfig {
     pub base: BaseSettings,
     /// The control law's settings (joint list included).
     pub law: LawSettings,
+    /// Audio and lip sync.
+    pub audio: AudioSettings,
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
@@ -537,6 +542,9 @@ impl RobotConfig {
             .map_err(|error| invalid(file, "robot_id", error.to_string()))?;
         super::validate_zenoh(&raw.zenoh, file)?;
         check_scalars(file, &raw)?;
+        raw.audio
+            .validate()
+            .map_err(|(key, message)| invalid(file, key, message))?;
         let hardware_path = file.parent().unwrap_or(Path::new(".")).join(&raw.hardware);
         let hardware = read(&raw.hardware)
             .and_then(|text| HardwareConfig::parse(&text, &hardware_path))
@@ -586,6 +594,7 @@ impl RobotConfig {
             hands: raw.hands,
             base: raw.base,
             law,
+            audio: raw.audio,
             warnings,
         })
     }

@@ -13,6 +13,7 @@ use asha_protocol::operator_to_robot::{
 use super::arm::isometry;
 use super::law::{GloveInput, JointFeedback, Side, StepInputs, Stream};
 use crate::devices::robot::map::JointReading;
+use crate::media::lips::LipFrame;
 
 /// One received sample: the value and its receive time (µs, the step clock).
 #[derive(Debug)]
@@ -44,7 +45,13 @@ pub struct OperatorSamples<'a> {
     pub pedals: Option<Sample<'a, PedalFrame>>,
     /// Face weights.
     pub face: Option<Sample<'a, FaceFrame>>,
+    /// Lip-sync weights from the pilot's speech.
+    pub lips: Option<Sample<'a, LipFrame>>,
 }
+
+/// The face tracker wins over lip sync while its latest frame is at most this much older than
+/// the latest lip frame, µs.
+pub const FACE_TRACKER_WINS_US: u64 = 200_000;
 
 /// Copies the measured joints into the law's feedback (same order, same length).
 /// An open-loop actuator's "fault" is not a driver fault: it has no feedback to lose.
@@ -103,17 +110,54 @@ pub fn assemble_streams(
         inputs.pedals.deadman = pedals.value.deadman;
         inputs.sample_us[Stream::Pedals.index()] = Some(pedals.rx_us);
     }
+    assemble_face(samples.face, samples.lips, face_map, inputs);
+}
+
+/// The face weights: the tracker's frame, with lip sync on the jaw and lip channels the tracker
+/// frame leaves out; once the tracker is stale (older than the lip frame by more than
+/// [`FACE_TRACKER_WINS_US`]) or absent, lip sync drives the jaw and lips on its own, and its
+/// receive time feeds the face watchdog (silence rests the lips; no lip frames, the face stream
+/// ages like any other input).
+fn assemble_face(
+    face: Option<Sample<'_, FaceFrame>>,
+    lips: Option<Sample<'_, LipFrame>>,
+    face_map: &[(FaceChannel, usize)],
+    inputs: &mut StepInputs,
+) {
     inputs.sample_us[Stream::Face.index()] = None;
-    if let Some(face) = samples.face {
-        for (channel, weight_idx) in face_map {
-            if let (Some(weight), Some(slot)) = (
-                face.value.weights.get(channel),
-                inputs.face_weights.get_mut(*weight_idx),
-            ) {
-                *slot = *weight;
+    let tracker_fresh = face.is_some_and(|face| {
+        lips.is_none_or(|lips| face.rx_us.saturating_add(FACE_TRACKER_WINS_US) >= lips.rx_us)
+    });
+    let set = |channel: FaceChannel, weight: f64, inputs: &mut StepInputs| {
+        for (mapped, weight_idx) in face_map {
+            if *mapped == channel
+                && let Some(slot) = inputs.face_weights.get_mut(*weight_idx)
+            {
+                *slot = weight;
             }
         }
+    };
+    if let Some(face) = face
+        && tracker_fresh
+    {
+        for (channel, weight) in &face.value.weights {
+            set(*channel, *weight, inputs);
+        }
         inputs.sample_us[Stream::Face.index()] = Some(face.rx_us);
+    }
+    if let Some(lips) = lips {
+        let mut used = false;
+        for (channel, weight) in lips.value.weights() {
+            let tracker_has =
+                tracker_fresh && face.is_some_and(|face| face.value.weights.contains_key(&channel));
+            if !tracker_has {
+                set(channel, weight, inputs);
+                used = true;
+            }
+        }
+        if used && !tracker_fresh {
+            inputs.sample_us[Stream::Face.index()] = Some(lips.rx_us);
+        }
     }
 }
 

@@ -597,11 +597,12 @@ impl Controller {
 
         let trackers = hub.trackers.latest();
         let (input_stamp_us, input_rx_us) = self.trackers_step(trackers.as_deref(), &stopwatch);
-        let (gloves, hmd, pedals, face) = (
+        let (gloves, hmd, pedals, face, lips) = (
             hub.gloves.latest(),
             hub.hmd.latest(),
             hub.pedals.latest(),
             hub.face.latest(),
+            hub.lips.latest(),
         );
         let samples = OperatorSamples {
             gloves: gloves.as_deref().map(sample),
@@ -609,6 +610,7 @@ impl Controller {
             chest: trackers.as_deref().map(|latest| &latest.value.chest),
             pedals: pedals.as_deref().map(sample),
             face: face.as_deref().map(sample),
+            lips: lips.as_deref().map(sample),
         };
         assemble_streams(&samples, &self.face_map, &mut self.inputs);
 

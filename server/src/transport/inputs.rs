@@ -25,6 +25,17 @@ use asha_protocol::operator_to_robot::{
 };
 use asha_protocol::robot_to_operator::{CommandOutcome, HeartbeatEcho};
 
+use crate::media::lips::LipFrame;
+
+/// Takes a checked operator audio packet; returns whether it was accepted.
+pub struct AudioPlayer(pub Box<dyn Fn(AudioPacket) -> bool + Send + Sync>);
+
+impl std::fmt::Debug for AudioPlayer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("AudioPlayer")
+    }
+}
+
 /// Capacity of the command queue; a full queue rejects the command with `busy`.
 pub const COMMAND_QUEUE: usize = 64;
 
@@ -190,8 +201,12 @@ pub struct InputHub {
     pub heartbeat: StreamActivity,
     /// Command requests, on either path.
     pub command: StreamActivity,
-    /// The pilot's operator audio (checked and counted; not played on this robot yet).
+    /// The pilot's operator audio (checked, counted and handed to the audio player, if any).
     pub audio: StreamActivity,
+    /// Lip-sync weights from the operator's decoded speech (written by the audio playback
+    /// thread, merged with the face frame by the control thread; never woken for).
+    pub lips: Slot<LipFrame>,
+    audio_player: OnceLock<AudioPlayer>,
     pilot: ArcSwap<PilotState>,
     /// Known clients; locked by the writers (Zenoh callbacks) and telemetry, never by the control
     /// thread. Every change of the pilot happens under this lock, so writers never race.
@@ -251,6 +266,8 @@ impl InputHub {
             heartbeat: StreamActivity::default(),
             command: StreamActivity::default(),
             audio: StreamActivity::default(),
+            lips: Slot::default(),
+            audio_player: OnceLock::new(),
             pilot: ArcSwap::from_pointee(PilotState::default()),
             operators: Mutex::new(BTreeMap::new()),
             commands_tx,
@@ -333,6 +350,7 @@ impl InputHub {
             self.gloves.clear();
             self.pedals.clear();
             self.face.clear();
+            self.lips.clear();
             // A calibration describes its sender's body: the next pilot sends its own.
             self.calibration.clear();
         }
@@ -452,20 +470,41 @@ impl InputHub {
         Ok(hello)
     }
 
-    /// Checks and counts an operator audio packet from the pilot (not played on this robot yet).
+    /// Checks and counts an operator audio packet from the pilot and hands it to the audio
+    /// player (when one is set); a packet the player refuses (not one 20 ms mono Opus frame) is
+    /// counted as rejected, but still shows the stream is alive.
     pub fn ingest_audio(
         &self,
         payload: &[u8],
         sender: Option<&str>,
         rx_us: u64,
     ) -> Result<(), IngestError> {
-        AudioPacket::decode(payload).map_err(|error| {
+        let packet = AudioPacket::decode(payload).map_err(|error| {
             self.audio.counters.rejected.fetch_add(1, Ordering::Relaxed);
             IngestError::Media(error)
         })?;
         self.check_pilot(&self.audio.counters, sender)?;
         self.audio.accept(rx_us);
+        if let Some(player) = self.audio_player.get()
+            && !(player.0)(packet)
+        {
+            self.audio.counters.rejected.fetch_add(1, Ordering::Relaxed);
+        }
         Ok(())
+    }
+
+    /// Sets where the pilot's audio packets go (once; the robot's audio playback). The player
+    /// never blocks and returns whether it took the packet.
+    pub fn set_audio_player(&self, player: AudioPlayer) {
+        let _ = self.audio_player.set(player);
+    }
+
+    /// Stores the latest lip-sync weights (a lock-free swap; the control thread is not woken).
+    pub fn offer_lips(&self, lips: LipFrame, rx_us: u64) {
+        self.lips
+            .latest
+            .store(Some(Arc::new(Received { value: lips, rx_us })));
+        self.lips.counters.accepted.fetch_add(1, Ordering::Relaxed);
     }
 
     /// Handles a heartbeat from any client: remembered for the status echo.

@@ -243,3 +243,92 @@ fn feedback_marks_driver_faults_but_not_open_loop_joints() {
     assert!(!feedback[1].driver_fault);
     assert_eq!(feedback[1].position_rad, Some(0.2));
 }
+
+fn weight_of(config: &LawConfig, inputs: &StepInputs, channel: FaceChannel) -> f64 {
+    let (_, idx) = face_map(config)
+        .into_iter()
+        .find(|(mapped, _)| *mapped == channel)
+        .unwrap();
+    inputs.face_weights[idx]
+}
+
+fn open_lips() -> LipFrame {
+    LipFrame {
+        viseme: None,
+        jaw_open: 0.7,
+        lip_pucker: 0.2,
+        lip_corner: 0.1,
+    }
+}
+
+fn tracker_frame(channels: &[(FaceChannel, f64)]) -> FaceFrame {
+    FaceFrame {
+        header: Header::new(1, 0),
+        weights: channels.iter().copied().collect(),
+    }
+}
+
+#[test]
+fn lip_sync_alone_drives_jaw_and_lips_and_feeds_the_face_watchdog() {
+    let config = law_config();
+    let lips = open_lips();
+    let samples = OperatorSamples {
+        lips: Some(Sample {
+            value: &lips,
+            rx_us: 500,
+        }),
+        ..OperatorSamples::default()
+    };
+    let inputs = run(&samples, &config);
+    assert_eq!(inputs.sample_us[Stream::Face.index()], Some(500));
+    assert_eq!(weight_of(&config, &inputs, FaceChannel::JawOpen), 0.7);
+    assert_eq!(weight_of(&config, &inputs, FaceChannel::LipPucker), 0.2);
+    assert_eq!(weight_of(&config, &inputs, FaceChannel::LipCornerLeft), 0.1);
+}
+
+#[test]
+fn a_fresh_tracker_wins_and_lip_sync_fills_only_what_it_leaves_out() {
+    let config = law_config();
+    let lips = open_lips();
+    let frame = tracker_frame(&[(FaceChannel::JawOpen, 0.1), (FaceChannel::BlinkLeft, 0.5)]);
+    let samples = OperatorSamples {
+        face: Some(Sample {
+            value: &frame,
+            rx_us: 1_000_000,
+        }),
+        lips: Some(Sample {
+            value: &lips,
+            rx_us: 1_050_000,
+        }),
+        ..OperatorSamples::default()
+    };
+    let inputs = run(&samples, &config);
+    assert_eq!(inputs.sample_us[Stream::Face.index()], Some(1_000_000));
+    assert_eq!(weight_of(&config, &inputs, FaceChannel::JawOpen), 0.1);
+    assert_eq!(weight_of(&config, &inputs, FaceChannel::BlinkLeft), 0.5);
+    assert_eq!(weight_of(&config, &inputs, FaceChannel::LipPucker), 0.2);
+}
+
+#[test]
+fn a_stale_tracker_gives_way_to_lip_sync() {
+    let config = law_config();
+    let lips = open_lips();
+    let frame = tracker_frame(&[(FaceChannel::JawOpen, 0.1)]);
+    let samples = OperatorSamples {
+        face: Some(Sample {
+            value: &frame,
+            rx_us: 1_000_000,
+        }),
+        lips: Some(Sample {
+            value: &lips,
+            rx_us: 1_000_000 + FACE_TRACKER_WINS_US + 1,
+        }),
+        ..OperatorSamples::default()
+    };
+    let inputs = run(&samples, &config);
+    assert_eq!(
+        inputs.sample_us[Stream::Face.index()],
+        Some(1_000_000 + FACE_TRACKER_WINS_US + 1)
+    );
+    assert_eq!(weight_of(&config, &inputs, FaceChannel::JawOpen), 0.7);
+}

@@ -1,3 +1,5 @@
+//! Tests of the viseme estimator on synthesised vowels, murmurs, noise and silence.
+
 use super::*;
 
 const RATE: u32 = 48_000;

@@ -362,24 +362,24 @@ pub fn open_sink(endpoint: &Endpoint) -> Result<Box<dyn AudioSink>, AudioIoError
     })
 }
 
-#[cfg(feature = "audio-device")]
+#[cfg(feature = "device")]
 fn open_device_source(name: Option<&str>) -> Result<Box<dyn AudioSource>, AudioIoError> {
     Ok(Box::new(super::device::DeviceSource::open(name)?))
 }
 
-#[cfg(feature = "audio-device")]
+#[cfg(feature = "device")]
 fn open_device_sink(name: Option<&str>) -> Result<Box<dyn AudioSink>, AudioIoError> {
     Ok(Box::new(super::device::DeviceSink::open(name)?))
 }
 
-#[cfg(not(feature = "audio-device"))]
+#[cfg(not(feature = "device"))]
 fn open_device_source(name: Option<&str>) -> Result<Box<dyn AudioSource>, AudioIoError> {
     Err(AudioIoError::DeviceNotBuilt {
         device: name.unwrap_or("default").to_owned(),
     })
 }
 
-#[cfg(not(feature = "audio-device"))]
+#[cfg(not(feature = "device"))]
 fn open_device_sink(name: Option<&str>) -> Result<Box<dyn AudioSink>, AudioIoError> {
     Err(AudioIoError::DeviceNotBuilt {
         device: name.unwrap_or("default").to_owned(),

@@ -1,5 +1,7 @@
+//! Tests of the Opus wrapper: a tone keeps its frequency, loss is concealed, bad packets are refused.
+
 use super::*;
-use crate::media::audio::jitter::{JitterBuffer, JitterSettings};
+use crate::jitter::{JitterBuffer, JitterSettings};
 
 const STAMP_US: u64 = 1_700_000_000_000_000;
 

@@ -1,3 +1,5 @@
+//! Tests of the jitter buffer: ordering, loss, lateness, overflow, underrun and restart.
+
 use super::*;
 
 fn buffer(depth_packets: usize, max_packets: usize) -> JitterBuffer {

@@ -1,3 +1,5 @@
+//! Tests of the endpoint syntax and the WAV source and sink.
+
 use super::*;
 
 fn check(text: &str, expected: Option<Endpoint>) {
@@ -60,7 +62,7 @@ fn missing_wav_names_the_file() {
     assert!(error.to_string().contains("/nonexistent/speech.wav"));
 }
 
-#[cfg(not(feature = "audio-device"))]
+#[cfg(not(feature = "device"))]
 #[test]
 fn device_without_the_feature_says_so() {
     let error = open_source(&Endpoint::Device(Some("hw:3".into())))

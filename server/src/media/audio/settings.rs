@@ -1,0 +1,110 @@
+//! The `[audio]` table of `robot.toml`: what the robot captures and plays, the codec, the jitter
+//! buffer and lip sync.
+
+use serde::Deserialize;
+
+use crate::media::lips::LipSettings;
+
+/// `[audio]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AudioSettings {
+    /// Run the audio threads at all; default true.
+    pub enabled: bool,
+    /// The robot's microphone: `none`, `silence`, `tone:<Hz>`, `wav:<file>` or
+    /// `device[:<name>]` (feature `audio-device`); default `silence`.
+    pub source: String,
+    /// The robot's speaker: `none`, `wav:<file>` or `device[:<name>]`; default `none`.
+    pub sink: String,
+    /// Opus bitrate, bit/s (6000..=510000); default 32000 (fullband with FEC).
+    pub bitrate_bps: u32,
+    /// In-band FEC in what the robot sends; default true.
+    pub fec: bool,
+    /// Expected loss, percent (FEC is produced only above 0); default 10.
+    pub expected_loss_pct: u8,
+    /// Packets buffered before playout starts; default 2 (40 ms).
+    pub jitter_depth_packets: usize,
+    /// Packets buffered at most (older ones are dropped); default 6.
+    pub jitter_max_packets: usize,
+    /// Drive the jaw and lips from the pilot's speech; default true.
+    pub lip_sync: bool,
+    /// Extra lip delay, ms, for a speaker whose output buffer delays the sound (multiple of
+    /// 20 ms; 0 with a file or no sink); default 0.
+    pub lip_delay_ms: u32,
+    /// Quieter than this is silence (lips rest), dBFS; default −45.
+    pub silence_db: f64,
+    /// This loud opens the mouth fully, dBFS; default −15.
+    pub full_db: f64,
+}
+
+impl Default for AudioSettings {
+    fn default() -> Self {
+        let lips = LipSettings::default();
+        Self {
+            enabled: true,
+            source: "silence".to_owned(),
+            sink: "none".to_owned(),
+            bitrate_bps: 32_000,
+            fec: true,
+            expected_loss_pct: 10,
+            jitter_depth_packets: 2,
+            jitter_max_packets: 6,
+            lip_sync: true,
+            lip_delay_ms: 0,
+            silence_db: lips.silence_db,
+            full_db: lips.full_db,
+        }
+    }
+}
+
+impl AudioSettings {
+    /// The lip estimator's settings.
+    pub fn lip_settings(&self) -> LipSettings {
+        LipSettings {
+            silence_db: self.silence_db,
+            full_db: self.full_db,
+            ..LipSettings::default()
+        }
+    }
+
+    /// Checks the values; the error names the key (under `audio.`).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(6_000..=510_000).contains(&self.bitrate_bps) {
+            return Err(("audio.bitrate_bps", "must be 6000..=510000".to_owned()));
+        }
+        if self.expected_loss_pct > 100 {
+            return Err(("audio.expected_loss_pct", "must be 0..=100".to_owned()));
+        }
+        if !(1..=25).contains(&self.jitter_depth_packets) {
+            return Err(("audio.jitter_depth_packets", "must be 1..=25".to_owned()));
+        }
+        if self.jitter_max_packets < self.jitter_depth_packets || self.jitter_max_packets > 50 {
+            return Err((
+                "audio.jitter_max_packets",
+                "must be at least jitter_depth_packets and at most 50".to_owned(),
+            ));
+        }
+        if self.lip_delay_ms > 500 || !self.lip_delay_ms.is_multiple_of(20) {
+            return Err((
+                "audio.lip_delay_ms",
+                "must be a multiple of 20 up to 500".to_owned(),
+            ));
+        }
+        if !(self.silence_db.is_finite()
+            && self.full_db.is_finite()
+            && self.silence_db < self.full_db
+            && self.full_db <= 0.0)
+        {
+            return Err((
+                "audio.silence_db",
+                "silence_db < full_db <= 0 (dBFS) expected".to_owned(),
+            ));
+        }
+        #[cfg(feature = "media")]
+        for (key, text) in [("audio.source", &self.source), ("audio.sink", &self.sink)] {
+            text.parse::<asha_audio::source::Endpoint>()
+                .map_err(|error| (key, error.to_string()))?;
+        }
+        Ok(())
+    }
+}
