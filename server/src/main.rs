@@ -50,6 +50,17 @@ enum Command {
         #[arg(long, value_name = "M_PER_RAD")]
         best_effort_orientation: Option<f64>,
     },
+    /// Measure audio mouth-to-ear latency through the jitter buffer against a separate
+    /// asha-operator process (release build).
+    #[cfg(feature = "media")]
+    BenchAudio {
+        /// Measurement time, seconds (after a 4 s warm-up).
+        #[arg(long, default_value_t = 20.0)]
+        duration_s: f64,
+        /// The asha-operator binary (default: next to this one).
+        #[arg(long, value_name = "FILE")]
+        operator: Option<std::path::PathBuf>,
+    },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
         /// Zenoh endpoint the robot listens on.
@@ -153,6 +164,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 robot.hardware = robot.hardware.with_all_emulated();
             }
             runtime()?.block_on(asha_server::app::run(robot))
+        }
+        #[cfg(feature = "media")]
+        Command::BenchAudio {
+            duration_s,
+            operator,
+        } => {
+            if !(duration_s.is_finite() && duration_s > 0.0) {
+                anyhow::bail!("--duration-s must be a positive number of seconds");
+            }
+            let report = runtime()?.block_on(asha_server::tools::bench_audio::run(
+                std::time::Duration::from_secs_f64(duration_s),
+                operator,
+            ))?;
+            writeln!(
+                std::io::stdout().lock(),
+                "{}",
+                serde_json::to_string_pretty(&report)?
+            )
+            .context("writing the report")?;
+            Ok(())
         }
         Command::BenchRuntime {
             duration_s,

@@ -38,7 +38,7 @@ pub struct RuntimeBenchOptions {
 
 /// CPU seconds per thread group of this process (from `/proc/self/task/*/stat`, in the
 /// kernel's clock ticks).
-fn thread_cpu() -> BTreeMap<String, f64> {
+pub(crate) fn thread_cpu() -> BTreeMap<String, f64> {
     let mut totals = BTreeMap::new();
     let ticks_per_s = procfs::ticks_per_second() as f64;
     let Ok(tasks) = procfs::process::Process::myself().and_then(|process| process.tasks()) else {
@@ -69,7 +69,7 @@ fn rss_mb() -> (f64, f64) {
     (mb(status.vmrss), mb(status.vmhwm))
 }
 
-fn free_endpoint() -> anyhow::Result<String> {
+pub(crate) fn free_endpoint() -> anyhow::Result<String> {
     crate::transport::free_loopback_endpoint().context("binding a loopback port")
 }
 

@@ -1,9 +1,12 @@
 //! Command-line tools beside the robot's own code: benchmarks and bench utilities.
 //!
 //! [`ik_bench`] (`asha-server ik-bench`), [`law_bench`] (`law-bench`) and [`bench_runtime`]
-//! (`bench-runtime`) measure the solver, the safety law and the whole runtime.
+//! (`bench-runtime`) measure the solver, the safety law and the whole runtime; [`bench_audio`]
+//! (`bench-audio`, feature `media`) the audio latency.
 //! Nothing on the robot's control path imports this module.
 
+#[cfg(feature = "media")]
+pub mod bench_audio;
 pub mod bench_runtime;
 pub mod ik_bench;
 pub mod law_bench;
