@@ -95,6 +95,8 @@ pub struct RunSummary {
     pub rtt_ms: Option<f64>,
     /// Haptic datagrams sent.
     pub haptics_sent: u64,
+    /// Audio at the end: packets sent, robot-audio buffer and loss.
+    pub audio: Option<String>,
 }
 
 /// The software string sent in the hello.
@@ -193,6 +195,7 @@ struct State {
     last_control_attempt: Instant,
     #[cfg(feature = "media")]
     video: Vec<VideoCamera>,
+    audio_line: Option<String>,
 }
 
 /// A decoded camera and when the station last asked for its keyframe.
@@ -397,6 +400,7 @@ impl State {
             losses: self.summary.losses,
             log: tui::recent_log(4),
             video,
+            audio: self.audio_line.clone(),
         }
     }
 }
@@ -443,6 +447,20 @@ pub async fn run(
     }
     #[cfg(feature = "media")]
     let video = start_video(&config, &mut link).await?;
+    #[cfg(feature = "media")]
+    let mut audio = crate::media::audio::station::StationAudio::start(
+        &link,
+        &config.audio_in,
+        &config.audio_out,
+    )
+    .await
+    .map_err(|error| StationError::Unavailable(error.to_string()))?;
+    #[cfg(not(feature = "media"))]
+    if config.audio_in != "none" || config.audio_out != "none" {
+        return Err(StationError::Unavailable(
+            "this build has no audio support (build with the `media` feature)".into(),
+        ));
+    }
     let mut robot_rx = link.take_input().ok_or_else(|| {
         StationError::Unavailable("the link's input channel was already taken".into())
     })?;
@@ -500,6 +518,7 @@ pub async fn run(
         last_control_attempt: Instant::now(),
         #[cfg(feature = "media")]
         video,
+        audio_line: None,
     };
     // The handshake saw the token and a status: the link is up from the start.
     state.monitor.server_alive(true);
@@ -617,6 +636,10 @@ pub async fn run(
                 }
             }
             _ = view_tick.tick() => {
+                #[cfg(feature = "media")]
+                {
+                    state.audio_line = audio.as_ref().map(|audio| audio.line());
+                }
                 let view = state.view(&config, bridge.as_ref());
                 match terminal.as_mut() {
                     Some(terminal) => {
@@ -639,6 +662,12 @@ pub async fn run(
     }
     for task in tasks {
         task.abort();
+    }
+    #[cfg(feature = "media")]
+    if let Some(audio) = audio.as_mut() {
+        audio.stop();
+        tracing::info!("audio: {}", audio.line());
+        state.summary.audio = Some(audio.line());
     }
     let now = state.now();
     state.summary.published = state

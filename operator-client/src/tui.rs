@@ -58,6 +58,8 @@ pub struct StationView {
     pub log: Vec<String>,
     /// Per decoded camera.
     pub video: Vec<VideoLine>,
+    /// Audio: packets sent, robot-audio buffer depth and loss (absent without audio).
+    pub audio: Option<String>,
 }
 
 /// One camera's video numbers for the views.
@@ -213,6 +215,9 @@ pub fn summary_line(view: &StationView) -> String {
     if let Some(refusal) = &view.refusal {
         line.push_str(&format!(" refused=\"{refusal}\""));
     }
+    if let Some(audio) = &view.audio {
+        line.push_str(&format!(" audio=\"{audio}\""));
+    }
     line
 }
 
@@ -256,11 +261,15 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
                 .unwrap_or_default(),
         )),
         Line::raw(format!(
-            "rtt {}  clock offset {}  one-way {}  losses {}",
+            "rtt {}  clock offset {}  one-way {}  losses {}{}",
             format_ms(view.rtt_ms),
             format_ms(view.offset_ms),
             format_ms(view.one_way_ms),
-            view.losses
+            view.losses,
+            view.audio
+                .as_ref()
+                .map(|audio| format!("  audio: {audio}"))
+                .unwrap_or_default(),
         )),
     ];
     frame.render_widget(

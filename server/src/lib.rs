@@ -4,7 +4,7 @@
 //! ([`control`]) → IK ([`ik`]) and the safety law ([`control::law`]) → the devices
 //! ([`devices`]: servo and Maestro drivers through transmissions) → telemetry
 //! ([`telemetry`]) back out through [`transport`]. [`media`] runs the cameras (H.264, depth,
-//! preview) on their own threads, beside the control path.
+//! preview), audio and lip sync on their own threads, beside the control path.
 //! [`config`] is the one home of configuration; [`app`] assembles the process (and the demo);
 //! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks;
 //! `record` (feature `record`) writes and reads MCAP recordings.

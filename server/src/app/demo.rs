@@ -140,6 +140,13 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             "asha demo: dashboard supervisor token: {supervisor_token}"
         )?;
     }
+    #[cfg(feature = "media")]
+    if server.audio_stats().is_some() {
+        writeln!(
+            out,
+            "asha demo: audio streams: robot/audio (robot microphone, Opus 48 kHz mono 20 ms; the demo sends silence) and operator/audio (the pilot's voice: played, and it moves the jaw and lips through lip sync)"
+        )?;
+    }
 
     let operator = if options.no_operator {
         writeln!(

@@ -21,6 +21,7 @@ pub use crate::control::settings::{
 };
 use crate::media::settings::{CameraSettings, CameraSource, MediaSettings};
 use crate::dashboard::settings::{DashboardSettings, Role, TokenHash};
+use crate::media::audio::settings::AudioSettings;
 
 /// The default robot configuration, compiled in for `asha-server demo`.
 pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");
@@ -61,6 +62,7 @@ struct RawRobot {
     #[serde(default)]
     camera: Vec<RawCamera>,
     dashboard: Option<RawDashboard>,
+    audio: AudioSettings,
 }
 
 /// `[[camera]]`: one camera (docs/media.md).
@@ -680,6 +682,8 @@ pub struct RobotConfig {
     pub media: MediaSettings,
     /// The dashboard (`[dashboard]`; none when the table is absent or `enabled = false`).
     pub dashboard: Option<DashboardSettings>,
+    /// Audio and lip sync.
+    pub audio: AudioSettings,
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
@@ -821,6 +825,9 @@ impl RobotConfig {
             .map_err(|error| invalid(file, "robot_id", error.to_string()))?;
         super::validate_zenoh(&raw.zenoh, file)?;
         check_scalars(file, &raw)?;
+        raw.audio
+            .validate()
+            .map_err(|(key, message)| invalid(file, key, message))?;
         let hardware_path = file.parent().unwrap_or(Path::new(".")).join(&raw.hardware);
         let hardware = read(&raw.hardware)
             .and_then(|text| HardwareConfig::parse(&text, &hardware_path))
@@ -874,6 +881,7 @@ impl RobotConfig {
             law,
             media,
             dashboard,
+            audio: raw.audio,
             warnings,
         })
     }

@@ -1,12 +1,18 @@
-//! Media: cameras (capture, H.264, depth, JPEG preview) and, in their own modules, audio and lip
-//! sync. Everything runs on its own threads; nothing here is on the control thread's path, and
+//! Media: cameras (capture, H.264, depth, JPEG preview), audio and lip sync. Everything runs on its own threads; nothing here is on the control thread's path, and
 //! the control thread never waits for it.
 //!
 //! [`Media::start`] opens every `[[camera]]` of `robot.toml`: a camera whose device is missing
 //! (or whose source this build lacks) is logged, named in the status and skipped, and the rest
 //! of the robot keeps running. `request_keyframe` commands reach the cameras through
 //! [`crate::transport::inputs::KeyframeSink`].
+//!
+//! [`lips`] is pure (viseme estimation from decoded speech); [`audio`] (feature `media`) runs the
+//! robot's microphone → Opus → `robot/audio` and `operator/audio` → jitter buffer → speaker, and
+//! feeds lip sync into the control thread's latest-value slot.
 
+#[cfg(feature = "media")]
+pub mod audio;
+pub mod lips;
 pub mod settings;
 pub mod video;
 

@@ -94,7 +94,7 @@ fn spawn_dashboard_clients(
 
 /// CPU seconds per thread group of this process (from `/proc/self/task/*/stat`, in the
 /// kernel's clock ticks).
-fn thread_cpu() -> BTreeMap<String, f64> {
+pub(crate) fn thread_cpu() -> BTreeMap<String, f64> {
     process_thread_cpu(procfs::process::Process::myself())
 }
 
@@ -135,7 +135,7 @@ fn rss_mb() -> (f64, f64) {
     (mb(status.vmrss), mb(status.vmhwm))
 }
 
-fn free_endpoint() -> anyhow::Result<String> {
+pub(crate) fn free_endpoint() -> anyhow::Result<String> {
     crate::transport::free_loopback_endpoint().context("binding a loopback port")
 }
 

@@ -2,10 +2,13 @@
 //!
 //! [`ik_bench`] (`asha-server ik-bench`), [`law_bench`] (`law-bench`) and [`bench_runtime`]
 //! (`bench-runtime`) measure the solver, the safety law and the whole runtime; [`bench_media`]
-//! (`bench-media`) the camera path and its cost to the control loop.
+//! (`bench-media`) the camera path and its cost to the control loop; [`bench_audio`]
+//! (`bench-audio`, feature `media`) the audio latency.
 //! Nothing on the robot's control path imports this module.
 
 pub mod bench_media;
+#[cfg(feature = "media")]
+pub mod bench_audio;
 pub mod bench_runtime;
 pub mod ik_bench;
 pub mod law_bench;
