@@ -19,9 +19,9 @@ use crate::control::law::{
 pub use crate::control::settings::{
     ArmSettings, ControlSettings, ControllerSettings, IkSettings, RetargetSettings,
 };
-use crate::media::settings::{CameraSettings, CameraSource, MediaSettings};
 use crate::dashboard::settings::{DashboardSettings, Role, TokenHash};
 use crate::media::audio::settings::AudioSettings;
+use crate::media::settings::{CameraSettings, CameraSource, MediaSettings};
 
 /// The default robot configuration, compiled in for `asha-server demo`.
 pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");

@@ -6,9 +6,9 @@
 //! (`bench-audio`, feature `media`) the audio latency.
 //! Nothing on the robot's control path imports this module.
 
-pub mod bench_media;
 #[cfg(feature = "media")]
 pub mod bench_audio;
+pub mod bench_media;
 pub mod bench_runtime;
 pub mod ik_bench;
 pub mod law_bench;
