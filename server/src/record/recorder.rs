@@ -1,7 +1,7 @@
 //! The recorder: a bounded queue from whoever receives samples (Zenoh's callback threads) to one
 //! writer thread that classifies and writes them, flushes at least every
 //! [`FLUSH_PERIOD`], and finishes the files on stop. No Zenoh here: samples arrive through
-//! [`Recorder::offer`].
+//! [`SampleSink::offer`].
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
