@@ -203,6 +203,24 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .context("starting the async runtime")
 }
 
+/// A benchmark's `--duration-s`, which must be a positive number of seconds.
+fn bench_duration(duration_s: f64) -> anyhow::Result<std::time::Duration> {
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        anyhow::bail!("--duration-s must be a positive number of seconds");
+    }
+    Ok(std::time::Duration::from_secs_f64(duration_s))
+}
+
+/// Prints a tool's JSON report (a benchmark's, the recorder's) on stdout.
+fn print_report(report: &impl serde::Serialize) -> anyhow::Result<()> {
+    writeln!(
+        std::io::stdout().lock(),
+        "{}",
+        serde_json::to_string_pretty(report)?
+    )
+    .context("writing the report")
+}
+
 fn init_logging() {
     asha_operator::report::init_logging(std::io::stderr);
 }
@@ -229,20 +247,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             duration_s,
             operator,
         } => {
-            if !(duration_s.is_finite() && duration_s > 0.0) {
-                anyhow::bail!("--duration-s must be a positive number of seconds");
-            }
-            let report = runtime()?.block_on(asha_server::tools::bench_audio::run(
-                std::time::Duration::from_secs_f64(duration_s),
-                operator,
-            ))?;
-            writeln!(
-                std::io::stdout().lock(),
-                "{}",
-                serde_json::to_string_pretty(&report)?
+            let duration = bench_duration(duration_s)?;
+            print_report(
+                &runtime()?.block_on(asha_server::tools::bench_audio::run(duration, operator))?,
             )
-            .context("writing the report")?;
-            Ok(())
         }
         Command::BenchRuntime {
             duration_s,
@@ -253,11 +261,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_media,
             dashboard_clients,
         } => {
-            if !(duration_s.is_finite() && duration_s > 0.0) {
-                anyhow::bail!("--duration-s must be a positive number of seconds");
-            }
             let options = asha_server::tools::bench_runtime::RuntimeBenchOptions {
-                duration: std::time::Duration::from_secs_f64(duration_s),
+                duration: bench_duration(duration_s)?,
                 operator,
                 lookahead_steps,
                 elbow_follow,
@@ -265,33 +270,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 media: !no_media,
                 dashboard_clients,
             };
-            let report = runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?;
-            writeln!(
-                std::io::stdout().lock(),
-                "{}",
-                serde_json::to_string_pretty(&report)?
-            )
-            .context("writing the report")?;
-            Ok(())
+            print_report(&runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?)
         }
         Command::BenchMedia {
             duration_s,
             operator,
         } => {
-            if !(duration_s.is_finite() && duration_s > 0.0) {
-                anyhow::bail!("--duration-s must be a positive number of seconds");
-            }
-            let report = runtime()?.block_on(asha_server::tools::bench_media::run(
-                std::time::Duration::from_secs_f64(duration_s),
-                operator,
-            ))?;
-            writeln!(
-                std::io::stdout().lock(),
-                "{}",
-                serde_json::to_string_pretty(&report)?
+            let duration = bench_duration(duration_s)?;
+            print_report(
+                &runtime()?.block_on(asha_server::tools::bench_media::run(duration, operator))?,
             )
-            .context("writing the report")?;
-            Ok(())
         }
         Command::Demo {
             listen,
@@ -460,13 +448,7 @@ fn record(
         shutdown.cancel_on_signals();
         record::run(options, shutdown, &mut std::io::stderr()).await
     })?;
-    writeln!(
-        std::io::stdout().lock(),
-        "{}",
-        serde_json::to_string_pretty(&report)?
-    )
-    .context("writing the report")?;
-    Ok(())
+    print_report(&report)
 }
 
 #[cfg(feature = "record")]

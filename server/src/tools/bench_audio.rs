@@ -34,10 +34,8 @@ pub async fn run(
         Some(path) => path,
         None => std::env::current_exe()?.with_file_name("asha-operator"),
     };
-    let operator_config = format!("{}/config/operator.toml", env!("CARGO_MANIFEST_DIR"));
-    let operator_config = std::path::Path::new(&operator_config)
-        .canonicalize()
-        .unwrap_or_else(|_| std::path::PathBuf::from("config/operator.toml"));
+    // The shipped station config, as bench-runtime gives it (server/ has no config/ of its own).
+    let operator_config = super::bench_runtime::operator_config_file("audio")?;
     let total_s = (duration + Duration::from_secs(5)).as_secs_f64();
     let mut child = std::process::Command::new(&operator)
         .args(["run", "--config"])
@@ -77,6 +75,7 @@ pub async fn run(
     let cpu_end = thread_cpu();
     let _ = child.kill();
     let _ = child.wait();
+    let _ = std::fs::remove_file(&operator_config);
     let latency = incoming.latency_ms();
     let encode = outgoing.encode_ms();
     let decode = incoming.decode_ms();

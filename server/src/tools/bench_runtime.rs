@@ -135,6 +135,17 @@ fn rss_mb() -> (f64, f64) {
     (mb(status.vmrss), mb(status.vmhwm))
 }
 
+/// Writes the shipped `config/operator.toml` (compiled in) to a temporary file for a spawned
+/// `asha-operator`, so a benchmark works from any directory; the caller removes it.
+pub(crate) fn operator_config_file(bench: &str) -> anyhow::Result<std::path::PathBuf> {
+    let path = std::env::temp_dir().join(format!(
+        "asha-bench-{bench}-operator-{}.toml",
+        std::process::id()
+    ));
+    std::fs::write(&path, OPERATOR_TOML).context("writing the operator config")?;
+    Ok(path)
+}
+
 pub(crate) fn free_endpoint() -> anyhow::Result<String> {
     crate::transport::free_loopback_endpoint().context("binding a loopback port")
 }
@@ -239,9 +250,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         Some(path) => path,
         None => std::env::current_exe()?.with_file_name("asha-operator"),
     };
-    let operator_config =
-        std::env::temp_dir().join(format!("asha-bench-operator-{}.toml", std::process::id()));
-    std::fs::write(&operator_config, OPERATOR_TOML).context("writing the operator config")?;
+    let operator_config = operator_config_file("runtime")?;
     let total_s = (options.duration + Duration::from_secs(5)).as_secs_f64();
     let mut child = std::process::Command::new(&operator)
         .args(["run", "--config"])
