@@ -1,10 +1,15 @@
-//! Replay of recorded operator input: the JSON-lines files that `--record-bridge FILE` writes.
+//! Replay of recorded operator input, from either of two formats (told apart by the MCAP magic):
 //!
-//! Each line is `{"rx_us": <station time the datagram arrived, µs>, "datagram": <bridge message>}`.
+//! - the JSON-lines files that `--record-bridge FILE` writes: each line is
+//!   `{"rx_us": <station time the datagram arrived, µs>, "datagram": <bridge message>}`;
+//! - MCAP recordings made by `asha-server record` ([`recording`]): their `operator/*` channels.
+//!
 //! Parsing is pure and checks the whole file up front (every datagram through the bridge schema,
-//! times non-decreasing), so a bad file fails at start-up with its line number.
+//! times non-decreasing; every MCAP message through the protocol decoder), so a bad file fails at
+//! start-up with its line number or reason.
 //! Playing keeps the recorded spacing and stamps each sample with the replay time.
-//! MCAP recordings of the server are not read yet (they belong to the recording issue).
+
+pub mod recording;
 
 use std::time::Duration;
 
@@ -52,6 +57,37 @@ pub enum ReplayError {
     /// No entries.
     #[error("replay file has no entries")]
     Empty,
+    /// The file is neither UTF-8 JSON lines nor an MCAP recording.
+    #[error("replay file {path} is neither a JSON-lines bridge recording nor an MCAP recording (no MCAP magic)")]
+    UnknownFormat {
+        /// The file.
+        path: std::path::PathBuf,
+    },
+    /// The MCAP recording could not be read.
+    #[error("MCAP recording unreadable: {reason}")]
+    Mcap {
+        /// The reader's message.
+        reason: String,
+    },
+    /// The MCAP recording has no operator message that decodes.
+    #[error(
+        "MCAP recording has no replayable operator stream (operator/trackers, hmd, gloves, pedals, face): {messages} messages read, {skipped} operator messages did not decode"
+    )]
+    NoOperatorStreams {
+        /// Messages read.
+        messages: u64,
+        /// Operator messages that did not decode.
+        skipped: u64,
+    },
+}
+
+/// What an entry replays.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReplayPayload {
+    /// A bridge datagram without its `stamp_us` (it is stamped again when played).
+    Datagram(serde_json::Value),
+    /// A decoded protocol message from an MCAP recording (stamped again when played).
+    Sample(OperatorSample),
 }
 
 /// One recorded datagram.
@@ -61,8 +97,8 @@ pub struct ReplayEntry {
     pub offset: Duration,
     /// The stream it feeds.
     pub stream: Stream,
-    /// The datagram without its `stamp_us` (it is stamped again when played).
-    pub datagram: serde_json::Value,
+    /// What it replays.
+    pub payload: ReplayPayload,
 }
 
 /// A parsed, checked recording.
@@ -116,7 +152,7 @@ impl Replay {
             entries.push(ReplayEntry {
                 offset: Duration::from_micros(rx_us - first),
                 stream: sample.stream(),
-                datagram,
+                payload: ReplayPayload::Datagram(datagram),
             });
         }
         if entries.is_empty() {
@@ -125,11 +161,41 @@ impl Replay {
         Ok(Replay { entries, frame })
     }
 
-    /// Reads and parses a file.
+    /// Parses the operator streams of an MCAP recording (poses are already in the robot's
+    /// frame; `frame` is kept for the JSON-lines case only).
+    pub fn parse_mcap(
+        bytes: &[u8],
+        frame: BridgeFrame,
+    ) -> Result<(Replay, recording::RecordingNotes), ReplayError> {
+        let (entries, notes) = recording::parse(bytes)?;
+        Ok((Replay { entries, frame }, notes))
+    }
+
+    /// Reads and parses a file: an MCAP recording when it starts with the MCAP magic, JSON lines
+    /// otherwise.
     pub fn load(path: &std::path::Path, frame: BridgeFrame) -> Result<Replay, ReplayError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ReplayError::Read {
+        let bytes = std::fs::read(path).map_err(|source| ReplayError::Read {
             path: path.to_owned(),
             source,
+        })?;
+        if recording::is_mcap(&bytes) {
+            let (replay, notes) = Replay::parse_mcap(&bytes, frame)?;
+            if notes.skipped > 0 {
+                tracing::warn!(
+                    skipped = notes.skipped,
+                    "replay: operator messages of the recording that did not decode are skipped"
+                );
+            }
+            if let Some(reason) = &notes.truncated {
+                tracing::warn!(
+                    "replay: incomplete recording ({reason}); replaying what was read ({:.1} s)",
+                    replay.duration().as_secs_f64()
+                );
+            }
+            return Ok(replay);
+        }
+        let text = String::from_utf8(bytes).map_err(|_| ReplayError::UnknownFormat {
+            path: path.to_owned(),
         })?;
         Replay::parse(&text, frame)
     }
@@ -150,7 +216,16 @@ impl Replay {
     /// Entry `index` as a sample stamped `stamp_us`.
     pub fn sample(&self, index: usize, stamp_us: u64) -> Option<OperatorSample> {
         let entry = self.entries.get(index)?;
-        parse_value(entry.datagram.clone(), &context(self.frame, stamp_us)).ok()
+        match &entry.payload {
+            ReplayPayload::Datagram(datagram) => {
+                parse_value(datagram.clone(), &context(self.frame, stamp_us)).ok()
+            }
+            ReplayPayload::Sample(sample) => {
+                let mut sample = sample.clone();
+                sample.header_mut().stamp_us = stamp_us;
+                Some(sample)
+            }
+        }
     }
 
     /// Plays the recording into `samples` (only streams `wanted` accepts), once or forever.

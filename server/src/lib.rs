@@ -7,7 +7,8 @@
 //! preview), audio and lip sync on their own threads, beside the control path.
 //! [`config`] is the one home of configuration; [`app`] assembles the process (and the demo);
 //! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks;
-//! `record` (feature `record`) writes and reads MCAP recordings.
+//! `record` (feature `record`) writes and reads MCAP recordings; [`foxglove`] serves the same
+//! channels live to the Foxglove app (feature `foxglove`).
 //! [`dashboard`] serves the web dashboard (HTTP and WebSocket) from the telemetry in-process.
 
 pub mod app;
@@ -16,6 +17,7 @@ pub mod config;
 pub mod control;
 pub mod dashboard;
 pub mod devices;
+pub mod foxglove;
 pub mod ik;
 pub mod media;
 #[cfg(feature = "record")]

@@ -98,6 +98,9 @@ enum Command {
         /// Dashboard address (default 127.0.0.1:8080 or the next free port; port 0: any).
         #[arg(long, value_name = "ADDRESS:PORT")]
         dashboard_listen: Option<std::net::SocketAddr>,
+        /// Also serve the live Foxglove view here (port 0: any), as `[foxglove]` would.
+        #[arg(long, value_name = "ADDRESS:PORT")]
+        foxglove_listen: Option<std::net::SocketAddr>,
     },
     /// Make a dashboard token: prints a fresh token and the salted hash to put in robot.toml.
     DashboardToken {
@@ -169,6 +172,22 @@ enum Command {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Serve a robot's streams live to the Foxglove app over the Foxglove WebSocket protocol
+    /// (the channels and schemas of a recording; a Zenoh client, runs on any machine).
+    Foxglove {
+        /// Zenoh endpoint of the robot (or of a router), e.g. tcp/127.0.0.1:7447.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: String,
+        /// The robot's id.
+        #[arg(long, value_name = "ID")]
+        robot: String,
+        /// WebSocket address (port 0: any free port).
+        #[arg(long, value_name = "ADDRESS:PORT", default_value = "127.0.0.1:8765")]
+        listen: std::net::SocketAddr,
+        /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
+        #[arg(long, value_name = "S")]
+        duration_s: Option<f64>,
     },
     /// Record every servo's present position as its zero offset (robot held in the zero pose).
     CalibrateZero {
@@ -288,6 +307,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_operator,
             no_media,
             dashboard_listen,
+            foxglove_listen,
         } => {
             init_logging();
             let duration = match duration_s {
@@ -309,6 +329,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 no_operator,
                 no_media,
                 dashboard_listen,
+                foxglove_listen,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
         }
@@ -386,6 +407,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             )
         }
         Command::Inspect { file, json } => inspect(&file, json),
+        Command::Foxglove {
+            connect,
+            robot,
+            listen,
+            duration_s,
+        } => {
+            init_logging();
+            foxglove(connect, robot, listen, duration_s)
+        }
         Command::CalibrateZero { hardware, out } => {
             let clock = std::sync::Arc::new(sim::clock::RealClock::new());
             let offsets = asha_server::devices::open::calibrate_zero(&hardware, &out, clock)
@@ -465,6 +495,40 @@ fn inspect(file: &std::path::Path, json: bool) -> anyhow::Result<()> {
         inspect::render(&inspection, &mut out)
     }
     .context("writing the report")
+}
+
+#[cfg(feature = "foxglove")]
+fn foxglove(
+    connect: String,
+    robot: String,
+    listen: std::net::SocketAddr,
+    duration_s: Option<f64>,
+) -> anyhow::Result<()> {
+    use asha_server::foxglove;
+    let robot =
+        asha_protocol::RobotId::new(&robot).map_err(|error| anyhow::anyhow!("--robot: {error}"))?;
+    let options = foxglove::FoxgloveOptions {
+        connect,
+        robot,
+        settings: foxglove::FoxgloveSettings::new(listen),
+        duration: positive_seconds("--duration-s", duration_s)?,
+    };
+    let report = runtime()?.block_on(async {
+        let shutdown = Shutdown::new();
+        shutdown.cancel_on_signals();
+        foxglove::run(options, shutdown, &mut std::io::stderr()).await
+    })?;
+    print_report(&report)
+}
+
+#[cfg(not(feature = "foxglove"))]
+fn foxglove(
+    _: String,
+    _: String,
+    _: std::net::SocketAddr,
+    _: Option<f64>,
+) -> anyhow::Result<()> {
+    anyhow::bail!("this asha-server was built without the `foxglove` feature")
 }
 
 #[cfg(not(feature = "record"))]

@@ -142,3 +142,119 @@ async fn bridge_input_reaches_the_robot_and_bad_input_does_not() {
     let haptic: serde_json::Value = serde_json::from_slice(&buffer[..len]).unwrap();
     assert_eq!(haptic["type"], "haptics");
 }
+
+/// An MCAP recording like `asha-server record` writes, holding only operator streams: the
+/// `reach` script's trackers (100 Hz) and gloves (50 Hz) for `seconds`, timed by log time.
+fn operator_recording(path: &std::path::Path, seconds: f64) {
+    use asha_operator::script::{Script, ScriptKind};
+    use asha_protocol::Header;
+    let script = Script::new(ScriptKind::Reach);
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut writer = mcap::WriteOptions::new().create(file).unwrap();
+    let trackers = writer
+        .add_channel(0, "operator/trackers", "json", &Default::default())
+        .unwrap();
+    let gloves = writer
+        .add_channel(0, "operator/gloves", "json", &Default::default())
+        .unwrap();
+    let t0_us = 1_700_000_000_000_000u64;
+    let steps = (seconds * 100.0) as u64;
+    for step in 0..steps {
+        let t_s = step as f64 / 100.0;
+        let stamp_us = t0_us + step * 10_000;
+        let header = mcap::records::MessageHeader {
+            channel_id: trackers,
+            sequence: step as u32,
+            log_time: stamp_us * 1000,
+            publish_time: stamp_us * 1000,
+        };
+        let frame = script.trackers_at(t_s, Header::new(step, stamp_us));
+        writer
+            .write_to_known_channel(&header, &asha_protocol::encode(&frame).unwrap())
+            .unwrap();
+        if step % 2 == 0 {
+            let frame = script.gloves_at(t_s, Header::new(step / 2, stamp_us));
+            let header = mcap::records::MessageHeader {
+                channel_id: gloves,
+                ..header
+            };
+            writer
+                .write_to_known_channel(&header, &asha_protocol::encode(&frame).unwrap())
+                .unwrap();
+        }
+    }
+    writer.finish().unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_mcap_recording_replays_through_the_station() {
+    use asha_protocol::robot_to_operator::JointState;
+    let _serial = asha_tests::serial().await;
+    let (_robot, endpoint, observer, statuses) = robot_with_observer("e2e-observer3").await;
+    let joints = observer.subscribe::<JointState>().await.unwrap();
+    let before = joints.latest(WAIT).expect("joint state");
+    let dir = std::env::temp_dir().join(format!("asha-it-mcap-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("operator.mcap");
+    operator_recording(&file, 8.0);
+    let file_arg = file.display().to_string();
+    let mut station = spawn_station(
+        &endpoint,
+        "e2e-mcap",
+        &[
+            "--source-all",
+            "replay",
+            "--replay",
+            &file_arg,
+            "--duration-s",
+            "10",
+        ],
+    );
+    let teleop = statuses.wait_for(WAIT, |status| {
+        status.mode == RobotMode::Teleop
+            && status.pilot.as_deref() == Some("e2e-mcap")
+            && status.watchdog("trackers").is_some_and(|w| w.accepted > 200)
+    });
+    let teleop = teleop.unwrap_or_else(|| panic!("the replayed trackers drive the robot: {}", station.output()));
+    let trackers = teleop.watchdog("trackers").unwrap();
+    assert!(trackers.rate_hz > 50.0, "recorded 100 Hz: {trackers:?}");
+    assert_eq!(trackers.rejected, 0, "{trackers:?}");
+    assert!(
+        teleop.watchdog("gloves").is_some_and(|w| w.accepted > 0),
+        "{teleop:?}"
+    );
+    // The arms follow the replayed reach.
+    let moved = joints.wait_for(WAIT, |state| {
+        state.joints.iter().zip(&before.joints).any(|(now, then)| {
+            now.name.contains("shoulder") && (now.position - then.position).abs() > 0.05
+        })
+    });
+    assert!(moved.is_some(), "no shoulder moved by 0.05 rad");
+    let exit = station.wait_exit(WAIT).expect("the station stops after its duration");
+    assert!(exit.success(), "{}", station.output());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bad_replay_file_stops_the_station_with_a_clear_error() {
+    let dir = std::env::temp_dir().join(format!("asha-it-bad-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.mcap");
+    let mut bytes = b"\x89MCAP0\r\n".to_vec();
+    bytes.extend_from_slice(&[0xab; 100]);
+    std::fs::write(&file, bytes).unwrap();
+    let file_arg = file.display().to_string();
+    let mut station = spawn_station(
+        "tcp/127.0.0.1:1",
+        "e2e-bad",
+        &["--source-all", "replay", "--replay", &file_arg],
+    );
+    let exit = station.wait_exit(WAIT).expect("the station exits");
+    assert!(!exit.success());
+    assert!(
+        station.output().contains("MCAP recording unreadable"),
+        "{}",
+        station.output()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -19,7 +19,10 @@ fn entries_keep_their_spacing_and_lose_their_stamp() {
     let replay = Replay::parse(&text, BridgeFrame::Rep103).unwrap();
     assert_eq!(replay.entries().len(), 2);
     assert_eq!(replay.duration(), Duration::from_millis(10));
-    assert!(replay.entries()[0].datagram.get("stamp_us").is_none());
+    let ReplayPayload::Datagram(datagram) = &replay.entries()[0].payload else {
+        panic!("not a datagram")
+    };
+    assert!(datagram.get("stamp_us").is_none());
     let Some(OperatorSample::Pedals(frame)) = replay.sample(1, 1_800_000_000_000_000) else {
         panic!("not pedals")
     };

@@ -34,6 +34,8 @@ pub struct DemoOptions {
     pub no_media: bool,
     /// Where the dashboard listens (default 127.0.0.1:8080, or the next free port).
     pub dashboard_listen: Option<std::net::SocketAddr>,
+    /// Serve the live Foxglove view here (`[foxglove]`; off by default).
+    pub foxglove_listen: Option<std::net::SocketAddr>,
 }
 
 /// The demo dashboard's default address.
@@ -85,6 +87,9 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     }
     let (dashboard, viewer_token, supervisor_token) = demo_dashboard(options.dashboard_listen)?;
     config.dashboard = Some(dashboard);
+    if let Some(listen) = options.foxglove_listen {
+        config.foxglove = Some(crate::foxglove::FoxgloveSettings::new(listen));
+    }
     let robot_id = config.robot_id.as_str().to_owned();
     let n_joints = config.law.joints.len();
     let n_buses = config.hardware.buses.len();
@@ -138,6 +143,14 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         writeln!(
             out,
             "asha demo: dashboard supervisor token: {supervisor_token}"
+        )?;
+    }
+    #[cfg(feature = "foxglove")]
+    if let Some(view) = &server.foxglove {
+        writeln!(
+            out,
+            "asha demo: Foxglove live view (docs/recording.md, layout docs/foxglove-layout.json): ws://{}",
+            view.local_addr()
         )?;
     }
     #[cfg(feature = "media")]

@@ -54,6 +54,9 @@ pub struct RobotServer {
     publisher: Option<std::thread::JoinHandle<()>>,
     #[cfg(feature = "media")]
     audio: Option<crate::media::audio::robot::RobotAudio>,
+    /// The live Foxglove view (`[foxglove]`).
+    #[cfg(feature = "foxglove")]
+    pub foxglove: Option<crate::foxglove::SessionLiveView>,
 }
 
 /// The pedal mapping as the law applies it (docs/safety.md §6): per axis `[left, middle,
@@ -242,6 +245,19 @@ impl RobotServer {
             }
             None => (None, None),
         };
+        #[cfg(feature = "foxglove")]
+        let foxglove = match &config.foxglove {
+            Some(settings) => Some(
+                crate::foxglove::serve_session(settings, &transport.session, &keys, &config.urdf)
+                    .await
+                    .context("starting the foxglove live view")?,
+            ),
+            None => None,
+        };
+        #[cfg(not(feature = "foxglove"))]
+        if config.foxglove.is_some() {
+            tracing::warn!("[foxglove] is enabled but this build has no `foxglove` feature: no live view");
+        }
         #[cfg(feature = "media")]
         let audio = start_audio(&config, &transport, &keys, hub.clone(), clock.clone()).await?;
         #[cfg(not(feature = "media"))]
@@ -326,6 +342,8 @@ impl RobotServer {
             publisher: Some(publisher),
             #[cfg(feature = "media")]
             audio,
+            #[cfg(feature = "foxglove")]
+            foxglove,
         })
     }
 
@@ -355,6 +373,10 @@ impl RobotServer {
 
     fn stop_threads(&mut self) -> Vec<StopReport> {
         self.shutdown.cancel();
+        #[cfg(feature = "foxglove")]
+        if let Some(view) = self.foxglove.take() {
+            tracing::info!(report = ?view.report(), "foxglove live view stopped");
+        }
         #[cfg(feature = "media")]
         if let Some(mut audio) = self.audio.take() {
             audio.stop();

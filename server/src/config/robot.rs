@@ -20,6 +20,7 @@ pub use crate::control::settings::{
     ArmSettings, ControlSettings, ControllerSettings, IkSettings, RetargetSettings,
 };
 use crate::dashboard::settings::{DashboardSettings, Role, TokenHash};
+use crate::foxglove::FoxgloveSettings;
 use crate::media::audio::settings::AudioSettings;
 use crate::media::settings::{CameraSettings, CameraSource, MediaSettings};
 
@@ -63,6 +64,7 @@ struct RawRobot {
     camera: Vec<RawCamera>,
     dashboard: Option<RawDashboard>,
     audio: AudioSettings,
+    foxglove: Option<RawFoxglove>,
 }
 
 /// `[[camera]]`: one camera (docs/media.md).
@@ -266,6 +268,48 @@ struct RawDashboard {
 
 fn yes() -> bool {
     true
+}
+
+/// `[foxglove]` (docs/recording.md "Live in Foxglove").
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFoxglove {
+    #[serde(default)]
+    enabled: bool,
+    #[serde(default)]
+    listen: Option<String>,
+    #[serde(default)]
+    client_backlog: Option<usize>,
+}
+
+fn resolve_foxglove(
+    file: &Path,
+    raw: Option<&RawFoxglove>,
+) -> Result<Option<FoxgloveSettings>, ConfigError> {
+    let Some(raw) = raw else {
+        return Ok(None);
+    };
+    let mut settings = FoxgloveSettings::default();
+    if let Some(listen) = &raw.listen {
+        settings.listen = listen.parse().map_err(|_| {
+            invalid(
+                file,
+                "foxglove.listen",
+                format!("{listen:?} is not an address:port such as 127.0.0.1:8765"),
+            )
+        })?;
+    }
+    if let Some(backlog) = raw.client_backlog {
+        if !(1..=65_536).contains(&backlog) {
+            return Err(invalid(
+                file,
+                "foxglove.client_backlog",
+                "between 1 and 65536 messages",
+            ));
+        }
+        settings.client_backlog = backlog;
+    }
+    Ok(raw.enabled.then_some(settings))
 }
 
 fn resolve_dashboard(
@@ -684,6 +728,8 @@ pub struct RobotConfig {
     pub dashboard: Option<DashboardSettings>,
     /// Audio and lip sync.
     pub audio: AudioSettings,
+    /// The live Foxglove view (`[foxglove]`; none when absent or `enabled = false`).
+    pub foxglove: Option<FoxgloveSettings>,
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
@@ -866,6 +912,7 @@ impl RobotConfig {
         let law = law_settings(file, &raw, joints, face_weight_names)?;
         let media = resolve_cameras(file, &raw.camera)?;
         let dashboard = resolve_dashboard(file, raw.dashboard.as_ref())?;
+        let foxglove = resolve_foxglove(file, raw.foxglove.as_ref())?;
         Ok(RobotConfig {
             file: file.to_owned(),
             robot_id,
@@ -882,6 +929,7 @@ impl RobotConfig {
             media,
             dashboard,
             audio: raw.audio,
+            foxglove,
             warnings,
         })
     }

@@ -640,22 +640,7 @@ impl RobotWatcher {
         &mut self,
         on_sample: impl Fn(&str, &[u8]) + Send + Sync + 'static,
     ) -> anyhow::Result<()> {
-        let key = format!(
-            "{}/{}/**",
-            asha_protocol::key::ROOT,
-            self.keys.robot().as_str()
-        );
-        let subscriber = self
-            .session
-            .declare_subscriber(key.clone())
-            .callback(move |sample| {
-                if sample.kind() == SampleKind::Put {
-                    on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
-                }
-            })
-            .await
-            .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))?;
-        self.subscriber = Some(subscriber);
+        self.subscriber = Some(subscribe_robot(&self.session, &self.keys, on_sample).await?);
         Ok(())
     }
 
@@ -665,6 +650,26 @@ impl RobotWatcher {
             let _ = subscriber.undeclare().await;
         }
     }
+}
+
+/// Subscribes, on `session`, to every sample put under `asha/<robot>/**` and calls
+/// `on_sample(key, payload)` on Zenoh's threads (keep it short); deletions are ignored; dropping
+/// the subscriber stops it. The recorder's and the live Foxglove view's subscription.
+pub async fn subscribe_robot(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    on_sample: impl Fn(&str, &[u8]) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let key = format!("{}/{}/**", asha_protocol::key::ROOT, keys.robot().as_str());
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            if sample.kind() == SampleKind::Put {
+                on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
+            }
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
 }
 
 /// `asha/<robot>/robot/preview/*`: the JPEG previews of every camera (docs/protocol.md §8).
