@@ -322,7 +322,8 @@ pub enum Command {
     Calibrate,
     /// Start recording a session.
     StartRecording {
-        /// Optional recording name (an identifier).
+        /// Optional recording name: at most [`MAX_RECORDING_NAME_LEN`] bytes here; the robot
+        /// accepts an identifier with an optional `.mcap` and answers `invalid` otherwise.
         name: Option<String>,
     },
     /// Stop the current recording.
@@ -360,6 +361,9 @@ pub struct CommandRequest {
 
 /// Longest accepted `software` string.
 pub const MAX_SOFTWARE_LEN: usize = 128;
+
+/// Longest `start_recording` name the decoder accepts, bytes.
+pub const MAX_RECORDING_NAME_LEN: usize = 128;
 
 impl TrackerFrame {
     pub(crate) fn validate(&self) -> Result<(), ValidationError> {
@@ -463,7 +467,9 @@ impl CommandRequest {
         self.header.validate()?;
         check_identifier("client_id", &self.client_id)?;
         if let Command::StartRecording { name: Some(name) } = &self.command {
-            check_identifier("command.name", name)?;
+            // Only bounded here: the robot checks the name itself and answers `invalid` with a
+            // reason, which a decode error could not.
+            check_len("command.name", name.len(), MAX_RECORDING_NAME_LEN)?;
         }
         if let Command::RequestKeyframe { camera } = &self.command {
             check_identifier("command.camera", camera)?;

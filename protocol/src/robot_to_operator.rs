@@ -340,6 +340,31 @@ pub struct Status {
     /// serves no camera).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cameras: Vec<CameraStatus>,
+    /// The robot's own session recorder (since 1.1; absent when the robot has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recorder: Option<RecorderStatus>,
+}
+
+/// The robot's session recorder (`start_recording` / `stop_recording`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct RecorderStatus {
+    /// The file being written (its name in the recordings folder), while recording.
+    #[serde(default)]
+    pub file: Option<String>,
+    /// Samples offered to the current (or last) recording.
+    #[serde(default)]
+    pub received: u64,
+    /// Samples of the current (or last) recording dropped because its queue was full.
+    #[serde(default)]
+    pub dropped: u64,
+    /// `start_recording` / `stop_recording` requests refused since the robot started (bad
+    /// name, already recording, not recording, the folder or file could not be created).
+    #[serde(default)]
+    pub refused: u64,
+    /// Recordings finished since the robot started.
+    #[serde(default)]
+    pub finished: u64,
 }
 
 /// One camera's media counters, as the robot's capture and encoder threads count them.
@@ -536,6 +561,13 @@ impl Status {
         check_len("buses", self.buses.len(), MAX_STATUS_ENTRIES)?;
         check_len("latency", self.latency.len(), MAX_STATUS_ENTRIES)?;
         check_len("echoes", self.echoes.len(), MAX_STATUS_ENTRIES)?;
+        if let Some(file) = self
+            .recorder
+            .as_ref()
+            .and_then(|recorder| recorder.file.as_ref())
+        {
+            check_text("recorder.file", file)?;
+        }
         for watchdog in &self.watchdogs {
             check_text("watchdogs.stream", &watchdog.stream)?;
             if let Some(age_ms) = watchdog.age_ms {

@@ -98,6 +98,9 @@ enum Command {
         /// Dashboard address (default 127.0.0.1:8080 or the next free port; port 0: any).
         #[arg(long, value_name = "ADDRESS:PORT")]
         dashboard_listen: Option<std::net::SocketAddr>,
+        /// Folder for `start_recording` (default: ./recordings).
+        #[arg(long, value_name = "DIR")]
+        record_dir: Option<std::path::PathBuf>,
     },
     /// Make a dashboard token: prints a fresh token and the salted hash to put in robot.toml.
     DashboardToken {
@@ -169,6 +172,41 @@ enum Command {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Replay a recording: republish its robot streams with the recorded timing, or with
+    /// `--into-sim` drive an emulated robot with its operator streams and compare the result.
+    Replay {
+        /// The recording.
+        #[arg(value_name = "FILE.mcap")]
+        file: std::path::PathBuf,
+        /// Playback speed (1 = as recorded).
+        #[arg(long, value_name = "F", default_value_t = 1.0)]
+        speed: f64,
+        /// Start this many seconds after the recording's first message.
+        #[arg(long, value_name = "S")]
+        from: Option<f64>,
+        /// Stop this many seconds after the recording's first message.
+        #[arg(long, value_name = "S")]
+        to: Option<f64>,
+        /// Start again after the end, until Ctrl-C.
+        #[arg(long = "loop")]
+        looped: bool,
+        /// Publish under this robot id (default: the recorded one).
+        #[arg(long, value_name = "ID")]
+        robot: Option<String>,
+        /// Connect to this Zenoh endpoint (a robot or a router) as a client.
+        #[arg(long, value_name = "ENDPOINT", conflicts_with = "listen")]
+        connect: Option<String>,
+        /// Listen on this endpoint as a peer (default tcp/127.0.0.1:7447 without --connect).
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Option<String>,
+        /// Only topics matching this pattern (`robot/joint_state`, `robot/*`, `a,b`).
+        #[arg(long, value_name = "PATTERN")]
+        only: Option<String>,
+        /// Feed the recorded operator streams to an emulated robot (or, with --connect, to the
+        /// robot there) as its pilot and compare its joint trajectory with the recorded one.
+        #[arg(long, conflicts_with_all = ["looped", "only", "listen"])]
+        into_sim: bool,
     },
     /// Record every servo's present position as its zero offset (robot held in the zero pose).
     CalibrateZero {
@@ -288,6 +326,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_operator,
             no_media,
             dashboard_listen,
+            record_dir,
         } => {
             init_logging();
             let duration = match duration_s {
@@ -309,6 +348,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 no_operator,
                 no_media,
                 dashboard_listen,
+                record_dir,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
         }
@@ -386,6 +426,32 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             )
         }
         Command::Inspect { file, json } => inspect(&file, json),
+        Command::Replay {
+            file,
+            speed,
+            from,
+            to,
+            looped,
+            robot,
+            connect,
+            listen,
+            only,
+            into_sim,
+        } => {
+            init_logging();
+            replay(ReplayArgs {
+                file,
+                speed,
+                from,
+                to,
+                looped,
+                robot,
+                connect,
+                listen,
+                only,
+                into_sim,
+            })
+        }
         Command::CalibrateZero { hardware, out } => {
             let clock = std::sync::Arc::new(sim::clock::RealClock::new());
             let offsets = asha_server::devices::open::calibrate_zero(&hardware, &out, clock)
@@ -465,6 +531,142 @@ fn inspect(file: &std::path::Path, json: bool) -> anyhow::Result<()> {
         inspect::render(&inspection, &mut out)
     }
     .context("writing the report")
+}
+
+/// `replay`'s flags as given.
+struct ReplayArgs {
+    file: std::path::PathBuf,
+    speed: f64,
+    from: Option<f64>,
+    to: Option<f64>,
+    looped: bool,
+    robot: Option<String>,
+    connect: Option<String>,
+    listen: Option<String>,
+    only: Option<String>,
+    into_sim: bool,
+}
+
+#[cfg(feature = "record")]
+fn replay(args: ReplayArgs) -> anyhow::Result<()> {
+    use asha_server::record::replay;
+    let speed = replay::check_speed(args.speed)?;
+    let seconds = |flag: &str, value: Option<f64>| -> anyhow::Result<Option<std::time::Duration>> {
+        match value {
+            Some(s) if s.is_finite() && s >= 0.0 => Ok(Some(std::time::Duration::from_secs_f64(s))),
+            Some(s) => anyhow::bail!("{flag} must be a number of seconds, 0 or more, not {s}"),
+            None => Ok(None),
+        }
+    };
+    let from = seconds("--from", args.from)?.unwrap_or_default();
+    let to = seconds("--to", args.to)?;
+    if to.is_some_and(|to| to <= from) {
+        anyhow::bail!("--to must be after --from");
+    }
+    let robot = args
+        .robot
+        .as_deref()
+        .map(asha_protocol::RobotId::new)
+        .transpose()
+        .map_err(|error| anyhow::anyhow!("--robot: {error}"))?;
+    let only = args
+        .only
+        .as_deref()
+        .map(replay::plan::TopicPattern::parse)
+        .transpose()
+        .map_err(|error| anyhow::anyhow!("--only: {error}"))?;
+    let runtime = runtime()?;
+    let shutdown_for = |runtime: &tokio::runtime::Runtime| {
+        let _guard = runtime.enter();
+        let shutdown = Shutdown::new();
+        shutdown.cancel_on_signals();
+        shutdown
+    };
+    let shutdown = shutdown_for(&runtime);
+    if args.into_sim {
+        let options = replay::into_sim::IntoSimOptions {
+            file: args.file,
+            speed,
+            from,
+            to,
+            robot,
+            connect: args.connect,
+        };
+        let report = runtime.block_on(replay::into_sim::run(
+            options,
+            shutdown,
+            &mut std::io::stderr(),
+        ))?;
+        print_into_sim(&report)?;
+        return print_report(&report);
+    }
+    let endpoint = match (args.connect, args.listen) {
+        (Some(connect), _) => replay::Endpoint::Connect(connect),
+        (None, Some(listen)) => replay::Endpoint::Listen(listen),
+        (None, None) => replay::Endpoint::Listen("tcp/127.0.0.1:7447".to_owned()),
+    };
+    let options = replay::ReplayOptions {
+        file: args.file,
+        speed,
+        from,
+        to,
+        looped: args.looped,
+        robot,
+        endpoint,
+        only,
+    };
+    let report = runtime.block_on(replay::run(options, shutdown, &mut std::io::stderr()))?;
+    print_report(&report)
+}
+
+/// The reproduction's error, per joint, on standard error (the JSON report follows on stdout).
+#[cfg(feature = "record")]
+fn print_into_sim(
+    report: &asha_server::record::replay::into_sim::IntoSimReport,
+) -> anyhow::Result<()> {
+    let mut err = std::io::stderr().lock();
+    let Some(comparison) = &report.comparison else {
+        writeln!(
+            err,
+            "asha-server: the reproduced and recorded trajectories do not overlap"
+        )?;
+        return Ok(());
+    };
+    writeln!(
+        err,
+        "asha-server: reproduced {} joint states against {} recorded (window {:.1}-{:.1} s, lag {:+.3} s): RMS {:.4} rad, max {:.4} rad; tolerance RMS {} rad: {}",
+        report.reproduced_samples,
+        report.recorded_samples,
+        comparison.window_s.0,
+        comparison.window_s.1,
+        comparison.lag_s,
+        comparison.rms_rad,
+        comparison.max_rad,
+        report.tolerance_rms_rad,
+        if report.within_tolerance {
+            "within"
+        } else {
+            "NOT within"
+        }
+    )?;
+    writeln!(
+        err,
+        "{:<32} {:>10} {:>10} {:>10}",
+        "joint", "max rad", "rms rad", "range rad"
+    )?;
+    for joint in &comparison.joints {
+        writeln!(
+            err,
+            "{:<32} {:>10.4} {:>10.4} {:>10.4}",
+            joint.joint, joint.max_rad, joint.rms_rad, joint.recorded_range_rad
+        )?;
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "record"))]
+fn replay(_: ReplayArgs) -> anyhow::Result<()> {
+    anyhow::bail!("this asha-server was built without the `record` feature")
 }
 
 #[cfg(not(feature = "record"))]

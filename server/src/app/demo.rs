@@ -34,6 +34,8 @@ pub struct DemoOptions {
     pub no_media: bool,
     /// Where the dashboard listens (default 127.0.0.1:8080, or the next free port).
     pub dashboard_listen: Option<std::net::SocketAddr>,
+    /// Where `start_recording` writes (default: `[record] dir` of the built-in robot.toml).
+    pub record_dir: Option<std::path::PathBuf>,
 }
 
 /// The demo dashboard's default address.
@@ -82,6 +84,10 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     config.zenoh.connect.clear();
     if options.no_media {
         config.media.cameras.clear();
+    }
+    #[cfg(feature = "record")]
+    if let Some(dir) = &options.record_dir {
+        config.record.dir = dir.clone();
     }
     let (dashboard, viewer_token, supervisor_token) = demo_dashboard(options.dashboard_listen)?;
     config.dashboard = Some(dashboard);

@@ -54,6 +54,44 @@ pub struct RobotServer {
     publisher: Option<std::thread::JoinHandle<()>>,
     #[cfg(feature = "media")]
     audio: Option<crate::media::audio::robot::RobotAudio>,
+    #[cfg(feature = "record")]
+    recorder: Option<OnboardRecording>,
+}
+
+/// The robot's session recorder and the subscription that feeds it.
+#[cfg(feature = "record")]
+struct OnboardRecording {
+    recorder: Arc<crate::record::onboard::OnboardRecorder>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// Registers the session recorder for `start_recording` / `stop_recording` and feeds it every
+/// sample of the robot's session (a lock-free load per sample while nothing records).
+#[cfg(feature = "record")]
+async fn start_onboard_recorder(
+    config: &RobotConfig,
+    transport: &Transport,
+    keys: &KeySpace,
+    hub: &InputHub,
+    config_reply: &[u8],
+) -> anyhow::Result<OnboardRecording> {
+    let recorder = Arc::new(crate::record::onboard::OnboardRecorder::new(
+        config.record.clone(),
+        keys.clone(),
+        config.urdf.clone(),
+        config_reply.to_vec(),
+    ));
+    hub.recording.register(recorder.clone());
+    let feed = recorder.clone();
+    let subscriber =
+        crate::transport::subscribe_robot_streams(&transport.session, keys, move |key, payload| {
+            feed.offer(key, payload)
+        })
+        .await?;
+    Ok(OnboardRecording {
+        recorder,
+        _subscriber: subscriber,
+    })
 }
 
 /// The pedal mapping as the law applies it (docs/safety.md §6): per axis `[left, middle,
@@ -246,6 +284,9 @@ impl RobotServer {
         let audio = start_audio(&config, &transport, &keys, hub.clone(), clock.clone()).await?;
         #[cfg(not(feature = "media"))]
         let _ = &keys;
+        #[cfg(feature = "record")]
+        let recorder =
+            Some(start_onboard_recorder(&config, &transport, &keys, &hub, &replies.config).await?);
 
         let robot = open_robot_devices(&config, &law_config, clock.clone())?;
         let emulation = robot.emulation().cloned();
@@ -326,6 +367,8 @@ impl RobotServer {
             publisher: Some(publisher),
             #[cfg(feature = "media")]
             audio,
+            #[cfg(feature = "record")]
+            recorder,
         })
     }
 
@@ -380,6 +423,11 @@ impl RobotServer {
         }
         if let Some(publisher) = self.publisher.take() {
             let _ = publisher.join();
+        }
+        // After the devices are safe, so the park is in the file; the summary is written here.
+        #[cfg(feature = "record")]
+        if let Some(recording) = self.recorder.take() {
+            recording.recorder.shutdown();
         }
         self.media.stop();
         reports

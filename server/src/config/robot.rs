@@ -63,6 +63,57 @@ struct RawRobot {
     camera: Vec<RawCamera>,
     dashboard: Option<RawDashboard>,
     audio: AudioSettings,
+    #[serde(default)]
+    record: RawRecord,
+}
+
+/// `[record]`: the robot's own recordings (docs/recording.md); read whatever the build, used
+/// with the `record` feature.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRecord {
+    #[serde(default)]
+    dir: Option<PathBuf>,
+    #[serde(default)]
+    split_size_mb: Option<f64>,
+    #[serde(default)]
+    split_duration_s: Option<f64>,
+}
+
+#[cfg(feature = "record")]
+fn resolve_record(
+    file: &Path,
+    raw: &RawRecord,
+) -> Result<crate::record::settings::RecordSettings, ConfigError> {
+    let mut settings = crate::record::settings::RecordSettings::default();
+    if let Some(dir) = &raw.dir {
+        if dir.as_os_str().is_empty() {
+            return Err(invalid(file, "record.dir", "must not be empty"));
+        }
+        settings.dir = dir.clone();
+    }
+    if let Some(mb) = raw.split_size_mb {
+        settings.writer.split_bytes =
+            Some((positive(file, "record.split_size_mb", mb)? * 1e6) as u64);
+    }
+    if let Some(seconds) = raw.split_duration_s {
+        settings.writer.split_duration_ns =
+            Some((positive(file, "record.split_duration_s", seconds)? * 1e9) as u64);
+    }
+    Ok(settings)
+}
+
+#[cfg(not(feature = "record"))]
+fn resolve_record(file: &Path, raw: &RawRecord) -> Result<(), ConfigError> {
+    for (key, value) in [
+        ("record.split_size_mb", raw.split_size_mb),
+        ("record.split_duration_s", raw.split_duration_s),
+    ] {
+        if let Some(value) = value {
+            positive(file, key, value)?;
+        }
+    }
+    Ok(())
 }
 
 /// `[[camera]]`: one camera (docs/media.md).
@@ -684,6 +735,9 @@ pub struct RobotConfig {
     pub dashboard: Option<DashboardSettings>,
     /// Audio and lip sync.
     pub audio: AudioSettings,
+    /// The robot's own recordings (`[record]`).
+    #[cfg(feature = "record")]
+    pub record: crate::record::settings::RecordSettings,
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
@@ -866,6 +920,10 @@ impl RobotConfig {
         let law = law_settings(file, &raw, joints, face_weight_names)?;
         let media = resolve_cameras(file, &raw.camera)?;
         let dashboard = resolve_dashboard(file, raw.dashboard.as_ref())?;
+        #[cfg(feature = "record")]
+        let record = resolve_record(file, &raw.record)?;
+        #[cfg(not(feature = "record"))]
+        resolve_record(file, &raw.record)?;
         Ok(RobotConfig {
             file: file.to_owned(),
             robot_id,
@@ -882,6 +940,8 @@ impl RobotConfig {
             media,
             dashboard,
             audio: raw.audio,
+            #[cfg(feature = "record")]
+            record,
             warnings,
         })
     }

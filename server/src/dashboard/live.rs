@@ -305,7 +305,10 @@ pub fn build_frame(state: &AppState) -> Utf8Bytes {
         events: latest.events.iter().skip(skip).collect(),
         operators,
         previews,
-        recorder: false,
+        recorder: latest
+            .status
+            .as_ref()
+            .is_some_and(|status| status.recorder.is_some()),
         dashboard,
     };
     let text = serde_json::to_string(&frame).unwrap_or_else(|error| {

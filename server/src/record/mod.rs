@@ -9,6 +9,8 @@
 //!   counted, flushes every [`recorder::FLUSH_PERIOD`].
 //! - [`reader`] and [`inspect`]: a streaming pass over a recording that also reads files whose
 //!   recorder was killed; `asha-server inspect`.
+//! - [`onboard`]: the robot's own recorder behind `start_recording` / `stop_recording`
+//!   (`[record]`: [`settings::RecordSettings`]).
 //! - [`run`]: `asha-server record`, a Zenoh client that can run on any machine (its session
 //!   comes from [`crate::transport::RobotWatcher`]; nothing else here speaks Zenoh).
 //!
@@ -16,8 +18,11 @@
 
 pub mod classify;
 pub mod inspect;
+pub mod onboard;
 pub mod reader;
 pub mod recorder;
+pub mod replay;
+pub mod settings;
 pub mod writer;
 
 use std::collections::BTreeMap;
@@ -88,7 +93,7 @@ pub fn session_metadata(
     ])
 }
 
-fn now_ns() -> u64 {
+pub(crate) fn now_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |elapsed| {

@@ -144,6 +144,11 @@ impl Recorder {
         })
     }
 
+    /// Samples offered so far.
+    pub fn received(&self) -> u64 {
+        self.counters.received.load(Ordering::Relaxed)
+    }
+
     /// Samples dropped so far because the queue was full.
     pub fn dropped(&self) -> u64 {
         self.counters.dropped.load(Ordering::Relaxed)

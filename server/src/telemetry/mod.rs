@@ -598,8 +598,9 @@ impl Publisher {
             buses,
             latency,
             echoes,
-            recording: false,
+            recording: hub.recording.is_recording(),
             cameras: (self.parts.camera_reports)(),
+            recorder: hub.recording.status(),
         }
     }
 

@@ -229,6 +229,113 @@ impl KeyframeRequests {
     }
 }
 
+/// Why `start_recording` / `stop_recording` was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordingRefusal {
+    /// No session recorder runs in this server (built without `record`).
+    #[error("this server build has no session recorder")]
+    NoRecorder,
+    /// The requested name is not a recording name.
+    #[error("{name:?} is not a recording name: {reason}")]
+    BadName {
+        /// The name as requested (shortened).
+        name: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A recording is running already.
+    #[error("already recording into {file}; send stop_recording first")]
+    AlreadyRecording {
+        /// The file being written.
+        file: String,
+    },
+    /// Nothing to stop.
+    #[error("no recording is running")]
+    NotRecording,
+    /// The folder or the file could not be created.
+    #[error("cannot start the recording: {detail}")]
+    Failed {
+        /// The cause.
+        detail: String,
+    },
+}
+
+impl RecordingRefusal {
+    /// The reply code (docs/protocol.md §6).
+    pub fn code(&self) -> &'static str {
+        match self {
+            Self::NoRecorder => "unsupported",
+            Self::BadName { .. } | Self::NotRecording => "invalid",
+            Self::AlreadyRecording { .. } | Self::Failed { .. } => "busy",
+        }
+    }
+}
+
+/// What applies `start_recording` / `stop_recording`: the robot's session recorder. Its
+/// methods return quickly (no waiting on the writer) and never touch the control thread.
+pub trait SessionRecorder: Send + Sync + std::fmt::Debug {
+    /// Starts recording into `name` (or a generated name); returns the file's name.
+    fn start(&self, name: Option<&str>) -> Result<String, RecordingRefusal>;
+    /// Stops the running recording (it finishes on a thread of its own); returns its file name.
+    fn stop(&self) -> Result<String, RecordingRefusal>;
+    /// The recorder's status (without `refused`, which [`RecordingRequests`] counts).
+    fn status(&self) -> asha_protocol::robot_to_operator::RecorderStatus;
+}
+
+/// The registered [`SessionRecorder`], if any, and the refused requests.
+#[derive(Debug, Default)]
+pub struct RecordingRequests {
+    recorder: OnceLock<Arc<dyn SessionRecorder>>,
+    refused: AtomicU64,
+}
+
+impl RecordingRequests {
+    /// Registers the recorder (once; later calls are ignored).
+    pub fn register(&self, recorder: Arc<dyn SessionRecorder>) {
+        let _ = self.recorder.set(recorder);
+    }
+
+    fn counted<T>(&self, result: Result<T, RecordingRefusal>) -> Result<T, RecordingRefusal> {
+        if result.is_err() {
+            self.refused.fetch_add(1, Ordering::Relaxed);
+        }
+        result
+    }
+
+    /// Applies `start_recording`.
+    pub fn start(&self, name: Option<&str>) -> Result<String, RecordingRefusal> {
+        self.counted(match self.recorder.get() {
+            Some(recorder) => recorder.start(name),
+            None => Err(RecordingRefusal::NoRecorder),
+        })
+    }
+
+    /// Applies `stop_recording`.
+    pub fn stop(&self) -> Result<String, RecordingRefusal> {
+        self.counted(match self.recorder.get() {
+            Some(recorder) => recorder.stop(),
+            None => Err(RecordingRefusal::NoRecorder),
+        })
+    }
+
+    /// Whether a recording is running.
+    pub fn is_recording(&self) -> bool {
+        self.recorder
+            .get()
+            .is_some_and(|recorder| recorder.status().file.is_some())
+    }
+
+    /// The status entry: none without a recorder.
+    pub fn status(&self) -> Option<asha_protocol::robot_to_operator::RecorderStatus> {
+        self.recorder.get().map(|recorder| {
+            let mut status = recorder.status();
+            status.refused = self.refused.load(Ordering::Relaxed);
+            status
+        })
+    }
+}
+
 /// Everything the operator side sends, as the control thread sees it.
 #[derive(Debug)]
 pub struct InputHub {
@@ -254,6 +361,8 @@ pub struct InputHub {
     pub audio: StreamActivity,
     /// Where `request_keyframe` commands go (the media side registers itself when it runs).
     pub keyframes: KeyframeRequests,
+    /// Where `start_recording` / `stop_recording` go (the session recorder registers itself).
+    pub recording: RecordingRequests,
     /// Lip-sync weights from the operator's decoded speech (written by the audio playback
     /// thread, merged with the face frame by the control thread; never woken for).
     pub lips: Slot<LipFrame>,
@@ -318,6 +427,7 @@ impl InputHub {
             command: StreamActivity::default(),
             audio: StreamActivity::default(),
             keyframes: KeyframeRequests::default(),
+            recording: RecordingRequests::default(),
             lips: Slot::default(),
             audio_player: OnceLock::new(),
             pilot: ArcSwap::from_pointee(PilotState::default()),

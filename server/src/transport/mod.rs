@@ -318,11 +318,24 @@ pub fn admit_command_as(
                 format!("{client} does not hold control; send take_control first"),
             ));
         }
-        Command::StartRecording { .. } | Command::StopRecording => {
-            return answered(rejected(
-                "unsupported",
-                "this server build has no session recorder".to_owned(),
-            ));
+        // The session recorder answers at once; the control thread never sees these.
+        Command::StartRecording { name } => {
+            return answered(match hub.recording.start(name.as_deref()) {
+                Ok(file) => {
+                    tracing::info!(client, file, "recording started");
+                    CommandOutcome::Accepted
+                }
+                Err(refusal) => rejected(refusal.code(), refusal.to_string()),
+            });
+        }
+        Command::StopRecording => {
+            return answered(match hub.recording.stop() {
+                Ok(file) => {
+                    tracing::info!(client, file, "recording stopped");
+                    CommandOutcome::Accepted
+                }
+                Err(refusal) => rejected(refusal.code(), refusal.to_string()),
+            });
         }
         Command::Calibrate if hub.calibration.latest().is_none() => {
             return answered(rejected(
@@ -640,23 +653,92 @@ impl RobotWatcher {
         &mut self,
         on_sample: impl Fn(&str, &[u8]) + Send + Sync + 'static,
     ) -> anyhow::Result<()> {
-        let key = format!(
-            "{}/{}/**",
-            asha_protocol::key::ROOT,
-            self.keys.robot().as_str()
-        );
-        let subscriber = self
+        self.subscriber =
+            Some(subscribe_robot_streams(&self.session, &self.keys, on_sample).await?);
+        Ok(())
+    }
+
+    /// A publisher on `key` (a key under this robot's prefix) with the QoS of its stream when
+    /// the key is a known stream, else reliable data (for `replay`).
+    pub async fn publisher(&self, key: &str) -> anyhow::Result<StreamPublisher> {
+        match self.keys.parse(key) {
+            Ok(KeyKind::Stream { stream, .. }) => {
+                declare_publisher(&self.session, key.to_owned(), stream).await
+            }
+            _ => {
+                let publisher = self
+                    .session
+                    .declare_publisher(key.to_owned())
+                    .await
+                    .map_err(|error| anyhow::anyhow!("declaring publisher {key}: {error}"))?;
+                Ok(StreamPublisher { publisher })
+            }
+        }
+    }
+
+    /// Declares this session's liveliness token as operator `client` (a pilot's presence; the
+    /// robot releases control when it goes away). Dropping the token withdraws it.
+    pub async fn declare_operator(
+        &self,
+        client: &asha_protocol::key::ClientId,
+    ) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {
+        self.session
+            .liveliness()
+            .declare_token(self.keys.operator_alive(client))
+            .await
+            .map_err(|error| anyhow::anyhow!("declaring liveliness token: {error}"))
+    }
+
+    /// Puts `bytes` on `key` with `client` as the attachment (how the robot knows an operator
+    /// sample's sender).
+    pub fn put_as(&self, key: &str, bytes: Vec<u8>, client: &str) -> anyhow::Result<()> {
+        self.session
+            .put(key, bytes)
+            .attachment(client.as_bytes().to_vec())
+            .wait()
+            .map_err(|error| anyhow::anyhow!("zenoh put {key}: {error}"))
+    }
+
+    /// Sends a command request through `query/command` and returns the decoded reply.
+    pub async fn command(
+        &self,
+        request: &CommandRequest,
+        timeout: Duration,
+    ) -> anyhow::Result<CommandReply> {
+        let payload = asha_protocol::encode(request)?;
+        let replies = self
             .session
+            .get(self.keys.query(Query::Command))
+            .payload(payload)
+            .timeout(timeout)
+            .await
+            .map_err(|error| anyhow::anyhow!("query/command: {error}"))?;
+        let reply = replies
+            .recv_async()
+            .await
+            .map_err(|_| anyhow::anyhow!("query/command: no reply within {timeout:?}"))?;
+        let sample = reply
+            .result()
+            .map_err(|error| anyhow::anyhow!("query/command: error reply {error:?}"))?;
+        Ok(asha_protocol::decode(&sample.payload().to_bytes())?)
+    }
+
+    /// Calls `on_message` with every sample of `M`'s stream of this robot that decodes, on
+    /// Zenoh's threads; dropping the subscriber stops it.
+    pub async fn watch<M: asha_protocol::Message + Send + 'static>(
+        &self,
+        on_message: impl Fn(M) + Send + Sync + 'static,
+    ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+        let key = self.keys.stream(M::STREAM);
+        self.session
             .declare_subscriber(key.clone())
             .callback(move |sample| {
-                if sample.kind() == SampleKind::Put {
-                    on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
+                if let Ok(message) = asha_protocol::decode::<M>(&sample.payload().to_bytes()) {
+                    on_message(message);
                 }
             })
             .await
-            .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))?;
-        self.subscriber = Some(subscriber);
-        Ok(())
+            .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
     }
 
     /// Stops the subscription (no more callbacks after this returns).
@@ -665,6 +747,27 @@ impl RobotWatcher {
             let _ = subscriber.undeclare().await;
         }
     }
+}
+
+/// Subscribes, on `session`, to every sample put under `asha/<robot>/**` (the robot's own
+/// publications included when `session` is the robot's) and calls `on_sample(key, payload)` on
+/// Zenoh's threads (keep it short: hand the bytes over and return). Deletions are ignored;
+/// dropping the subscriber stops it.
+pub async fn subscribe_robot_streams(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    on_sample: impl Fn(&str, &[u8]) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let key = format!("{}/{}/**", asha_protocol::key::ROOT, keys.robot().as_str());
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            if sample.kind() == SampleKind::Put {
+                on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
+            }
+        })
+        .await
+        .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
 }
 
 /// `asha/<robot>/robot/preview/*`: the JPEG previews of every camera (docs/protocol.md §8).

@@ -203,6 +203,18 @@ function updatePreviews(frame) {
   }
 }
 
+function updateRecorder(frame) {
+  const recorder = frame.status && frame.status.recorder;
+  if (!frame.recorder || !recorder) {
+    $('recordings').innerHTML = '<span class="small">no recorder</span>';
+    return;
+  }
+  const state = recorder.file ? `recording into <b>${esc(recorder.file)}</b>` : 'not recording';
+  $('recordings').innerHTML = `<span class="small">${state} · ${recorder.received} samples, ${recorder.dropped} dropped · ${recorder.finished} finished, ${recorder.refused} refused requests</span>`;
+  $('record-start').disabled = Boolean(recorder.file);
+  $('record-stop').disabled = !recorder.file;
+}
+
 function onFrame(frame) {
   if (frame.type !== 'live') return;
   $('frame-seq').textContent = frame.seq;
@@ -214,7 +226,7 @@ function onFrame(frame) {
   updateEvents(frame);
   updateClients(frame);
   updatePreviews(frame);
-  $('recordings').innerHTML = frame.recorder ? '' : '<span class="small">no recorder</span>';
+  updateRecorder(frame);
 }
 
 function connect() {
@@ -228,6 +240,11 @@ async function start() {
   await whoami();
   $('estop').onclick = () => command({ type: 'e_stop' });
   $('release').onclick = () => command({ type: 'release' });
+  $('record-start').onclick = () => {
+    const name = $('record-name').value.trim();
+    command(name ? { type: 'start_recording', name } : { type: 'start_recording' });
+  };
+  $('record-stop').onclick = () => command({ type: 'stop_recording' });
   for (const button of document.querySelectorAll('[data-command]')) button.onclick = () => command(JSON.parse(button.dataset.command));
   try {
     const urdf = await (await fetch('/api/urdf')).text();

@@ -1,0 +1,229 @@
+//! The robot records itself: `start_recording` / `stop_recording` sent to the real
+//! `asha-server demo` (robot, scripted operator and camera) through its dashboard's supervisor
+//! command path, then the file read back with the reader.
+
+use std::io::{Read as _, Write as _};
+use std::time::{Duration, Instant};
+
+use asha_server::record::inspect;
+use asha_tests::{DEMO_ROBOT, Proc, free_endpoint};
+
+/// One `POST /api/command` with the supervisor's token; returns the status code and the body.
+fn post_command(
+    address: &str,
+    token: &str,
+    command: &serde_json::Value,
+) -> (u16, serde_json::Value) {
+    static REQUEST_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    let request_id = REQUEST_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let stamp_us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_micros() as u64;
+    let body = serde_json::json!({
+        "header": { "version": { "major": 1, "minor": 1 }, "seq": request_id, "stamp_us": stamp_us },
+        "client_id": "dashboard",
+        "request_id": request_id,
+        "command": command,
+    })
+    .to_string();
+    let mut stream = std::net::TcpStream::connect(address).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    write!(
+        stream,
+        "POST /api/command HTTP/1.1\r\nHost: {address}\r\nAuthorization: Bearer {token}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut response = String::new();
+    let _ = stream.read_to_string(&mut response);
+    let code = response
+        .split_whitespace()
+        .nth(1)
+        .and_then(|code| code.parse().ok())
+        .unwrap_or(0);
+    let json = response
+        .split_once("\r\n\r\n")
+        .and_then(|(_, body)| {
+            // A chunked body: the JSON object sits between the first `{` and the last `}`.
+            let start = body.find('{')?;
+            let end = body.rfind('}')?;
+            serde_json::from_str(&body[start..=end]).ok()
+        })
+        .unwrap_or(serde_json::Value::Null);
+    (code, json)
+}
+
+fn outcome(reply: &serde_json::Value) -> (String, String) {
+    let outcome = &reply["outcome"];
+    (
+        outcome["status"].as_str().unwrap_or("?").to_owned(),
+        format!(
+            "{} {}",
+            outcome["code"].as_str().unwrap_or(""),
+            outcome["reason"].as_str().unwrap_or("")
+        ),
+    )
+}
+
+fn value_after(output: &str, marker: &str) -> Option<String> {
+    output
+        .lines()
+        .find(|line| line.contains(marker))
+        .and_then(|line| line.split_whitespace().last())
+        .map(str::to_owned)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_robot_records_itself_on_start_and_stop_recording() {
+    let _serial = asha_tests::serial().await;
+    let dir = std::env::temp_dir().join(format!("asha-it-robot-record-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let endpoint = free_endpoint();
+    let record_dir = dir.display().to_string();
+    let demo = Proc::spawn(
+        "asha-server",
+        &[
+            "demo",
+            "--listen",
+            &endpoint,
+            "--duration-s",
+            "90",
+            "--dashboard-listen",
+            "127.0.0.1:0",
+            "--record-dir",
+            &record_dir,
+        ],
+    );
+    let started = Instant::now();
+    let (address, token) = loop {
+        let output = demo.output();
+        let url = output.lines().find(|line| line.starts_with("http://"));
+        if let (Some(url), Some(token)) = (url, value_after(&output, "supervisor token")) {
+            let address = url
+                .trim_start_matches("http://")
+                .trim_end_matches('/')
+                .to_owned();
+            break (address, token);
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no dashboard: {output}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    // The scripted station takes control and moves the arms.
+    assert!(
+        demo.wait_for_line("scripted operator", Duration::from_secs(30))
+            .is_some(),
+        "{}",
+        demo.output()
+    );
+
+    let start = |name: &str| serde_json::json!({ "type": "start_recording", "name": name });
+    for bad in ["../escape", "a/b", "x".repeat(65).as_str()] {
+        let (code, reply) = post_command(&address, &token, &start(bad));
+        assert_eq!(code, 200, "{reply}");
+        let (status, reason) = outcome(&reply);
+        assert_eq!(status, "rejected", "{bad}: {reply}");
+        assert!(reason.starts_with("invalid"), "{bad}: {reason}");
+        assert!(reason.contains("not a recording name"), "{bad}: {reason}");
+    }
+    let (_, reply) = post_command(&address, &token, &start("robot-run"));
+    assert_eq!(outcome(&reply).0, "accepted", "{reply}");
+    let (_, reply) = post_command(&address, &token, &start("second"));
+    let (status, reason) = outcome(&reply);
+    assert_eq!(status, "rejected");
+    assert!(
+        reason.contains("already recording into robot-run.mcap"),
+        "{reason}"
+    );
+
+    // Status says so, with the refused requests counted.
+    let client = asha_tests::Client::connect(&endpoint, "rec-watcher")
+        .await
+        .unwrap();
+    let statuses = client
+        .subscribe::<asha_protocol::robot_to_operator::Status>()
+        .await
+        .unwrap();
+    let recording = statuses
+        .wait_for(Duration::from_secs(10), |status| status.recording)
+        .expect("status.recording never became true");
+    let recorder = recording.recorder.expect("no recorder in status");
+    assert_eq!(recorder.file.as_deref(), Some("robot-run.mcap"));
+    assert_eq!(recorder.refused, 4);
+
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    let (_, reply) = post_command(
+        &address,
+        &token,
+        &serde_json::json!({ "type": "stop_recording" }),
+    );
+    assert_eq!(outcome(&reply).0, "accepted", "{reply}");
+    let stopped = statuses
+        .wait_for(Duration::from_secs(10), |status| !status.recording)
+        .expect("status.recording stayed true");
+    let (_, reply) = post_command(
+        &address,
+        &token,
+        &serde_json::json!({ "type": "stop_recording" }),
+    );
+    assert!(
+        outcome(&reply).1.contains("no recording is running"),
+        "{reply}"
+    );
+
+    // The stop finishes the file on its own thread: wait for the summary.
+    let file = dir.join("robot-run.mcap");
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let inspection = loop {
+        match inspect::inspect(&file) {
+            Ok(inspection) if inspection.complete => break inspection,
+            other => assert!(Instant::now() < deadline, "{other:?}"),
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let counts: std::collections::BTreeMap<String, u64> = inspection
+        .channels
+        .iter()
+        .map(|channel| (channel.topic.clone(), channel.count))
+        .collect();
+    // About 5 s of joint state at 100 Hz and status at 10+ Hz, one tf per joint state, the
+    // station's inputs, and the camera as Foxglove video.
+    let joint_state = counts.get("robot/joint_state").copied().unwrap_or(0);
+    assert!(
+        (250..=800).contains(&joint_state),
+        "{joint_state} joint states: {counts:?}"
+    );
+    assert_eq!(counts.get("derived/tf").copied(), Some(joint_state));
+    assert!(
+        counts.get("robot/status").copied().unwrap_or(0) >= 25,
+        "{counts:?}"
+    );
+    for topic in [
+        "robot/ik",
+        "robot/pressure",
+        "operator/trackers",
+        "operator/heartbeat",
+    ] {
+        assert!(
+            counts.get(topic).copied().unwrap_or(0) > 0,
+            "no {topic}: {counts:?}"
+        );
+    }
+    let video = inspection
+        .channels
+        .iter()
+        .find(|channel| channel.topic == "robot/video/head_stereo")
+        .unwrap_or_else(|| panic!("no video: {counts:?}"));
+    assert_eq!(video.schema.as_deref(), Some("foxglove.CompressedVideo"));
+    assert!(video.count > 20, "{video:?}");
+    assert_eq!(inspection.metadata["asha"]["robot_id"], DEMO_ROBOT);
+    assert!(inspection.metadata["asha"]["config_hash"].starts_with("fnv1a64:"));
+    let recorder = stopped.recorder.unwrap();
+    assert_eq!(recorder.file, None);
+    let _ = std::fs::remove_dir_all(&dir);
+}
