@@ -8,6 +8,7 @@ mod dashboard;
 mod firstrun;
 mod operator;
 mod record;
+mod replay;
 mod robot_record;
 mod runtime;
 mod shutdown;
