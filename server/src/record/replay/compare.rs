@@ -133,7 +133,7 @@ pub fn compare(
     step_s: f64,
 ) -> Option<Comparison> {
     let joints = common_joints(recorded, reproduced);
-    if joints.is_empty() || !(step_s > 0.0) {
+    if joints.is_empty() || step_s.is_nan() || step_s <= 0.0 {
         return None;
     }
     let n_steps = (max_lag_s / step_s).round() as i64;
