@@ -10,6 +10,8 @@ mod foxglove;
 mod operator;
 mod record;
 mod routing;
+mod replay;
+mod robot_record;
 mod runtime;
 mod shutdown;
 mod tidy;

@@ -82,7 +82,7 @@ mod enabled {
         let Some(sink) = server.sink() else {
             anyhow::bail!("the foxglove server stopped before it started");
         };
-        let subscriber = crate::transport::subscribe_robot(session, keys, move |key, payload| {
+        let subscriber = crate::transport::subscribe_robot_streams(session, keys, move |key, payload| {
             sink.offer(key, payload, now_ns());
         })
         .await?;
