@@ -191,6 +191,7 @@ enum Command {
         /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
         #[arg(long, value_name = "S")]
         duration_s: Option<f64>,
+    },
     /// Replay a recording: republish its robot streams with the recorded timing, or with
     /// `--into-sim` drive an emulated robot with its operator streams and compare the result.
     Replay {
@@ -454,6 +455,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             init_logging();
             foxglove(connect, robot, listen, duration_s)
+        }
         Command::Replay {
             file,
             speed,
@@ -593,6 +595,8 @@ fn foxglove(
     _: Option<f64>,
 ) -> anyhow::Result<()> {
     anyhow::bail!("this asha-server was built without the `foxglove` feature")
+}
+
 /// `replay`'s flags as given.
 struct ReplayArgs {
     file: std::path::PathBuf,
