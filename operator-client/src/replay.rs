@@ -58,7 +58,9 @@ pub enum ReplayError {
     #[error("replay file has no entries")]
     Empty,
     /// The file is neither UTF-8 JSON lines nor an MCAP recording.
-    #[error("replay file {path} is neither a JSON-lines bridge recording nor an MCAP recording (no MCAP magic)")]
+    #[error(
+        "replay file {path} is neither a JSON-lines bridge recording nor an MCAP recording (no MCAP magic)"
+    )]
     UnknownFormat {
         /// The file.
         path: std::path::PathBuf,

@@ -522,12 +522,7 @@ fn foxglove(
 }
 
 #[cfg(not(feature = "foxglove"))]
-fn foxglove(
-    _: String,
-    _: String,
-    _: std::net::SocketAddr,
-    _: Option<f64>,
-) -> anyhow::Result<()> {
+fn foxglove(_: String, _: String, _: std::net::SocketAddr, _: Option<f64>) -> anyhow::Result<()> {
     anyhow::bail!("this asha-server was built without the `foxglove` feature")
 }
 

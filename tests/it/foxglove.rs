@@ -121,7 +121,8 @@ impl FoxgloveClient {
                     .iter()
                     .filter_map(serde_json::Value::as_u64)
                     .collect();
-                self.channels.retain(|_, channel| !ids.contains(&channel.id));
+                self.channels
+                    .retain(|_, channel| !ids.contains(&channel.id));
             }
             _ => {}
         }
@@ -197,6 +198,7 @@ async fn foxglove_serves_the_recording_channels_live() {
         "robot/pressure",
         "robot/video/head_stereo",
         "derived/tf",
+        "operator/trackers",
     ];
     let advertised = client
         .read_until(WAIT, |client| {
@@ -237,7 +239,12 @@ async fn foxglove_serves_the_recording_channels_live() {
         "foxglove.CompressedVideo",
         "protobuf",
     );
-    expect("derived/tf", "protobuf", "foxglove.FrameTransforms", "protobuf");
+    expect(
+        "derived/tf",
+        "protobuf",
+        "foxglove.FrameTransforms",
+        "protobuf",
+    );
 
     client
         .subscribe(&["robot/joint_state", "robot/video/head_stereo", "derived/tf"])
@@ -277,11 +284,80 @@ async fn foxglove_serves_the_recording_channels_live() {
     drop(client);
     let mut server = server;
     let status = server.terminate(Duration::from_secs(10));
-    assert!(status.is_some_and(|status| status.success()), "{}", server.output());
+    assert!(
+        status.is_some_and(|status| status.success()),
+        "{}",
+        server.output()
+    );
     let report = server.output();
     // The JSON report is the last thing printed, from its own `{` line on.
     let start = report.rfind("\n{").map_or(0, |at| at + 1);
     let report: serde_json::Value = serde_json::from_str(report[start..].trim()).unwrap();
     assert!(report["published"].as_u64().unwrap() > 100, "{report}");
     assert_eq!(report["dropped"].as_u64(), Some(0), "{report}");
+}
+
+/// The order that once lost operator streams at a remote recorder: the watcher (here the live
+/// server, a Zenoh client of the robot) subscribes first, and the station (a Zenoh *peer* of the
+/// robot, the default of config/operator.toml) connects afterwards.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_server_started_before_the_station_gets_the_stations_streams() {
+    let _serial = asha_tests::serial().await;
+    let (robot, endpoint) = asha_tests::start_demo_robot(60);
+    wait_listening(endpoint.trim_start_matches("tcp/"), &robot);
+    let (_server, listen) = start_foxglove(&endpoint);
+    let mut client = FoxgloveClient::connect(&listen).await;
+    assert!(
+        client
+            .read_until(WAIT, |client| client.channels.contains_key("robot/status"))
+            .await
+    );
+    let config = format!("{}/../config/operator.toml", env!("CARGO_MANIFEST_DIR"));
+    let station = Proc::spawn(
+        "asha-operator",
+        &[
+            "run",
+            "--config",
+            &config,
+            "--connect",
+            &endpoint,
+            "--robot",
+            DEMO_ROBOT,
+            "--client-id",
+            "fox-station",
+            "--no-tui",
+            "--source-all",
+            "scripted",
+            "--duration-s",
+            "20",
+        ],
+    );
+    let operator = ["operator/trackers", "operator/gloves", "operator/heartbeat"];
+    let advertised = client
+        .read_until(WAIT, |client| {
+            operator
+                .iter()
+                .all(|topic| client.channels.contains_key(*topic))
+        })
+        .await;
+    assert!(
+        advertised,
+        "advertised {:?}; station: {}",
+        client.channels.keys().collect::<Vec<_>>(),
+        station.output()
+    );
+    client.subscribe(&operator).await;
+    let received = client
+        .read_until(WAIT, |client| {
+            operator.iter().all(|topic| client.count(topic) >= 10)
+        })
+        .await;
+    assert!(
+        received,
+        "received {:?}",
+        client.received.keys().collect::<Vec<_>>()
+    );
+    let trackers: serde_json::Value =
+        serde_json::from_slice(client.received["operator/trackers"].last().unwrap()).unwrap();
+    assert!(trackers["header"]["seq"].as_u64().is_some(), "{trackers}");
 }

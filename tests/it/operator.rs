@@ -213,9 +213,16 @@ async fn an_mcap_recording_replays_through_the_station() {
     let teleop = statuses.wait_for(WAIT, |status| {
         status.mode == RobotMode::Teleop
             && status.pilot.as_deref() == Some("e2e-mcap")
-            && status.watchdog("trackers").is_some_and(|w| w.accepted > 200)
+            && status
+                .watchdog("trackers")
+                .is_some_and(|w| w.accepted > 200)
     });
-    let teleop = teleop.unwrap_or_else(|| panic!("the replayed trackers drive the robot: {}", station.output()));
+    let teleop = teleop.unwrap_or_else(|| {
+        panic!(
+            "the replayed trackers drive the robot: {}",
+            station.output()
+        )
+    });
     let trackers = teleop.watchdog("trackers").unwrap();
     assert!(trackers.rate_hz > 50.0, "recorded 100 Hz: {trackers:?}");
     assert_eq!(trackers.rejected, 0, "{trackers:?}");
@@ -230,7 +237,9 @@ async fn an_mcap_recording_replays_through_the_station() {
         })
     });
     assert!(moved.is_some(), "no shoulder moved by 0.05 rad");
-    let exit = station.wait_exit(WAIT).expect("the station stops after its duration");
+    let exit = station
+        .wait_exit(WAIT)
+        .expect("the station stops after its duration");
     assert!(exit.success(), "{}", station.output());
     let _ = std::fs::remove_dir_all(&dir);
 }

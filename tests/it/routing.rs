@@ -100,11 +100,14 @@ async fn publish(station: &zenoh::Session, count: u64) {
     tokio::time::sleep(Duration::from_millis(500)).await;
 }
 
-/// (robot received, watcher received) of 100 station samples.
-async fn run(mode: &str, watcher_first: bool) -> (u64, u64) {
+/// (robot received, watcher received) of 100 station samples; `watcher_first: None` opens the
+/// watcher and the station at the same time.
+async fn run(mode: &str, watcher_first: Option<bool>) -> (u64, u64) {
     let endpoint = asha_tests::free_endpoint();
     let robot = robot(&endpoint).await;
-    let (watcher, station) = if watcher_first {
+    let (watcher, station) = if watcher_first.is_none() {
+        tokio::join!(watcher(&endpoint), station(mode, &endpoint))
+    } else if watcher_first == Some(true) {
         let watcher = watcher(&endpoint).await;
         tokio::time::sleep(Duration::from_millis(300)).await;
         (watcher, station(mode, &endpoint).await)
@@ -124,16 +127,30 @@ async fn run(mode: &str, watcher_first: bool) -> (u64, u64) {
 async fn a_watcher_gets_a_peer_stations_samples_in_either_start_order() {
     let mut results = Vec::new();
     for (mode, watcher_first) in [
-        ("peer", true),
-        ("peer", false),
-        ("client", true),
-        ("client", false),
+        ("peer", Some(true)),
+        ("peer", Some(false)),
+        ("peer", None),
+        ("peer", None),
+        ("peer", None),
+        ("peer", None),
+        ("peer", None),
+        ("client", Some(true)),
+        ("client", Some(false)),
+        ("client", None),
+        ("client", None),
+        ("client", None),
     ] {
         results.push((mode, watcher_first, run(mode, watcher_first).await));
     }
     eprintln!("(station mode, watcher first, (robot, watcher)): {results:?}");
     for (mode, watcher_first, (robot, watcher)) in results {
-        assert_eq!(robot, 100, "{mode} station, watcher first: {watcher_first}");
-        assert_eq!(watcher, 100, "{mode} station, watcher first: {watcher_first}");
+        assert_eq!(
+            robot, 100,
+            "{mode} station, watcher first: {watcher_first:?}"
+        );
+        assert_eq!(
+            watcher, 100,
+            "{mode} station, watcher first: {watcher_first:?}"
+        );
     }
 }

@@ -256,7 +256,9 @@ impl RobotServer {
         };
         #[cfg(not(feature = "foxglove"))]
         if config.foxglove.is_some() {
-            tracing::warn!("[foxglove] is enabled but this build has no `foxglove` feature: no live view");
+            tracing::warn!(
+                "[foxglove] is enabled but this build has no `foxglove` feature: no live view"
+            );
         }
         #[cfg(feature = "media")]
         let audio = start_audio(&config, &transport, &keys, hub.clone(), clock.clone()).await?;

@@ -15,7 +15,9 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::time::Duration;
 
 use ::foxglove::websocket::{ChannelView, Client, ServerListener};
-use ::foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServerHandle};
+use ::foxglove::{
+    ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServerHandle,
+};
 use asha_protocol::KeySpace;
 
 use super::settings::FoxgloveSettings;
@@ -129,9 +131,7 @@ impl LiveServer {
             }))
             .start()
             .await
-            .map_err(|error| {
-                anyhow::anyhow!("foxglove server on {}: {error}", settings.listen)
-            })?;
+            .map_err(|error| anyhow::anyhow!("foxglove server on {}: {error}", settings.listen))?;
         let addr = SocketAddr::new(settings.listen.ip(), handle.port());
         let (sender, receiver) = std::sync::mpsc::sync_channel(settings.queue.max(1));
         let stop = Arc::new(AtomicBool::new(false));
@@ -262,11 +262,15 @@ fn publish_loop(
                 channels.resize(entry.channel + 1, None);
             }
             if channels[entry.channel].is_none() {
-                channels[entry.channel] = foxglove_channel(context, classifier.channel(entry.channel));
+                channels[entry.channel] =
+                    foxglove_channel(context, classifier.channel(entry.channel));
                 counters.channels.fetch_add(1, Ordering::Relaxed);
             }
             if let Some(channel) = &channels[entry.channel] {
-                channel.log_with_meta(&entry.data, PartialMetadata::with_log_time(entry.log_time_ns));
+                channel.log_with_meta(
+                    &entry.data,
+                    PartialMetadata::with_log_time(entry.log_time_ns),
+                );
                 counters.published.fetch_add(1, Ordering::Relaxed);
             }
         }

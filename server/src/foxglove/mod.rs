@@ -78,7 +78,8 @@ mod enabled {
         urdf: &str,
     ) -> anyhow::Result<SessionLiveView> {
         let name = format!("asha-server {}", keys.robot().as_str());
-        let server = LiveServer::start(settings, keys.clone(), Some(urdf.to_owned()), &name).await?;
+        let server =
+            LiveServer::start(settings, keys.clone(), Some(urdf.to_owned()), &name).await?;
         let Some(sink) = server.sink() else {
             anyhow::bail!("the foxglove server stopped before it started");
         };

@@ -106,10 +106,18 @@ fn undecodable_operator_messages_are_skipped_and_counted() {
 #[test]
 fn bad_recordings_are_refused_clearly() {
     let error = |bytes: &[u8]| parse(bytes).unwrap_err().to_string();
-    assert!(error(b"").starts_with("MCAP recording unreadable"), "{}", error(b""));
+    assert!(
+        error(b"").starts_with("MCAP recording unreadable"),
+        "{}",
+        error(b"")
+    );
     let mut garbage = MCAP_MAGIC.to_vec();
     garbage.extend_from_slice(&[0xff; 64]);
-    assert!(error(&garbage).starts_with("MCAP recording unreadable"), "{}", error(&garbage));
+    assert!(
+        error(&garbage).starts_with("MCAP recording unreadable"),
+        "{}",
+        error(&garbage)
+    );
     let robot_only = recording(&[("robot/status", 0, b"{}".to_vec())]);
     expect_test::expect!["MCAP recording has no replayable operator stream (operator/trackers, hmd, gloves, pedals, face): 1 messages read, 0 operator messages did not decode"]
         .assert_eq(&error(&robot_only));
@@ -118,12 +126,22 @@ fn bad_recordings_are_refused_clearly() {
 #[test]
 fn a_truncated_recording_replays_what_was_read() {
     let messages: Vec<(&str, u64, Vec<u8>)> = (0..400)
-        .map(|seq| ("operator/trackers", seq * 10_000_000, trackers(seq as f64 * 0.01, seq)))
+        .map(|seq| {
+            (
+                "operator/trackers",
+                seq * 10_000_000,
+                trackers(seq as f64 * 0.01, seq),
+            )
+        })
         .collect();
     let bytes = recording(&messages);
     // Cut off the summary, the footer and part of the data.
     let cut = &bytes[..bytes.len() * 2 / 3];
     let (entries, notes) = parse(cut).unwrap();
-    assert!(!entries.is_empty() && entries.len() < 400, "{}", entries.len());
+    assert!(
+        !entries.is_empty() && entries.len() < 400,
+        "{}",
+        entries.len()
+    );
     assert!(notes.truncated.is_some());
 }
