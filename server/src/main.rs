@@ -55,6 +55,9 @@ enum Command {
         /// Also serve the dashboard to this many WebSocket clients reading at the full rate.
         #[arg(long, default_value_t = 0)]
         dashboard_clients: usize,
+        /// Measure again while the robot records itself (video included) and report both.
+        #[arg(long)]
+        record: bool,
     },
     /// Benchmark the camera path in release: capture → H.264 → Zenoh → decoded in a separate
     /// asha-operator process, latency read from the frame stamp; once with media off and once on,
@@ -298,6 +301,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             best_effort_orientation,
             no_media,
             dashboard_clients,
+            record,
         } => {
             let options = asha_server::tools::bench_runtime::RuntimeBenchOptions {
                 duration: bench_duration(duration_s)?,
@@ -307,6 +311,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 best_effort_orientation_m_per_rad: best_effort_orientation,
                 media: !no_media,
                 dashboard_clients,
+                record,
             };
             print_report(&runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?)
         }

@@ -38,6 +38,9 @@ pub struct RuntimeBenchOptions {
     pub media: bool,
     /// WebSocket clients reading the dashboard's live stream at its full rate (0: no dashboard).
     pub dashboard_clients: usize,
+    /// Measure twice in the same run: recording off, then the robot recording itself
+    /// (`start_recording`, every stream, video included), and report both and their ratio.
+    pub record: bool,
 }
 
 /// Frames the benchmark's dashboard clients received.
@@ -116,6 +119,7 @@ fn process_thread_cpu(
         } else if stat.comm == "control"
             || stat.comm == "telemetry"
             || stat.comm.starts_with("video-")
+            || stat.comm.starts_with("recorder")
         {
             stat.comm.clone()
         } else {
@@ -195,6 +199,107 @@ async fn watch_ik(
     .await
 }
 
+/// The machine's load averages (1, 5, 15 min), from `/proc/loadavg`.
+fn load_average() -> Option<[f64; 3]> {
+    use procfs::Current as _;
+    let load = procfs::LoadAverage::current().ok()?;
+    Some([
+        f64::from(load.one),
+        f64::from(load.five),
+        f64::from(load.fifteen),
+    ])
+}
+
+/// The stages compared with recording off and on: p99 and max, µs.
+fn stage_numbers(status: Option<&Status>) -> serde_json::Value {
+    let Some(status) = status else {
+        return serde_json::Value::Null;
+    };
+    status
+        .latency
+        .iter()
+        .filter(|stage| matches!(stage.stage.as_str(), "period_jitter" | "input_to_write" | "step"))
+        .map(|stage| {
+            (
+                stage.stage.clone(),
+                serde_json::json!({ "p50_us": stage.p50_us, "p99_us": stage.p99_us, "max_us": stage.max_us }),
+            )
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+fn p99(status: Option<&Status>, stage: &str) -> Option<f64> {
+    status?
+        .latency
+        .iter()
+        .find(|entry| entry.stage == stage)
+        .map(|entry| entry.p99_us)
+}
+
+/// After the first phase (recording off, `duration` since `off_start`): the robot records
+/// itself for another `duration`; both phases' control-loop numbers (each the status's window
+/// of the last 2048 samples, about 10 s at 200 Hz), their ratio, the recorder's drops, CPU and
+/// file size.
+async fn measure_recording(
+    server: &RobotServer,
+    duration: Duration,
+    record_dir: &std::path::Path,
+    cpu_off_start: BTreeMap<String, f64>,
+    off_start: Instant,
+) -> serde_json::Value {
+    let decode = |bytes: Vec<u8>| asha_protocol::decode::<Status>(&bytes).ok();
+    let off = decode(server.replies_status());
+    let cpu_off_end = thread_cpu();
+    let off_s = off_start.elapsed().as_secs_f64();
+    let total = |start: &BTreeMap<String, f64>, end: &BTreeMap<String, f64>| -> f64 {
+        end.iter()
+            .map(|(group, end)| end - start.get(group).copied().unwrap_or(0.0))
+            .sum()
+    };
+    let cpu_off = 100.0 * total(&cpu_off_start, &cpu_off_end) / off_s;
+    let started = server.hub.recording.start(Some("bench-record"));
+    let on_start = Instant::now();
+    tokio::time::sleep(duration).await;
+    let on = decode(server.replies_status());
+    let cpu_on_end = thread_cpu();
+    let on_s = on_start.elapsed().as_secs_f64();
+    let cpu_on = 100.0 * total(&cpu_off_end, &cpu_on_end) / on_s;
+    let recorder_cpu: f64 = cpu_on_end
+        .iter()
+        .filter(|(group, _)| group.starts_with("recorder"))
+        .map(|(group, end)| end - cpu_off_end.get(group).copied().unwrap_or(0.0))
+        .sum();
+    let recorder = on.as_ref().and_then(|status| status.recorder.clone());
+    let _ = server.hub.recording.stop();
+    let file = started.as_ref().ok().map(|name| record_dir.join(name));
+    // The stop finishes the file on its own thread: wait for the size to settle.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let bytes = file
+        .as_ref()
+        .and_then(|file| std::fs::metadata(file).ok())
+        .map_or(0, |metadata| metadata.len());
+    let ratio = |stage: &str| match (p99(on.as_ref(), stage), p99(off.as_ref(), stage)) {
+        (Some(on), Some(off)) if off > 0.0 => Some(on / off),
+        _ => None,
+    };
+    serde_json::json!({
+        "started": started.as_ref().map_or_else(|error| error.to_string(), Clone::clone),
+        "off": { "measured_s": off_s, "stages": stage_numbers(off.as_ref()), "cpu_percent_of_one_core": cpu_off },
+        "on": { "measured_s": on_s, "stages": stage_numbers(on.as_ref()), "cpu_percent_of_one_core": cpu_on },
+        "ratio_on_over_off_p99": {
+            "period_jitter": ratio("period_jitter"),
+            "input_to_write": ratio("input_to_write"),
+            "step": ratio("step"),
+        },
+        "recorder": recorder,
+        "recorder_threads_cpu_percent_of_one_core": 100.0 * recorder_cpu / on_s,
+        "file_mb": bytes as f64 / 1e6,
+        "mb_per_minute": bytes as f64 / 1e6 / on_s * 60.0,
+        "load_average_after": load_average(),
+    })
+}
+
 /// Runs the benchmark and returns its JSON report.
 pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Value> {
     let endpoint = free_endpoint()?;
@@ -211,6 +316,17 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if !options.media {
         config.media.cameras.clear();
     }
+    let record_dir = std::env::temp_dir().join(format!("asha-bench-record-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&record_dir);
+    #[cfg(feature = "record")]
+    {
+        config.record.dir = record_dir.clone();
+    }
+    #[cfg(not(feature = "record"))]
+    if options.record {
+        anyhow::bail!("--record: this asha-server was built without the `record` feature");
+    }
+    let phases: u32 = if options.record { 2 } else { 1 };
     let media_report =
         std::env::temp_dir().join(format!("asha-bench-media-{}.json", std::process::id()));
     let _ = std::fs::remove_file(&media_report);
@@ -251,7 +367,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         None => std::env::current_exe()?.with_file_name("asha-operator"),
     };
     let operator_config = operator_config_file("runtime")?;
-    let total_s = (options.duration + Duration::from_secs(5)).as_secs_f64();
+    let total_s = (options.duration * phases + Duration::from_secs(5)).as_secs_f64();
     let mut child = std::process::Command::new(&operator)
         .args(["run", "--config"])
         .arg(&operator_config)
@@ -304,6 +420,20 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     let operator_cpu_start = process_thread_cpu(child_process());
     let wall_start = Instant::now();
     tokio::time::sleep(options.duration).await;
+    let record_report = if options.record {
+        Some(
+            measure_recording(
+                &server,
+                options.duration,
+                &record_dir,
+                cpu_start.clone(),
+                wall_start,
+            )
+            .await,
+        )
+    } else {
+        None
+    };
     let wall_s = wall_start.elapsed().as_secs_f64();
     let cpu_end = thread_cpu();
     let operator_cpu_end = process_thread_cpu(child_process());
@@ -365,6 +495,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     let _ = std::fs::remove_file(&media_report);
     let _ = std::fs::remove_file(&operator_config);
     server.shutdown();
+    let _ = std::fs::remove_dir_all(&record_dir);
 
     let status: Status =
         asha_protocol::decode(&status_bytes).context("decoding the final status")?;
@@ -437,6 +568,8 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         "encode_ms": encode_ms,
         "operator_video": operator_video,
         "dashboard": dashboard_report,
+        "record": record_report,
+        "load_average": load_average(),
         "rss_mb": rss,
         "peak_rss_mb": peak,
         "buses": status.buses.iter().map(|bus| serde_json::json!({"name": bus.name, "cycle_hz": bus.cycle_hz, "timeouts": bus.timeouts, "retries": bus.retries})).collect::<Vec<_>>(),
