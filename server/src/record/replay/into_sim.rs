@@ -49,7 +49,7 @@ pub const TOLERANCE_RMS_RAD: f64 = 0.05;
 /// its measured pose, plus settling, is on top of this (read from `query/config`).
 pub const SETTLE_AFTER_SOFT_START: Duration = Duration::from_millis(1000);
 /// The largest time shift searched when aligning the trajectories.
-pub const MAX_LAG: Duration = Duration::from_millis(500);
+pub const MAX_LAG: Duration = Duration::from_millis(1000);
 const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
 const TAKE_CONTROL_TIMEOUT: Duration = Duration::from_secs(10);
 const COMMAND_TIMEOUT: Duration = Duration::from_secs(3);
@@ -243,14 +243,18 @@ pub async fn run(
             options.file.display()
         );
     }
+    // Joint states are placed at their source stamps (the control step's wall clock), not at
+    // their receive times: a loaded robot's telemetry queue delays the publishing, not the motion.
     let mut recorded = Trajectory::default();
+    let first_us = timeline.first_ns / 1000;
     for message in &reference {
         if let Ok(state) = asha_protocol::decode::<JointState>(&message.data) {
-            let sample =
-                trajectory_sample(&state, message.offset_ns as f64 / 1e9, &mut recorded.joints);
+            let t_s = (state.header.stamp_us as f64 - first_us as f64) / 1e6;
+            let sample = trajectory_sample(&state, t_s, &mut recorded.joints);
             recorded.samples.push(sample);
         }
     }
+    recorded.samples.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     let robot = target_robot(options.robot.as_ref(), &timeline, &options.file)?;
     let keys = KeySpace::new(robot.clone());
     let robot_shutdown = Shutdown::new();
@@ -330,11 +334,11 @@ async fn drive(
     });
     pilot.heartbeat()?;
     pilot.take_control().await?;
-    let (states_tx, states_rx) = mpsc::channel::<(Instant, JointState)>();
+    let (states_tx, states_rx) = mpsc::channel::<JointState>();
     let subscriber = pilot
         .watcher
         .watch::<JointState>(move |state| {
-            let _ = states_tx.send((Instant::now(), state));
+            let _ = states_tx.send(state);
         })
         .await?;
     let beat = pilot.clone();
@@ -353,8 +357,8 @@ async fn drive(
         fed.len(),
         fed.last().map_or(0, |message| message.offset_ns - first_ns) as f64 / 1e9 / options.speed,
     );
-    let start = Instant::now();
-    let tokio_start = tokio::time::Instant::from_std(start);
+    let start_wall_us = wall_us();
+    let tokio_start = tokio::time::Instant::now();
     let mut fed_counts: BTreeMap<String, u64> = BTreeMap::new();
     let feed = async {
         for message in fed {
@@ -382,10 +386,13 @@ async fn drive(
     }
     let mut reproduced = Trajectory::default();
     let first_s = first_ns as f64 / 1e9;
-    for (at, state) in states_rx.try_iter() {
-        let t_s = first_s + at.saturating_duration_since(start).as_secs_f64() * options.speed;
+    for state in states_rx.try_iter() {
+        // The driven robot's stamps, mapped onto the recording's time base.
+        let since_start_s = (state.header.stamp_us as f64 - start_wall_us as f64) / 1e6;
+        let t_s = first_s + since_start_s * options.speed;
         let sample = trajectory_sample(&state, t_s, &mut reproduced.joints);
         reproduced.samples.push(sample);
     }
+    reproduced.samples.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     Ok((fed_counts, reproduced, settle))
 }

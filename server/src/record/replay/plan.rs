@@ -24,6 +24,8 @@ pub struct TimedMessage {
 pub struct Timeline {
     /// `robot_id` of the `asha` metadata record, if any.
     pub robot_id: Option<String>,
+    /// The recording's first log time (any channel), ns since the epoch.
+    pub first_ns: u64,
     /// The recording's span (all channels), ns.
     pub span_ns: u64,
     /// Selected messages.
@@ -175,6 +177,7 @@ pub fn load(
             .get(METADATA_NAME)
             .and_then(|metadata| metadata.get("robot_id"))
             .cloned(),
+        first_ns: first,
         span_ns: last_ns.saturating_sub(first),
         messages,
         skipped_topics,
