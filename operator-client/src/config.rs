@@ -208,6 +208,18 @@ struct RawZenoh {
     user: String,
     #[serde(default)]
     password_file: String,
+    #[serde(default)]
+    tls: Option<RawTls>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTls {
+    root_ca_certificate: String,
+    #[serde(default)]
+    certificate: String,
+    #[serde(default)]
+    private_key: String,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -382,6 +394,18 @@ pub struct ZenohSettings {
     pub listen: Vec<String>,
     /// usrpwd credentials, when configured.
     pub credentials: Option<Credentials>,
+    /// TLS for `tls/` endpoints, when configured (`[zenoh.tls]`).
+    pub tls: Option<TlsSettings>,
+}
+
+/// TLS settings: the CA that signed the robot's certificate, and this station's client
+/// certificate for mTLS (docs/security.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TlsSettings {
+    /// CA certificate (PEM) that verifies the robot.
+    pub root_ca_certificate: PathBuf,
+    /// Client certificate and private key (PEM), sent when the robot requires mTLS.
+    pub client: Option<(PathBuf, PathBuf)>,
 }
 
 /// usrpwd credentials.
@@ -658,6 +682,40 @@ impl RawConfig {
             }),
         };
 
+        let tls = match &self.zenoh.tls {
+            None => None,
+            Some(tls) => {
+                let client = match (tls.certificate.as_str(), tls.private_key.as_str()) {
+                    ("", "") => None,
+                    ("", _) | (_, "") => {
+                        return Err(invalid(
+                            "zenoh.tls",
+                            "certificate and private_key go together (mTLS)".into(),
+                        ));
+                    }
+                    (cert, key) => Some((relative(cert), relative(key))),
+                };
+                if tls.root_ca_certificate.is_empty() {
+                    return Err(invalid(
+                        "zenoh.tls.root_ca_certificate",
+                        "the CA certificate that verifies the robot is needed".into(),
+                    ));
+                }
+                Some(TlsSettings {
+                    root_ca_certificate: relative(&tls.root_ca_certificate),
+                    client,
+                })
+            }
+        };
+        if tls.is_none()
+            && let Some(endpoint) = connect.iter().find(|endpoint| endpoint.starts_with("tls/"))
+        {
+            return Err(invalid(
+                "zenoh.tls",
+                format!("{endpoint} needs [zenoh.tls] root_ca_certificate"),
+            ));
+        }
+
         let link = LinkSettings {
             connect_timeout: millis(
                 "link.connect_timeout_ms",
@@ -851,6 +909,7 @@ impl RawConfig {
                 connect,
                 listen: self.zenoh.listen,
                 credentials,
+                tls,
             },
             link,
             sources,

@@ -223,6 +223,18 @@ pub fn zenoh_config(settings: &ZenohSettings) -> Result<zenoh::Config, LinkError
             json_string(&credentials.password),
         )?;
     }
+    if let Some(tls) = &settings.tls {
+        let path = |path: &std::path::Path| json_string(&path.to_string_lossy());
+        set(
+            "transport/link/tls/root_ca_certificate",
+            path(&tls.root_ca_certificate),
+        )?;
+        if let Some((cert, key)) = &tls.client {
+            set("transport/link/tls/enable_mtls", "true".into())?;
+            set("transport/link/tls/connect_certificate", path(cert))?;
+            set("transport/link/tls/connect_private_key", path(key))?;
+        }
+    }
     Ok(config)
 }
 
@@ -554,13 +566,18 @@ impl Link {
         let query = self.keys.query(Query::Command);
         let payload = encode(&request)?;
         let timeout = self.options.timing.connect_timeout;
-        let reply = get_once(&self.session, &query, Some(payload), timeout)
-            .await?
-            .ok_or_else(|| LinkError::NoReply {
-                robot: self.keys.robot().as_str().to_owned(),
-                query: query.clone(),
-                timeout_ms: timeout.as_millis(),
-            })?;
+        let reply = get_once(
+            &self.session,
+            &query,
+            Some((payload, &self.options.client)),
+            timeout,
+        )
+        .await?
+        .ok_or_else(|| LinkError::NoReply {
+            robot: self.keys.robot().as_str().to_owned(),
+            query: query.clone(),
+            timeout_ms: timeout.as_millis(),
+        })?;
         let reply: CommandReply =
             decode(&reply).map_err(|source| self.version_or_bad(&query, source))?;
         match reply.outcome {
@@ -636,14 +653,17 @@ async fn query_status(
 async fn get_once(
     session: &zenoh::Session,
     key: &str,
-    payload: Option<Vec<u8>>,
+    payload: Option<(Vec<u8>, &ClientId)>,
     timeout: Duration,
 ) -> Result<Option<Vec<u8>>, LinkError> {
     let mut builder = session.get(key).timeout(timeout);
-    if let Some(payload) = payload {
+    if let Some((payload, client)) = payload {
+        // The robot takes a command's authority from the attachment, which must name the
+        // request's client id (docs/security.md).
         builder = builder
             .payload(payload)
-            .encoding(Encoding::APPLICATION_JSON);
+            .encoding(Encoding::APPLICATION_JSON)
+            .attachment(client.as_str().as_bytes().to_vec());
     }
     let replies = builder.await.map_err(zenoh_error("query"))?;
     let wait = tokio::time::timeout(timeout + Duration::from_millis(100), async {

@@ -6,7 +6,7 @@
 //! asha/<robot>/robot/video/<camera>  video per camera (H.264)
 //! asha/<robot>/robot/depth/<camera>  depth per camera (16-bit millimetres, lossless)
 //! asha/<robot>/robot/preview/<camera> JPEG preview per camera
-//! asha/<robot>/query/<name>          queryables (status, config, command)
+//! asha/<robot>/query/<name>          queryables (status, config, command, supervisor_command)
 //! asha/<robot>/alive/server          the server's liveliness token
 //! asha/<robot>/alive/operator/<id>   each client's liveliness token
 //! ```
@@ -216,6 +216,10 @@ pub enum Query {
     /// Takes a [`crate::operator_to_robot::CommandRequest`] as the query payload and replies with a
     /// [`crate::robot_to_operator::CommandReply`].
     Command,
+    /// The supervisor role's command queryable (same request and reply as [`Query::Command`]):
+    /// with access control on, only supervisors may query it, so the robot knows the role from
+    /// the key (docs/security.md).
+    SupervisorCommand,
 }
 
 impl Query {
@@ -224,6 +228,7 @@ impl Query {
             Query::Status => "query/status",
             Query::Config => "query/config",
             Query::Command => "query/command",
+            Query::SupervisorCommand => "query/supervisor_command",
         }
     }
 }
@@ -344,7 +349,12 @@ impl KeySpace {
                 });
             }
         }
-        for query in [Query::Status, Query::Config, Query::Command] {
+        for query in [
+            Query::Status,
+            Query::Config,
+            Query::Command,
+            Query::SupervisorCommand,
+        ] {
             if rest == query.suffix() {
                 return Ok(KeyKind::Query(query));
             }

@@ -340,6 +340,44 @@ pub struct Status {
     /// serves no camera).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cameras: Vec<CameraStatus>,
+    /// Who is connected in which role, and the refused and unauthenticated attempts the robot
+    /// saw (absent from older robots: it decodes as all zero).
+    #[serde(default)]
+    pub security: SecurityStatus,
+}
+
+/// The robot's view of its Zenoh connections and of the command attempts it refused for want of
+/// authority (docs/security.md). Attempts Zenoh's access control drops never reach the robot and
+/// are not counted here.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct SecurityStatus {
+    /// Zenoh access control is on: roles come from authenticated identities.
+    #[serde(default)]
+    pub access_control: bool,
+    /// Open connections authenticated as `operator`.
+    #[serde(default)]
+    pub operators: u64,
+    /// Open connections authenticated as `supervisor`.
+    #[serde(default)]
+    pub supervisors: u64,
+    /// Open connections authenticated as `viewer`.
+    #[serde(default)]
+    pub viewers: u64,
+    /// Open connections with no role (no client certificate, or access control off).
+    #[serde(default)]
+    pub unidentified: u64,
+    /// Connections whose certificate common name is in no role (since start; access control
+    /// gives them nothing).
+    #[serde(default)]
+    pub unknown_identities: u64,
+    /// Commands refused because the sender did not prove who it is: no or another client id in
+    /// the attachment than in the request, or no live liveliness token for it (since start).
+    #[serde(default)]
+    pub unauthenticated_commands: u64,
+    /// Commands refused because the sender's role may not send them (since start).
+    #[serde(default)]
+    pub forbidden_commands: u64,
 }
 
 /// One camera's media counters, as the robot's capture and encoder threads count them.

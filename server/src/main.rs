@@ -80,9 +80,18 @@ enum Command {
     },
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
-        /// Zenoh endpoint the robot listens on.
-        #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
-        listen: String,
+        /// Zenoh endpoint the robot listens on (default tcp/127.0.0.1:7447; with --secure
+        /// tls/127.0.0.1:7448).
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Option<String>,
+        /// TLS with client certificates (mTLS), usrpwd and access control on; the scripted
+        /// station connects as `operator` (docs/security.md).
+        #[arg(long)]
+        secure: bool,
+        /// With --secure: where to write ca.pem, <role>.pem, <role>-key.pem and
+        /// credentials.json (default: a fresh temporary directory; printed).
+        #[arg(long, value_name = "DIR", requires = "secure")]
+        secrets_dir: Option<std::path::PathBuf>,
         /// Stop after this many seconds.
         #[arg(long)]
         duration_s: Option<f64>,
@@ -98,6 +107,16 @@ enum Command {
         /// Dashboard address (default 127.0.0.1:8080 or the next free port; port 0: any).
         #[arg(long, value_name = "ADDRESS:PORT")]
         dashboard_listen: Option<std::net::SocketAddr>,
+    },
+    /// Write a private CA, a server certificate (localhost, 127.0.0.1, ::1) and client
+    /// certificates per role (operator, supervisor, viewer; CN = role) for Zenoh TLS/mTLS.
+    GenCerts {
+        /// Directory to write into (created if missing; existing files are replaced).
+        #[arg(long, value_name = "DIR")]
+        out: std::path::PathBuf,
+        /// Another DNS name or IP address the server certificate covers (repeatable).
+        #[arg(long, value_name = "NAME")]
+        san: Vec<String>,
     },
     /// Make a dashboard token: prints a fresh token and the salted hash to put in robot.toml.
     DashboardToken {
@@ -283,6 +302,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Demo {
             listen,
+            secure,
+            secrets_dir,
             duration_s,
             script,
             no_operator,
@@ -302,8 +323,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let script = script
                 .parse()
                 .map_err(|error| anyhow::anyhow!("--script: {error}"))?;
+            let listen = listen.unwrap_or_else(|| {
+                if secure {
+                    "tls/127.0.0.1:7448".to_owned()
+                } else {
+                    "tcp/127.0.0.1:7447".to_owned()
+                }
+            });
             let options = asha_server::app::demo::DemoOptions {
                 listen,
+                secure: secure.then_some(asha_server::app::demo::SecureOptions { secrets_dir }),
                 duration,
                 script,
                 no_operator,
@@ -311,6 +340,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 dashboard_listen,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
+        }
+        Command::GenCerts { out, san } => {
+            use asha_server::tools::gen_certs;
+            let issued = gen_certs::issue(&san)?;
+            let written = gen_certs::write_certs(&out, &issued)?;
+            let mut stdout = std::io::stdout().lock();
+            for path in written {
+                writeln!(stdout, "{}", path.display())?;
+            }
+            Ok(())
         }
         Command::DashboardToken { role } => {
             let key = match role.as_str() {

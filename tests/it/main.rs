@@ -9,6 +9,7 @@ mod firstrun;
 mod operator;
 mod record;
 mod runtime;
+mod security;
 mod shutdown;
 mod tidy;
 mod video;

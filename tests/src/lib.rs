@@ -183,16 +183,96 @@ pub struct Client {
     _token: Option<zenoh::liveliness::LivelinessToken>,
 }
 
+/// How a [`Client`] authenticates to a secure robot (`demo --secure`'s secrets).
+#[derive(Debug, Clone, Default)]
+pub struct ClientSecurity {
+    /// CA certificate that verifies the robot.
+    pub ca: Option<PathBuf>,
+    /// Client certificate and key (mTLS).
+    pub cert: Option<(PathBuf, PathBuf)>,
+    /// usrpwd user and password.
+    pub login: Option<(String, String)>,
+}
+
+impl ClientSecurity {
+    /// Everything `demo --secure` wrote into `dir` for `role`; the login from
+    /// `credentials.json`.
+    pub fn from_secrets(dir: &std::path::Path, role: &str) -> anyhow::Result<ClientSecurity> {
+        let credentials: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("credentials.json"))?)?;
+        let field = |name: &str| {
+            credentials[role][name]
+                .as_str()
+                .map(str::to_owned)
+                .ok_or_else(|| anyhow::anyhow!("credentials.json has no {role}.{name}"))
+        };
+        Ok(ClientSecurity {
+            ca: Some(dir.join("ca.pem")),
+            cert: Some((
+                dir.join(format!("{role}.pem")),
+                dir.join(format!("{role}-key.pem")),
+            )),
+            login: Some((field("user")?, field("password")?)),
+        })
+    }
+}
+
+fn json_text(text: &str) -> String {
+    serde_json::Value::String(text.to_owned()).to_string()
+}
+
 impl Client {
     /// Connects to `endpoint` as `client_id` and declares the liveliness token.
     pub async fn connect(endpoint: &str, client_id: &str) -> anyhow::Result<Client> {
+        Client::connect_with(endpoint, client_id, None, true).await
+    }
+
+    /// Connects with TLS/mTLS and usrpwd as `security` says (a Zenoh `client`, as a secure robot
+    /// wants); declares the liveliness token if `token`.
+    pub async fn connect_with(
+        endpoint: &str,
+        client_id: &str,
+        security: Option<&ClientSecurity>,
+        token: bool,
+    ) -> anyhow::Result<Client> {
         let mut config = zenoh::Config::default();
         let set = |config: &mut zenoh::Config, key: &str, value: &str| {
             config
                 .insert_json5(key, value)
                 .map_err(|error| anyhow::anyhow!("{key}: {error}"))
         };
-        set(&mut config, "mode", "\"peer\"")?;
+        let mode = if security.is_some() { "client" } else { "peer" };
+        set(&mut config, "mode", &json_text(mode))?;
+        if let Some(security) = security {
+            if let Some(ca) = &security.ca {
+                set(
+                    &mut config,
+                    "transport/link/tls/root_ca_certificate",
+                    &json_text(&ca.to_string_lossy()),
+                )?;
+            }
+            if let Some((cert, key)) = &security.cert {
+                set(&mut config, "transport/link/tls/enable_mtls", "true")?;
+                set(
+                    &mut config,
+                    "transport/link/tls/connect_certificate",
+                    &json_text(&cert.to_string_lossy()),
+                )?;
+                set(
+                    &mut config,
+                    "transport/link/tls/connect_private_key",
+                    &json_text(&key.to_string_lossy()),
+                )?;
+            }
+            if let Some((user, password)) = &security.login {
+                set(&mut config, "transport/auth/usrpwd/user", &json_text(user))?;
+                set(
+                    &mut config,
+                    "transport/auth/usrpwd/password",
+                    &json_text(password),
+                )?;
+            }
+        }
         set(
             &mut config,
             "connect/endpoints",
@@ -205,17 +285,23 @@ impl Client {
             .await
             .map_err(|error| anyhow::anyhow!("open: {error}"))?;
         let keys = KeySpace::new(RobotId::new(DEMO_ROBOT)?);
-        let token = session
-            .liveliness()
-            .declare_token(keys.operator_alive(&ClientId::new(client_id)?))
-            .await
-            .map_err(|error| anyhow::anyhow!("token: {error}"))?;
+        let token = if token {
+            Some(
+                session
+                    .liveliness()
+                    .declare_token(keys.operator_alive(&ClientId::new(client_id)?))
+                    .await
+                    .map_err(|error| anyhow::anyhow!("token: {error}"))?,
+            )
+        } else {
+            None
+        };
         Ok(Client {
             session,
             keys,
             client_id: client_id.to_owned(),
             seq: 0,
-            _token: Some(token),
+            _token: token,
         })
     }
 
@@ -246,18 +332,37 @@ impl Client {
         );
     }
 
-    /// Sends a command through the command query and returns the reply.
+    /// Sends a command through the command query (this client's id as the attachment) and
+    /// returns the reply.
     pub async fn command(&mut self, command: RobotCommand) -> anyhow::Result<CommandReply> {
+        let client = self.client_id.clone();
+        self.command_as(Query::Command, Some(&client), &client, command)
+            .await
+    }
+
+    /// Sends a command on `query` with `attachment` and `body_client` as the request's
+    /// `client_id` (for the spoofing tests), and returns the reply.
+    pub async fn command_as(
+        &mut self,
+        query: Query,
+        attachment: Option<&str>,
+        body_client: &str,
+        command: RobotCommand,
+    ) -> anyhow::Result<CommandReply> {
         let request = CommandRequest {
             header: self.header(),
-            client_id: self.client_id.clone(),
+            client_id: body_client.to_owned(),
             request_id: self.seq,
             command,
         };
-        let replies = self
+        let mut get = self
             .session
-            .get(self.keys.query(Query::Command))
-            .payload(asha_protocol::encode(&request)?)
+            .get(self.keys.query(query))
+            .payload(asha_protocol::encode(&request)?);
+        if let Some(attachment) = attachment {
+            get = get.attachment(attachment.as_bytes().to_vec());
+        }
+        let replies = get
             .timeout(Duration::from_secs(5))
             .await
             .map_err(|error| anyhow::anyhow!("get: {error}"))?;

@@ -29,6 +29,7 @@ fn zenoh_config_accepts_credentials_and_endpoints() {
             user: "op\"x".into(),
             password: "p\\w".into(),
         }),
+        tls: None,
     };
     let config = zenoh_config(&settings).unwrap();
     let text = format!("{config}");
@@ -48,6 +49,7 @@ fn status_bytes(major: u16) -> Vec<u8> {
         echoes: vec![],
         recording: false,
         cameras: Vec::new(),
+        security: Default::default(),
     };
     status.header.version.major = major;
     serde_json::to_vec(&status).unwrap()

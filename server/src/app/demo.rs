@@ -18,12 +18,15 @@ use crate::config::robot::RobotConfig;
 use crate::dashboard::settings::{DashboardSettings, Role, TokenHash, generate_token};
 use crate::devices::robot::StopReport;
 use crate::sim::world::VirtualObject;
+use crate::tools::gen_certs::Login;
 
 /// Demo options.
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
     /// Zenoh endpoint the robot listens on.
     pub listen: String,
+    /// TLS (mTLS), usrpwd and access control on (`--secure`).
+    pub secure: Option<SecureOptions>,
     /// Stop after this long (otherwise on Ctrl-C or SIGTERM).
     pub duration: Option<Duration>,
     /// Which scripted motion the operator plays.
@@ -34,6 +37,76 @@ pub struct DemoOptions {
     pub no_media: bool,
     /// Where the dashboard listens (default 127.0.0.1:8080, or the next free port).
     pub dashboard_listen: Option<std::net::SocketAddr>,
+}
+
+/// `demo --secure`.
+#[derive(Debug, Clone, Default)]
+pub struct SecureOptions {
+    /// Where the secrets go (default: a fresh temporary directory).
+    pub secrets_dir: Option<std::path::PathBuf>,
+}
+
+/// A fresh private directory under the system's temporary directory.
+fn fresh_secrets_dir() -> anyhow::Result<std::path::PathBuf> {
+    let mut bytes = [0u8; 6];
+    getrandom::getrandom(&mut bytes).context("reading the OS random generator")?;
+    let suffix: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    let dir = std::env::temp_dir().join(format!("asha-secrets-{suffix}"));
+    let mut builder = std::fs::DirBuilder::new();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::DirBuilderExt as _;
+        builder.mode(0o700);
+    }
+    builder
+        .create(&dir)
+        .with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// The secrets of a secure demo: where they are and the operator's login.
+struct Secrets {
+    dir: std::path::PathBuf,
+    operator: Login,
+}
+
+/// Issues the CA, certificates and logins into the secrets directory and turns `config`'s
+/// Zenoh session into a TLS (mTLS) router with usrpwd and access control by role.
+fn secure_robot(options: &SecureOptions, config: &mut RobotConfig) -> anyhow::Result<Secrets> {
+    use crate::tools::gen_certs::{self, cert_path, key_path};
+    use crate::transport::settings::{AccessControl, TlsSettings, ZenohMode};
+    if !config
+        .zenoh
+        .listen
+        .iter()
+        .all(|endpoint| endpoint.starts_with("tls/"))
+    {
+        anyhow::bail!("--secure listens on tls/ endpoints only (e.g. --listen tls/127.0.0.1:7448)");
+    }
+    let dir = match &options.secrets_dir {
+        Some(dir) => dir.clone(),
+        None => fresh_secrets_dir()?,
+    };
+    let issued = gen_certs::issue(&[])?;
+    gen_certs::write_certs(&dir, &issued)?;
+    let logins = gen_certs::generate_logins()?;
+    let (_, users) = gen_certs::write_logins(&dir, &logins)?;
+    config.zenoh.mode = ZenohMode::Router;
+    config.zenoh.tls = Some(TlsSettings {
+        root_ca_certificate: cert_path(&dir, "ca"),
+        listen_certificate: Some(cert_path(&dir, "server")),
+        listen_private_key: Some(key_path(&dir, "server")),
+        connect_certificate: None,
+        connect_private_key: None,
+        enable_mtls: true,
+    });
+    config.zenoh.users_file = Some(users);
+    config.zenoh.access_control = Some(AccessControl::by_role_name());
+    let operator = logins
+        .get("operator")
+        .cloned()
+        .context("no operator login was generated")?;
+    Ok(Secrets { dir, operator })
 }
 
 /// The demo dashboard's default address.
@@ -80,6 +153,10 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let mut config = RobotConfig::builtin_demo().context("built-in demo configuration")?;
     config.zenoh.listen = vec![options.listen.clone()];
     config.zenoh.connect.clear();
+    let secrets = match &options.secure {
+        Some(secure) => Some(secure_robot(secure, &mut config)?),
+        None => None,
+    };
     if options.no_media {
         config.media.cameras.clear();
     }
@@ -111,6 +188,18 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)",
         options.listen
     )?;
+    if let Some(secrets) = &secrets {
+        writeln!(
+            out,
+            "asha demo: secure: TLS with client certificates (mTLS), usrpwd and access control by role on {}",
+            options.listen
+        )?;
+        writeln!(
+            out,
+            "asha demo: secrets in {} (ca.pem; operator, supervisor, viewer: <role>.pem, <role>-key.pem; credentials.json); docs/security.md",
+            secrets.dir.display()
+        )?;
+    }
     for camera in &cameras {
         let (view_w, view_h) = camera.left_view();
         writeln!(
@@ -167,9 +256,25 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             no_tui: true,
             ..Overrides::default()
         };
-        let operator_config = RawConfig::parse(asha_operator::config::DEFAULT_TOML, path)
+        let mut operator_config = RawConfig::parse(asha_operator::config::DEFAULT_TOML, path)
             .and_then(|raw| raw.resolve(path, &overrides, None))
             .context("built-in operator configuration")?;
+        if let Some(secrets) = &secrets {
+            use crate::tools::gen_certs::{cert_path, key_path};
+            // A client of the robot's router (a peer could open links the ACL never sees).
+            operator_config.zenoh.mode = asha_operator::config::ZenohMode::Client;
+            operator_config.zenoh.tls = Some(asha_operator::config::TlsSettings {
+                root_ca_certificate: cert_path(&secrets.dir, "ca"),
+                client: Some((
+                    cert_path(&secrets.dir, "operator"),
+                    key_path(&secrets.dir, "operator"),
+                )),
+            });
+            operator_config.zenoh.credentials = Some(asha_operator::config::Credentials {
+                user: secrets.operator.user.clone(),
+                password: secrets.operator.password.clone(),
+            });
+        }
         writeln!(
             out,
             "asha demo: scripted operator `demo-operator` playing `{}`",

@@ -102,6 +102,48 @@ pub fn validate_zenoh(settings: &ZenohSettings, path: &Path) -> Result<(), Confi
     for endpoint in &settings.connect {
         check_endpoint(path, "zenoh.connect", endpoint)?;
     }
+    let tls_listen = settings
+        .listen
+        .iter()
+        .any(|endpoint| endpoint.starts_with("tls/"));
+    let tls_connect = settings
+        .connect
+        .iter()
+        .any(|endpoint| endpoint.starts_with("tls/"));
+    match &settings.tls {
+        None if tls_listen || tls_connect => {
+            return Err(invalid(
+                path,
+                "zenoh.tls",
+                "tls/ endpoints need [zenoh.tls] (root_ca_certificate, and listen_certificate and listen_private_key to listen)",
+            ));
+        }
+        Some(tls)
+            if tls_listen
+                && (tls.listen_certificate.is_none() || tls.listen_private_key.is_none()) =>
+        {
+            return Err(invalid(
+                path,
+                "zenoh.tls.listen_certificate",
+                "a tls/ listen endpoint needs listen_certificate and listen_private_key",
+            ));
+        }
+        _ => {}
+    }
+    if let Some(access_control) = &settings.access_control {
+        for (index, subject) in access_control.subjects.iter().enumerate() {
+            let names = subject.cert_common_names.iter().chain(&subject.usernames);
+            if subject.cert_common_names.is_empty() && subject.usernames.is_empty()
+                || names.clone().any(String::is_empty)
+            {
+                return Err(invalid(
+                    path,
+                    format!("zenoh.access_control.subjects[{index}]"),
+                    "a subject needs non-empty cert_common_names and/or usernames",
+                ));
+            }
+        }
+    }
     if settings.mode == ZenohMode::Client && settings.connect.is_empty() {
         return Err(ConfigError::Invalid {
             path: path.to_owned(),
@@ -110,6 +152,34 @@ pub fn validate_zenoh(settings: &ZenohSettings, path: &Path) -> Result<(), Confi
         });
     }
     Ok(())
+}
+
+/// `settings` with its TLS files and usrpwd dictionary resolved against `folder` (the config
+/// file's).
+pub fn resolve_zenoh_paths(mut settings: ZenohSettings, folder: &Path) -> ZenohSettings {
+    let resolve = |path: &mut std::path::PathBuf| {
+        if path.is_relative() {
+            *path = folder.join(&*path);
+        }
+    };
+    if let Some(tls) = &mut settings.tls {
+        resolve(&mut tls.root_ca_certificate);
+        for path in [
+            &mut tls.listen_certificate,
+            &mut tls.listen_private_key,
+            &mut tls.connect_certificate,
+            &mut tls.connect_private_key,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            resolve(path);
+        }
+    }
+    if let Some(users) = &mut settings.users_file {
+        resolve(users);
+    }
+    settings
 }
 
 pub(crate) fn invalid(

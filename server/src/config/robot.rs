@@ -871,7 +871,7 @@ impl RobotConfig {
             robot_id,
             urdf,
             hardware,
-            zenoh: raw.zenoh,
+            zenoh: super::resolve_zenoh_paths(raw.zenoh, file.parent().unwrap_or(Path::new("."))),
             control: raw.control,
             telemetry: raw.telemetry,
             ik,

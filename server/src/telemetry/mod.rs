@@ -19,7 +19,7 @@ use asha_protocol::Header;
 use asha_protocol::robot_to_operator::{
     BaseCommand, BaseMode, BaseState, BusStatistics, Event, EventLevel, Fault as WireFault,
     FingertipPressure, HealthFlag, IkArmStatus, IkStatus, JointSample, JointState, PressurePad,
-    RobotMode, StageLatency, Status, StreamHealth, WatchdogState as WireWatchdog,
+    RobotMode, SecurityStatus, StageLatency, Status, StreamHealth, WatchdogState as WireWatchdog,
 };
 
 use crate::clock::Clock;
@@ -312,6 +312,7 @@ struct Publisher {
     scratch: Vec<f64>,
     last_mode: Option<Mode>,
     last_rejected_commands: u64,
+    last_security: SecurityStatus,
     last_rejected_calibrations: u64,
     last_telemetry_dropped: u64,
     active_faults: BTreeSet<(usize, &'static str)>,
@@ -377,6 +378,48 @@ impl Publisher {
             }
             latest.events.push_back(event);
         });
+    }
+
+    /// Raises `command_unauthenticated`, `command_forbidden` and `unknown_identity` events when
+    /// the transport's security counters grew (docs/security.md).
+    fn security_events(&mut self) {
+        let now = self.parts.hub.security.snapshot();
+        let mut last = std::mem::take(&mut self.last_security);
+        if let Some(count) = increase(
+            &mut last.unauthenticated_commands,
+            now.unauthenticated_commands,
+        ) {
+            self.event(
+                EventLevel::Warn,
+                "security",
+                "command_unauthenticated",
+                &[("count", count.to_string())],
+                format!(
+                    "{count} command(s) refused: the sender did not prove who it is (attachment or liveliness token)"
+                ),
+            );
+        }
+        if let Some(count) = increase(&mut last.forbidden_commands, now.forbidden_commands) {
+            self.event(
+                EventLevel::Warn,
+                "security",
+                "command_forbidden",
+                &[("count", count.to_string())],
+                format!("{count} command(s) refused: the sender's role may not send them"),
+            );
+        }
+        if let Some(count) = increase(&mut last.unknown_identities, now.unknown_identities) {
+            self.event(
+                EventLevel::Warn,
+                "security",
+                "unknown_identity",
+                &[("count", count.to_string())],
+                format!(
+                    "{count} connection(s) with a certificate that names no role (access control gives them nothing)"
+                ),
+            );
+        }
+        self.last_security = last;
     }
 
     /// Publishes the events other parts of the server queued (already logged by the sender).
@@ -600,6 +643,7 @@ impl Publisher {
             echoes,
             recording: false,
             cameras: (self.parts.camera_reports)(),
+            security: hub.security.snapshot(),
         }
     }
 
@@ -648,6 +692,7 @@ impl Publisher {
                 format!("{count} command(s) refused by the control thread"),
             );
         }
+        self.security_events();
         if let Some(count) = increase(
             &mut self.last_rejected_calibrations,
             frame.rejected_calibrations,
@@ -814,6 +859,7 @@ pub fn run(
         scratch: Vec::with_capacity(crate::telemetry::latency::WINDOW),
         last_mode: None,
         last_rejected_commands: 0,
+        last_security: SecurityStatus::default(),
         last_rejected_calibrations: 0,
         last_telemetry_dropped: 0,
         active_faults: BTreeSet::new(),

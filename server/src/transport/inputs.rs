@@ -254,6 +254,8 @@ pub struct InputHub {
     pub audio: StreamActivity,
     /// Where `request_keyframe` commands go (the media side registers itself when it runs).
     pub keyframes: KeyframeRequests,
+    /// Connections by role and refused attempts (docs/security.md), shown in status.
+    pub security: Arc<crate::transport::security::SecurityCounters>,
     /// Lip-sync weights from the operator's decoded speech (written by the audio playback
     /// thread, merged with the face frame by the control thread; never woken for).
     pub lips: Slot<LipFrame>,
@@ -318,6 +320,7 @@ impl InputHub {
             command: StreamActivity::default(),
             audio: StreamActivity::default(),
             keyframes: KeyframeRequests::default(),
+            security: Arc::default(),
             lips: Slot::default(),
             audio_player: OnceLock::new(),
             pilot: ArcSwap::from_pointee(PilotState::default()),
@@ -365,6 +368,13 @@ impl InputHub {
     /// Whether the pilot's liveliness token is present.
     pub fn pilot_alive(&self) -> bool {
         self.pilot.load().alive
+    }
+
+    /// Whether `client`'s liveliness token is present.
+    pub fn is_alive(&self, client: &str) -> bool {
+        self.lock_operators()
+            .get(client)
+            .is_some_and(|info| info.alive)
     }
 
     /// Snapshot of the known clients.

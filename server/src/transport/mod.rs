@@ -5,6 +5,7 @@
 //! thread produces; it makes no control decisions beyond who may command the robot.
 
 pub mod inputs;
+pub mod security;
 pub mod settings;
 
 use std::sync::Arc;
@@ -62,6 +63,55 @@ pub fn zenoh_config(settings: &ZenohSettings) -> anyhow::Result<zenoh::Config> {
                 &json5(&credentials.password),
             )
             .map_err(|error| anyhow::anyhow!("zenoh password: {error}"))?;
+    }
+    if let Some(tls) = &settings.tls {
+        let mut set = |key: &str, path: &std::path::Path| {
+            config
+                .insert_json5(
+                    &format!("transport/link/tls/{key}"),
+                    &json5(&path.to_string_lossy()),
+                )
+                .map_err(|error| anyhow::anyhow!("zenoh tls {key}: {error}"))
+        };
+        set("root_ca_certificate", &tls.root_ca_certificate)?;
+        let files = [
+            ("listen_certificate", &tls.listen_certificate),
+            ("listen_private_key", &tls.listen_private_key),
+            ("connect_certificate", &tls.connect_certificate),
+            ("connect_private_key", &tls.connect_private_key),
+        ];
+        for (key, path) in files {
+            if let Some(path) = path {
+                set(key, path)?;
+            }
+        }
+        config
+            .insert_json5("transport/link/tls/enable_mtls", &json5(&tls.enable_mtls))
+            .map_err(|error| anyhow::anyhow!("zenoh tls enable_mtls: {error}"))?;
+    }
+    if let Some(users) = &settings.users_file {
+        config
+            .insert_json5(
+                "transport/auth/usrpwd/dictionary_file",
+                &json5(&users.to_string_lossy()),
+            )
+            .map_err(|error| anyhow::anyhow!("zenoh usrpwd dictionary: {error}"))?;
+    }
+    Ok(config)
+}
+
+/// [`zenoh_config`] for the robot's own session: adds the access-control block generated for the
+/// robot `keys` from `[zenoh.access_control]` (docs/security.md).
+pub fn robot_zenoh_config(
+    settings: &ZenohSettings,
+    keys: &KeySpace,
+) -> anyhow::Result<zenoh::Config> {
+    let mut config = zenoh_config(settings)?;
+    if let Some(access_control) = &settings.access_control {
+        let block = security::access_control_json(keys, access_control);
+        config
+            .insert_json5("access_control", &block.to_string())
+            .map_err(|error| anyhow::anyhow!("zenoh access_control: {error}"))?;
     }
     Ok(config)
 }
@@ -378,9 +428,74 @@ fn read_request(payload: &[u8]) -> Incoming {
     }
 }
 
+/// The key a command arrived on: with access control on, it names the sender's role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandKey {
+    /// `query/command` or `operator/command`: an operator (any client when access control is off).
+    Operator,
+    /// `query/supervisor_command`: only supervisors may query it (served only with access
+    /// control on).
+    Supervisor,
+}
+
+/// Who sent a command, from the connection rather than from the request's `client_id`
+/// (docs/security.md): on the supervisor key the role that access control lets query it; on
+/// the operator key the attachment, which must name the request's `client_id` and a client whose
+/// liveliness token is present (`e_stop` and `request_keyframe` need neither). Refusals are
+/// counted in [`security::SecurityCounters`].
+pub fn authenticate(
+    hub: &InputHub,
+    request: &CommandRequest,
+    attachment: Option<&str>,
+    key: CommandKey,
+    access_control: bool,
+) -> Result<Authority, CommandOutcome> {
+    let counters = &hub.security;
+    let unauthenticated = |reason: String| {
+        counters
+            .unauthenticated_commands
+            .fetch_add(1, Ordering::Relaxed);
+        tracing::warn!(client = request.client_id, "command refused: {reason}");
+        Err(rejected("unauthenticated", reason))
+    };
+    let forbidden = |reason: String| {
+        counters.forbidden_commands.fetch_add(1, Ordering::Relaxed);
+        tracing::warn!(client = request.client_id, "command refused: {reason}");
+        Err(rejected("forbidden", reason))
+    };
+    match key {
+        CommandKey::Supervisor if !access_control => {
+            forbidden("query/supervisor_command is served only with access control on".to_owned())
+        }
+        CommandKey::Supervisor if !security::supervisor_may(&request.command) => {
+            forbidden("a supervisor may not send this command".to_owned())
+        }
+        CommandKey::Supervisor => Ok(Authority::Supervisor),
+        CommandKey::Operator => match (&request.command, attachment) {
+            // Anyone who reaches the command key may stop the robot or ask for a keyframe.
+            (Command::EStop | Command::RequestKeyframe { .. }, _) => Ok(Authority::Client),
+            (_, None) => unauthenticated(format!(
+                "the request carries no attachment; send the client id {:?} as the attachment",
+                request.client_id
+            )),
+            (_, Some(sender)) if sender != request.client_id => unauthenticated(format!(
+                "the attachment names {sender:?}, the request {:?}",
+                request.client_id
+            )),
+            // take_control answers `not_alive` itself (a client retries while its token spreads).
+            (Command::TakeControl, Some(_)) => Ok(Authority::Client),
+            (_, Some(sender)) if !hub.is_alive(sender) => unauthenticated(format!(
+                "{sender} has no liveliness token alive/operator/{sender}"
+            )),
+            _ => Ok(Authority::Client),
+        },
+    }
+}
+
 /// Serves command requests from both paths: counts them, admits them and builds the reply.
 #[derive(Clone)]
 struct CommandService {
+    access_control: bool,
     hub: Arc<InputHub>,
     clock: Arc<dyn Clock>,
     reply_seq: Arc<AtomicU64>,
@@ -390,14 +505,24 @@ struct CommandService {
 impl CommandService {
     /// Reads, counts and admits a payload; the reply (or the decode error) is awaited later, so
     /// the Zenoh callback never blocks.
-    fn admit(&self, payload: &[u8]) -> Result<(String, u64, Admission), DecodeError> {
+    fn admit(
+        &self,
+        payload: &[u8],
+        attachment: Option<&str>,
+        key: CommandKey,
+    ) -> Result<(String, u64, Admission), DecodeError> {
         let rx_us = self.clock.monotonic_us();
         let counters = &self.hub.command.counters;
         match read_request(payload) {
             Incoming::Request(request) => {
                 self.hub.command.accept(rx_us);
                 let (client, request_id) = (request.client_id.clone(), request.request_id);
-                Ok((client, request_id, admit_command(&self.hub, request, rx_us)))
+                let admission =
+                    match authenticate(&self.hub, &request, attachment, key, self.access_control) {
+                        Ok(authority) => admit_command_as(&self.hub, request, rx_us, authority),
+                        Err(refusal) => Admission::Answered(refusal),
+                    };
+                Ok((client, request_id, admission))
             }
             Incoming::Mismatch(identity) => {
                 counters.rejected.fetch_add(1, Ordering::Relaxed);
@@ -473,7 +598,7 @@ impl OperatorIngest {
             Stream::Hello => hub.ingest_hello(&payload).map(|_| ()),
             Stream::Heartbeat => hub.ingest_heartbeat(&payload, rx_us, self.clock.wall_us()),
             Stream::Command => {
-                match self.commands.admit(&payload) {
+                match self.commands.admit(&payload, sender, CommandKey::Operator) {
                     Ok((client, request_id, admission)) => {
                         let (commands, publisher) =
                             (self.commands.clone(), self.reply_publisher.clone());
@@ -511,14 +636,25 @@ impl Transport {
         replies: Arc<QueryReplies>,
         clock: Arc<dyn Clock>,
     ) -> anyhow::Result<Transport> {
-        let session = open_session(settings).await?;
+        let session = zenoh::open(robot_zenoh_config(settings, &keys)?)
+            .await
+            .map_err(|error| anyhow::anyhow!("opening zenoh: {error}"))?;
         let token = session
             .liveliness()
             .declare_token(keys.server_alive())
             .await
             .map_err(|error| anyhow::anyhow!("declaring liveliness token: {error}"))?;
         let publishers = RobotPublishers::declare(&session, &keys).await?;
+        hub.security
+            .set_access_control(settings.access_control_on());
+        security::watch_connections(
+            &session,
+            settings.access_control.clone(),
+            hub.security.clone(),
+        )
+        .await?;
         let commands = CommandService {
+            access_control: settings.access_control_on(),
             hub: hub.clone(),
             clock: clock.clone(),
             reply_seq: Arc::new(AtomicU64::new(0)),
@@ -547,7 +683,9 @@ impl Transport {
         let queryables = vec![
             declare_status_queryable(&session, &keys, replies.clone()).await?,
             declare_config_queryable(&session, &keys, replies).await?,
-            declare_command_queryable(&session, &keys, commands).await?,
+            declare_command_queryable(&session, &keys, commands.clone(), CommandKey::Operator)
+                .await?,
+            declare_command_queryable(&session, &keys, commands, CommandKey::Supervisor).await?,
         ];
         Ok(Transport {
             session,
@@ -775,8 +913,12 @@ async fn declare_command_queryable(
     session: &zenoh::Session,
     keys: &KeySpace,
     commands: CommandService,
+    command_key: CommandKey,
 ) -> anyhow::Result<zenoh::query::Queryable<()>> {
-    let key = keys.query(Query::Command);
+    let key = keys.query(match command_key {
+        CommandKey::Operator => Query::Command,
+        CommandKey::Supervisor => Query::SupervisorCommand,
+    });
     session
         .declare_queryable(key.clone())
         .callback(move |query| {
@@ -784,7 +926,8 @@ async fn declare_command_queryable(
                 .payload()
                 .map(|payload| payload.to_bytes().into_owned())
                 .unwrap_or_default();
-            match commands.admit(&payload) {
+            let sender = attachment_client(query.attachment());
+            match commands.admit(&payload, sender.as_deref(), command_key) {
                 Ok((client, request_id, admission)) => {
                     let commands = commands.clone();
                     commands.runtime.clone().spawn(async move {

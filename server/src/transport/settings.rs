@@ -1,5 +1,5 @@
-//! The transport's own settings (`robot.toml` `[zenoh]`): session mode, endpoints, scouting and
-//! credentials. [`crate::config`] reads and validates them; [`super::zenoh_config`] turns them
+//! The transport's own settings (`robot.toml` `[zenoh]`): session mode, endpoints, scouting,
+//! credentials, TLS, the usrpwd dictionary and access control (docs/security.md). [`crate::config`] reads and validates them; [`super::zenoh_config`] turns them
 //! into a Zenoh configuration.
 
 use serde::{Deserialize, Serialize};
@@ -57,10 +57,139 @@ pub struct ZenohSettings {
     /// Optional credentials.
     #[serde(default)]
     pub credentials: Option<Credentials>,
+    /// TLS keys and certificates for `tls/` endpoints (`[zenoh.tls]`).
+    #[serde(default)]
+    pub tls: Option<TlsSettings>,
+    /// The usrpwd dictionary (`user:password` per line): connecting clients must log in.
+    #[serde(default)]
+    pub users_file: Option<std::path::PathBuf>,
+    /// Zenoh access control by role (`[zenoh.access_control]`), enforced by the robot's session.
+    #[serde(default)]
+    pub access_control: Option<AccessControl>,
+}
+
+/// `[zenoh.tls]`: file paths as Zenoh's `transport/link/tls` takes them (relative paths are
+/// resolved by the config loader against the config file's directory).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsSettings {
+    /// The CA that verifies the peer (the server when connecting; clients when mTLS is on).
+    pub root_ca_certificate: std::path::PathBuf,
+    /// This side's certificate chain for listening (the server certificate).
+    #[serde(default)]
+    pub listen_certificate: Option<std::path::PathBuf>,
+    /// Its private key.
+    #[serde(default)]
+    pub listen_private_key: Option<std::path::PathBuf>,
+    /// This side's certificate when connecting with mTLS (a client certificate).
+    #[serde(default)]
+    pub connect_certificate: Option<std::path::PathBuf>,
+    /// Its private key.
+    #[serde(default)]
+    pub connect_private_key: Option<std::path::PathBuf>,
+    /// Mutual TLS: a listener requires client certificates, a connecting side sends one.
+    #[serde(default)]
+    pub enable_mtls: bool,
+}
+
+/// A role a Zenoh connection can hold (docs/security.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZenohRole {
+    /// Publishes `operator/**`, declares its liveliness token, sends commands, may pilot.
+    Operator,
+    /// Sends commands on `query/supervisor_command` only: e-stop, release, torque, recording,
+    /// and releasing the pilot's control.
+    Supervisor,
+    /// Subscribes to `robot/**` and queries status only.
+    Viewer,
+}
+
+impl ZenohRole {
+    /// Every role.
+    pub const ALL: [ZenohRole; 3] = [
+        ZenohRole::Operator,
+        ZenohRole::Supervisor,
+        ZenohRole::Viewer,
+    ];
+
+    /// The role's name (`operator`, `supervisor`, `viewer`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ZenohRole::Operator => "operator",
+            ZenohRole::Supervisor => "supervisor",
+            ZenohRole::Viewer => "viewer",
+        }
+    }
+}
+
+/// Who holds a role: certificate common names and/or usrpwd user names. Both set: a connection
+/// needs both (Zenoh ANDs the fields of one subject).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoleSubject {
+    /// The role.
+    pub role: ZenohRole,
+    /// mTLS client certificate common names.
+    #[serde(default)]
+    pub cert_common_names: Vec<String>,
+    /// usrpwd user names.
+    #[serde(default)]
+    pub usernames: Vec<String>,
+}
+
+/// `[zenoh.access_control]`: Zenoh ACL rules generated from a role table (default deny).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccessControl {
+    /// Whether the ACL is on (default true once the table is present).
+    #[serde(default = "enabled")]
+    pub enabled: bool,
+    /// Who holds which role.
+    pub subjects: Vec<RoleSubject>,
+}
+
+fn enabled() -> bool {
+    true
+}
+
+impl AccessControl {
+    /// The table of `operator`, `supervisor` and `viewer` where each role's certificate common
+    /// name and user name are the role's name (what `gen-certs` and `demo --secure` issue).
+    pub fn by_role_name() -> Self {
+        Self {
+            enabled: true,
+            subjects: ZenohRole::ALL
+                .into_iter()
+                .map(|role| RoleSubject {
+                    role,
+                    cert_common_names: vec![role.as_str().to_owned()],
+                    usernames: vec![role.as_str().to_owned()],
+                })
+                .collect(),
+        }
+    }
+
+    /// The role of a connection whose certificate common name is `cn`, if any subject names it.
+    pub fn role_of_common_name(&self, cn: &str) -> Option<ZenohRole> {
+        self.subjects
+            .iter()
+            .find(|subject| subject.cert_common_names.iter().any(|name| name == cn))
+            .map(|subject| subject.role)
+    }
 }
 
 fn default_mode() -> ZenohMode {
     ZenohMode::Peer
+}
+
+impl ZenohSettings {
+    /// Whether access control is on (the robot then knows each connection's role).
+    pub fn access_control_on(&self) -> bool {
+        self.access_control
+            .as_ref()
+            .is_some_and(|access_control| access_control.enabled)
+    }
 }
 
 impl Default for ZenohSettings {
@@ -71,6 +200,9 @@ impl Default for ZenohSettings {
             connect: Vec::new(),
             multicast_scouting: false,
             credentials: None,
+            tls: None,
+            users_file: None,
+            access_control: None,
         }
     }
 }

@@ -74,19 +74,31 @@ async fn eventually(what: &str, mut check: impl FnMut() -> bool) {
 }
 
 async fn command(rig: &Rig, client: &str, command: Command) -> CommandReply {
+    command_as(rig, Query::Command, Some(client), client, command).await
+}
+
+/// A command on `query` with `attachment` and `client` in the body.
+async fn command_as(
+    rig: &Rig,
+    query: Query,
+    attachment: Option<&str>,
+    client: &str,
+    command: Command,
+) -> CommandReply {
     let request = CommandRequest {
         header: Header::new(1, 1_765_000_000_000_000),
         client_id: client.into(),
         request_id: 42,
         command,
     };
-    let replies = rig
+    let mut get = rig
         .client
-        .get(rig.keys.query(Query::Command))
-        .payload(asha_protocol::encode(&request).unwrap())
-        .timeout(Duration::from_secs(5))
-        .await
-        .unwrap();
+        .get(rig.keys.query(query))
+        .payload(asha_protocol::encode(&request).unwrap());
+    if let Some(attachment) = attachment {
+        get = get.attachment(attachment.as_bytes().to_vec());
+    }
+    let replies = get.timeout(Duration::from_secs(5)).await.unwrap();
     let reply = replies.recv_async().await.unwrap();
     let bytes = reply.result().unwrap().payload().to_bytes().into_owned();
     asha_protocol::decode(&bytes).unwrap()
@@ -113,9 +125,11 @@ async fn pilot_streams_reach_the_hub_and_others_are_refused() {
     let reply = command(&rig, "station-1", Command::TakeControl).await;
     assert_eq!(reply.outcome, CommandOutcome::Accepted);
     assert_eq!(reply.request_id, 42);
+    // station-2 has no liveliness token: it cannot prove who it is.
     let reply = command(&rig, "station-2", Command::TorqueOff).await;
     assert!(
-        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "not_pilot")
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "unauthenticated"),
+        "{reply:?}"
     );
 
     let frame = PedalFrame {
@@ -289,4 +303,82 @@ fn take_control_without_a_token_is_not_alive() {
         Admission::Answered(CommandOutcome::Rejected { code, .. }) => assert_eq!(code, "not_alive"),
         other => panic!("expected not_alive, got {other:?}"),
     }
+}
+
+fn code(reply: &CommandReply) -> &str {
+    match &reply.outcome {
+        CommandOutcome::Rejected { code, .. } => code,
+        _ => "accepted",
+    }
+}
+
+/// Issue 16: authority comes from the attachment matched against a live liveliness token, not
+/// from the request's `client_id`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_command_naming_the_pilot_in_its_body_only_is_refused() {
+    let rig = rig().await;
+    let mut tokens = Vec::new();
+    for client in ["station-1", "station-2"] {
+        let id = ClientId::new(client).unwrap();
+        tokens.push(
+            rig.client
+                .liveliness()
+                .declare_token(rig.keys.operator_alive(&id))
+                .await
+                .unwrap(),
+        );
+    }
+    eventually("liveliness", || {
+        rig.hub.is_alive("station-1") && rig.hub.is_alive("station-2")
+    })
+    .await;
+    let reply = command(&rig, "station-1", Command::TakeControl).await;
+    assert_eq!(code(&reply), "accepted");
+    for spoofed in [
+        Command::ReleaseControl,
+        Command::TorqueOff,
+        Command::Release,
+    ] {
+        let reply = command_as(
+            &rig,
+            Query::Command,
+            Some("station-2"),
+            "station-1",
+            spoofed.clone(),
+        )
+        .await;
+        assert_eq!(code(&reply), "unauthenticated", "{spoofed:?}");
+        let reply = command_as(&rig, Query::Command, None, "station-1", spoofed.clone()).await;
+        assert_eq!(
+            code(&reply),
+            "unauthenticated",
+            "{spoofed:?} without attachment"
+        );
+    }
+    assert_eq!(rig.hub.pilot().as_deref(), Some("station-1"));
+    assert_eq!(rig.hub.security.snapshot().unauthenticated_commands, 6);
+    // A second operator's take_control is told who holds control.
+    let reply = command(&rig, "station-2", Command::TakeControl).await;
+    assert!(
+        matches!(&reply.outcome, CommandOutcome::Rejected { code, reason } if code == "busy" && reason.contains("station-1")),
+        "{reply:?}"
+    );
+    // Anyone may stop the robot.
+    let reply = command_as(&rig, Query::Command, None, "anyone", Command::EStop).await;
+    assert_ne!(code(&reply), "unauthenticated");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_supervisor_key_is_refused_without_access_control() {
+    let rig = rig().await;
+    let reply = command_as(
+        &rig,
+        Query::SupervisorCommand,
+        Some("sup"),
+        "sup",
+        Command::ReleaseControl,
+    )
+    .await;
+    assert_eq!(code(&reply), "forbidden");
+    assert_eq!(rig.hub.security.snapshot().forbidden_commands, 1);
 }
