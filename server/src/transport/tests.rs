@@ -202,9 +202,11 @@ async fn queued_commands_are_answered_by_the_control_thread_with_its_outcome() {
         matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "busy"),
         "a silent control thread: {reply:?}"
     );
+    // The bystander has no liveliness token: it cannot prove who it is.
     let reply = command(&rig, "bystander", Command::StartRecording { name: None }).await;
     assert!(
-        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "not_pilot")
+        matches!(reply.outcome, CommandOutcome::Rejected { ref code, .. } if code == "unauthenticated"),
+        "{reply:?}"
     );
 }
 
