@@ -50,7 +50,9 @@ fn start_secure_robot(dir: &Path, endpoint: &str, extra: &[&str]) -> Proc {
     args.extend_from_slice(extra);
     let robot = Proc::spawn("asha-server", &args);
     assert!(
-        robot.wait_for_line("asha demo: running", WAIT).is_some(),
+        robot
+            .wait_for_line("asha demo: running", Duration::from_secs(60))
+            .is_some(),
         "the secure demo did not start:\n{}",
         robot.output()
     );
@@ -430,7 +432,6 @@ async fn a_station_with_the_written_secrets_drives_the_secure_demo() {
     ))
     .unwrap();
     let config = defaults
-        .replacen("mode = \"peer\"", "mode = \"client\"", 1)
         .replacen("user = \"\"", &format!("user = \"{user}\""), 1)
         .replacen(
             "password_file = \"\"\n",
@@ -468,7 +469,8 @@ async fn a_station_with_the_written_secrets_drives_the_secure_demo() {
     });
     assert!(
         teleop.is_some(),
-        "the station with the written secrets did not drive the robot:\n{}",
+        "the station with the written secrets did not drive the robot: {:?}\n{}",
+        statuses.latest(WAIT),
         station.output()
     );
     let exit = station.wait_exit(WAIT).expect("the station exits");

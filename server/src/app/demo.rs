@@ -261,8 +261,9 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             .context("built-in operator configuration")?;
         if let Some(secrets) = &secrets {
             use crate::tools::gen_certs::{cert_path, key_path};
-            // A client of the robot's router (a peer could open links the ACL never sees).
-            operator_config.zenoh.mode = asha_operator::config::ZenohMode::Client;
+            // The station stays a peer that listens nowhere, with scouting and gossip off, so it
+            // has no links the robot's access control does not see. (As a Zenoh `client`, its
+            // declared publishers delivered nothing under access control: docs/security.md.)
             operator_config.zenoh.tls = Some(asha_operator::config::TlsSettings {
                 root_ca_certificate: cert_path(&secrets.dir, "ca"),
                 client: Some((

@@ -39,7 +39,9 @@ fn role_rules(role: ZenohRole) -> &'static [&'static str] {
             "server-alive",
             "robot-data",
             "replies",
+            "queryable-decl",
             "operator-put",
+            "operator-sub-decl",
             "operator-token",
             "operator-command",
             "status-query",
@@ -51,6 +53,7 @@ fn role_rules(role: ZenohRole) -> &'static [&'static str] {
             "server-alive",
             "robot-data",
             "replies",
+            "queryable-decl",
             "supervisor-command",
             "status-query",
             "config-query",
@@ -61,6 +64,7 @@ fn role_rules(role: ZenohRole) -> &'static [&'static str] {
             "server-alive",
             "robot-data",
             "replies",
+            "queryable-decl",
             "status-query",
         ],
     }
@@ -99,6 +103,20 @@ pub fn access_control_json(keys: &KeySpace, access_control: &AccessControl) -> V
             &[format!("{root}/query/**"), format!("{root}/alive/**")],
         ),
         rule("operator-put", &["put"], "ingress", &key("operator/**")),
+        // The robot's subscriber declaration reaches the operator: a declared publisher sends
+        // only where it knows a subscriber (writer-side filtering).
+        rule(
+            "operator-sub-decl",
+            &["declare_subscriber"],
+            "egress",
+            &key("operator/**"),
+        ),
+        rule(
+            "queryable-decl",
+            &["declare_queryable"],
+            "egress",
+            &key("query/**"),
+        ),
         rule(
             "operator-token",
             &["liveliness_token"],
