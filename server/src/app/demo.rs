@@ -249,7 +249,13 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         let path = std::path::Path::new("<builtin>/operator.toml");
         let overrides = Overrides {
             robot: Some(robot_id.clone()),
-            connect: vec![options.listen.clone()],
+            // A secure demo's tls/ endpoint is set below with the station's TLS settings (the
+            // built-in file has none, and a tls/ endpoint without them is refused).
+            connect: vec![if secrets.is_some() {
+                "tcp/127.0.0.1:7447".to_owned()
+            } else {
+                options.listen.clone()
+            }],
             source_all: Some(SourceKind::Scripted),
             script: Some(options.script),
             client_id: Some("demo-operator".to_owned()),
@@ -261,6 +267,7 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             .context("built-in operator configuration")?;
         if let Some(secrets) = &secrets {
             use crate::tools::gen_certs::{cert_path, key_path};
+            operator_config.zenoh.connect = vec![options.listen.clone()];
             // The station stays a peer that listens nowhere, with scouting and gossip off, so it
             // has no links the robot's access control does not see. (As a Zenoh `client`, its
             // declared publishers delivered nothing under access control: docs/security.md.)
