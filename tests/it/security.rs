@@ -439,9 +439,7 @@ async fn a_station_with_the_written_secrets_drives_the_secure_demo() {
         .replacen("user = \"\"", &format!("user = \"{user}\""), 1)
         .replacen(
             "password_file = \"\"\n",
-            &format!(
-                "password_file = \"operator-password\"\n[zenoh.tls]\nroot_ca_certificate = \"ca.pem\"\ncertificate = \"operator.pem\"\nprivate_key = \"operator-key.pem\"\n"
-            ),
+            "password_file = \"operator-password\"\n[zenoh.tls]\nroot_ca_certificate = \"ca.pem\"\ncertificate = \"operator.pem\"\nprivate_key = \"operator-key.pem\"\n",
             1,
         );
     let config_path = dir.join("operator.toml");
