@@ -13,6 +13,7 @@ mod routing;
 mod replay;
 mod robot_record;
 mod runtime;
+mod security;
 mod shutdown;
 mod tidy;
 mod video;

@@ -106,6 +106,7 @@ fn status(robot: &str, major: u16, seq: u64, seen: &Seen) -> Status {
         recording: false,
         cameras: Vec::new(),
         recorder: None,
+        security: Default::default(),
     };
     status.header.version.major = major;
     status

@@ -18,12 +18,15 @@ use crate::config::robot::RobotConfig;
 use crate::dashboard::settings::{DashboardSettings, Role, TokenHash, generate_token};
 use crate::devices::robot::StopReport;
 use crate::sim::world::VirtualObject;
+use crate::tools::gen_certs::Login;
 
 /// Demo options.
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
     /// Zenoh endpoint the robot listens on.
     pub listen: String,
+    /// TLS (mTLS), usrpwd and access control on (`--secure`).
+    pub secure: Option<SecureOptions>,
     /// Stop after this long (otherwise on Ctrl-C or SIGTERM).
     pub duration: Option<Duration>,
     /// Which scripted motion the operator plays.
@@ -38,6 +41,76 @@ pub struct DemoOptions {
     pub foxglove_listen: Option<std::net::SocketAddr>,
     /// Where `start_recording` writes (default: `[record] dir` of the built-in robot.toml).
     pub record_dir: Option<std::path::PathBuf>,
+}
+
+/// `demo --secure`.
+#[derive(Debug, Clone, Default)]
+pub struct SecureOptions {
+    /// Where the secrets go (default: a fresh temporary directory).
+    pub secrets_dir: Option<std::path::PathBuf>,
+}
+
+/// A fresh private directory under the system's temporary directory.
+fn fresh_secrets_dir() -> anyhow::Result<std::path::PathBuf> {
+    let mut bytes = [0u8; 6];
+    getrandom::getrandom(&mut bytes).context("reading the OS random generator")?;
+    let suffix: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    let dir = std::env::temp_dir().join(format!("asha-secrets-{suffix}"));
+    let mut builder = std::fs::DirBuilder::new();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::DirBuilderExt as _;
+        builder.mode(0o700);
+    }
+    builder
+        .create(&dir)
+        .with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// The secrets of a secure demo: where they are and the operator's login.
+struct Secrets {
+    dir: std::path::PathBuf,
+    operator: Login,
+}
+
+/// Issues the CA, certificates and logins into the secrets directory and turns `config`'s
+/// Zenoh session into a TLS (mTLS) router with usrpwd and access control by role.
+fn secure_robot(options: &SecureOptions, config: &mut RobotConfig) -> anyhow::Result<Secrets> {
+    use crate::tools::gen_certs::{self, cert_path, key_path};
+    use crate::transport::settings::{AccessControl, TlsSettings, ZenohMode};
+    if !config
+        .zenoh
+        .listen
+        .iter()
+        .all(|endpoint| endpoint.starts_with("tls/"))
+    {
+        anyhow::bail!("--secure listens on tls/ endpoints only (e.g. --listen tls/127.0.0.1:7448)");
+    }
+    let dir = match &options.secrets_dir {
+        Some(dir) => dir.clone(),
+        None => fresh_secrets_dir()?,
+    };
+    let issued = gen_certs::issue(&[])?;
+    gen_certs::write_certs(&dir, &issued)?;
+    let logins = gen_certs::generate_logins()?;
+    let (_, users) = gen_certs::write_logins(&dir, &logins)?;
+    config.zenoh.mode = ZenohMode::Router;
+    config.zenoh.tls = Some(TlsSettings {
+        root_ca_certificate: cert_path(&dir, "ca"),
+        listen_certificate: Some(cert_path(&dir, "server")),
+        listen_private_key: Some(key_path(&dir, "server")),
+        connect_certificate: None,
+        connect_private_key: None,
+        enable_mtls: true,
+    });
+    config.zenoh.users_file = Some(users);
+    config.zenoh.access_control = Some(AccessControl::by_role_name());
+    let operator = logins
+        .get("operator")
+        .cloned()
+        .context("no operator login was generated")?;
+    Ok(Secrets { dir, operator })
 }
 
 /// The demo dashboard's default address.
@@ -84,6 +157,10 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let mut config = RobotConfig::builtin_demo().context("built-in demo configuration")?;
     config.zenoh.listen = vec![options.listen.clone()];
     config.zenoh.connect.clear();
+    let secrets = match &options.secure {
+        Some(secure) => Some(secure_robot(secure, &mut config)?),
+        None => None,
+    };
     if options.no_media {
         config.media.cameras.clear();
     }
@@ -122,6 +199,18 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         "asha demo: zenoh listening on {}; keys under asha/{robot_id}/ (docs/protocol.md)",
         options.listen
     )?;
+    if let Some(secrets) = &secrets {
+        writeln!(
+            out,
+            "asha demo: secure: TLS with client certificates (mTLS), usrpwd and access control by role on {}",
+            options.listen
+        )?;
+        writeln!(
+            out,
+            "asha demo: secrets in {} (ca.pem; operator, supervisor, viewer: <role>.pem, <role>-key.pem; credentials.json); docs/security.md",
+            secrets.dir.display()
+        )?;
+    }
     for camera in &cameras {
         let (view_w, view_h) = camera.left_view();
         writeln!(
@@ -179,16 +268,40 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
         let path = std::path::Path::new("<builtin>/operator.toml");
         let overrides = Overrides {
             robot: Some(robot_id.clone()),
-            connect: vec![options.listen.clone()],
+            // A secure demo's tls/ endpoint is set below with the station's TLS settings (the
+            // built-in file has none, and a tls/ endpoint without them is refused).
+            connect: vec![if secrets.is_some() {
+                "tcp/127.0.0.1:7447".to_owned()
+            } else {
+                options.listen.clone()
+            }],
             source_all: Some(SourceKind::Scripted),
             script: Some(options.script),
             client_id: Some("demo-operator".to_owned()),
             no_tui: true,
             ..Overrides::default()
         };
-        let operator_config = RawConfig::parse(asha_operator::config::DEFAULT_TOML, path)
+        let mut operator_config = RawConfig::parse(asha_operator::config::DEFAULT_TOML, path)
             .and_then(|raw| raw.resolve(path, &overrides, None))
             .context("built-in operator configuration")?;
+        if let Some(secrets) = &secrets {
+            use crate::tools::gen_certs::{cert_path, key_path};
+            operator_config.zenoh.connect = vec![options.listen.clone()];
+            // The station stays a peer that listens nowhere, with scouting and gossip off, so it
+            // has no links the robot's access control does not see. (As a Zenoh `client`, its
+            // declared publishers delivered nothing under access control: docs/security.md.)
+            operator_config.zenoh.tls = Some(asha_operator::config::TlsSettings {
+                root_ca_certificate: cert_path(&secrets.dir, "ca"),
+                client: Some((
+                    cert_path(&secrets.dir, "operator"),
+                    key_path(&secrets.dir, "operator"),
+                )),
+            });
+            operator_config.zenoh.credentials = Some(asha_operator::config::Credentials {
+                user: secrets.operator.user.clone(),
+                password: secrets.operator.password.clone(),
+            });
+        }
         writeln!(
             out,
             "asha demo: scripted operator `demo-operator` playing `{}`",

@@ -41,6 +41,7 @@ fn status() -> Status {
         recording: false,
         cameras: Vec::new(),
         recorder: None,
+        security: Default::default(),
     }
 }
 
