@@ -340,6 +340,21 @@ pub struct Status {
     /// serves no camera).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cameras: Vec<CameraStatus>,
+    /// The control loop's step counter and rate (since 1.1; absent from older robots).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control: Option<ControlStatus>,
+}
+
+/// The control loop's own counters, as the telemetry thread sees its frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct ControlStatus {
+    /// Control steps since the robot started.
+    pub steps: u64,
+    /// Steps per second over the last status period.
+    pub rate_hz: f64,
+    /// Telemetry frames dropped because the publisher was behind (the loop never waits).
+    pub telemetry_dropped: u64,
 }
 
 /// One camera's media counters, as the robot's capture and encoder threads count them.
@@ -562,6 +577,9 @@ impl Status {
         }
         for echo in &self.echoes {
             check_identifier("echoes.client_id", &echo.client_id)?;
+        }
+        if let Some(control) = &self.control {
+            check_range("control.rate_hz", control.rate_hz, 0.0, 1e6)?;
         }
         Ok(())
     }

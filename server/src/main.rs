@@ -55,6 +55,9 @@ enum Command {
         /// Also serve the dashboard to this many WebSocket clients reading at the full rate.
         #[arg(long, default_value_t = 0)]
         dashboard_clients: usize,
+        /// Also record everything into this MCAP file with `asha-server record` beside it.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<std::path::PathBuf>,
     },
     /// Benchmark the camera path in release: capture → H.264 → Zenoh → decoded in a separate
     /// asha-operator process, latency read from the frame stamp; once with media off and once on,
@@ -98,6 +101,15 @@ enum Command {
         /// Dashboard address (default 127.0.0.1:8080 or the next free port; port 0: any).
         #[arg(long, value_name = "ADDRESS:PORT")]
         dashboard_listen: Option<std::net::SocketAddr>,
+        /// Fault injection: probability that an emulated servo's reply is dropped (0-1).
+        #[arg(long, value_name = "P", default_value_t = 0.0)]
+        bus_drop_replies: f64,
+        /// Fault injection: probability that a bit of each reply byte flips (0-1).
+        #[arg(long, value_name = "P", default_value_t = 0.0)]
+        bus_corrupt_bytes: f64,
+        /// Fault injection: the servo of this joint dies once the robot runs (repeatable).
+        #[arg(long, value_name = "JOINT")]
+        dead_servo: Vec<String>,
     },
     /// Make a dashboard token: prints a fresh token and the salted hash to put in robot.toml.
     DashboardToken {
@@ -260,6 +272,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             best_effort_orientation,
             no_media,
             dashboard_clients,
+            record,
         } => {
             let options = asha_server::tools::bench_runtime::RuntimeBenchOptions {
                 duration: bench_duration(duration_s)?,
@@ -269,6 +282,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 best_effort_orientation_m_per_rad: best_effort_orientation,
                 media: !no_media,
                 dashboard_clients,
+                record,
             };
             print_report(&runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?)
         }
@@ -288,8 +302,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_operator,
             no_media,
             dashboard_listen,
+            bus_drop_replies,
+            bus_corrupt_bytes,
+            dead_servo,
         } => {
             init_logging();
+            for (flag, p) in [
+                ("--bus-drop-replies", bus_drop_replies),
+                ("--bus-corrupt-bytes", bus_corrupt_bytes),
+            ] {
+                anyhow::ensure!(
+                    (0.0..=1.0).contains(&p),
+                    "{flag} must be a probability between 0 and 1, not {p}"
+                );
+            }
             let duration = match duration_s {
                 Some(seconds) if seconds.is_finite() && seconds > 0.0 => {
                     Some(std::time::Duration::from_secs_f64(seconds))
@@ -309,6 +335,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 no_operator,
                 no_media,
                 dashboard_listen,
+                bus_faults: asha_server::devices::open::BusFaults {
+                    drop_reply: bus_drop_replies,
+                    corrupt_byte: bus_corrupt_bytes,
+                },
+                dead_servos: dead_servo,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
         }

@@ -5,6 +5,7 @@
 mod audio;
 mod contract;
 mod dashboard;
+mod faults;
 mod firstrun;
 mod operator;
 mod record;

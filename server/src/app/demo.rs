@@ -16,6 +16,7 @@ use crate::app::RobotServer;
 use crate::app::shutdown::Shutdown;
 use crate::config::robot::RobotConfig;
 use crate::dashboard::settings::{DashboardSettings, Role, TokenHash, generate_token};
+use crate::devices::open::BusFaults;
 use crate::devices::robot::StopReport;
 use crate::sim::world::VirtualObject;
 
@@ -34,6 +35,10 @@ pub struct DemoOptions {
     pub no_media: bool,
     /// Where the dashboard listens (default 127.0.0.1:8080, or the next free port).
     pub dashboard_listen: Option<std::net::SocketAddr>,
+    /// Faults injected into the emulated buses (none by default).
+    pub bus_faults: BusFaults,
+    /// Joints (single-servo, from `config/hardware.toml`) whose servo dies once the robot runs.
+    pub dead_servos: Vec<String>,
 }
 
 /// The demo dashboard's default address.
@@ -83,6 +88,21 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     if options.no_media {
         config.media.cameras.clear();
     }
+    let dead_servos: Vec<(String, u8)> = options
+        .dead_servos
+        .iter()
+        .map(|name| {
+            config
+                .hardware
+                .joints
+                .iter()
+                .find(|joint| &joint.name == name)
+                .map(|joint| (joint.servo.bus.clone(), joint.servo.spec.id.get()))
+                .with_context(|| {
+                    format!("--dead-servo {name}: not a single-servo joint of hardware.toml")
+                })
+        })
+        .collect::<anyhow::Result<_>>()?;
     let (dashboard, viewer_token, supervisor_token) = demo_dashboard(options.dashboard_listen)?;
     config.dashboard = Some(dashboard);
     let robot_id = config.robot_id.as_str().to_owned();
@@ -95,6 +115,21 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let server = RobotServer::start(config, shutdown.clone())
         .await
         .context("starting the robot")?;
+    if let Some(emulation) = &server.emulation {
+        if options.bus_faults.any() {
+            emulation.inject_bus_faults(&options.bus_faults);
+            writeln!(
+                out,
+                "asha demo: bus fault injection on: {} of replies dropped, {} of reply bytes corrupted",
+                options.bus_faults.drop_reply, options.bus_faults.corrupt_byte
+            )?;
+        }
+        for ((bus, id), name) in dead_servos.iter().zip(&options.dead_servos) {
+            if emulation.kill_servo(bus, *id) {
+                writeln!(out, "asha demo: servo {id} on bus {bus} ({name}) is dead")?;
+            }
+        }
+    }
     if let Some(world) = server.emulation.as_ref().map(|emulation| emulation.world()) {
         // A ball between the fingers: contact once a finger flexes past 0.6 rad.
         world.set_object(Some(VirtualObject {

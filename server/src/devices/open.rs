@@ -16,7 +16,7 @@ use crate::devices::maestro::driver::{MaestroBoard, MaestroError};
 use crate::devices::robot::JointReading;
 use crate::devices::servo::driver::{DriverError, FeetechBus, ServoSpec};
 use crate::sim::clock::SimClock;
-use crate::sim::feetech::{EmulatedLink, FeetechBusEmulator, SharedFeetechBus};
+use crate::sim::feetech::{EmulatedLink, Faults, FeetechBusEmulator, SharedFeetechBus};
 use crate::sim::maestro::{MaestroEmulator, MaestroLink, SharedMaestro};
 use crate::sim::world::{World, WorldAnalog};
 
@@ -162,6 +162,55 @@ impl Emulation {
                 self.world.set_joint_angle(name, position);
             }
         }
+    }
+}
+
+/// Faults injected into the emulated Feetech buses (`asha-server demo --bus-drop-replies P
+/// --bus-corrupt-bytes P --dead-servo JOINT`); all off by default.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BusFaults {
+    /// Probability that a servo's reply is not sent.
+    pub drop_reply: f64,
+    /// Probability, per reply byte, that one of its bits flips.
+    pub corrupt_byte: f64,
+}
+
+impl BusFaults {
+    /// Whether any fault is injected.
+    pub fn any(&self) -> bool {
+        self.drop_reply > 0.0 || self.corrupt_byte > 0.0
+    }
+}
+
+impl Emulation {
+    /// Injects `faults` into every emulated Feetech bus, each with its own fixed seed (runs
+    /// repeat).
+    pub fn inject_bus_faults(&self, faults: &BusFaults) {
+        for (index, (_, bus)) in self.feetech.iter().enumerate() {
+            if let Ok(mut bus) = bus.lock() {
+                bus.set_seed(0x5EED_F00D + index as u64);
+                bus.set_faults(Faults {
+                    drop_reply: faults.drop_reply,
+                    corrupt_byte: faults.corrupt_byte,
+                    ..Faults::default()
+                });
+            }
+        }
+    }
+
+    /// Makes servo `id` of bus `bus` dead from now on (it never answers and ignores writes,
+    /// like a servo whose cable came off); false when there is no such emulated servo.
+    pub fn kill_servo(&self, bus: &str, id: u8) -> bool {
+        self.feetech
+            .iter()
+            .filter(|(name, _)| name == bus)
+            .any(|(_, emulator)| {
+                emulator
+                    .lock()
+                    .ok()
+                    .and_then(|mut emulator| emulator.servo_mut(id).map(|servo| servo.dead = true))
+                    .is_some()
+            })
     }
 }
 

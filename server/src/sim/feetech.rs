@@ -447,6 +447,8 @@ pub struct Faults {
     pub drop_reply: f64,
     /// Probability that one byte of a reply is flipped (checksum failure).
     pub corrupt_reply: f64,
+    /// Probability, per reply byte, that one of its bits is flipped (line noise).
+    pub corrupt_byte: f64,
     /// Probability that a reply is delayed by [`Faults::delay`].
     pub delay_reply: f64,
     /// Extra delay for delayed replies.
@@ -464,6 +466,8 @@ pub struct EmulatorStats {
     pub dropped: u64,
     /// Replies corrupted by fault injection.
     pub corrupted: u64,
+    /// Reply bytes corrupted by per-byte fault injection.
+    pub corrupted_bytes: u64,
     /// Replies delayed by fault injection.
     pub delayed: u64,
     /// Frames with bad checksum or length that were ignored.
@@ -754,6 +758,14 @@ impl FeetechBusEmulator {
             let at = self.rng.usize(2..bytes.len());
             bytes[at] ^= 1 << self.rng.u32(0..8);
             self.stats.corrupted += 1;
+        }
+        if self.faults.corrupt_byte > 0.0 {
+            for byte in &mut bytes {
+                if chance(&mut self.rng, self.faults.corrupt_byte) {
+                    *byte ^= 1 << self.rng.u32(0..8);
+                    self.stats.corrupted_bytes += 1;
+                }
+            }
         }
         if chance(&mut self.rng, self.faults.delay_reply) {
             start += self.faults.delay;

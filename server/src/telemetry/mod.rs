@@ -17,9 +17,10 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 
 use asha_protocol::Header;
 use asha_protocol::robot_to_operator::{
-    BaseCommand, BaseMode, BaseState, BusStatistics, Event, EventLevel, Fault as WireFault,
-    FingertipPressure, HealthFlag, IkArmStatus, IkStatus, JointSample, JointState, PressurePad,
-    RobotMode, StageLatency, Status, StreamHealth, WatchdogState as WireWatchdog,
+    BaseCommand, BaseMode, BaseState, BusStatistics, ControlStatus, Event, EventLevel,
+    Fault as WireFault, FingertipPressure, HealthFlag, IkArmStatus, IkStatus, JointSample,
+    JointState, PressurePad, RobotMode, StageLatency, Status, StreamHealth,
+    WatchdogState as WireWatchdog,
 };
 
 use crate::clock::Clock;
@@ -318,6 +319,8 @@ struct Publisher {
     last_accepted: Vec<u64>,
     last_rate_us: u64,
     rates_hz: Vec<f64>,
+    /// Step counter and stamp of the previous status, for the control rate.
+    last_status_step: Option<(u64, u64)>,
 }
 
 impl Publisher {
@@ -600,6 +603,23 @@ impl Publisher {
             echoes,
             recording: false,
             cameras: (self.parts.camera_reports)(),
+            control: Some(self.control_status(frame)),
+        }
+    }
+
+    /// Steps per second since the previous status (0 until there is one).
+    fn control_status(&mut self, frame: &TelemetryFrame) -> ControlStatus {
+        let rate_hz = match self.last_status_step {
+            Some((step, stamp_us)) if frame.stamp_us > stamp_us && frame.step >= step => {
+                (frame.step - step) as f64 * 1e6 / (frame.stamp_us - stamp_us) as f64
+            }
+            _ => 0.0,
+        };
+        self.last_status_step = Some((frame.step, frame.stamp_us));
+        ControlStatus {
+            steps: frame.step,
+            rate_hz: finite_or(rate_hz, 0.0).clamp(0.0, 1e6),
+            telemetry_dropped: frame.telemetry_dropped,
         }
     }
 
@@ -814,6 +834,7 @@ pub fn run(
         scratch: Vec::with_capacity(crate::telemetry::latency::WINDOW),
         last_mode: None,
         last_rejected_commands: 0,
+        last_status_step: None,
         last_rejected_calibrations: 0,
         last_telemetry_dropped: 0,
         active_faults: BTreeSet::new(),

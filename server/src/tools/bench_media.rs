@@ -40,6 +40,7 @@ pub async fn run(
         best_effort_orientation_m_per_rad: None,
         media,
         dashboard_clients: 0,
+        record: None,
     };
     let off = run_runtime(options(false)).await?;
     let on = run_runtime(options(true)).await?;

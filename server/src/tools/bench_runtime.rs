@@ -38,6 +38,126 @@ pub struct RuntimeBenchOptions {
     pub media: bool,
     /// WebSocket clients reading the dashboard's live stream at its full rate (0: no dashboard).
     pub dashboard_clients: usize,
+    /// Record everything the robot publishes into this MCAP file with `asha-server record`
+    /// beside the robot (a separate process, like a recorder on the operator's side).
+    pub record: Option<PathBuf>,
+}
+
+/// How often the soak part of the report samples memory and counters.
+const SAMPLE_EVERY: Duration = Duration::from_secs(10);
+
+/// One sample of the soak part: process memory and the robot's counters.
+#[derive(Debug, Clone)]
+struct SoakSample {
+    at_s: f64,
+    rss_mb: f64,
+    steps: u64,
+    trackers_accepted: u64,
+    bus_transactions: u64,
+    video_published: u64,
+}
+
+impl SoakSample {
+    fn take(at_s: f64, status: Option<&Status>) -> Self {
+        let (rss_mb, _) = rss_mb();
+        let steps = status
+            .and_then(|status| status.control.as_ref())
+            .map_or(0, |control| control.steps);
+        let trackers_accepted = status
+            .and_then(|status| status.watchdog("trackers"))
+            .map_or(0, |health| health.accepted);
+        let bus_transactions = status.map_or(0, |status| {
+            status.buses.iter().map(|bus| bus.transactions).sum()
+        });
+        let video_published = status.map_or(0, |status| {
+            status.cameras.iter().map(|camera| camera.published).sum()
+        });
+        Self {
+            at_s,
+            rss_mb,
+            steps,
+            trackers_accepted,
+            bus_transactions,
+            video_published,
+        }
+    }
+
+    fn counters(&self) -> [(&'static str, u64); 4] {
+        [
+            ("control_steps", self.steps),
+            ("trackers_accepted", self.trackers_accepted),
+            ("bus_transactions", self.bus_transactions),
+            ("video_published", self.video_published),
+        ]
+    }
+}
+
+/// The soak part of the report: RSS at 1 min and at the end, its growth after the first
+/// minute, per-minute rates, and whether every counter only grew (no wrap, no reset) with the
+/// time left before it would overflow at its current rate.
+fn soak_report(samples: &[SoakSample]) -> serde_json::Value {
+    let (Some(first), Some(last)) = (samples.first(), samples.last()) else {
+        return serde_json::Value::Null;
+    };
+    let at_minute = samples
+        .iter()
+        .find(|sample| sample.at_s >= 60.0 - 1.0)
+        .unwrap_or(first);
+    let growth_percent = if at_minute.rss_mb > 0.0 {
+        100.0 * (last.rss_mb - at_minute.rss_mb) / at_minute.rss_mb
+    } else {
+        0.0
+    };
+    let mut per_minute = Vec::new();
+    let mut start = first;
+    for sample in samples {
+        if sample.at_s - start.at_s >= 60.0 - 1.0 || std::ptr::eq(sample, last) {
+            let dt_s = sample.at_s - start.at_s;
+            if dt_s > 1.0 {
+                per_minute.push(serde_json::json!({
+                    "from_s": start.at_s.round(),
+                    "to_s": sample.at_s.round(),
+                    "control_hz": (sample.steps.saturating_sub(start.steps)) as f64 / dt_s,
+                    "trackers_hz": (sample.trackers_accepted.saturating_sub(start.trackers_accepted)) as f64 / dt_s,
+                    "bus_transactions_per_s": (sample.bus_transactions.saturating_sub(start.bus_transactions)) as f64 / dt_s,
+                    "video_fps": (sample.video_published.saturating_sub(start.video_published)) as f64 / dt_s,
+                    "rss_mb": sample.rss_mb,
+                }));
+            }
+            start = sample;
+        }
+    }
+    let monotonic = samples.windows(2).all(|pair| {
+        pair[0]
+            .counters()
+            .iter()
+            .zip(pair[1].counters())
+            .all(|((_, before), (_, after))| after >= *before)
+    });
+    let span_s = (last.at_s - first.at_s).max(1e-9);
+    let overflow_years: serde_json::Map<String, serde_json::Value> = first
+        .counters()
+        .iter()
+        .zip(last.counters())
+        .map(|((name, before), (_, after))| {
+            let per_s = after.saturating_sub(*before) as f64 / span_s;
+            let years = if per_s > 0.0 {
+                (u64::MAX - after) as f64 / per_s / (365.25 * 86_400.0)
+            } else {
+                f64::INFINITY
+            };
+            ((*name).to_owned(), serde_json::json!(years))
+        })
+        .collect();
+    serde_json::json!({
+        "samples": samples.len(),
+        "rss_mb_at_1_min": at_minute.rss_mb,
+        "rss_mb_at_end": last.rss_mb,
+        "rss_growth_percent_after_1_min": growth_percent,
+        "per_minute": per_minute,
+        "counters_monotonic": monotonic,
+        "years_to_counter_overflow": overflow_years,
+    })
 }
 
 /// Frames the benchmark's dashboard clients received.
@@ -284,6 +404,27 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
             )
         })?;
 
+    let mut recorder = match &options.record {
+        Some(file) => Some(
+            std::process::Command::new(std::env::current_exe()?)
+                .args([
+                    "record",
+                    "--connect",
+                    &endpoint,
+                    "--robot",
+                    robot_id.as_str(),
+                ])
+                .arg("--out")
+                .arg(file)
+                .args(["--duration-s", &format!("{total_s}")])
+                .stdin(std::process::Stdio::null())
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .context("starting asha-server record")?,
+        ),
+        None => None,
+    };
     let ik_counts = std::sync::Arc::new(std::sync::Mutex::new(IkCounts::default()));
     let watcher = watch_ik(&endpoint, &robot_id, ik_counts.clone()).await?;
     // Warm-up: connect, take control, soft start (2 s).
@@ -303,7 +444,19 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     let cpu_start = thread_cpu();
     let operator_cpu_start = process_thread_cpu(child_process());
     let wall_start = Instant::now();
-    tokio::time::sleep(options.duration).await;
+    let decode_status = |bytes: Vec<u8>| asha_protocol::decode::<Status>(&bytes).ok();
+    let mut soak = vec![SoakSample::take(
+        0.0,
+        decode_status(server.replies_status()).as_ref(),
+    )];
+    while wall_start.elapsed() < options.duration {
+        let left = options.duration.saturating_sub(wall_start.elapsed());
+        tokio::time::sleep(left.min(SAMPLE_EVERY)).await;
+        soak.push(SoakSample::take(
+            wall_start.elapsed().as_secs_f64(),
+            decode_status(server.replies_status()).as_ref(),
+        ));
+    }
     let wall_s = wall_start.elapsed().as_secs_f64();
     let cpu_end = thread_cpu();
     let operator_cpu_end = process_thread_cpu(child_process());
@@ -358,6 +511,36 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     }
     let _ = child.kill();
     let _ = child.wait();
+    let recording = match (&mut recorder, &options.record) {
+        (Some(recorder), Some(file)) => {
+            let recorder_rss_mb = procfs::process::Process::new(recorder.id() as i32)
+                .and_then(|process| process.status())
+                .ok()
+                .and_then(|status| status.vmrss)
+                .map(|kb| kb as f64 / 1024.0);
+            // SIGTERM: the recorder closes its file (a kill would leave it unfinished but
+            // readable).
+            let _ = std::process::Command::new("kill")
+                .arg("-TERM")
+                .arg(recorder.id().to_string())
+                .status();
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = recorder.try_wait() {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            let _ = recorder.kill();
+            let _ = recorder.wait();
+            serde_json::json!({
+                "file": file.display().to_string(),
+                "mb": std::fs::metadata(file).map(|meta| meta.len() as f64 / 1e6).ok(),
+                "recorder_rss_mb": recorder_rss_mb,
+            })
+        }
+        _ => serde_json::Value::Null,
+    };
     let operator_video: serde_json::Value = std::fs::read(&media_report)
         .ok()
         .and_then(|bytes| serde_json::from_slice(&bytes).ok())
@@ -439,6 +622,8 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         "dashboard": dashboard_report,
         "rss_mb": rss,
         "peak_rss_mb": peak,
+        "soak": soak_report(&soak),
+        "recording": recording,
         "buses": status.buses.iter().map(|bus| serde_json::json!({"name": bus.name, "cycle_hz": bus.cycle_hz, "timeouts": bus.timeouts, "retries": bus.retries})).collect::<Vec<_>>(),
     }))
 }

@@ -779,7 +779,13 @@ fn step_joint(
             },
         },
     };
-    if activity != JointActivity::Limp && matches!(health, JointHealth::Disabled(_)) {
+    // A seeded joint whose feedback is gone (its servo stopped answering: the driver keeps the
+    // last reading for a few cycles, then reports none) is treated like a disabled joint: it
+    // follows `torque.disabled_joint` instead of being driven blind, and the others go on.
+    let feedback_lost = joint.has_feedback && joint_state.seeded && measured.is_none();
+    if activity != JointActivity::Limp
+        && (feedback_lost || matches!(health, JointHealth::Disabled(_)))
+    {
         activity = policy_activity(settings.torque.disabled_joint, JointActivity::Frozen);
         target = None;
     }

@@ -123,6 +123,8 @@ struct Rig {
     out: StepOutputs,
     now_us: u64,
     measured: Vec<f64>,
+    /// Joints whose servo does not answer (no measured position).
+    silent: Vec<bool>,
     /// Streams that get a new sample every tick.
     feeding: [bool; Stream::COUNT],
 }
@@ -134,13 +136,14 @@ impl Rig {
 
     fn with(settings: LawSettings) -> Self {
         let config = LawConfig::new(settings).unwrap();
-        let measured = config.joints().iter().map(|j| j.rest_rad).collect();
+        let measured: Vec<f64> = config.joints().iter().map(|j| j.rest_rad).collect();
         Self {
             state: LawState::new(&config),
             inputs: StepInputs::new(&config),
             out: StepOutputs::new(&config),
             config,
             now_us: 1_000_000,
+            silent: vec![false; measured.len()],
             measured,
             feeding: [false; Stream::COUNT],
         }
@@ -161,7 +164,7 @@ impl Rig {
             }
         }
         for (joint_idx, feedback) in self.inputs.feedback.iter_mut().enumerate() {
-            feedback.position_rad = Some(self.measured[joint_idx]);
+            feedback.position_rad = (!self.silent[joint_idx]).then_some(self.measured[joint_idx]);
         }
         step(
             &mut self.state,
@@ -640,6 +643,45 @@ fn over_temperature_derates_then_disables_then_recovers_with_ramp() {
     );
     assert!(shoulder.torque_enabled);
     assert!((shoulder.position_rad - 0.4).abs() <= 0.1 * DT_S + EPS);
+}
+
+#[test]
+fn a_joint_whose_servo_stops_answering_goes_limp_is_flagged_and_ramps_back_from_measured() {
+    let mut rig = teleop_rig();
+    rig.set_right_arm_target(1.9, 1.0);
+    rig.run(40);
+    assert_eq!(rig.joint(R_ELBOW).activity, JointActivity::Follow);
+    rig.silent[R_ELBOW] = true;
+    rig.tick();
+    let elbow = rig.joint(R_ELBOW);
+    assert_eq!(elbow.activity, JointActivity::Limp, "not driven blind");
+    assert!(!elbow.torque_enabled);
+    assert!(rig.out.faults.contains(&Fault {
+        joint_idx: R_ELBOW,
+        kind: FaultKind::NoFeedback
+    }));
+    rig.run(20);
+    assert_eq!(
+        rig.joint(R_ELBOW).position_rad,
+        elbow.position_rad,
+        "frozen"
+    );
+    let shoulder = rig.joint(R_SHOULDER);
+    assert_eq!(shoulder.activity, JointActivity::Follow, "the others go on");
+    assert!(shoulder.torque_enabled);
+    // It answers again, somewhere else (it was pushed while limp): it ramps from there.
+    rig.silent[R_ELBOW] = false;
+    rig.measured[R_ELBOW] = elbow.position_rad - 0.2;
+    rig.tick();
+    let elbow = rig.joint(R_ELBOW);
+    assert!(elbow.torque_enabled);
+    assert!(
+        !rig.out
+            .faults
+            .iter()
+            .any(|fault| fault.joint_idx == R_ELBOW)
+    );
+    assert!((elbow.position_rad - rig.measured[R_ELBOW]).abs() <= 0.1 * DT_S + EPS);
 }
 
 #[test]

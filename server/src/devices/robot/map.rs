@@ -469,6 +469,10 @@ impl JointMap {
                         };
                         fill_reading(reading, &worse, angle);
                         reading.stale = !(a.fresh && b.fresh);
+                        // Both servos make the angle: one that stopped answering voids it.
+                        if !(usable(&a) && usable(&b)) {
+                            reading.position_rad = None;
+                        }
                         reading.fault = reading.fault || !a.error.is_empty() || !b.error.is_empty();
                     } else {
                         reading.offline = true;
@@ -513,11 +517,17 @@ fn mapping(joint: &str, message: &str) -> MapError {
     }
 }
 
+/// Cycles a servo's last position stays usable after it stopped answering (a dropped reply or
+/// two must not make a joint lose feedback).
+const STALE_POSITION_CYCLES: u32 = 5;
+
+/// Whether a servo's position can still be used.
+fn usable(state: &ServoState) -> bool {
+    state.fresh || state.age_cycles < STALE_POSITION_CYCLES
+}
+
 fn fill_reading(reading: &mut JointReading, state: &ServoState, angle_rad: f64) {
-    reading.position_rad = state
-        .fresh
-        .then_some(angle_rad)
-        .or(Some(angle_rad).filter(|_| state.age_cycles < 5));
+    reading.position_rad = usable(state).then_some(angle_rad);
     reading.load = Some((f64::from(state.load_permille) / 1000.0).clamp(-1.0, 1.0));
     reading.temperature_c = Some(f64::from(state.temperature_c));
     reading.fault = !state.error.is_empty();

@@ -320,3 +320,28 @@ fn emulated_link_paces_wire_time_on_manual_clock() {
     assert_eq!(n, 0);
     assert_eq!(clock.now(), Duration::from_micros(5120));
 }
+
+#[test]
+fn per_byte_corruption_flips_about_the_configured_share_of_reply_bytes() {
+    let mut bus = bus(Series::Sts, &[1]);
+    bus.set_faults(Faults {
+        corrupt_byte: 0.01,
+        ..Faults::default()
+    });
+    let clean = {
+        let mut quiet = self::bus(Series::Sts, &[1]);
+        exchange(&mut quiet, "FF FF 01 04 02 38 04 BC")
+    };
+    let mut differing = 0;
+    let n_requests = 2000;
+    for _ in 0..n_requests {
+        let reply = exchange(&mut bus, "FF FF 01 04 02 38 04 BC");
+        assert_eq!(reply.len(), clean.len(), "corruption keeps the length");
+        differing += reply.iter().zip(&clean).filter(|(a, b)| a != b).count();
+    }
+    let stats = bus.stats();
+    assert_eq!(stats.corrupted_bytes, differing as u64);
+    let n_bytes = (n_requests * clean.len()) as f64;
+    let share = differing as f64 / n_bytes;
+    assert!((0.005..0.02).contains(&share), "share {share}");
+}
