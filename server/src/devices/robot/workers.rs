@@ -381,7 +381,13 @@ fn apply_goals(
 ) -> u64 {
     use crate::devices::servo::reg::TORQUE_ENABLE;
     for id in torque_off {
-        if !torque_is_off.contains(id) && driver.write_register(*id, TORQUE_ENABLE, &[0]).is_ok() {
+        // An offline servo (it stopped answering) cannot acknowledge: writing to it every cycle
+        // would cost its bus the retries' timeouts and slow every other servo on it.
+        let offline = driver.health(*id).is_some_and(|health| !health.online);
+        if !offline
+            && !torque_is_off.contains(id)
+            && driver.write_register(*id, TORQUE_ENABLE, &[0]).is_ok()
+        {
             torque_is_off.push(*id);
         }
     }
