@@ -15,7 +15,12 @@
 # FUZZ_PROFILE=fuzz).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
-targets=(feetech_receiver feetech_driver maestro protocol_messages media bridge_json hardware_config robot_config operator_config)
+if [ -n "${FUZZ_PROTOCOL_ONLY:-}" ]; then
+    # FUZZ_PROTOCOL_ONLY=1: only the protocol targets (a build of seconds, no Zenoh).
+    targets=(protocol_messages media)
+else
+    targets=(feetech_receiver feetech_driver maestro protocol_messages media bridge_json hardware_config robot_config operator_config)
+fi
 target_dir="${CARGO_TARGET_DIR:-$here/target}"
 # dev (default): shares the dependencies of the workspace's debug build; fuzz: all optimised.
 profile="${FUZZ_PROFILE:-dev}"
@@ -26,7 +31,8 @@ esac
 
 build() {
     (cd "$here" && RUSTC_WRAPPER="$here/instrument.sh" \
-        cargo build --profile "$profile" --locked --bins)
+        cargo build --profile "$profile" --locked --bins \
+            ${FUZZ_PROTOCOL_ONLY:---features server})
 }
 
 # One target on its committed corpus (read-only) plus a work corpus for what it finds.

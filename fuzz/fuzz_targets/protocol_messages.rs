@@ -1,6 +1,7 @@
 //! Every structured protocol message's decoder on the same input (so each execution exercises
 //! all of them), plus the command-request peek. A message that decodes must re-encode (the
-//! encoder refuses only what the decoder rejects) and decode again to the same value.
+//! encoder refuses only what the decoder rejects, and unknown enumeration values) and decode
+//! again to the same value.
 #![no_main]
 
 use asha_protocol::Message;
@@ -12,14 +13,22 @@ use asha_protocol::operator_to_robot::{
 use asha_protocol::robot_to_operator::{
     BaseCommand, BaseState, CommandReply, Event, FingertipPressure, IkStatus, JointState, Status,
 };
-use asha_protocol::{decode, encode};
+use asha_protocol::{EncodeError, decode, encode};
 use libfuzzer_sys::fuzz_target;
 
 fn check<M: Message + PartialEq + std::fmt::Debug>(data: &[u8]) {
     if let Ok(message) = decode::<M>(data) {
-        let bytes = encode(&message).expect("a decoded message re-encodes");
-        let again = decode::<M>(&bytes).expect("a re-encoded message decodes");
-        assert_eq!(message, again);
+        match encode(&message) {
+            Ok(bytes) => {
+                let again = decode::<M>(&bytes).expect("a re-encoded message decodes");
+                assert_eq!(message, again);
+            }
+            // By design (docs/protocol.md §12.1): an unknown enumeration value decodes to
+            // `Unknown`, which the encoder refuses; and a message just under its size limit can
+            // re-encode longer (`1e2` becomes `100.0`).
+            Err(EncodeError::Serialize { .. } | EncodeError::Oversized { .. }) => {}
+            Err(error) => panic!("a decoded message does not re-encode: {error}"),
+        }
     }
 }
 
