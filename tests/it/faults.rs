@@ -29,13 +29,14 @@ fn wall_us() -> u64 {
         .unwrap_or(0)
 }
 
-/// The hold bound asserted: the contract's 100 ms with `ASHA_STRICT_TIMING=1`, else one that
-/// separates "held" from "did not" on a loaded machine.
+/// The hold bound asserted: the contract's 100 ms with `ASHA_STRICT_TIMING=1`, else the 2 s
+/// park threshold, which separates "held first" from "did not hold" even when the machine
+/// starves the robot and the test of CPU (measured: 77 ms at load 10, 1.2-1.6 s at load 14).
 fn hold_bound() -> Duration {
     if std::env::var_os("ASHA_STRICT_TIMING").is_some_and(|v| v == "1") {
         Duration::from_millis(100)
     } else {
-        Duration::from_millis(1000)
+        Duration::from_millis(2000)
     }
 }
 
