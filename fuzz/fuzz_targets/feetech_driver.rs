@@ -32,7 +32,10 @@ impl SerialLink for ScriptedLink {
         };
         self.at += 1;
         let available = &self.script[self.at.min(self.script.len())..];
-        let n = usize::from(len).min(available.len()).min(expected_len).min(rx.len());
+        let n = usize::from(len)
+            .min(available.len())
+            .min(expected_len)
+            .min(rx.len());
         rx[..n].copy_from_slice(&available[..n]);
         self.at += n;
         Ok(n)
