@@ -347,6 +347,9 @@ pub struct Status {
     /// saw (absent from older robots: it decodes as all zero).
     #[serde(default)]
     pub security: SecurityStatus,
+    /// The control loop's step counter and rate (since 1.1; absent from older robots).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub control: Option<ControlStatus>,
 }
 
 /// The robot's session recorder (`start_recording` / `stop_recording`).
@@ -403,6 +406,18 @@ pub struct SecurityStatus {
     /// Commands refused because the sender's role may not send them (since start).
     #[serde(default)]
     pub forbidden_commands: u64,
+}
+
+/// The control loop's own counters, as the telemetry thread sees its frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct ControlStatus {
+    /// Control steps since the robot started.
+    pub steps: u64,
+    /// Steps per second over the last status period.
+    pub rate_hz: f64,
+    /// Telemetry frames dropped because the publisher was behind (the loop never waits).
+    pub telemetry_dropped: u64,
 }
 
 /// One camera's media counters, as the robot's capture and encoder threads count them.
@@ -632,6 +647,9 @@ impl Status {
         }
         for echo in &self.echoes {
             check_identifier("echoes.client_id", &echo.client_id)?;
+        }
+        if let Some(control) = &self.control {
+            check_range("control.rate_hz", control.rate_hz, 0.0, 1e6)?;
         }
         Ok(())
     }

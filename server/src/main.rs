@@ -58,6 +58,9 @@ enum Command {
         /// Measure again while the robot records itself (video included) and report both.
         #[arg(long)]
         record: bool,
+        /// Also record everything into this MCAP file with `asha-server record` beside it.
+        #[arg(long, value_name = "FILE.mcap")]
+        record_to: Option<std::path::PathBuf>,
     },
     /// Benchmark the camera path in release: capture → H.264 → Zenoh → decoded in a separate
     /// asha-operator process, latency read from the frame stamp; once with media off and once on,
@@ -116,6 +119,15 @@ enum Command {
         /// Folder for `start_recording` (default: ./recordings).
         #[arg(long, value_name = "DIR")]
         record_dir: Option<std::path::PathBuf>,
+            /// Fault injection: probability that an emulated servo's reply is dropped (0-1).
+        #[arg(long, value_name = "P", default_value_t = 0.0)]
+        bus_drop_replies: f64,
+        /// Fault injection: probability that a bit of each reply byte flips (0-1).
+        #[arg(long, value_name = "P", default_value_t = 0.0)]
+        bus_corrupt_bytes: f64,
+        /// Fault injection: the servo of this joint dies once the robot runs (repeatable).
+        #[arg(long, value_name = "JOINT")]
+        dead_servo: Vec<String>,
     },
     /// Write a private CA, a server certificate (localhost, 127.0.0.1, ::1) and client
     /// certificates per role (operator, supervisor, viewer; CN = role) for Zenoh TLS/mTLS.
@@ -340,6 +352,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_media,
             dashboard_clients,
             record,
+            record_to,
         } => {
             let options = asha_server::tools::bench_runtime::RuntimeBenchOptions {
                 duration: bench_duration(duration_s)?,
@@ -350,6 +363,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 media: !no_media,
                 dashboard_clients,
                 record,
+                record_to,
             };
             print_report(&runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?)
         }
@@ -373,8 +387,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             dashboard_listen,
             foxglove_listen,
             record_dir,
+            bus_drop_replies,
+            bus_corrupt_bytes,
+            dead_servo,
         } => {
             init_logging();
+            for (flag, p) in [
+                ("--bus-drop-replies", bus_drop_replies),
+                ("--bus-corrupt-bytes", bus_corrupt_bytes),
+            ] {
+                anyhow::ensure!(
+                    (0.0..=1.0).contains(&p),
+                    "{flag} must be a probability between 0 and 1, not {p}"
+                );
+            }
             let duration = match duration_s {
                 Some(seconds) if seconds.is_finite() && seconds > 0.0 => {
                     Some(std::time::Duration::from_secs_f64(seconds))
@@ -404,6 +430,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 dashboard_listen,
                 foxglove_listen,
                 record_dir,
+                bus_faults: asha_server::devices::open::BusFaults {
+                    drop_reply: bus_drop_replies,
+                    corrupt_byte: bus_corrupt_bytes,
+                },
+                dead_servos: dead_servo,
             };
             runtime()?.block_on(asha_server::app::demo::run(options, &mut std::io::stdout()))
         }

@@ -51,6 +51,7 @@ fn status_bytes(major: u16) -> Vec<u8> {
         cameras: Vec::new(),
         recorder: None,
         security: Default::default(),
+        control: None,
     };
     status.header.version.major = major;
     serde_json::to_vec(&status).unwrap()

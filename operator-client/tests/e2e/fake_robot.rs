@@ -107,6 +107,7 @@ fn status(robot: &str, major: u16, seq: u64, seen: &Seen) -> Status {
         cameras: Vec::new(),
         recorder: None,
         security: Default::default(),
+        control: None,
     };
     status.header.version.major = major;
     status

@@ -126,6 +126,7 @@ fn status() -> Status {
         cameras: Vec::new(),
         recorder: None,
         security: Default::default(),
+        control: None,
     }
 }
 

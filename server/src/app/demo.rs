@@ -16,6 +16,7 @@ use crate::app::RobotServer;
 use crate::app::shutdown::Shutdown;
 use crate::config::robot::RobotConfig;
 use crate::dashboard::settings::{DashboardSettings, Role, TokenHash, generate_token};
+use crate::devices::open::BusFaults;
 use crate::devices::robot::StopReport;
 use crate::sim::world::VirtualObject;
 use crate::tools::gen_certs::Login;
@@ -41,6 +42,10 @@ pub struct DemoOptions {
     pub foxglove_listen: Option<std::net::SocketAddr>,
     /// Where `start_recording` writes (default: `[record] dir` of the built-in robot.toml).
     pub record_dir: Option<std::path::PathBuf>,
+    /// Faults injected into the emulated buses (none by default).
+    pub bus_faults: BusFaults,
+    /// Joints (single-servo, from `config/hardware.toml`) whose servo dies once the robot runs.
+    pub dead_servos: Vec<String>,
 }
 
 /// `demo --secure`.
@@ -168,6 +173,21 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     if let Some(dir) = &options.record_dir {
         config.record.dir = dir.clone();
     }
+    let dead_servos: Vec<(String, u8)> = options
+        .dead_servos
+        .iter()
+        .map(|name| {
+            config
+                .hardware
+                .joints
+                .iter()
+                .find(|joint| &joint.name == name)
+                .map(|joint| (joint.servo.bus.clone(), joint.servo.spec.id.get()))
+                .with_context(|| {
+                    format!("--dead-servo {name}: not a single-servo joint of hardware.toml")
+                })
+        })
+        .collect::<anyhow::Result<_>>()?;
     let (dashboard, viewer_token, supervisor_token) = demo_dashboard(options.dashboard_listen)?;
     config.dashboard = Some(dashboard);
     if let Some(listen) = options.foxglove_listen {
@@ -183,6 +203,21 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     let server = RobotServer::start(config, shutdown.clone())
         .await
         .context("starting the robot")?;
+    if let Some(emulation) = &server.emulation {
+        if options.bus_faults.any() {
+            emulation.inject_bus_faults(&options.bus_faults);
+            writeln!(
+                out,
+                "asha demo: bus fault injection on: {} of replies dropped, {} of reply bytes corrupted",
+                options.bus_faults.drop_reply, options.bus_faults.corrupt_byte
+            )?;
+        }
+        for ((bus, id), name) in dead_servos.iter().zip(&options.dead_servos) {
+            if emulation.kill_servo(bus, *id) {
+                writeln!(out, "asha demo: servo {id} on bus {bus} ({name}) is dead")?;
+            }
+        }
+    }
     if let Some(world) = server.emulation.as_ref().map(|emulation| emulation.world()) {
         // A ball between the fingers: contact once a finger flexes past 0.6 rad.
         world.set_object(Some(VirtualObject {

@@ -42,6 +42,7 @@ fn status() -> Status {
         cameras: Vec::new(),
         recorder: None,
         security: Default::default(),
+        control: None,
     }
 }
 

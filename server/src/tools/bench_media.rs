@@ -41,6 +41,7 @@ pub async fn run(
         media,
         dashboard_clients: 0,
         record: false,
+        record_to: None,
     };
     let off = run_runtime(options(false)).await?;
     let on = run_runtime(options(true)).await?;
