@@ -23,8 +23,11 @@ pub struct JitterSettings {
 
 impl Default for JitterSettings {
     fn default() -> Self {
+        // One packet: a frame plays at the first tick after it arrives. A packet that comes late
+        // makes the buffer run dry once and restart one frame later, which leaves the arrivals
+        // early enough from then on (docs/media.md "Audio": measured latency and loss).
         Self {
-            depth_packets: 2,
+            depth_packets: 1,
             max_packets: 6,
         }
     }

@@ -52,6 +52,10 @@ pub struct AudioStats {
     pub lost: AtomicU64,
     /// Packets that arrived after their frame was played.
     pub late: AtomicU64,
+    /// Packets dropped because the jitter buffer was full (the oldest go).
+    pub overflow: AtomicU64,
+    /// Times the jitter buffer ran dry and pre-buffered again.
+    pub underruns: AtomicU64,
     /// Lost frames rebuilt from in-band FEC.
     pub fec: AtomicU64,
     /// Lost frames concealed (PLC).
@@ -364,6 +368,8 @@ pub fn spawn_playback(
                 stats
                     .late
                     .store(jitter.late + jitter.duplicate, Ordering::Relaxed);
+                stats.overflow.store(jitter.overflow, Ordering::Relaxed);
+                stats.underruns.store(jitter.underruns, Ordering::Relaxed);
                 stats.fec.store(decode.fec, Ordering::Relaxed);
                 stats.concealed.store(decode.concealed, Ordering::Relaxed);
                 stats

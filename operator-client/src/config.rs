@@ -296,6 +296,8 @@ struct RawTui {
 struct RawVideo {
     cameras: Vec<String>,
     forward: String,
+    /// `off`, `side_by_side` or `left` (feature `window`).
+    window: String,
 }
 
 impl Default for RawVideo {
@@ -303,6 +305,7 @@ impl Default for RawVideo {
         Self {
             cameras: vec!["head_stereo".to_owned()],
             forward: String::new(),
+            window: "off".to_owned(),
         }
     }
 }
@@ -314,6 +317,8 @@ pub struct VideoSettings {
     pub cameras: Vec<String>,
     /// Where the VR app connects for the encoded frames (TCP), if anywhere.
     pub forward: Option<std::net::SocketAddr>,
+    /// Show the first camera in a desktop window (feature `window`), and how.
+    pub window: Option<crate::media::video::display::WindowView>,
 }
 
 /// The configuration file as written, before any value is checked.
@@ -363,6 +368,8 @@ pub struct Overrides {
     pub no_tui: bool,
     /// `--no-video`: decode no camera.
     pub no_video: bool,
+    /// `--window`: `off`, `side_by_side` or `left` (overrides `[video] window`).
+    pub window: Option<String>,
     /// `--audio-in`: the microphone (`none`, `silence`, `tone:<Hz>`, `wav:<file>`, a `.wav`
     /// path, `device[:<name>]`).
     pub audio_in: Option<String>,
@@ -543,6 +550,25 @@ impl RawConfig {
                 reason: format!("{text:?} is not an address like 127.0.0.1:7720"),
             })?),
         };
+        let (window_key, window_text) = match &overrides.window {
+            Some(text) => ("--window", text.as_str()),
+            None => ("video.window", self.video.window.as_str()),
+        };
+        let window = match window_text {
+            "off" | "" => None,
+            text => Some(text.parse().map_err(|reason| ConfigError::Invalid {
+                path: path.to_owned(),
+                key: window_key,
+                reason,
+            })?),
+        };
+        if window.is_some() && !cfg!(all(feature = "window", feature = "media")) {
+            return Err(ConfigError::Invalid {
+                path: path.to_owned(),
+                key: window_key,
+                reason: "this asha-operator was built without the `window` feature (cargo build --features window; docs/operator-bridge.md)".to_owned(),
+            });
+        }
         Ok(VideoSettings {
             cameras: if overrides.no_video {
                 Vec::new()
@@ -550,6 +576,7 @@ impl RawConfig {
                 self.video.cameras.clone()
             },
             forward,
+            window,
         })
     }
 

@@ -81,6 +81,10 @@ enum Command {
         /// Decode no camera (`[video] cameras` ignored).
         #[arg(long)]
         no_video: bool,
+        /// Show the first camera in a desktop window: side_by_side, left or off (overrides
+        /// `[video] window`; needs the `window` feature).
+        #[arg(long, value_name = "VIEW")]
+        window: Option<String>,
         /// At the end, write the video numbers (glass-to-glass latency, decode time, counters)
         /// to this JSON file.
         #[arg(long, value_name = "FILE")]
@@ -158,6 +162,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             duration_s,
             record_bridge,
             no_video,
+            window,
             media_report,
             audio_in,
             audio_out,
@@ -169,6 +174,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 no_tui,
                 record_bridge,
                 no_video,
+                window,
                 audio_in,
                 audio_out,
                 ..overrides(&common)

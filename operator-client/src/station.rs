@@ -204,6 +204,9 @@ struct VideoCamera {
     receiver: crate::media::video::VideoReceiver,
     forwarder: Option<crate::media::video::forward::Forwarder>,
     last_request: Option<Instant>,
+    /// The desktop window showing this camera, if any (closed on drop).
+    #[cfg(feature = "window")]
+    _window: Option<crate::media::video::window::VideoWindow>,
 }
 
 /// How often a camera's keyframe may be asked for.
@@ -229,13 +232,46 @@ async fn start_video(
             }
             None => None,
         };
-        let receiver = VideoReceiver::start(camera, forwarder.clone())
-            .map_err(|error| StationError::Unavailable(format!("video decoder thread: {error}")))?;
+        // The desktop window shows the first camera.
+        let display = config.video.window.filter(|_| idx == 0).map(|view| {
+            (
+                view,
+                std::sync::Arc::new(crate::media::video::display::PictureSlot::default()),
+            )
+        });
+        // The decoder's counters are timed from its start: the window's title reads them so.
+        let start = Instant::now();
+        let receiver = VideoReceiver::start_with_display(
+            camera,
+            forwarder.clone(),
+            display.as_ref().map(|(_, slot)| slot.clone()),
+        )
+        .map_err(|error| StationError::Unavailable(format!("video decoder thread: {error}")))?;
+        #[cfg(feature = "window")]
+        let window = match display {
+            Some((view, slot)) => Some(
+                crate::media::video::window::VideoWindow::start(
+                    camera,
+                    view,
+                    slot,
+                    receiver.stats_handle(),
+                    start,
+                )
+                .map_err(|error| {
+                    StationError::Unavailable(format!("video window thread: {error}"))
+                })?,
+            ),
+            None => None,
+        };
+        #[cfg(not(feature = "window"))]
+        let _ = (display, start);
         link.subscribe_video(camera, receiver.sink()).await?;
         cameras.push(VideoCamera {
             receiver,
             forwarder,
             last_request: None,
+            #[cfg(feature = "window")]
+            _window: window,
         });
     }
     Ok(cameras)
@@ -400,8 +436,36 @@ impl State {
             losses: self.summary.losses,
             log: tui::recent_log(4),
             video,
-            audio: self.audio_line.clone(),
+            audio: audio_line(
+                self.audio_line.as_deref(),
+                status.and_then(|status| status.audio.as_ref()),
+            ),
         }
+    }
+}
+
+/// The TUI's audio line: the station's own counters, then what the robot's status says of the
+/// pilot's audio (received, lost, concealed, late or dropped, refused, its buffer).
+fn audio_line(
+    station: Option<&str>,
+    robot: Option<&asha_protocol::robot_to_operator::AudioStatus>,
+) -> Option<String> {
+    let robot = robot.map(|audio| {
+        format!(
+            "robot hears {} lost {} concealed {} late {} dropped {} bad {} buffer {}",
+            audio.received,
+            audio.lost,
+            audio.concealed,
+            audio.late,
+            audio.dropped,
+            audio.rejected + audio.decode_errors,
+            audio.buffer_depth
+        )
+    });
+    match (station, robot) {
+        (Some(station), Some(robot)) => Some(format!("{station}; {robot}")),
+        (Some(station), None) => Some(station.to_owned()),
+        (None, robot) => robot,
     }
 }
 

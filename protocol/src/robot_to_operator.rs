@@ -340,6 +340,42 @@ pub struct Status {
     /// serves no camera).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cameras: Vec<CameraStatus>,
+    /// The robot's audio path: `robot/audio` sent, the pilot's `operator/audio` received,
+    /// buffered, decoded and played (since 1.1; absent when the robot serves no audio).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub audio: Option<AudioStatus>,
+}
+
+/// The robot's audio counters: its microphone's `robot/audio` and the pilot's `operator/audio`
+/// through the jitter buffer and the Opus decoder. Every counter counts since the robot started.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(default)]
+pub struct AudioStatus {
+    /// Packets encoded and published on `robot/audio`.
+    pub sent: u64,
+    /// `operator/audio` packets accepted into the jitter buffer.
+    pub received: u64,
+    /// 20 ms frames handed to the speaker (decoded, rebuilt or concealed).
+    pub played: u64,
+    /// Frames whose packet had not arrived when it was due.
+    pub lost: u64,
+    /// Lost frames rebuilt from the next packet's in-band FEC.
+    pub fec: u64,
+    /// Lost frames concealed (packet-loss concealment).
+    pub concealed: u64,
+    /// Packets that arrived after their frame was played or concealed, and duplicates.
+    pub late: u64,
+    /// Packets dropped because the jitter buffer or the playback queue was full.
+    pub dropped: u64,
+    /// Packets refused before decoding (bad header, not one 20 ms mono Opus frame).
+    pub rejected: u64,
+    /// Packets the Opus decoder could not decode.
+    pub decode_errors: u64,
+    /// Times the jitter buffer ran dry and pre-buffered again.
+    pub underruns: u64,
+    /// Packets in the jitter buffer now.
+    pub buffer_depth: u64,
 }
 
 /// One camera's media counters, as the robot's capture and encoder threads count them.

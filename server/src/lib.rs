@@ -9,6 +9,7 @@
 //! [`sim`] provides byte-exact emulators of the buses; [`tools`] holds the benchmarks;
 //! `record` (feature `record`) writes and reads MCAP recordings.
 //! [`dashboard`] serves the web dashboard (HTTP and WebSocket) from the telemetry in-process.
+//! [`placement`] pins threads to cores and gives the control thread a real-time priority.
 
 pub mod app;
 pub mod clock;
@@ -18,6 +19,7 @@ pub mod dashboard;
 pub mod devices;
 pub mod ik;
 pub mod media;
+pub mod placement;
 #[cfg(feature = "record")]
 pub mod record;
 pub mod sim;

@@ -66,6 +66,19 @@ enum Command {
         /// The asha-operator binary (default: next to this one).
         #[arg(long, value_name = "FILE")]
         operator: Option<std::path::PathBuf>,
+        /// Rounds of (media off, media on), each pair run back to back.
+        #[arg(long, default_value_t = 1)]
+        rounds: usize,
+        /// Pin the control thread to this core (overrides `[control] cpu`; -1: not pinned).
+        #[arg(long, allow_hyphen_values = true)]
+        control_cpu: Option<i64>,
+        /// SCHED_FIFO priority of the control thread (overrides `[control] realtime_priority`;
+        /// 0: ordinary scheduling).
+        #[arg(long)]
+        realtime_priority: Option<u8>,
+        /// Cores of the camera threads, comma separated (overrides `[media] cpus`; "none": any).
+        #[arg(long)]
+        media_cpus: Option<String>,
     },
     /// Measure audio mouth-to-ear latency through the jitter buffer against a separate
     /// asha-operator process (release build).
@@ -269,17 +282,39 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 best_effort_orientation_m_per_rad: best_effort_orientation,
                 media: !no_media,
                 dashboard_clients,
+                threads: Default::default(),
             };
             print_report(&runtime()?.block_on(asha_server::tools::bench_runtime::run(options))?)
         }
         Command::BenchMedia {
             duration_s,
             operator,
+            rounds,
+            control_cpu,
+            realtime_priority,
+            media_cpus,
         } => {
-            let duration = bench_duration(duration_s)?;
-            print_report(
-                &runtime()?.block_on(asha_server::tools::bench_media::run(duration, operator))?,
-            )
+            let media_cpus = match media_cpus.as_deref() {
+                None => None,
+                Some("none") | Some("") => Some(Vec::new()),
+                Some(list) => Some(
+                    list.split(',')
+                        .map(|cpu| cpu.trim().parse::<usize>())
+                        .collect::<Result<Vec<_>, _>>()
+                        .map_err(|error| anyhow::anyhow!("--media-cpus {list:?}: {error}"))?,
+                ),
+            };
+            let options = asha_server::tools::bench_media::MediaBenchOptions {
+                duration: bench_duration(duration_s)?,
+                operator,
+                threads: asha_server::tools::bench_runtime::ThreadOverrides {
+                    control_cpu: control_cpu.map(|cpu| usize::try_from(cpu).ok()),
+                    realtime_priority,
+                    media_cpus,
+                },
+                rounds,
+            };
+            print_report(&runtime()?.block_on(asha_server::tools::bench_media::run(options))?)
         }
         Command::Demo {
             listen,

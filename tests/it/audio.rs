@@ -111,6 +111,18 @@ async fn station_speech_moves_the_jaw_and_robot_audio_reaches_the_station() {
         rested.is_some(),
         "the jaw rests in the silence after the speech"
     );
+    // The robot's status counts the pilot's audio (docs/protocol.md §7.6 AudioStatus).
+    let counted = statuses.wait_for(WAIT, |status| {
+        status
+            .audio
+            .as_ref()
+            .is_some_and(|audio| audio.received > 100 && audio.played > 100 && audio.sent > 100)
+    });
+    let audio = counted
+        .and_then(|status| status.audio)
+        .expect("the status counts operator/audio and robot/audio");
+    assert_eq!(audio.rejected, 0, "{audio:?}");
+    assert_eq!(audio.decode_errors, 0, "{audio:?}");
     let exit = station
         .wait_exit(WAIT)
         .expect("the station stops after its duration");

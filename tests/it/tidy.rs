@@ -66,6 +66,7 @@ fn pure_modules_do_no_io() {
         "server/src/devices/transmission",
         "server/src/devices/robot/map",
         "server/src/control/assembly",
+        "server/src/media/video/yuyv",
     ] {
         let path = workspace().join(dir);
         assert!(path.is_dir(), "pure module directory {dir} is missing");
@@ -82,6 +83,7 @@ fn pure_modules_do_no_io() {
         "server/src/devices/robot/map.rs",
         "server/src/control/assembly.rs",
         "server/src/record/classify.rs",
+        "server/src/media/video/yuyv.rs",
     ] {
         let path = workspace().join(file);
         assert!(path.is_file(), "pure module {file} is missing");

@@ -32,10 +32,19 @@ fn rms(samples: &[f32]) -> f64 {
 /// Encodes `signal`, drops every packet for which `drop(seq)` holds, plays it through a jitter
 /// buffer and returns the decoded signal and the decoder's counters.
 fn round_trip(signal: &[f32], drop: impl Fn(u64) -> bool) -> (Vec<f32>, DecodeStats) {
+    round_trip_at_depth(signal, drop, 2)
+}
+
+/// [`round_trip`] with a jitter buffer pre-buffering `depth_packets`.
+fn round_trip_at_depth(
+    signal: &[f32],
+    drop: impl Fn(u64) -> bool,
+    depth_packets: usize,
+) -> (Vec<f32>, DecodeStats) {
     let mut encoder = AudioEncoder::new(&EncoderSettings::default()).unwrap();
     let mut decoder = AudioDecoder::new().unwrap();
     let mut jitter = JitterBuffer::new(JitterSettings {
-        depth_packets: 2,
+        depth_packets,
         max_packets: 6,
     });
     let mut out = Vec::new();
@@ -78,6 +87,26 @@ fn ten_percent_loss_keeps_the_stream_going() {
     // The lost frames are not silent.
     for lost in (15..200).step_by(10) {
         let at = (lost - 1) * FRAME_SAMPLES; // the jitter buffer delays playout by one frame
+        assert!(
+            rms(&out[at..at + FRAME_SAMPLES]) > 0.05,
+            "frame {lost} silent"
+        );
+    }
+}
+
+#[test]
+fn ten_percent_loss_keeps_the_stream_going_at_the_default_depth_of_one_packet() {
+    let depth = JitterSettings::default().depth_packets;
+    assert_eq!(depth, 1);
+    let (out, stats) = round_trip_at_depth(&tone(440.0, 200), |seq| seq % 10 == 5, depth);
+    // Every frame is played: with nothing buffered behind a lost packet there is no FEC, so
+    // each lost frame is concealed, and the buffer restarts on the next packet.
+    assert!(out.len() >= 199 * FRAME_SAMPLES, "{} samples", out.len());
+    assert!(stats.concealed >= 19, "{stats:?}");
+    let measured = zero_crossing_hz(&out[10 * FRAME_SAMPLES..]);
+    assert!((measured - 440.0).abs() < 10.0, "measured {measured} Hz");
+    for lost in (15..200).step_by(10) {
+        let at = lost * FRAME_SAMPLES; // no pre-buffer delay at depth 1
         assert!(
             rms(&out[at..at + FRAME_SAMPLES]) > 0.05,
             "frame {lost} silent"

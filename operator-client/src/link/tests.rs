@@ -48,6 +48,7 @@ fn status_bytes(major: u16) -> Vec<u8> {
         echoes: vec![],
         recording: false,
         cameras: Vec::new(),
+        audio: None,
     };
     status.header.version.major = major;
     serde_json::to_vec(&status).unwrap()

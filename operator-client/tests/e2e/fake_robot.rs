@@ -105,6 +105,7 @@ fn status(robot: &str, major: u16, seq: u64, seen: &Seen) -> Status {
             .collect(),
         recording: false,
         cameras: Vec::new(),
+        audio: None,
     };
     status.header.version.major = major;
     status

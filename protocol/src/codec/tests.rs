@@ -124,6 +124,7 @@ fn status() -> Status {
         }],
         recording: false,
         cameras: Vec::new(),
+        audio: None,
     }
 }
 

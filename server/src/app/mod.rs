@@ -283,9 +283,13 @@ impl RobotServer {
             counters,
         })
         .context("control thread")?;
+        let control_placement = config.control.placement();
         let control = std::thread::Builder::new()
             .name("control".to_owned())
-            .spawn(move || controller.run())
+            .spawn(move || {
+                crate::placement::apply_and_log("control", &control_placement);
+                controller.run()
+            })
             .context("spawning the control thread")?;
         let publishers = Arc::new(
             transport
@@ -305,6 +309,10 @@ impl RobotServer {
                 let media = media.handle();
                 Box::new(move || media.reports())
             },
+            audio_report: audio_report(
+                #[cfg(feature = "media")]
+                &audio,
+            ),
             latest: latest_tx,
             external_events,
         };
@@ -390,6 +398,30 @@ impl Drop for RobotServer {
     fn drop(&mut self) {
         let _ = self.stop_threads();
     }
+}
+
+/// The status's audio counters from the running audio threads (none without audio).
+#[cfg(feature = "media")]
+fn audio_report(
+    audio: &Option<crate::media::audio::robot::RobotAudio>,
+) -> Box<dyn Fn() -> Option<asha_protocol::robot_to_operator::AudioStatus> + Send> {
+    match audio {
+        Some(audio) => {
+            let (outgoing, incoming) = (audio.outgoing.clone(), audio.incoming.clone());
+            Box::new(move || {
+                Some(crate::media::audio::robot::audio_status(
+                    &outgoing, &incoming,
+                ))
+            })
+        }
+        None => Box::new(|| None),
+    }
+}
+
+/// Without the media feature the robot serves no audio.
+#[cfg(not(feature = "media"))]
+fn audio_report() -> Box<dyn Fn() -> Option<asha_protocol::robot_to_operator::AudioStatus> + Send> {
+    Box::new(|| None)
 }
 
 /// Starts the audio threads when `[audio] enabled`: the robot microphone publishes on

@@ -61,8 +61,19 @@ struct RawRobot {
     joint: Vec<RawJointOverride>,
     #[serde(default)]
     camera: Vec<RawCamera>,
+    #[serde(default)]
+    media: RawMedia,
     dashboard: Option<RawDashboard>,
     audio: AudioSettings,
+}
+
+/// `[media]`: what all cameras share.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMedia {
+    /// Cores the camera threads run on (empty: any).
+    #[serde(default)]
+    cpus: Vec<usize>,
 }
 
 /// `[[camera]]`: one camera (docs/media.md).
@@ -238,7 +249,10 @@ fn resolve_cameras(file: &Path, raw: &[RawCamera]) -> Result<MediaSettings, Conf
             preview_quality: camera.preview_quality,
         });
     }
-    Ok(MediaSettings { cameras })
+    Ok(MediaSettings {
+        cameras,
+        cpus: Vec::new(),
+    })
 }
 
 /// `[dashboard]` (docs/dashboard.md).
@@ -864,7 +878,8 @@ impl RobotConfig {
         apply_overrides(file, &raw.joint, &mut joints)?;
         check_pwm_outputs(file, &hardware, &joints)?;
         let law = law_settings(file, &raw, joints, face_weight_names)?;
-        let media = resolve_cameras(file, &raw.camera)?;
+        let mut media = resolve_cameras(file, &raw.camera)?;
+        media.cpus = raw.media.cpus.clone();
         let dashboard = resolve_dashboard(file, raw.dashboard.as_ref())?;
         Ok(RobotConfig {
             file: file.to_owned(),
@@ -907,6 +922,24 @@ fn check_scalars(file: &Path, raw: &RawRobot) -> Result<(), ConfigError> {
     }
     if raw.control.rate_hz > 2000.0 {
         return Err(invalid(file, "control.rate_hz", "at most 2000 Hz"));
+    }
+    if raw.control.realtime_priority > 99 {
+        return Err(invalid(
+            file,
+            "control.realtime_priority",
+            format!("{} is not 0 (off) to 99", raw.control.realtime_priority),
+        ));
+    }
+    let cpus = raw.control.cpu.iter().chain(&raw.media.cpus);
+    for (idx, cpu) in cpus.enumerate() {
+        if *cpu >= 1024 {
+            let key = if idx == 0 && raw.control.cpu.is_some() {
+                "control.cpu"
+            } else {
+                "media.cpus"
+            };
+            return Err(invalid(file, key, format!("core {cpu} is not 0 to 1023")));
+        }
     }
     for (key, value) in [
         ("telemetry.joint_state_hz", raw.telemetry.joint_state_hz),

@@ -36,6 +36,21 @@ pub struct ControlSettings {
     /// On shutdown, the arms park for at most this long before torque goes off (s); 0 turns
     /// torque off at once. Default 5.
     pub shutdown_park_s: f64,
+    /// Pin the control thread to this core (absent: not pinned).
+    pub cpu: Option<usize>,
+    /// Run the control thread under `SCHED_FIFO` at this priority, 1–99, when the system
+    /// permits (0: ordinary scheduling). Default 0.
+    pub realtime_priority: u8,
+}
+
+impl ControlSettings {
+    /// Where the control thread runs.
+    pub fn placement(&self) -> crate::placement::Placement {
+        crate::placement::Placement {
+            cpus: self.cpu.into_iter().collect(),
+            realtime_priority: self.realtime_priority,
+        }
+    }
 }
 
 impl Default for ControlSettings {
@@ -45,6 +60,8 @@ impl Default for ControlSettings {
             wake_on_input: true,
             min_step_interval_us: 500,
             shutdown_park_s: 5.0,
+            cpu: None,
+            realtime_priority: 0,
         }
     }
 }

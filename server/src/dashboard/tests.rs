@@ -40,6 +40,7 @@ fn status() -> Status {
         echoes: Vec::new(),
         recording: false,
         cameras: Vec::new(),
+        audio: None,
     }
 }
 

@@ -135,7 +135,21 @@ impl Media {
         let mut threads = Vec::new();
         for camera in &settings.cameras {
             #[cfg(feature = "media")]
-            match start_camera(camera, session, keys, clock.clone(), stop.clone()).await {
+            #[cfg(feature = "media")]
+            let placement = crate::placement::Placement {
+                cpus: settings.cpus.clone(),
+                realtime_priority: 0,
+            };
+            match start_camera(
+                camera,
+                session,
+                keys,
+                clock.clone(),
+                stop.clone(),
+                placement,
+            )
+            .await
+            {
                 Ok((shared, camera_threads)) => {
                     tracing::info!(
                         camera = %camera.name,
@@ -208,6 +222,7 @@ async fn start_camera(
     keys: &KeySpace,
     clock: Arc<dyn Clock>,
     stop: Arc<AtomicBool>,
+    placement: crate::placement::Placement,
 ) -> anyhow::Result<(
     Arc<video::pipeline::CameraShared>,
     video::pipeline::CameraThreads,
@@ -222,7 +237,7 @@ async fn start_camera(
     let publishers =
         crate::transport::declare_camera_publishers(session, keys, &camera.name, on_subscriber)
             .await?;
-    let threads = video::pipeline::spawn(shared.clone(), capture, publishers, stop)
+    let threads = video::pipeline::spawn(shared.clone(), capture, publishers, stop, placement)
         .with_context(|| format!("camera {}: spawning its threads", camera.name))?;
     Ok((shared, threads))
 }

@@ -63,4 +63,6 @@ impl CameraSettings {
 pub struct MediaSettings {
     /// The cameras, in file order.
     pub cameras: Vec<CameraSettings>,
+    /// Cores the camera threads run on (`[media] cpus`; empty: any).
+    pub cpus: Vec<usize>,
 }

@@ -127,6 +127,8 @@ pub struct TelemetryParts {
     pub bus_reports: Box<dyn Fn() -> Vec<BusReport> + Send>,
     /// Camera counters source.
     pub camera_reports: Box<dyn Fn() -> Vec<asha_protocol::robot_to_operator::CameraStatus> + Send>,
+    /// The audio path's counters, when the robot serves audio.
+    pub audio_report: Box<dyn Fn() -> Option<asha_protocol::robot_to_operator::AudioStatus> + Send>,
     /// The latest messages, for in-process readers.
     pub latest: tokio::sync::watch::Sender<Latest>,
     /// Events from other parts of the server.
@@ -600,6 +602,7 @@ impl Publisher {
             echoes,
             recording: false,
             cameras: (self.parts.camera_reports)(),
+            audio: (self.parts.audio_report)(),
         }
     }
 

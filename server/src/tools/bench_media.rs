@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use super::bench_runtime::{RuntimeBenchOptions, run as run_runtime};
+use super::bench_runtime::{RuntimeBenchOptions, ThreadOverrides, run as run_runtime};
 
 fn stage(report: &serde_json::Value, name: &str) -> serde_json::Value {
     report["latency"][name].clone()
@@ -27,25 +27,62 @@ fn ratio(on: &serde_json::Value, off: &serde_json::Value, name: &str) -> serde_j
     }
 }
 
-/// Runs both passes and returns the combined JSON report.
-pub async fn run(
-    duration: Duration,
-    operator: Option<PathBuf>,
-) -> anyhow::Result<serde_json::Value> {
-    let options = |media| RuntimeBenchOptions {
-        duration,
-        operator: operator.clone(),
+/// Options of `bench-media`.
+#[derive(Debug, Clone, Default)]
+pub struct MediaBenchOptions {
+    /// Measurement time of each pass.
+    pub duration: Duration,
+    /// The operator binary (default: next to this executable).
+    pub operator: Option<PathBuf>,
+    /// Thread placement for both passes instead of the configured one.
+    pub threads: ThreadOverrides,
+    /// Rounds of (media off, media on), at least 1: the ratios of each round come from passes
+    /// run back to back, under the same load.
+    pub rounds: usize,
+}
+
+/// Runs `rounds` × (media off, media on) and returns the combined JSON report (the video
+/// numbers are those of the last pass with media).
+pub async fn run(options: MediaBenchOptions) -> anyhow::Result<serde_json::Value> {
+    let pass = |media| RuntimeBenchOptions {
+        duration: options.duration,
+        operator: options.operator.clone(),
         lookahead_steps: None,
         elbow_follow: false,
         best_effort_orientation_m_per_rad: None,
         media,
         dashboard_clients: 0,
+        threads: options.threads.clone(),
     };
-    let off = run_runtime(options(false)).await?;
-    let on = run_runtime(options(true)).await?;
+    let mut rounds = Vec::new();
+    let mut last = None;
+    for _ in 0..options.rounds.max(1) {
+        let off = run_runtime(pass(false)).await?;
+        let on = run_runtime(pass(true)).await?;
+        rounds.push(serde_json::json!({
+            "load_average_at_start": off["load_average_at_start"],
+            "control_media_off": {
+                "period_jitter": stage(&off, "period_jitter"),
+                "input_to_write": stage(&off, "input_to_write"),
+            },
+            "control_media_on": {
+                "period_jitter": stage(&on, "period_jitter"),
+                "input_to_write": stage(&on, "input_to_write"),
+            },
+            "p99_ratio_on_over_off": {
+                "period_jitter": ratio(&on, &off, "period_jitter"),
+                "input_to_write": ratio(&on, &off, "input_to_write"),
+            },
+            "glass_to_glass_ms": on["operator_video"]["cameras"][0]["glass_to_glass_ms"],
+        }));
+        last = Some((off, on));
+    }
+    let (off, on) = last.expect("at least one round");
     let video = &on["operator_video"]["cameras"][0];
     Ok(serde_json::json!({
-        "measured_s_per_run": duration.as_secs_f64(),
+        "measured_s_per_run": options.duration.as_secs_f64(),
+        "placement": on["placement"],
+        "rounds": rounds,
         "video": {
             "glass_to_glass_ms": video["glass_to_glass_ms"],
             "encode_ms": on["encode_ms"],
@@ -57,18 +94,6 @@ pub async fn run(
             "decode_errors": video["decode_errors"],
             "dropped_at_operator": video["dropped"],
             "robot_camera_status": on["cameras"],
-        },
-        "control_media_off": {
-            "period_jitter": stage(&off, "period_jitter"),
-            "input_to_write": stage(&off, "input_to_write"),
-        },
-        "control_media_on": {
-            "period_jitter": stage(&on, "period_jitter"),
-            "input_to_write": stage(&on, "input_to_write"),
-        },
-        "p99_ratio_on_over_off": {
-            "period_jitter": ratio(&on, &off, "period_jitter"),
-            "input_to_write": ratio(&on, &off, "input_to_write"),
         },
         "server_cpu_percent_media_on": on["cpu_percent_of_one_core"],
         "server_cpu_percent_media_off": off["cpu_percent_of_one_core"],

@@ -38,6 +38,44 @@ pub struct RuntimeBenchOptions {
     pub media: bool,
     /// WebSocket clients reading the dashboard's live stream at its full rate (0: no dashboard).
     pub dashboard_clients: usize,
+    /// Thread placement instead of the configured one.
+    pub threads: ThreadOverrides,
+}
+
+/// Overrides of `[control] cpu`, `[control] realtime_priority` and `[media] cpus` for a run.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ThreadOverrides {
+    /// `[control] cpu` (`Some(None)`: not pinned).
+    pub control_cpu: Option<Option<usize>>,
+    /// `[control] realtime_priority`.
+    pub realtime_priority: Option<u8>,
+    /// `[media] cpus`.
+    pub media_cpus: Option<Vec<usize>>,
+}
+
+impl ThreadOverrides {
+    fn apply(&self, config: &mut RobotConfig) {
+        if let Some(cpu) = self.control_cpu {
+            config.control.cpu = cpu;
+        }
+        if let Some(priority) = self.realtime_priority {
+            config.control.realtime_priority = priority;
+        }
+        if let Some(cpus) = &self.media_cpus {
+            config.media.cpus = cpus.clone();
+        }
+    }
+}
+
+/// The 1-, 5- and 15-minute load averages (`/proc/loadavg`), for the report.
+pub(crate) fn load_average() -> Option<[f64; 3]> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut fields = text.split_whitespace().map(str::parse::<f64>);
+    Some([
+        fields.next()?.ok()?,
+        fields.next()?.ok()?,
+        fields.next()?.ok()?,
+    ])
 }
 
 /// Frames the benchmark's dashboard clients received.
@@ -211,6 +249,13 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if !options.media {
         config.media.cameras.clear();
     }
+    options.threads.apply(&mut config);
+    let placement = serde_json::json!({
+        "control_cpu": config.control.cpu,
+        "control_realtime_priority": config.control.realtime_priority,
+        "media_cpus": config.media.cpus,
+    });
+    let load_at_start = load_average();
     let media_report =
         std::env::temp_dir().join(format!("asha-bench-media-{}.json", std::process::id()));
     let _ = std::fs::remove_file(&media_report);
@@ -422,6 +467,9 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         .collect();
     Ok(serde_json::json!({
         "measured_s": wall_s,
+        "placement": placement,
+        "load_average_at_start": load_at_start,
+        "load_average_at_end": load_average(),
         "mode": status.mode,
         "tracker_rate_hz": trackers.map(|w| w.rate_hz),
         "trackers_accepted": trackers.map(|w| w.accepted),

@@ -6,8 +6,15 @@
 //! Bad input (truncated, oversized, bad header, undecodable H.264) is counted and skipped; the
 //! decoder thread never stops for it. A decoder without a keyframe to start from (a late joiner,
 //! or after an error) asks for one.
+//!
+//! With the `window` feature and `[video] window` (or `--window`), the first camera is also
+//! shown in a desktop window ([`display`], `window`).
 
+pub mod display;
 pub mod stats;
+
+#[cfg(all(feature = "window", feature = "media"))]
+pub mod window;
 
 #[cfg(feature = "media")]
 pub mod forward;

@@ -9,6 +9,7 @@ use asha_protocol::media::{StereoLayout, VideoCodec, VideoFrame};
 use openh264::decoder::Decoder;
 use openh264::formats::YUVSource;
 
+use super::display::PictureSlot;
 use super::forward::Forwarder;
 use super::stats::VideoStats;
 use crate::link::now_us;
@@ -30,6 +31,16 @@ pub struct VideoReceiver {
 impl VideoReceiver {
     /// Starts the decoder thread; `forwarder` gets every valid access unit (from a keyframe on).
     pub fn start(camera: &str, forwarder: Option<Forwarder>) -> std::io::Result<Self> {
+        Self::start_with_display(camera, forwarder, None)
+    }
+
+    /// [`VideoReceiver::start`], also handing every decoded picture to `display` (the desktop
+    /// window's latest-value slot).
+    pub fn start_with_display(
+        camera: &str,
+        forwarder: Option<Forwarder>,
+        display: Option<Arc<PictureSlot>>,
+    ) -> std::io::Result<Self> {
         let (queue, frames) = sync_channel(QUEUE);
         let stats = Arc::new(Mutex::new(VideoStats::default()));
         let needs_keyframe = Arc::new(AtomicBool::new(false));
@@ -37,7 +48,15 @@ impl VideoReceiver {
             let (stats, needs_keyframe) = (stats.clone(), needs_keyframe.clone());
             std::thread::Builder::new()
                 .name("video-decode".to_owned())
-                .spawn(move || decode_loop(&frames, &stats, &needs_keyframe, forwarder.as_ref()))?
+                .spawn(move || {
+                    decode_loop(
+                        &frames,
+                        &stats,
+                        &needs_keyframe,
+                        forwarder.as_ref(),
+                        display.as_deref(),
+                    );
+                })?
         };
         Ok(Self {
             camera: camera.to_owned(),
@@ -76,6 +95,11 @@ impl VideoReceiver {
         self.needs_keyframe.swap(false, Ordering::Relaxed)
     }
 
+    /// The shared counters, for readers on other threads (the desktop window).
+    pub fn stats_handle(&self) -> Arc<Mutex<VideoStats>> {
+        self.stats.clone()
+    }
+
     /// The counters and windows.
     pub fn stats(&self) -> MutexGuard<'_, VideoStats> {
         let mut stats = self
@@ -112,6 +136,7 @@ fn decode_loop(
     stats: &Mutex<VideoStats>,
     needs_keyframe: &AtomicBool,
     forwarder: Option<&Forwarder>,
+    display: Option<&PictureSlot>,
 ) {
     let start = Instant::now();
     let mut decoder = match Decoder::new() {
@@ -162,6 +187,14 @@ fn decode_loop(
                 });
                 let latency_ms =
                     stamp.map(|stamp| (now_us() as f64 - stamp.stamp_us as f64) / 1000.0);
+                if let Some(display) = display {
+                    display.put(
+                        (picture.y(), picture.u(), picture.v()),
+                        picture.strides(),
+                        (width, height),
+                        frame.layout == StereoLayout::SideBySide,
+                    );
+                }
                 let mut stats = lock(stats);
                 stats.size = Some((width, height));
                 stats.last_counter = stamp.map(|stamp| stamp.counter);

@@ -117,6 +117,16 @@ impl VideoStats {
         snapshot
     }
 
+    /// The rate and the windows since the previous snapshot, leaving them for the next
+    /// [`VideoStats::snapshot`] (the desktop window's title reads them beside the TUI).
+    pub fn peek(&mut self, now: Duration) -> VideoSnapshot {
+        VideoSnapshot {
+            fps: self.rate.rate_hz(now),
+            decode_ms: Spread::of(&mut self.window_decode_ms),
+            latency_ms: Spread::of(&mut self.window_latency_ms),
+        }
+    }
+
     /// Decode time and latency over the run (after [`RUN_WARMUP`]).
     pub fn run_spreads(&self) -> (Spread, Spread) {
         let (mut decode, mut latency) = (self.run_decode_ms.clone(), self.run_latency_ms.clone());

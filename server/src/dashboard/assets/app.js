@@ -68,6 +68,12 @@ function updateHeader(frame) {
     esc(w.stream), `<span class="state-${esc(w.state)}">${esc(w.state)}</span>`,
     fmt(w.age_ms, 0), fmt(w.rate_hz, 0), w.rejected]);
   rows($('latency').tBodies[0], status.latency, (l) => [esc(l.stage), fmt(l.p50_us, 0), fmt(l.p99_us, 0), fmt(l.max_us, 0)]);
+  rows($('cameras').tBodies[0], status.cameras ?? [], (c) => [
+    esc(c.name) + (c.running ? '' : ` <span class="state-lost" title="${esc(c.error ?? '')}">stopped</span>`),
+    fmt(c.fps, 0), fmt(c.encode_ms, 1), c.published, c.dropped, c.errors]);
+  rows($('audio').tBodies[0], status.audio ? [status.audio] : [], (a) => [
+    'operator/audio', a.received, a.lost, a.concealed, a.fec, a.late, a.dropped,
+    a.rejected + a.decode_errors, a.buffer_depth]);
   rows($('buses').tBodies[0], status.buses, (b) => [esc(b.name), fmt(b.cycle_hz, 0), b.transactions, b.timeouts, b.checksum_errors, b.retries]);
   $('faults').innerHTML = status.faults.length
     ? status.faults.map((f) => `<li class="level-warn">${esc(f.code)} ${esc(f.source ?? '')}: ${esc(f.message)}</li>`).join('')

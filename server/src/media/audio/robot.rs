@@ -40,6 +40,28 @@ pub struct RobotAudio {
     threads: Vec<JoinHandle<()>>,
 }
 
+/// The status's audio counters from the two directions' statistics.
+pub fn audio_status(
+    outgoing: &AudioStats,
+    incoming: &AudioStats,
+) -> asha_protocol::robot_to_operator::AudioStatus {
+    use std::sync::atomic::Ordering::Relaxed;
+    asha_protocol::robot_to_operator::AudioStatus {
+        sent: outgoing.sent.load(Relaxed),
+        received: incoming.received.load(Relaxed),
+        played: incoming.played.load(Relaxed),
+        lost: incoming.lost.load(Relaxed),
+        fec: incoming.fec.load(Relaxed),
+        concealed: incoming.concealed.load(Relaxed),
+        late: incoming.late.load(Relaxed),
+        dropped: incoming.overflow.load(Relaxed) + incoming.queue_full.load(Relaxed),
+        rejected: incoming.rejected.load(Relaxed),
+        decode_errors: incoming.undecodable.load(Relaxed),
+        underruns: incoming.underruns.load(Relaxed),
+        buffer_depth: incoming.depth.load(Relaxed),
+    }
+}
+
 fn endpoint(text: &str, key: &str) -> anyhow::Result<Endpoint> {
     text.parse::<Endpoint>()
         .with_context(|| format!("[audio] {key}"))
@@ -70,6 +92,11 @@ fn lip_hook(settings: &AudioSettings, hub: Arc<InputHub>, clock: Arc<dyn Clock>)
 }
 
 impl RobotAudio {
+    /// The counters for the status (`Status::audio`).
+    pub fn status(&self) -> asha_protocol::robot_to_operator::AudioStatus {
+        audio_status(&self.outgoing, &self.incoming)
+    }
+
     /// Opens the source and sink and starts the threads; `publish` sends one encoded packet on
     /// `robot/audio`.
     pub fn start(

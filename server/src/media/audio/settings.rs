@@ -47,7 +47,7 @@ impl Default for AudioSettings {
             bitrate_bps: 32_000,
             fec: true,
             expected_loss_pct: 10,
-            jitter_depth_packets: 2,
+            jitter_depth_packets: 1,
             jitter_max_packets: 6,
             lip_sync: true,
             lip_delay_ms: 0,

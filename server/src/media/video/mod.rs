@@ -5,6 +5,10 @@ pub mod frame;
 pub mod handoff;
 pub mod pattern;
 pub mod source;
+pub mod yuyv;
+
+#[cfg(all(feature = "v4l2", target_os = "linux"))]
+pub mod v4l2;
 
 #[cfg(feature = "media")]
 pub mod encoder;

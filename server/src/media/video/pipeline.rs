@@ -168,6 +168,7 @@ pub fn spawn(
     capture: Box<dyn Capture>,
     publishers: CameraPublishers,
     stop: Arc<AtomicBool>,
+    placement: crate::placement::Placement,
 ) -> std::io::Result<CameraThreads> {
     let settings = shared.settings.clone();
     let (width, height) = (usize::from(settings.width), usize::from(settings.height));
@@ -191,16 +192,18 @@ pub fn spawn(
     shared.running.store(true, Ordering::Relaxed);
     let mut handles = Vec::new();
     {
-        let (shared, stop, to_encoder, to_aux) = (
+        let (shared, stop, to_encoder, to_aux, placement) = (
             shared.clone(),
             stop.clone(),
             to_encoder.clone(),
             to_aux.clone(),
+            placement.clone(),
         );
         handles.push(
             std::thread::Builder::new()
                 .name("video-capture".to_owned())
                 .spawn(move || {
+                    crate::placement::apply_and_log("video-capture", &placement);
                     capture_loop(CaptureLoop {
                         shared,
                         capture,
@@ -216,11 +219,17 @@ pub fn spawn(
         );
     }
     {
-        let (shared, stop, publishers) = (shared.clone(), stop.clone(), publishers.clone());
+        let (shared, stop, publishers, placement) = (
+            shared.clone(),
+            stop.clone(),
+            publishers.clone(),
+            placement.clone(),
+        );
         handles.push(
             std::thread::Builder::new()
                 .name("video-encode".to_owned())
                 .spawn(move || {
+                    crate::placement::apply_and_log("video-encode", &placement);
                     encode_loop(
                         &shared,
                         encoder_settings,
@@ -236,7 +245,10 @@ pub fn spawn(
         handles.push(
             std::thread::Builder::new()
                 .name("video-aux".to_owned())
-                .spawn(move || aux_loop(&shared, scene, &to_aux, &publishers, &stop))?,
+                .spawn(move || {
+                    crate::placement::apply_and_log("video-aux", &placement);
+                    aux_loop(&shared, scene, &to_aux, &publishers, &stop);
+                })?,
         );
     }
     Ok(CameraThreads { handles })
@@ -257,15 +269,38 @@ struct CaptureLoop {
 fn capture_loop(mut parts: CaptureLoop) {
     let aux_period = (parts.aux_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / parts.aux_hz));
     let mut next_aux = Instant::now();
+    // A frame the source did not fill (no picture within its wait) is used next time.
+    let mut spare: Option<I420Frame> = None;
     while !parts.stop.load(Ordering::Relaxed) {
         // Reuse a frame the encoder is done with, if nobody else still holds it.
-        let mut frame = parts
-            .recycled
-            .try_recv()
-            .ok()
-            .and_then(|frame| Arc::try_unwrap(frame).ok())
+        let mut frame = spare
+            .take()
+            .or_else(|| {
+                parts
+                    .recycled
+                    .try_recv()
+                    .ok()
+                    .and_then(|frame| Arc::try_unwrap(frame).ok())
+            })
             .unwrap_or_else(|| I420Frame::new(parts.width, parts.height));
-        parts.capture.next(&mut frame);
+        match parts.capture.next(&mut frame) {
+            Ok(true) => {}
+            Ok(false) => {
+                spare = Some(frame);
+                continue;
+            }
+            Err(error) if error.is_fatal() => {
+                tracing::error!("{error}; the robot runs without this camera");
+                parts.shared.stopped(error.to_string());
+                return;
+            }
+            Err(error) => {
+                tracing::warn!("{error}");
+                parts.shared.fail(error.to_string());
+                spare = Some(frame);
+                continue;
+            }
+        }
         parts.shared.captured.fetch_add(1, Ordering::Relaxed);
         let frame = Arc::new(frame);
         if let Some(period) = aux_period {

@@ -1,6 +1,6 @@
 //! Frame sources behind one narrow trait: the synthetic [`pattern`](super::pattern) camera and
-//! V4L2 devices (not implemented yet: a `v4l2` camera reports "built without v4l2" and the robot
-//! runs without it).
+//! V4L2 devices ([`super::v4l2`], cargo feature `v4l2`, Linux; without it a `v4l2` camera
+//! reports "built without v4l2" and the robot runs without it).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -23,9 +23,19 @@ pub enum CaptureError {
         /// Device path.
         device: String,
     },
+    /// The device is there but cannot give the configured stream (or stopped giving it).
+    #[error("camera {camera}: device {device}: {message}")]
+    Device {
+        /// Camera name.
+        camera: String,
+        /// Device path.
+        device: String,
+        /// What failed, with the system's answer.
+        message: String,
+    },
     /// The source kind needs a cargo feature this build lacks.
     #[error(
-        "camera {camera}: source {source_kind} ({device}): this asha-server was built without v4l2 (V4L2 capture is not implemented yet; docs/media.md)"
+        "camera {camera}: source {source_kind} ({device}): this asha-server was built without v4l2 (cargo feature `v4l2`, Linux only; docs/media.md)"
     )]
     NotBuilt {
         /// Camera name.
@@ -37,10 +47,25 @@ pub enum CaptureError {
     },
 }
 
-/// A camera: blocks until its next frame is there and writes it into `frame`.
+impl CaptureError {
+    /// Whether the camera cannot go on (the device is gone or was never usable), as opposed to
+    /// one bad frame.
+    pub fn is_fatal(&self) -> bool {
+        match self {
+            CaptureError::Device { message, .. } => {
+                !(message.starts_with("frame ") || message.starts_with("driver returned"))
+            }
+            _ => true,
+        }
+    }
+}
+
+/// A camera: waits (a bounded time) for its next frame and writes it into `frame`.
 pub trait Capture: Send {
-    /// The next frame (capture time and counter set).
-    fn next(&mut self, frame: &mut I420Frame);
+    /// The next frame (capture time and counter set): `Ok(true)` when `frame` holds a new
+    /// picture, `Ok(false)` when none came within the source's wait (the caller looks at its
+    /// stop flag and asks again).
+    fn next(&mut self, frame: &mut I420Frame) -> Result<bool, CaptureError>;
     /// The synthetic scene, for sources that can also give depth.
     fn scene(&self) -> Option<PatternScene>;
 }
@@ -55,7 +80,7 @@ pub struct PatternCapture {
 }
 
 impl Capture for PatternCapture {
-    fn next(&mut self, frame: &mut I420Frame) {
+    fn next(&mut self, frame: &mut I420Frame) -> Result<bool, CaptureError> {
         let now = Instant::now();
         let due = self.next_due.unwrap_or(now);
         if due > now {
@@ -70,6 +95,7 @@ impl Capture for PatternCapture {
         });
         self.counter = self.counter.wrapping_add(1);
         self.scene.render(self.counter, self.clock.wall_us(), frame);
+        Ok(true)
     }
 
     fn scene(&self) -> Option<PatternScene> {
@@ -102,11 +128,22 @@ pub fn open(
                     device: device_text,
                 });
             }
-            Err(CaptureError::NotBuilt {
-                camera: camera.name.clone(),
-                source_kind: "v4l2",
-                device: device_text,
-            })
+            #[cfg(all(feature = "v4l2", target_os = "linux"))]
+            {
+                let _ = device_text;
+                Ok(Box::new(super::v4l2::V4l2Capture::open(
+                    camera, device, clock,
+                )?))
+            }
+            #[cfg(not(all(feature = "v4l2", target_os = "linux")))]
+            {
+                let _ = clock;
+                Err(CaptureError::NotBuilt {
+                    camera: camera.name.clone(),
+                    source_kind: "v4l2",
+                    device: device_text,
+                })
+            }
         }
     }
 }
