@@ -92,7 +92,7 @@ pub async fn run(
     Ok(serde_json::json!({
         "duration_s": round(wall_s),
         "operator_audio_to_robot_sink_ms": {
-            "what": "capture stamp of a 20 ms frame to the decoded frame handed to the robot's sink: framing, encode, zenoh loopback, jitter buffer (depth 2), decode; device buffers excluded",
+            "what": "capture stamp of a 20 ms frame to the decoded frame handed to the robot's sink: framing, encode, zenoh loopback, jitter buffer ([audio] jitter_depth_packets, default 1), decode; device buffers excluded",
             "p50": round(latency.p50), "p99": round(latency.p99), "max": round(latency.max),
             "packets": latency.count,
         },
