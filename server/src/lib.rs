@@ -10,6 +10,7 @@
 //! `record` (feature `record`) writes and reads MCAP recordings; [`foxglove`] serves the same
 //! channels live to the Foxglove app (feature `foxglove`).
 //! [`dashboard`] serves the web dashboard (HTTP and WebSocket) from the telemetry in-process.
+//! [`placement`] pins threads to cores and gives the control thread a real-time priority.
 
 pub mod app;
 pub mod clock;
@@ -20,6 +21,7 @@ pub mod devices;
 pub mod foxglove;
 pub mod ik;
 pub mod media;
+pub mod placement;
 #[cfg(feature = "record")]
 pub mod record;
 pub mod sim;

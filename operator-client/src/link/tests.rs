@@ -52,6 +52,7 @@ fn status_bytes(major: u16) -> Vec<u8> {
         recorder: None,
         security: Default::default(),
         control: None,
+        audio: None,
     };
     status.header.version.major = major;
     serde_json::to_vec(&status).unwrap()

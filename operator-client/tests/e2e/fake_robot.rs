@@ -108,6 +108,7 @@ fn status(robot: &str, major: u16, seq: u64, seen: &Seen) -> Status {
         recorder: None,
         security: Default::default(),
         control: None,
+        audio: None,
     };
     status.header.version.major = major;
     status

@@ -127,6 +127,7 @@ fn status() -> Status {
         recorder: None,
         security: Default::default(),
         control: None,
+        audio: None,
     }
 }
 

@@ -128,6 +128,8 @@ pub struct TelemetryParts {
     pub bus_reports: Box<dyn Fn() -> Vec<BusReport> + Send>,
     /// Camera counters source.
     pub camera_reports: Box<dyn Fn() -> Vec<asha_protocol::robot_to_operator::CameraStatus> + Send>,
+    /// The audio path's counters, when the robot serves audio.
+    pub audio_report: Box<dyn Fn() -> Option<asha_protocol::robot_to_operator::AudioStatus> + Send>,
     /// The latest messages, for in-process readers.
     pub latest: tokio::sync::watch::Sender<Latest>,
     /// Events from other parts of the server.
@@ -649,6 +651,7 @@ impl Publisher {
             recorder: hub.recording.status(),
             security: hub.security.snapshot(),
             control: Some(self.control_status(frame)),
+            audio: (self.parts.audio_report)(),
         }
     }
 

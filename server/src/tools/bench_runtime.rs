@@ -44,6 +44,8 @@ pub struct RuntimeBenchOptions {
     /// Record everything the robot publishes into this MCAP file with `asha-server record`
     /// beside the robot (a separate process, like a recorder on the operator's side).
     pub record_to: Option<PathBuf>,
+    /// Thread placement instead of the configured one.
+    pub threads: ThreadOverrides,
 }
 
 /// How often the soak part of the report samples memory and counters.
@@ -161,6 +163,42 @@ fn soak_report(samples: &[SoakSample]) -> serde_json::Value {
         "counters_monotonic": monotonic,
         "years_to_counter_overflow": overflow_years,
     })
+}
+
+/// Overrides of `[control] cpu`, `[control] realtime_priority` and `[media] cpus` for a run.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ThreadOverrides {
+    /// `[control] cpu` (`Some(None)`: not pinned).
+    pub control_cpu: Option<Option<usize>>,
+    /// `[control] realtime_priority`.
+    pub realtime_priority: Option<u8>,
+    /// `[media] cpus`.
+    pub media_cpus: Option<Vec<usize>>,
+}
+
+impl ThreadOverrides {
+    fn apply(&self, config: &mut RobotConfig) {
+        if let Some(cpu) = self.control_cpu {
+            config.control.cpu = cpu;
+        }
+        if let Some(priority) = self.realtime_priority {
+            config.control.realtime_priority = priority;
+        }
+        if let Some(cpus) = &self.media_cpus {
+            config.media.cpus = cpus.clone();
+        }
+    }
+}
+
+/// The 1-, 5- and 15-minute load averages (`/proc/loadavg`), for the report.
+pub(crate) fn load_average() -> Option<[f64; 3]> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut fields = text.split_whitespace().map(str::parse::<f64>);
+    Some([
+        fields.next()?.ok()?,
+        fields.next()?.ok()?,
+        fields.next()?.ok()?,
+    ])
 }
 
 /// Frames the benchmark's dashboard clients received.
@@ -319,17 +357,6 @@ async fn watch_ik(
     .await
 }
 
-/// The machine's load averages (1, 5, 15 min), from `/proc/loadavg`.
-fn load_average() -> Option<[f64; 3]> {
-    use procfs::Current as _;
-    let load = procfs::LoadAverage::current().ok()?;
-    Some([
-        f64::from(load.one),
-        f64::from(load.five),
-        f64::from(load.fifteen),
-    ])
-}
-
 /// The stages compared with recording off and on: p99 and max, µs.
 fn stage_numbers(status: Option<&Status>) -> serde_json::Value {
     let Some(status) = status else {
@@ -447,6 +474,13 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         anyhow::bail!("--record: this asha-server was built without the `record` feature");
     }
     let phases: u32 = if options.record { 2 } else { 1 };
+    options.threads.apply(&mut config);
+    let placement = serde_json::json!({
+        "control_cpu": config.control.cpu,
+        "control_realtime_priority": config.control.realtime_priority,
+        "media_cpus": config.media.cpus,
+    });
+    let load_at_start = load_average();
     let media_report =
         std::env::temp_dir().join(format!("asha-bench-media-{}.json", std::process::id()));
     let _ = std::fs::remove_file(&media_report);
@@ -736,6 +770,9 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         .collect();
     Ok(serde_json::json!({
         "measured_s": wall_s,
+        "placement": placement,
+        "load_average_at_start": load_at_start,
+        "load_average_at_end": load_average(),
         "mode": status.mode,
         "tracker_rate_hz": trackers.map(|w| w.rate_hz),
         "trackers_accepted": trackers.map(|w| w.accepted),
