@@ -61,7 +61,18 @@ fn sample(stream: Stream, data: &[u8]) -> Option<OperatorSample> {
 
 /// Reads the operator entries of the MCAP recording `bytes`, in log-time order, offsets from the
 /// first one.
+///
+/// The mcap crate (0.26) overflows an addition on some corrupt record lengths (a panic in debug
+/// builds); such a panic is caught here and reported as an unreadable recording.
 pub fn parse(bytes: &[u8]) -> Result<(Vec<ReplayEntry>, RecordingNotes), ReplayError> {
+    std::panic::catch_unwind(|| parse_checked(bytes)).unwrap_or_else(|_| {
+        Err(ReplayError::Mcap {
+            reason: "corrupt record (the MCAP reader gave up)".to_owned(),
+        })
+    })
+}
+
+fn parse_checked(bytes: &[u8]) -> Result<(Vec<ReplayEntry>, RecordingNotes), ReplayError> {
     let stream = mcap::MessageStream::new(bytes).map_err(|error| ReplayError::Mcap {
         reason: error.to_string(),
     })?;
