@@ -341,9 +341,16 @@ pub struct Status {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cameras: Vec<CameraStatus>,
     /// Who is connected in which role, and the refused and unauthenticated attempts the robot
-    /// saw (absent from older robots: it decodes as all zero).
-    #[serde(default)]
+    /// saw (absent from older robots, and when all zero: it decodes as all zero).
+    #[serde(default, skip_serializing_if = "SecurityStatus::is_zero")]
     pub security: SecurityStatus,
+}
+
+impl SecurityStatus {
+    /// Everything false or zero (left out of the encoding).
+    pub fn is_zero(&self) -> bool {
+        self == &Self::default()
+    }
 }
 
 /// The robot's view of its Zenoh connections and of the command attempts it refused for want of
