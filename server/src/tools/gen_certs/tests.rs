@@ -1,3 +1,5 @@
+//! Tests of gen-certs: the issued files, their modes and the logins.
+
 use super::*;
 
 #[test]

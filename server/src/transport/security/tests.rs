@@ -1,3 +1,5 @@
+//! Tests of the access-control block, the supervisor rules and the security counters.
+
 use asha_protocol::operator_to_robot::{Command, RequestedMode};
 use asha_protocol::{KeySpace, RobotId};
 
