@@ -344,8 +344,8 @@ pub struct Status {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recorder: Option<RecorderStatus>,
     /// Who is connected in which role, and the refused and unauthenticated attempts the robot
-    /// saw (absent from older robots: it decodes as all zero).
-    #[serde(default)]
+    /// saw (absent from older robots, and when all zero: it decodes as all zero).
+    #[serde(default, skip_serializing_if = "SecurityStatus::is_zero")]
     pub security: SecurityStatus,
     /// The control loop's step counter and rate (since 1.1; absent from older robots).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -376,6 +376,13 @@ pub struct RecorderStatus {
     /// Recordings finished since the robot started.
     #[serde(default)]
     pub finished: u64,
+}
+
+impl SecurityStatus {
+    /// Everything false or zero (left out of the encoding).
+    pub fn is_zero(&self) -> bool {
+        self == &Self::default()
+    }
 }
 
 /// The robot's view of its Zenoh connections and of the command attempts it refused for want of
