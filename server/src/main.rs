@@ -132,7 +132,7 @@ enum Command {
         /// Folder for `start_recording` (default: ./recordings).
         #[arg(long, value_name = "DIR")]
         record_dir: Option<std::path::PathBuf>,
-            /// Fault injection: probability that an emulated servo's reply is dropped (0-1).
+        /// Fault injection: probability that an emulated servo's reply is dropped (0-1).
         #[arg(long, value_name = "P", default_value_t = 0.0)]
         bus_drop_replies: f64,
         /// Fault injection: probability that a bit of each reply byte flips (0-1).

@@ -83,10 +83,11 @@ mod enabled {
         let Some(sink) = server.sink() else {
             anyhow::bail!("the foxglove server stopped before it started");
         };
-        let subscriber = crate::transport::subscribe_robot_streams(session, keys, move |key, payload| {
-            sink.offer(key, payload, now_ns());
-        })
-        .await?;
+        let subscriber =
+            crate::transport::subscribe_robot_streams(session, keys, move |key, payload| {
+                sink.offer(key, payload, now_ns());
+            })
+            .await?;
         tracing::info!(url = server.url(), "foxglove live view");
         Ok(SessionLiveView {
             server,
