@@ -652,7 +652,7 @@ fn flood(client: &mut Client, span: Duration) -> u64 {
             position: [0.3, -0.2, -0.2 + 0.01 * ((n % 100) as f64 / 100.0)],
             ..identity
         };
-        if n % 10 == 0 {
+        if n.is_multiple_of(10) {
             oversized += 1;
             for stream in [
                 Stream::Trackers,

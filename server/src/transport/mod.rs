@@ -192,11 +192,16 @@ pub struct CameraPublishers {
     pub depth: StreamPublisher,
     /// `robot/preview/<camera>`.
     pub preview: StreamPublisher,
+    /// Never published on: carries the first-viewer matching listener (remote subscribers only).
+    _first_viewer_probe: zenoh::pubsub::Publisher<'static>,
 }
 
 /// Declares the publishers of `camera`; `on_first_subscriber` runs whenever the video key goes
-/// from no subscriber to some (a Zenoh matching listener), so a first viewer gets a keyframe at
-/// once. Later viewers ask with `request_keyframe`.
+/// from no remote subscriber to some (a Zenoh matching listener), so a first viewer gets a
+/// keyframe at once. Later viewers ask with `request_keyframe`. The listener sits on a probe
+/// publisher restricted to remote subscribers: the robot's own subscriptions on its session (the
+/// on-board recorder's, the live Foxglove view's) match the video key all the time and would
+/// otherwise hide every remote viewer's arrival.
 pub async fn declare_camera_publishers(
     session: &zenoh::Session,
     keys: &KeySpace,
@@ -208,8 +213,12 @@ pub async fn declare_camera_publishers(
             .map_err(|error| anyhow::anyhow!("camera key: {error}"))
     };
     let video = declare_publisher(session, key(Stream::Video)?, Stream::Video).await?;
-    video
-        .publisher
+    let probe = session
+        .declare_publisher(key(Stream::Video)?)
+        .allowed_destination(zenoh::sample::Locality::Remote)
+        .await
+        .map_err(|error| anyhow::anyhow!("video probe publisher: {error}"))?;
+    probe
         .matching_listener()
         .callback(move |status| {
             if status.matching() {
@@ -223,6 +232,7 @@ pub async fn declare_camera_publishers(
         video,
         depth: declare_publisher(session, key(Stream::Depth)?, Stream::Depth).await?,
         preview: declare_publisher(session, key(Stream::Preview)?, Stream::Preview).await?,
+        _first_viewer_probe: probe,
     })
 }
 
@@ -837,7 +847,8 @@ impl RobotWatcher {
             .map_err(|error| anyhow::anyhow!("zenoh put {key}: {error}"))
     }
 
-    /// Sends a command request through `query/command` and returns the decoded reply.
+    /// Sends a command request through `query/command`, with its `client_id` as the attachment
+    /// (how the robot authenticates it, docs/security.md), and returns the decoded reply.
     pub async fn command(
         &self,
         request: &CommandRequest,
@@ -848,6 +859,7 @@ impl RobotWatcher {
             .session
             .get(self.keys.query(Query::Command))
             .payload(payload)
+            .attachment(request.client_id.as_bytes().to_vec())
             .timeout(timeout)
             .await
             .map_err(|error| anyhow::anyhow!("query/command: {error}"))?;
