@@ -1,7 +1,7 @@
 //! What the desktop window shows, without the window: the newest decoded picture handed over
 //! by the decoder thread (a latest-value slot: the window never holds the decoder up), and its
 //! conversion to the window's 0RGB pixels at half size, both views side by side or the left
-//! eye only. The conversion is pure; the window itself is [`super::window`] (feature `window`).
+//! eye only. The conversion is pure; the window itself is `super::window` (feature `window`).
 
 use std::sync::Mutex;
 
