@@ -30,9 +30,13 @@ case "$profile" in
 esac
 
 build() {
+    # The server and station targets need the crate's `server` feature; the protocol ones not.
+    local features=(--features server)
+    if [ -n "${FUZZ_PROTOCOL_ONLY:-}" ]; then
+        features=()
+    fi
     (cd "$here" && RUSTC_WRAPPER="$here/instrument.sh" \
-        cargo build --profile "$profile" --locked --bins \
-            ${FUZZ_PROTOCOL_ONLY:---features server})
+        cargo build --profile "$profile" --locked --bins "${features[@]}")
 }
 
 # One target on its committed corpus (read-only) plus a work corpus for what it finds.
