@@ -10,6 +10,7 @@
 //! `record` (feature `record`) writes and reads MCAP recordings; [`foxglove`] serves the same
 //! channels live to the Foxglove app (feature `foxglove`).
 //! [`dashboard`] serves the web dashboard (HTTP and WebSocket) from the telemetry in-process.
+//! [`grasp`] runs the GGR-CNN grasp detector's commands (`asha-server grasp`, feature `grasp`).
 //! [`placement`] pins threads to cores and gives the control thread a real-time priority.
 
 pub mod app;
@@ -19,6 +20,7 @@ pub mod control;
 pub mod dashboard;
 pub mod devices;
 pub mod foxglove;
+pub mod grasp;
 pub mod ik;
 pub mod media;
 pub mod placement;

@@ -274,6 +274,10 @@ enum Command {
         #[arg(long, conflicts_with_all = ["looped", "only", "listen"])]
         into_sim: bool,
     },
+    /// GGR-CNN grasp detection from depth: synthetic data, training, evaluation, detection,
+    /// benchmark (docs/grasp.md; feature `grasp`).
+    #[command(subcommand)]
+    Grasp(asha_server::grasp::args::GraspCommand),
     /// Record every servo's present position as its zero offset (robot held in the zero pose).
     CalibrateZero {
         /// Hardware description.
@@ -504,6 +508,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             )?;
             Ok(())
         }
+        Command::Grasp(command) => asha_server::grasp::run(&command, &mut std::io::stdout().lock()),
         Command::LawBench { steps } => {
             let report = asha_server::tools::law_bench::run_law_bench(steps)
                 .context("control-law bench failed")?;
