@@ -17,7 +17,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let model = ModelConfig::small();
     let start = std::time::Instant::now();
-    let samples: Vec<_> = (0..n).map(|idx| synth_sample(&synth, &model, 99, idx)).collect();
+    let samples: Vec<_> = (0..n)
+        .map(|idx| synth_sample(&synth, &model, 99, idx))
+        .collect();
     println!("generated {n} in {:.2}s", start.elapsed().as_secs_f64());
     let rects: usize = samples.iter().map(|s| s.rects.len()).sum();
     println!("rects per scene {:.1}", rects as f64 / n as f64);
@@ -25,6 +27,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("ceiling {}", label_ceiling(&samples, &model, &metric));
     let detector = asha_grasp::GraspDetector::new(GgrCnn::new(model)?);
     let start = std::time::Instant::now();
-    println!("untrained {} ({:.1} ms/scene)", evaluate(&detector, &samples, &metric)?, start.elapsed().as_secs_f64() * 1e3 / n as f64);
+    println!(
+        "untrained {} ({:.1} ms/scene)",
+        evaluate(&detector, &samples, &metric)?,
+        start.elapsed().as_secs_f64() * 1e3 / n as f64
+    );
     Ok(())
 }

@@ -9,13 +9,18 @@ use asha_grasp::train::{TrainOptions, train};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let out = args.get(1).cloned().unwrap_or_else(|| "grasp.safetensors".into());
+    let out = args
+        .get(1)
+        .cloned()
+        .unwrap_or_else(|| "grasp.safetensors".into());
     let steps: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(4000);
     let preset = args.get(3).cloned().unwrap_or_else(|| "small".into());
     let mut options = TrainOptions::new(ModelConfig::preset(&preset)?);
     options.steps = steps;
     if let Some(minutes) = args.get(4) {
-        options.time_budget = Some(std::time::Duration::from_secs_f64(minutes.parse::<f64>()? * 60.0));
+        options.time_budget = Some(std::time::Duration::from_secs_f64(
+            minutes.parse::<f64>()? * 60.0,
+        ));
     }
     options.eval_every = 100;
     options.batch = 4;
@@ -29,13 +34,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 progress.step,
                 progress.loss,
                 progress.learning_rate,
-                progress.validation.map(|r| r.to_string()).unwrap_or_default(),
+                progress
+                    .validation
+                    .map(|r| r.to_string())
+                    .unwrap_or_default(),
                 progress.best,
                 start.elapsed().as_secs_f64()
             );
         },
         |model, progress| {
-            std::fs::write(&out, model.to_bytes()?).map_err(|source| asha_grasp::GraspError::Io { path: out.clone(), source })?;
+            std::fs::write(&out, model.to_bytes()?).map_err(|source| {
+                asha_grasp::GraspError::Io {
+                    path: out.clone(),
+                    source,
+                }
+            })?;
             println!("saved {out} at step {}", progress.step);
             Ok(())
         },

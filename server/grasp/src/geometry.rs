@@ -37,7 +37,11 @@ pub struct GraspRect {
 /// Wraps an angle to [−π/2, π/2) (grasp angles are defined modulo π).
 pub fn wrap_half_turn(angle_rad: f32) -> f32 {
     let wrapped = (angle_rad + FRAC_PI_2).rem_euclid(PI) - FRAC_PI_2;
-    if wrapped >= FRAC_PI_2 { wrapped - PI } else { wrapped }
+    if wrapped >= FRAC_PI_2 {
+        wrapped - PI
+    } else {
+        wrapped
+    }
 }
 
 /// The absolute difference of two grasp angles modulo π, in [0, π/2].
@@ -60,7 +64,14 @@ impl Grasp {
                 self.y + a * half_len * closing[1] + b * half_jaw * jaw[1],
             ]
         };
-        GraspRect { corners: [corner(-1.0, -1.0), corner(1.0, -1.0), corner(1.0, 1.0), corner(-1.0, 1.0)] }
+        GraspRect {
+            corners: [
+                corner(-1.0, -1.0),
+                corner(1.0, -1.0),
+                corner(1.0, 1.0),
+                corner(-1.0, 1.0),
+            ],
+        }
     }
 }
 
@@ -106,7 +117,9 @@ impl GraspRect {
 
     /// Maps every corner through `f` (crops, scales).
     pub fn map(&self, f: impl Fn([f32; 2]) -> [f32; 2]) -> GraspRect {
-        GraspRect { corners: self.corners.map(f) }
+        GraspRect {
+            corners: self.corners.map(f),
+        }
     }
 
     /// Area (shoelace), always non-negative.
@@ -154,7 +167,11 @@ impl GraspRect {
                 union += u32::from(in_a || in_b);
             }
         }
-        if union == 0 { 0.0 } else { inter as f32 / union as f32 }
+        if union == 0 {
+            0.0
+        } else {
+            inter as f32 / union as f32
+        }
     }
 }
 
@@ -179,7 +196,13 @@ fn contains(polygon: &[[f32; 2]; 4], point: [f32; 2]) -> bool {
         let a = polygon[idx];
         let b = polygon[(idx + 1) % 4];
         let cross = (b[0] - a[0]) * (point[1] - a[1]) - (b[1] - a[1]) * (point[0] - a[0]);
-        let side = if cross > 0.0 { 1 } else if cross < 0.0 { -1 } else { 0 };
+        let side = if cross > 0.0 {
+            1
+        } else if cross < 0.0 {
+            -1
+        } else {
+            0
+        };
         if side != 0 {
             if sign != 0 && side != sign {
                 return false;
@@ -216,7 +239,9 @@ pub fn convex_iou(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
         let edge_a = clip[idx];
         let edge_b = clip[(idx + 1) % clip.len()];
         let inside = |p: [f32; 2]| {
-            (edge_b[0] - edge_a[0]) * (p[1] - edge_a[1]) - (edge_b[1] - edge_a[1]) * (p[0] - edge_a[0]) >= 0.0
+            (edge_b[0] - edge_a[0]) * (p[1] - edge_a[1])
+                - (edge_b[1] - edge_a[1]) * (p[0] - edge_a[0])
+                >= 0.0
         };
         let intersect = |p: [f32; 2], q: [f32; 2]| {
             let (x1, y1, x2, y2) = (p[0], p[1], q[0], q[1]);
@@ -243,7 +268,15 @@ pub fn convex_iou(a: &[[f32; 2]], b: &[[f32; 2]]) -> f32 {
             }
         }
     }
-    let intersection = if output.len() >= 3 { polygon_area(&output).abs() } else { 0.0 };
+    let intersection = if output.len() >= 3 {
+        polygon_area(&output).abs()
+    } else {
+        0.0
+    };
     let union = area_a + area_b - intersection;
-    if union <= 0.0 { 0.0 } else { (intersection / union).clamp(0.0, 1.0) }
+    if union <= 0.0 {
+        0.0
+    } else {
+        (intersection / union).clamp(0.0, 1.0)
+    }
 }

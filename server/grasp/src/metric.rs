@@ -17,7 +17,11 @@ pub struct RectangleMetric {
 
 impl Default for RectangleMetric {
     fn default() -> Self {
-        RectangleMetric { max_angle_rad: std::f32::consts::FRAC_PI_6, min_iou: 0.25, raster_iou: false }
+        RectangleMetric {
+            max_angle_rad: std::f32::consts::FRAC_PI_6,
+            min_iou: 0.25,
+            raster_iou: false,
+        }
     }
 }
 
@@ -31,12 +35,24 @@ impl RectangleMetric {
     }
 
     /// Whether any of the first `top_k` predictions matches.
-    pub fn scene_correct(&self, predicted: &[GraspRect], truth: &[GraspRect], top_k: usize) -> bool {
-        predicted.iter().take(top_k.max(1)).any(|rect| self.matches(rect, truth))
+    pub fn scene_correct(
+        &self,
+        predicted: &[GraspRect],
+        truth: &[GraspRect],
+        top_k: usize,
+    ) -> bool {
+        predicted
+            .iter()
+            .take(top_k.max(1))
+            .any(|rect| self.matches(rect, truth))
     }
 
     fn iou(&self, a: &GraspRect, b: &GraspRect) -> f32 {
-        if self.raster_iou { a.raster_iou(b) } else { a.iou(b) }
+        if self.raster_iou {
+            a.raster_iou(b)
+        } else {
+            a.iou(b)
+        }
     }
 }
 
@@ -58,12 +74,22 @@ impl Report {
 
     /// Accuracy in percent (0 for no scenes).
     pub fn percent(&self) -> f64 {
-        if self.total == 0 { 0.0 } else { 100.0 * self.correct as f64 / self.total as f64 }
+        if self.total == 0 {
+            0.0
+        } else {
+            100.0 * self.correct as f64 / self.total as f64
+        }
     }
 }
 
 impl std::fmt::Display for Report {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}/{} = {:.1}%", self.correct, self.total, self.percent())
+        write!(
+            f,
+            "{}/{} = {:.1}%",
+            self.correct,
+            self.total,
+            self.percent()
+        )
     }
 }

@@ -9,7 +9,9 @@
 use std::collections::HashMap;
 
 use candle_core::{DType, Device, Module, ModuleT, Tensor};
-use candle_nn::{BatchNorm, Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, VarBuilder, VarMap};
+use candle_nn::{
+    BatchNorm, Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, VarBuilder, VarMap,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::GraspError;
@@ -35,12 +37,24 @@ pub struct ModelConfig {
 impl ModelConfig {
     /// The paper's network at its 400² input (a 400 px crop).
     pub fn paper() -> ModelConfig {
-        ModelConfig { preset: "paper".into(), channels: [16, 32, 64, 128], n_residual: 6, input_size: 400, crop_px: 400 }
+        ModelConfig {
+            preset: "paper".into(),
+            channels: [16, 32, 64, 128],
+            n_residual: 6,
+            input_size: 400,
+            crop_px: 400,
+        }
     }
 
     /// The small network, trained at 64² on a 300 px crop (what two shared CPU cores can train).
     pub fn small() -> ModelConfig {
-        ModelConfig { preset: "small".into(), channels: [8, 16, 32, 64], n_residual: 3, input_size: 64, crop_px: 300 }
+        ModelConfig {
+            preset: "small".into(),
+            channels: [8, 16, 32, 64],
+            n_residual: 3,
+            input_size: 64,
+            crop_px: 300,
+        }
     }
 
     /// A preset by name.
@@ -54,9 +68,16 @@ impl ModelConfig {
 
     fn check(&self) -> Result<(), GraspError> {
         if self.channels.iter().any(|&c| c == 0 || c > 1024) || self.n_residual > 64 {
-            return Err(GraspError::BadConfig(format!("channels {:?}, {} residual blocks", self.channels, self.n_residual)));
+            return Err(GraspError::BadConfig(format!(
+                "channels {:?}, {} residual blocks",
+                self.channels, self.n_residual
+            )));
         }
-        if self.input_size == 0 || self.input_size % 8 != 0 || self.input_size > 2048 || self.crop_px == 0 {
+        if self.input_size == 0
+            || !self.input_size.is_multiple_of(8)
+            || self.input_size > 2048
+            || self.crop_px == 0
+        {
             return Err(GraspError::BadConfig(format!(
                 "input size {} (must be a positive multiple of 8, at most 2048), crop {}",
                 self.input_size, self.crop_px
@@ -66,15 +87,32 @@ impl ModelConfig {
     }
 }
 
+/// The network's layers: encoder, residual blocks, decoder, head.
+type Layers = (Vec<ConvBn>, Vec<Residual>, Vec<UpBn>, Conv2d);
+
 struct ConvBn {
     conv: Conv2d,
     bn: BatchNorm,
 }
 
 impl ConvBn {
-    fn new(c_in: usize, c_out: usize, kernel: usize, stride: usize, padding: usize, vb: VarBuilder) -> candle_core::Result<ConvBn> {
-        let config = Conv2dConfig { padding, stride, ..Default::default() };
-        Ok(ConvBn { conv: candle_nn::conv2d(c_in, c_out, kernel, config, vb.pp("conv"))?, bn: candle_nn::batch_norm(c_out, 1e-5, vb.pp("bn"))? })
+    fn new(
+        c_in: usize,
+        c_out: usize,
+        kernel: usize,
+        stride: usize,
+        padding: usize,
+        vb: VarBuilder,
+    ) -> candle_core::Result<ConvBn> {
+        let config = Conv2dConfig {
+            padding,
+            stride,
+            ..Default::default()
+        };
+        Ok(ConvBn {
+            conv: candle_nn::conv2d(c_in, c_out, kernel, config, vb.pp("conv"))?,
+            bn: candle_nn::batch_norm(c_out, 1e-5, vb.pp("bn"))?,
+        })
     }
 
     fn forward_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
@@ -89,8 +127,16 @@ struct UpBn {
 
 impl UpBn {
     fn new(c_in: usize, c_out: usize, vb: VarBuilder) -> candle_core::Result<UpBn> {
-        let config = ConvTranspose2dConfig { padding: 1, output_padding: 0, stride: 2, dilation: 1 };
-        Ok(UpBn { conv: candle_nn::conv_transpose2d(c_in, c_out, 4, config, vb.pp("conv"))?, bn: candle_nn::batch_norm(c_out, 1e-5, vb.pp("bn"))? })
+        let config = ConvTranspose2dConfig {
+            padding: 1,
+            output_padding: 0,
+            stride: 2,
+            dilation: 1,
+        };
+        Ok(UpBn {
+            conv: candle_nn::conv_transpose2d(c_in, c_out, 4, config, vb.pp("conv"))?,
+            bn: candle_nn::batch_norm(c_out, 1e-5, vb.pp("bn"))?,
+        })
     }
 
     fn forward_t(&self, x: &Tensor, train: bool) -> candle_core::Result<Tensor> {
@@ -107,7 +153,10 @@ struct Residual {
 
 impl Residual {
     fn new(channels: usize, vb: VarBuilder) -> candle_core::Result<Residual> {
-        let config = Conv2dConfig { padding: 1, ..Default::default() };
+        let config = Conv2dConfig {
+            padding: 1,
+            ..Default::default()
+        };
         Ok(Residual {
             conv1: candle_nn::conv2d(channels, channels, 3, config, vb.pp("conv1"))?,
             bn1: candle_nn::batch_norm(channels, 1e-5, vb.pp("bn1"))?,
@@ -140,20 +189,33 @@ impl GgrCnn {
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
         let [c1, c2, c3, c4] = config.channels;
-        let build = || -> candle_core::Result<(Vec<ConvBn>, Vec<Residual>, Vec<UpBn>, Conv2d)> {
+        let build = || -> candle_core::Result<Layers> {
             let down = vec![
                 ConvBn::new(1, c1, 9, 1, 4, vb.pp("down0"))?,
                 ConvBn::new(c1, c2, 4, 2, 1, vb.pp("down1"))?,
                 ConvBn::new(c2, c3, 4, 2, 1, vb.pp("down2"))?,
                 ConvBn::new(c3, c4, 4, 2, 1, vb.pp("down3"))?,
             ];
-            let residual = (0..config.n_residual).map(|idx| Residual::new(c4, vb.pp(format!("res{idx}")))).collect::<candle_core::Result<_>>()?;
-            let up = vec![UpBn::new(c4, c3, vb.pp("up0"))?, UpBn::new(c3, c2, vb.pp("up1"))?, UpBn::new(c2, c1, vb.pp("up2"))?];
+            let residual = (0..config.n_residual)
+                .map(|idx| Residual::new(c4, vb.pp(format!("res{idx}"))))
+                .collect::<candle_core::Result<_>>()?;
+            let up = vec![
+                UpBn::new(c4, c3, vb.pp("up0"))?,
+                UpBn::new(c3, c2, vb.pp("up1"))?,
+                UpBn::new(c2, c1, vb.pp("up2"))?,
+            ];
             let head = candle_nn::conv2d(c1, 4, 1, Conv2dConfig::default(), vb.pp("head"))?;
             Ok((down, residual, up, head))
         };
         let (down, residual, up, head) = build()?;
-        Ok(GgrCnn { config, varmap, down, residual, up, head })
+        Ok(GgrCnn {
+            config,
+            varmap,
+            down,
+            residual,
+            up,
+            head,
+        })
     }
 
     /// The config.
@@ -169,14 +231,19 @@ impl GgrCnn {
     /// Number of trainable parameters (batch-norm running statistics excluded).
     pub fn n_parameters(&self) -> usize {
         let data = self.varmap.data().lock().expect("varmap lock");
-        data.iter().filter(|(name, _)| !name.contains("running")).map(|(_, var)| var.elem_count()).sum()
+        data.iter()
+            .filter(|(name, _)| !name.contains("running"))
+            .map(|(_, var)| var.elem_count())
+            .sum()
     }
 
     /// Forward pass: `[batch, 1, size, size]` → `[batch, 4, size, size]` (quality, cos, sin, width).
     pub fn forward_t(&self, input: &Tensor, train: bool) -> Result<Tensor, GraspError> {
         let (_, _, height, width) = input.dims4()?;
         if height % 8 != 0 || width % 8 != 0 || height == 0 || width == 0 {
-            return Err(GraspError::BadInput(format!("input of {width}×{height} (must be a positive multiple of 8)")));
+            return Err(GraspError::BadInput(format!(
+                "input of {width}×{height} (must be a positive multiple of 8)"
+            )));
         }
         let mut x = input.clone();
         for layer in &self.down {
@@ -194,40 +261,69 @@ impl GgrCnn {
     /// The weights file's bytes (safetensors with the config in its metadata).
     pub fn to_bytes(&self) -> Result<Vec<u8>, GraspError> {
         let data = self.varmap.data().lock().expect("varmap lock");
-        let tensors: Vec<(String, Tensor)> = data.iter().map(|(name, var)| (name.clone(), var.as_tensor().clone())).collect();
+        let tensors: Vec<(String, Tensor)> = data
+            .iter()
+            .map(|(name, var)| (name.clone(), var.as_tensor().clone()))
+            .collect();
         drop(data);
-        let metadata = HashMap::from([(CONFIG_KEY.to_owned(), serde_json::to_string(&self.config).expect("config serialises"))]);
-        safetensors::serialize(tensors.iter().map(|(name, tensor)| (name.as_str(), tensor)), Some(metadata))
-            .map_err(|error| GraspError::BadWeights(error.to_string()))
+        let metadata = HashMap::from([(
+            CONFIG_KEY.to_owned(),
+            serde_json::to_string(&self.config).expect("config serialises"),
+        )]);
+        safetensors::serialize(
+            tensors.iter().map(|(name, tensor)| (name.as_str(), tensor)),
+            Some(metadata),
+        )
+        .map_err(|error| GraspError::BadWeights(error.to_string()))
     }
 
     /// A network from a weights file's bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<GgrCnn, GraspError> {
-        let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes).map_err(|error| GraspError::BadWeights(format!("not a safetensors file: {error}")))?;
+        let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes)
+            .map_err(|error| GraspError::BadWeights(format!("not a safetensors file: {error}")))?;
         let config_json = metadata
             .metadata()
             .as_ref()
             .and_then(|map| map.get(CONFIG_KEY))
-            .ok_or_else(|| GraspError::BadWeights(format!("no `{CONFIG_KEY}` metadata (not an asha-grasp weights file)")))?;
-        let config: ModelConfig = serde_json::from_str(config_json).map_err(|error| GraspError::BadWeights(format!("bad `{CONFIG_KEY}` metadata: {error}")))?;
+            .ok_or_else(|| {
+                GraspError::BadWeights(format!(
+                    "no `{CONFIG_KEY}` metadata (not an asha-grasp weights file)"
+                ))
+            })?;
+        let config: ModelConfig = serde_json::from_str(config_json).map_err(|error| {
+            GraspError::BadWeights(format!("bad `{CONFIG_KEY}` metadata: {error}"))
+        })?;
         let model = GgrCnn::new(config)?;
-        let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).map_err(|error| GraspError::BadWeights(error.to_string()))?;
+        let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu)
+            .map_err(|error| GraspError::BadWeights(error.to_string()))?;
         {
             let data = model.varmap.data().lock().expect("varmap lock");
             for (name, var) in data.iter() {
-                let tensor = tensors.get(name).ok_or_else(|| GraspError::BadWeights(format!("tensor `{name}` is missing")))?;
+                let tensor = tensors
+                    .get(name)
+                    .ok_or_else(|| GraspError::BadWeights(format!("tensor `{name}` is missing")))?;
                 if tensor.dims() != var.dims() {
-                    return Err(GraspError::BadWeights(format!("tensor `{name}` has shape {:?}, the config needs {:?}", tensor.dims(), var.dims())));
+                    return Err(GraspError::BadWeights(format!(
+                        "tensor `{name}` has shape {:?}, the config needs {:?}",
+                        tensor.dims(),
+                        var.dims()
+                    )));
                 }
                 let tensor = tensor.to_dtype(DType::F32)?;
                 let values = tensor.flatten_all()?.to_vec1::<f32>()?;
                 if values.iter().any(|v| !v.is_finite()) {
-                    return Err(GraspError::BadWeights(format!("tensor `{name}` holds non-finite values")));
+                    return Err(GraspError::BadWeights(format!(
+                        "tensor `{name}` holds non-finite values"
+                    )));
                 }
                 var.set(&tensor)?;
             }
             if tensors.len() != data.len() {
-                return Err(GraspError::BadWeights(format!("{} tensors in the file, the config has {}", tensors.len(), data.len())));
+                return Err(GraspError::BadWeights(format!(
+                    "{} tensors in the file, the config has {}",
+                    tensors.len(),
+                    data.len()
+                )));
             }
         }
         Ok(model)

@@ -60,7 +60,9 @@ pub fn gaussian_blur(values: &[f32], size: usize, sigma: f32) -> Vec<f32> {
         return values.to_vec();
     }
     let radius = (4.0 * sigma).ceil() as i64;
-    let mut kernel: Vec<f32> = (-radius..=radius).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+    let mut kernel: Vec<f32> = (-radius..=radius)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let total: f32 = kernel.iter().sum();
     kernel.iter_mut().for_each(|k| *k /= total);
     let reflect = |i: i64| -> usize {
@@ -96,13 +98,19 @@ pub fn gaussian_blur(values: &[f32], size: usize, sigma: f32) -> Vec<f32> {
 
 /// Local maxima of `values` (a pixel equal to the maximum of its (2d+1)² window), at least
 /// `min_distance` apart, above `threshold`, best first, at most `n_peaks`.
-pub fn peaks(values: &[f32], size: usize, min_distance: usize, threshold: f32, n_peaks: usize) -> Vec<usize> {
+pub fn peaks(
+    values: &[f32],
+    size: usize,
+    min_distance: usize,
+    threshold: f32,
+    n_peaks: usize,
+) -> Vec<usize> {
     let d = min_distance as i64;
     let mut candidates: Vec<usize> = Vec::new();
     for row in 0..size as i64 {
         for col in 0..size as i64 {
             let value = values[(row * size as i64 + col) as usize];
-            if !(value > threshold) {
+            if value.is_nan() || value <= threshold {
                 continue;
             }
             let mut is_max = true;
@@ -135,7 +143,11 @@ pub fn peaks(values: &[f32], size: usize, min_distance: usize, threshold: f32, n
         }
     }
     if chosen.is_empty()
-        && let Some((best, _)) = values.iter().enumerate().filter(|(_, v)| v.is_finite()).max_by(|a, b| a.1.total_cmp(b.1))
+        && let Some((best, _)) = values
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .max_by(|a, b| a.1.total_cmp(b.1))
     {
         chosen.push(best);
     }
@@ -150,20 +162,26 @@ pub fn grasps(maps: &OutputMaps, config: &PostConfig) -> Vec<Grasp> {
     let sin = gaussian_blur(&maps.sin, size, config.angle_sigma);
     let width = gaussian_blur(&maps.width, size, config.width_sigma);
     let scale = width_scale(size);
-    peaks(&quality, size, config.min_distance, config.threshold, config.n_grasps)
-        .into_iter()
-        .map(|idx| {
-            let length_px = (width[idx] * scale).max(1.0);
-            Grasp {
-                x: (idx % size) as f32,
-                y: (idx / size) as f32,
-                angle_rad: crate::geometry::wrap_half_turn(0.5 * sin[idx].atan2(cos[idx])),
-                length_px,
-                width_px: length_px / 2.0,
-                quality: quality[idx],
-            }
-        })
-        .collect()
+    peaks(
+        &quality,
+        size,
+        config.min_distance,
+        config.threshold,
+        config.n_grasps,
+    )
+    .into_iter()
+    .map(|idx| {
+        let length_px = (width[idx] * scale).max(1.0);
+        Grasp {
+            x: (idx % size) as f32,
+            y: (idx / size) as f32,
+            angle_rad: crate::geometry::wrap_half_turn(0.5 * sin[idx].atan2(cos[idx])),
+            length_px,
+            width_px: length_px / 2.0,
+            quality: quality[idx],
+        }
+    })
+    .collect()
 }
 
 /// A grasp in 3D, in the camera frame (x right, y down, z forward; metres).
@@ -193,6 +211,14 @@ pub fn grasp_3d(grasp: &Grasp, range_m: f32, intrinsics: [f32; 4]) -> Grasp3d {
     let b = ray(grasp.x + half * cos, grasp.y - half * sin);
     let axis = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let opening_m = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
-    let closing_axis = if opening_m > 0.0 { axis.map(|v| v / opening_m) } else { [1.0, 0.0, 0.0] };
-    Grasp3d { position_m: center, closing_axis, opening_m }
+    let closing_axis = if opening_m > 0.0 {
+        axis.map(|v| v / opening_m)
+    } else {
+        [1.0, 0.0, 0.0]
+    };
+    Grasp3d {
+        position_m: center,
+        closing_axis,
+        opening_m,
+    }
 }

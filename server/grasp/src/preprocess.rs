@@ -62,22 +62,39 @@ pub struct CropTransform {
 impl CropTransform {
     /// The square crop of `crop_px` centred at `center` (default: the image centre), clamped to
     /// an image of `width × height`, resized to `size`.
-    pub fn new(width: usize, height: usize, crop_px: usize, size: usize, center: Option<[f32; 2]>) -> CropTransform {
+    pub fn new(
+        width: usize,
+        height: usize,
+        crop_px: usize,
+        size: usize,
+        center: Option<[f32; 2]>,
+    ) -> CropTransform {
         let crop = crop_px.min(width).min(height).max(1) as f32;
         let [cx, cy] = center.unwrap_or([width as f32 / 2.0, height as f32 / 2.0]);
         let x0 = (cx - crop / 2.0).round().clamp(0.0, width as f32 - crop);
         let y0 = (cy - crop / 2.0).round().clamp(0.0, height as f32 - crop);
-        CropTransform { x0, y0, scale: crop / size as f32, size }
+        CropTransform {
+            x0,
+            y0,
+            scale: crop / size as f32,
+            size,
+        }
     }
 
     /// Image coordinate → input coordinate.
     pub fn to_input(&self, point: [f32; 2]) -> [f32; 2] {
-        [(point[0] - self.x0 + 0.5) / self.scale - 0.5, (point[1] - self.y0 + 0.5) / self.scale - 0.5]
+        [
+            (point[0] - self.x0 + 0.5) / self.scale - 0.5,
+            (point[1] - self.y0 + 0.5) / self.scale - 0.5,
+        ]
     }
 
     /// Input coordinate → image coordinate.
     pub fn to_image(&self, point: [f32; 2]) -> [f32; 2] {
-        [self.x0 + (point[0] + 0.5) * self.scale - 0.5, self.y0 + (point[1] + 0.5) * self.scale - 0.5]
+        [
+            self.x0 + (point[0] + 0.5) * self.scale - 0.5,
+            self.y0 + (point[1] + 0.5) * self.scale - 0.5,
+        ]
     }
 }
 
@@ -92,7 +109,12 @@ pub fn resample(image: &DepthImage, transform: &CropTransform) -> Vec<f32> {
             let (xf, yf) = (x.floor(), y.floor());
             let (fx, fy) = (x - xf, y - yf);
             let (mut sum, mut weight) = (0.0f32, 0.0f32);
-            for (dx, dy, w) in [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)] {
+            for (dx, dy, w) in [
+                (0, 0, (1.0 - fx) * (1.0 - fy)),
+                (1, 0, fx * (1.0 - fy)),
+                (0, 1, (1.0 - fx) * fy),
+                (1, 1, fx * fy),
+            ] {
                 let (c, r) = (xf as i64 + dx, yf as i64 + dy);
                 if c < 0 || r < 0 || w <= 0.0 {
                     continue;

@@ -35,11 +35,19 @@ pub fn render(rects: &[GraspRect], size: usize) -> Targets {
         sin: vec![0.0; n_pixels],
         width: vec![0.0; n_pixels],
     };
-    let mut grasps: Vec<Grasp> = rects.iter().filter(|rect| rect.is_finite()).map(GraspRect::grasp).collect();
+    let mut grasps: Vec<Grasp> = rects
+        .iter()
+        .filter(|rect| rect.is_finite())
+        .map(GraspRect::grasp)
+        .collect();
     grasps.sort_by(|a, b| b.angle_rad.abs().total_cmp(&a.angle_rad.abs()));
     let scale = width_scale(size);
     for grasp in grasps {
-        let compact = Grasp { length_px: grasp.length_px / 3.0, ..grasp }.rect();
+        let compact = Grasp {
+            length_px: grasp.length_px / 3.0,
+            ..grasp
+        }
+        .rect();
         let xs = compact.corners.map(|c| c[0]);
         let ys = compact.corners.map(|c| c[1]);
         let min = |v: [f32; 4]| v.iter().cloned().fold(f32::INFINITY, f32::min);

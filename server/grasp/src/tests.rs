@@ -13,11 +13,21 @@ use crate::train::{TrainOptions, label_ceiling, synth_sample, train};
 use crate::{GraspDetector, GraspError};
 
 fn grasp(x: f32, y: f32, angle_deg: f32, length_px: f32, width_px: f32) -> Grasp {
-    Grasp { x, y, angle_rad: angle_deg.to_radians(), length_px, width_px, quality: 1.0 }
+    Grasp {
+        x,
+        y,
+        angle_rad: angle_deg.to_radians(),
+        length_px,
+        width_px,
+        quality: 1.0,
+    }
 }
 
 fn check_close(actual: f32, expected: f32, tolerance: f32) {
-    assert!((actual - expected).abs() <= tolerance, "{actual} is not within {tolerance} of {expected}");
+    assert!(
+        (actual - expected).abs() <= tolerance,
+        "{actual} is not within {tolerance} of {expected}"
+    );
 }
 
 fn temp_dir(name: &str) -> std::path::PathBuf {
@@ -32,8 +42,16 @@ fn angle_wrap_maps_into_half_open_quarter_turns() {
     check_close(wrap_half_turn(FRAC_PI_2), -FRAC_PI_2, 1e-6);
     check_close(wrap_half_turn(-FRAC_PI_2), -FRAC_PI_2, 1e-6);
     check_close(wrap_half_turn(PI), 0.0, 1e-6);
-    check_close(wrap_half_turn(100f32.to_radians()), (-80f32).to_radians(), 1e-5);
-    check_close(angle_difference(89f32.to_radians(), (-89f32).to_radians()), 2f32.to_radians(), 1e-5);
+    check_close(
+        wrap_half_turn(100f32.to_radians()),
+        (-80f32).to_radians(),
+        1e-5,
+    );
+    check_close(
+        angle_difference(89f32.to_radians(), (-89f32).to_radians()),
+        2f32.to_radians(),
+        1e-5,
+    );
     check_close(angle_difference(0.0, FRAC_PI_2), FRAC_PI_2, 1e-6);
 }
 
@@ -90,7 +108,10 @@ fn metric_needs_angle_within_thirty_degrees_and_iou_above_quarter() {
     check_close(FRAC_PI_6, metric.max_angle_rad, 1e-7);
     // Any ground truth will do; top-k looks at the first k predictions.
     let two = [truth[0], grasp(200.0, 200.0, 0.0, 40.0, 20.0).rect()];
-    let predictions = [grasp(0.0, 0.0, 0.0, 5.0, 5.0).rect(), grasp(201.0, 199.0, 5.0, 40.0, 20.0).rect()];
+    let predictions = [
+        grasp(0.0, 0.0, 0.0, 5.0, 5.0).rect(),
+        grasp(201.0, 199.0, 5.0, 40.0, 20.0).rect(),
+    ];
     assert!(!metric.scene_correct(&predictions, &two, 1));
     assert!(metric.scene_correct(&predictions, &two, 2));
 }
@@ -99,8 +120,13 @@ fn metric_needs_angle_within_thirty_degrees_and_iou_above_quarter() {
 fn synthetic_labels_reach_their_ceiling_through_the_pipeline() {
     let model = ModelConfig::small();
     for families in [Family::TRAINING.to_vec(), Family::HELD_OUT.to_vec()] {
-        let synth = SynthConfig { families, ..SynthConfig::default() };
-        let samples: Vec<_> = (0..20).map(|idx| synth_sample(&synth, &model, 7, idx)).collect();
+        let synth = SynthConfig {
+            families,
+            ..SynthConfig::default()
+        };
+        let samples: Vec<_> = (0..20)
+            .map(|idx| synth_sample(&synth, &model, 7, idx))
+            .collect();
         assert!(samples.iter().all(|sample| !sample.rects.is_empty()));
         let ceiling = label_ceiling(&samples, &model, &RectangleMetric::default());
         assert!(ceiling.correct >= 19, "ceiling {ceiling}");
@@ -109,7 +135,10 @@ fn synthetic_labels_reach_their_ceiling_through_the_pipeline() {
 
 #[test]
 fn generator_is_deterministic_and_its_grasps_fit_the_gripper() {
-    let synth = SynthConfig { families: Family::ALL.to_vec(), ..SynthConfig::default() };
+    let synth = SynthConfig {
+        families: Family::ALL.to_vec(),
+        ..SynthConfig::default()
+    };
     let a = generate(&synth, 3, 11);
     let b = generate(&synth, 3, 11);
     assert_eq!(a.grasp_rects(), b.grasp_rects());
@@ -117,10 +146,22 @@ fn generator_is_deterministic_and_its_grasps_fit_the_gripper() {
         let scene = generate(&synth, 5, idx);
         let max_px = synth.intrinsics.fx * synth.gripper.max_opening_m / 0.55;
         for rect in scene.grasp_rects() {
-            assert!(rect.length_px() <= max_px && rect.length_px() > 5.0, "opening {} px", rect.length_px());
+            assert!(
+                rect.length_px() <= max_px && rect.length_px() > 5.0,
+                "opening {} px",
+                rect.length_px()
+            );
             check_close(rect.width_px(), rect.length_px() / 2.0, 1e-2);
         }
-        let depth = scene.depth(crate::synth::scene::Window { x0: 200, y0: 150, width: 40, height: 40 }, &synth.noise);
+        let depth = scene.depth(
+            crate::synth::scene::Window {
+                x0: 200,
+                y0: 150,
+                width: 40,
+                height: 40,
+            },
+            &synth.noise,
+        );
         assert!(depth.iter().all(|v| *v == 0.0 || (0.4..0.8).contains(v)));
     }
 }
@@ -130,29 +171,85 @@ fn jaw_collision_check_drops_grasps_blocked_by_a_neighbour() {
     use crate::synth::grasps::{Gripper, object_grasps};
     use crate::synth::scene::{Intrinsics, PlacedObject, Scene, Table};
     use crate::synth::shape::Shape;
-    let table = Table { distance: 0.65, tilt_x: 0.0, tilt_y: 0.0 };
-    let cylinder = PlacedObject { shape: Shape::Cylinder { radius: 0.02, height: 0.05 }, origin: [0.0, 0.0, 0.65], yaw_rad: 0.0 };
-    let alone = Scene { intrinsics: Intrinsics::cornell(), table, objects: vec![cylinder] };
-    assert_eq!(object_grasps(&alone, &cylinder, &Gripper::default()).len(), 6);
+    let table = Table {
+        distance: 0.65,
+        tilt_x: 0.0,
+        tilt_y: 0.0,
+    };
+    let cylinder = PlacedObject {
+        shape: Shape::Cylinder {
+            radius: 0.02,
+            height: 0.05,
+        },
+        origin: [0.0, 0.0, 0.65],
+        yaw_rad: 0.0,
+    };
+    let alone = Scene {
+        intrinsics: Intrinsics::cornell(),
+        table,
+        objects: vec![cylinder],
+    };
+    assert_eq!(
+        object_grasps(&alone, &cylinder, &Gripper::default()).len(),
+        6
+    );
     // A tall box right beside it along x blocks the grasps closing along (and near) x.
-    let wall = PlacedObject { shape: Shape::Box { length: 0.02, width: 0.2, height: 0.1 }, origin: [0.04, 0.0, 0.65], yaw_rad: 0.0 };
-    let blocked = Scene { objects: vec![cylinder, wall], ..alone.clone() };
+    let wall = PlacedObject {
+        shape: Shape::Box {
+            length: 0.02,
+            width: 0.2,
+            height: 0.1,
+        },
+        origin: [0.04, 0.0, 0.65],
+        yaw_rad: 0.0,
+    };
+    let blocked = Scene {
+        objects: vec![cylinder, wall],
+        ..alone.clone()
+    };
     let rects = object_grasps(&blocked, &cylinder, &Gripper::default());
     assert!(rects.len() < 6, "{} grasps", rects.len());
-    assert!(rects.iter().all(|rect| rect.angle_rad().abs() > 0.4), "a grasp closes into the wall");
+    assert!(
+        rects.iter().all(|rect| rect.angle_rad().abs() > 0.4),
+        "a grasp closes into the wall"
+    );
 }
 
 #[test]
 fn forward_gives_four_maps_at_224_and_400() {
     let small = GgrCnn::new(ModelConfig::small()).unwrap();
-    let input = candle_core::Tensor::zeros((1, 1, 224, 224), candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
-    assert_eq!(small.forward_t(&input, false).unwrap().dims(), &[1, 4, 224, 224]);
+    let input = candle_core::Tensor::zeros(
+        (1, 1, 224, 224),
+        candle_core::DType::F32,
+        &candle_core::Device::Cpu,
+    )
+    .unwrap();
+    assert_eq!(
+        small.forward_t(&input, false).unwrap().dims(),
+        &[1, 4, 224, 224]
+    );
     let paper = GgrCnn::new(ModelConfig::paper()).unwrap();
     assert_eq!(paper.n_parameters(), 2_120_564);
-    let input = candle_core::Tensor::zeros((1, 1, 400, 400), candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
-    assert_eq!(paper.forward_t(&input, false).unwrap().dims(), &[1, 4, 400, 400]);
-    let odd = candle_core::Tensor::zeros((1, 1, 100, 100), candle_core::DType::F32, &candle_core::Device::Cpu).unwrap();
-    assert!(matches!(small.forward_t(&odd, false), Err(GraspError::BadInput(_))));
+    let input = candle_core::Tensor::zeros(
+        (1, 1, 400, 400),
+        candle_core::DType::F32,
+        &candle_core::Device::Cpu,
+    )
+    .unwrap();
+    assert_eq!(
+        paper.forward_t(&input, false).unwrap().dims(),
+        &[1, 4, 400, 400]
+    );
+    let odd = candle_core::Tensor::zeros(
+        (1, 1, 100, 100),
+        candle_core::DType::F32,
+        &candle_core::Device::Cpu,
+    )
+    .unwrap();
+    assert!(matches!(
+        small.forward_t(&odd, false),
+        Err(GraspError::BadInput(_))
+    ));
 }
 
 #[test]
@@ -161,9 +258,22 @@ fn weights_round_trip_and_malformed_weights_are_rejected() {
     let bytes = model.to_bytes().unwrap();
     let loaded = GgrCnn::from_bytes(&bytes).unwrap();
     assert_eq!(loaded.config(), model.config());
-    let input = candle_core::Tensor::rand(0f32, 1f32, (1, 1, 64, 64), &candle_core::Device::Cpu).unwrap();
-    let a = model.forward_t(&input, false).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-    let b = loaded.forward_t(&input, false).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let input =
+        candle_core::Tensor::rand(0f32, 1f32, (1, 1, 64, 64), &candle_core::Device::Cpu).unwrap();
+    let a = model
+        .forward_t(&input, false)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    let b = loaded
+        .forward_t(&input, false)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
     assert_eq!(a, b);
     let message = |bytes: &[u8]| match GgrCnn::from_bytes(bytes) {
         Err(error) => error.to_string(),
@@ -172,14 +282,31 @@ fn weights_round_trip_and_malformed_weights_are_rejected() {
     assert!(message(b"not weights at all").contains("not a safetensors file"));
     assert!(message(&bytes[..bytes.len() / 2]).starts_with("bad weights"));
     // A valid safetensors file of another network.
-    let plain = safetensors::serialize([("x", candle_core::Tensor::zeros(2, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap())], None).unwrap();
+    let plain = safetensors::serialize(
+        [(
+            "x",
+            candle_core::Tensor::zeros(2, candle_core::DType::F32, &candle_core::Device::Cpu)
+                .unwrap(),
+        )],
+        None,
+    )
+    .unwrap();
     assert!(message(&plain).contains("no `asha.grasp.model` metadata"));
-    assert!(matches!(ModelConfig::preset("huge"), Err(GraspError::UnknownPreset(_))));
+    assert!(matches!(
+        ModelConfig::preset("huge"),
+        Err(GraspError::UnknownPreset(_))
+    ));
 }
 
 #[test]
 fn depth_files_round_trip_and_malformed_files_are_rejected() {
-    let image = DepthImage { width: 5, height: 3, data: vec![0.0, 0.5, 0.6, 0.7, 0.8, 0.55, 0.65, 0.75, 0.85, 0.0, 1.0, 1.5, 2.0, 2.5, 0.612] };
+    let image = DepthImage {
+        width: 5,
+        height: 3,
+        data: vec![
+            0.0, 0.5, 0.6, 0.7, 0.8, 0.55, 0.65, 0.75, 0.85, 0.0, 1.0, 1.5, 2.0, 2.5, 0.612,
+        ],
+    };
     let tiff = depth_file::encode_tiff(&image).unwrap();
     assert_eq!(depth_file::decode(&tiff, "a.tiff").unwrap(), image);
     let png = depth_file::encode_png_mm(&image).unwrap();
@@ -187,16 +314,24 @@ fn depth_files_round_trip_and_malformed_files_are_rejected() {
     for (a, b) in back.data.iter().zip(&image.data) {
         check_close(*a, *b, 5e-4);
     }
-    let error = depth_file::decode(b"hello", "x.bin").unwrap_err().to_string();
+    let error = depth_file::decode(b"hello", "x.bin")
+        .unwrap_err()
+        .to_string();
     assert!(error.starts_with("x.bin: not a depth image"), "{error}");
-    let error = depth_file::decode(&tiff[..tiff.len() - 20], "cut.tiff").unwrap_err().to_string();
+    let error = depth_file::decode(&tiff[..tiff.len() - 20], "cut.tiff")
+        .unwrap_err()
+        .to_string();
     assert!(error.contains("cut.tiff"), "{error}");
     let mut rgb = Vec::new();
     {
         let mut encoder = png::Encoder::new(&mut rgb, 2, 2);
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
-        encoder.write_header().unwrap().write_image_data(&[0; 12]).unwrap();
+        encoder
+            .write_header()
+            .unwrap()
+            .write_image_data(&[0; 12])
+            .unwrap();
     }
     let error = depth_file::decode(&rgb, "rgb.png").unwrap_err().to_string();
     assert!(error.contains("16-bit greyscale"), "{error}");
@@ -209,12 +344,18 @@ fn cornell_layout_round_trips_generated_scenes() {
     let mut z = String::new();
     for idx in 0..3 {
         let scene = generate(&synth, 9, idx as u64);
-        let options = cornell::WriteOptions { point_clouds: idx == 2, tiff: idx != 2 };
+        let options = cornell::WriteOptions {
+            point_clouds: idx == 2,
+            tiff: idx != 2,
+        };
         z.push_str(&cornell::write_scene(&dir, idx, &scene, &synth.noise, options).unwrap());
     }
     std::fs::write(dir.join("z.txt"), z).unwrap();
     let entries = cornell::list(&dir).unwrap();
-    assert_eq!(entries.iter().map(|e| e.number).collect::<Vec<_>>(), [100, 101, 102]);
+    assert_eq!(
+        entries.iter().map(|e| e.number).collect::<Vec<_>>(),
+        [100, 101, 102]
+    );
     assert!(entries[2].depth.to_string_lossy().ends_with("pcd0102.txt"));
     for (idx, entry) in entries.iter().enumerate() {
         let sample = cornell::load(entry).unwrap();
@@ -227,7 +368,12 @@ fn cornell_layout_round_trips_generated_scenes() {
                 check_close(p[1], q[1], 0.01);
             }
         }
-        let window = crate::synth::scene::Window { x0: 0, y0: 0, width: 640, height: 480 };
+        let window = crate::synth::scene::Window {
+            x0: 0,
+            y0: 0,
+            width: 640,
+            height: 480,
+        };
         let expected = scene.depth(window, &synth.noise);
         let tolerance = if idx == 2 { 2e-5 } else { 0.0 };
         for (a, b) in sample.depth.data.iter().zip(&expected).step_by(97) {
@@ -240,22 +386,38 @@ fn cornell_layout_round_trips_generated_scenes() {
 #[test]
 fn cornell_reader_rejects_malformed_files() {
     let path = std::path::Path::new("pcd0100cpos.txt");
-    let error = cornell::parse_rects("1 2\n3 4\n5 6\n", path).unwrap_err().to_string();
+    let error = cornell::parse_rects("1 2\n3 4\n5 6\n", path)
+        .unwrap_err()
+        .to_string();
     assert!(error.contains("3 points"), "{error}");
-    let error = cornell::parse_rects("1 2\n3 x\n5 6\n7 8\n", path).unwrap_err().to_string();
+    let error = cornell::parse_rects("1 2\n3 x\n5 6\n7 8\n", path)
+        .unwrap_err()
+        .to_string();
     assert!(error.contains("line 2: `x` is not a number"), "{error}");
     // Rectangles with NaN are skipped, as in the reference.
     let rects = cornell::parse_rects("1 2\n3 4\n5 6\n7 8\nNaN NaN\n1 1\n2 2\n3 3\n", path).unwrap();
     assert_eq!(rects.len(), 1);
     let cloud = std::path::Path::new("pcd0100.txt");
-    assert!(cornell::parse_point_cloud("hello", cloud).unwrap_err().to_string().contains("DATA ascii"));
+    assert!(
+        cornell::parse_point_cloud("hello", cloud)
+            .unwrap_err()
+            .to_string()
+            .contains("DATA ascii")
+    );
     let header = "FIELDS x y z rgb index\nDATA ascii\n";
-    let error = cornell::parse_point_cloud(&format!("{header}1 2 3 0 999999999\n"), cloud).unwrap_err().to_string();
+    let error = cornell::parse_point_cloud(&format!("{header}1 2 3 0 999999999\n"), cloud)
+        .unwrap_err()
+        .to_string();
     assert!(error.contains("outside 640×480"), "{error}");
     let image = cornell::parse_point_cloud(&format!("{header}0 0 600 0 641\n"), cloud).unwrap();
     check_close(image.data[641], 0.6, 1e-6);
     let dir = temp_dir("empty");
-    assert!(cornell::list(&dir).unwrap_err().to_string().contains("no Cornell images"));
+    assert!(
+        cornell::list(&dir)
+            .unwrap_err()
+            .to_string()
+            .contains("no Cornell images")
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -275,9 +437,14 @@ fn splits_partition_images_and_objects() {
     }
     seen.sort_unstable();
     assert_eq!(seen, (0..10).collect::<Vec<_>>());
-    let image_wise: Vec<usize> = (0..5).flat_map(|fold| dataset::held_out(&objects, Split::ImageWise { seed: 123 }, 5, fold)).collect();
+    let image_wise: Vec<usize> = (0..5)
+        .flat_map(|fold| dataset::held_out(&objects, Split::ImageWise { seed: 123 }, 5, fold))
+        .collect();
     assert_eq!(image_wise.len(), 10);
-    assert_ne!(dataset::held_out(&objects, Split::ImageWise { seed: 123 }, 5, 0), vec![0, 1]);
+    assert_ne!(
+        dataset::held_out(&objects, Split::ImageWise { seed: 123 }, 5, 0),
+        vec![0, 1]
+    );
 }
 
 #[test]
@@ -287,8 +454,18 @@ fn short_training_lowers_the_loss() {
     // held-out scenes after a seconds-long run; 200 steps of this net put it on one in 3 of 32
     // (the width and quality maps converge last), so only the loss is asserted here and the
     // trained accuracy is measured in release (docs/grasp.md).
-    let model = ModelConfig { preset: "custom".into(), channels: [8, 8, 16, 16], n_residual: 1, input_size: 48, crop_px: 300 };
-    let synth = SynthConfig { families: vec![Family::Box, Family::LyingCylinder], max_objects: 1, ..SynthConfig::default() };
+    let model = ModelConfig {
+        preset: "custom".into(),
+        channels: [8, 8, 16, 16],
+        n_residual: 1,
+        input_size: 48,
+        crop_px: 300,
+    };
+    let synth = SynthConfig {
+        families: vec![Family::Box, Family::LyingCylinder],
+        max_objects: 1,
+        ..SynthConfig::default()
+    };
     let mut options = TrainOptions::new(model.clone());
     options.synth = synth.clone();
     options.steps = 60;
@@ -297,8 +474,16 @@ fn short_training_lowers_the_loss() {
     options.eval_every = 20;
     options.validation_scenes = 0;
     let mut losses = Vec::new();
-    let trained = train(&options, |progress| losses.push(progress.loss), |_, _| Ok(())).unwrap();
-    assert!(losses.last().unwrap() * 3.0 < losses[0], "losses {losses:?}");
+    let trained = train(
+        &options,
+        |progress| losses.push(progress.loss),
+        |_, _| Ok(()),
+    )
+    .unwrap();
+    assert!(
+        losses.last().unwrap() * 3.0 < losses[0],
+        "losses {losses:?}"
+    );
     let detector = GraspDetector::new(trained);
     let sample = synth_sample(&synth, &model, 77, 0);
     let best = detector.detect(&sample.depth, sample.center).unwrap()[0];
@@ -306,7 +491,8 @@ fn short_training_lowers_the_loss() {
 }
 
 /// The committed weights (config/grasp/ggrcnn-small-synth.safetensors).
-const COMMITTED_WEIGHTS: &[u8] = include_bytes!("../../../config/grasp/ggrcnn-small-synth.safetensors");
+const COMMITTED_WEIGHTS: &[u8] =
+    include_bytes!("../../../config/grasp/ggrcnn-small-synth.safetensors");
 
 #[test]
 fn committed_weights_give_their_golden_output() {
@@ -331,5 +517,6 @@ fn committed_weights_give_their_golden_output() {
         scene 0: x 175.3 y 109.7 angle -39.2 deg opening 30.4 px quality 0.43 correct false
         scene 1: x 142.5 y 109.7 angle 66.9 deg opening 4.7 px quality 0.28 correct false
         scene 2: x 194.0 y 137.8 angle 23.7 deg opening 80.0 px quality 0.75 correct true
-    "#]].assert_eq(&lines);
+    "#]]
+    .assert_eq(&lines);
 }

@@ -82,12 +82,36 @@ pub struct Progress {
 pub fn synth_sample(synth: &SynthConfig, model: &ModelConfig, seed: u64, idx: u64) -> Sample {
     let scene = generate(synth, seed, idx);
     let intrinsics = synth.intrinsics;
-    let full = CropTransform::new(intrinsics.width, intrinsics.height, model.crop_px, model.input_size, None);
+    let full = CropTransform::new(
+        intrinsics.width,
+        intrinsics.height,
+        model.crop_px,
+        model.input_size,
+        None,
+    );
     let crop = (full.scale * model.input_size as f32).round() as usize;
-    let window = Window { x0: full.x0 as usize, y0: full.y0 as usize, width: crop, height: crop };
+    let window = Window {
+        x0: full.x0 as usize,
+        y0: full.y0 as usize,
+        width: crop,
+        height: crop,
+    };
     let data = scene.depth(window, &synth.noise);
-    let rects = scene.grasp_rects().iter().map(|rect| rect.map(|[x, y]| [x - full.x0, y - full.y0])).collect();
-    Sample { depth: crate::preprocess::DepthImage { width: crop, height: crop, data }, rects, center: None, object_id: idx as usize }
+    let rects = scene
+        .grasp_rects()
+        .iter()
+        .map(|rect| rect.map(|[x, y]| [x - full.x0, y - full.y0]))
+        .collect();
+    Sample {
+        depth: crate::preprocess::DepthImage {
+            width: crop,
+            height: crop,
+            data,
+        },
+        rects,
+        center: None,
+        object_id: idx as usize,
+    }
 }
 
 /// Input and target tensors of a batch.
@@ -96,9 +120,19 @@ fn batch_tensors(samples: &[Sample], model: &ModelConfig) -> Result<(Tensor, Ten
     let mut inputs = Vec::with_capacity(samples.len() * size * size);
     let mut targets_all = Vec::with_capacity(samples.len() * 4 * size * size);
     for sample in samples {
-        let transform = CropTransform::new(sample.depth.width, sample.depth.height, model.crop_px, size, sample.center);
+        let transform = CropTransform::new(
+            sample.depth.width,
+            sample.depth.height,
+            model.crop_px,
+            size,
+            sample.center,
+        );
         inputs.extend(network_input(&sample.depth, &transform));
-        let rects: Vec<_> = sample.rects.iter().map(|rect| rect.map(|p| transform.to_input(p))).collect();
+        let rects: Vec<_> = sample
+            .rects
+            .iter()
+            .map(|rect| rect.map(|p| transform.to_input(p)))
+            .collect();
         let maps = targets::render(&rects, size);
         targets_all.extend(maps.quality);
         targets_all.extend(maps.cos);
@@ -106,17 +140,29 @@ fn batch_tensors(samples: &[Sample], model: &ModelConfig) -> Result<(Tensor, Ten
         targets_all.extend(maps.width);
     }
     let n = samples.len();
-    Ok((Tensor::from_vec(inputs, (n, 1, size, size), &Device::Cpu)?, Tensor::from_vec(targets_all, (n, 4, size, size), &Device::Cpu)?))
+    Ok((
+        Tensor::from_vec(inputs, (n, 1, size, size), &Device::Cpu)?,
+        Tensor::from_vec(targets_all, (n, 4, size, size), &Device::Cpu)?,
+    ))
 }
 
 /// The training loss of a batch: Σ over the four maps of the mean smooth-L1.
-pub fn loss(model: &GgrCnn, input: &Tensor, target: &Tensor, train: bool) -> Result<Tensor, GraspError> {
+pub fn loss(
+    model: &GgrCnn,
+    input: &Tensor,
+    target: &Tensor,
+    train: bool,
+) -> Result<Tensor, GraspError> {
     let output = model.forward_t(input, train)?;
     Ok((candle_nn::loss::huber(&output, target, 1.0)? * 4.0)?)
 }
 
 /// Top-1 accuracy of a detector on samples.
-pub fn evaluate<'a>(detector: &GraspDetector, samples: impl IntoIterator<Item = &'a Sample>, metric: &RectangleMetric) -> Result<Report, GraspError> {
+pub fn evaluate<'a>(
+    detector: &GraspDetector,
+    samples: impl IntoIterator<Item = &'a Sample>,
+    metric: &RectangleMetric,
+) -> Result<Report, GraspError> {
     let mut report = Report::default();
     for sample in samples {
         let grasps = detector.detect(&sample.depth, sample.center)?;
@@ -133,7 +179,9 @@ pub fn train(
     on_progress: impl FnMut(&Progress),
     on_best: impl FnMut(&GgrCnn, &Progress) -> Result<(), GraspError>,
 ) -> Result<GgrCnn, GraspError> {
-    let validation: Vec<Sample> = (0..options.validation_scenes as u64).map(|idx| synth_sample(&options.synth, &options.model, options.validation_seed, idx)).collect();
+    let validation: Vec<Sample> = (0..options.validation_scenes as u64)
+        .map(|idx| synth_sample(&options.synth, &options.model, options.validation_seed, idx))
+        .collect();
     let mut next = |idx: u64| synth_sample(&options.synth, &options.model, options.seed, idx);
     train_on(options, &mut next, &validation, on_progress, on_best)
 }
@@ -148,7 +196,11 @@ pub fn train_on(
     mut on_best: impl FnMut(&GgrCnn, &Progress) -> Result<(), GraspError>,
 ) -> Result<GgrCnn, GraspError> {
     let model = GgrCnn::new(options.model.clone())?;
-    let params = ParamsAdamW { lr: options.learning_rate, weight_decay: options.weight_decay, ..Default::default() };
+    let params = ParamsAdamW {
+        lr: options.learning_rate,
+        weight_decay: options.weight_decay,
+        ..Default::default()
+    };
     let mut optimizer = AdamW::new(model.varmap().all_vars(), params)?;
     let warmup = (options.steps / 20).clamp(1, 200);
     let metric = RectangleMetric::default();
@@ -157,18 +209,24 @@ pub fn train_on(
     let detector = GraspDetector::new(model);
     let start = std::time::Instant::now();
     for step in 0..options.steps {
-        let by_time = options.time_budget.map_or(0.0, |budget| start.elapsed().as_secs_f64() / budget.as_secs_f64().max(1e-9));
+        let by_time = options.time_budget.map_or(0.0, |budget| {
+            start.elapsed().as_secs_f64() / budget.as_secs_f64().max(1e-9)
+        });
         let fraction = (step as f64 / options.steps as f64).max(by_time);
         let last = fraction >= 1.0 || step + 1 == options.steps;
         let lr = if step < warmup {
             options.learning_rate * (step + 1) as f64 / warmup as f64
         } else {
-            let t = ((fraction * options.steps as f64 - warmup as f64) / (options.steps - warmup).max(1) as f64).clamp(0.0, 1.0);
+            let t = ((fraction * options.steps as f64 - warmup as f64)
+                / (options.steps - warmup).max(1) as f64)
+                .clamp(0.0, 1.0);
             options.learning_rate * (0.02 + 0.98 * 0.5 * (1.0 + (std::f64::consts::PI * t).cos()))
         };
         optimizer.set_learning_rate(lr);
         let first = (step * options.batch) as u64;
-        let samples: Vec<Sample> = (0..options.batch as u64).map(|k| next_sample(first + k)).collect();
+        let samples: Vec<Sample> = (0..options.batch as u64)
+            .map(|k| next_sample(first + k))
+            .collect();
         let (input, target) = batch_tensors(&samples, &options.model)?;
         let loss = loss(detector.model(), &input, &target, true)?;
         optimizer.backward_step(&loss)?;
@@ -176,14 +234,24 @@ pub fn train_on(
         loss_count += 1;
         let done = step + 1;
         if done % options.eval_every.max(1) == 0 || last {
-            let report = if validation.is_empty() { None } else { Some(evaluate(&detector, validation, &metric)?) };
+            let report = if validation.is_empty() {
+                None
+            } else {
+                Some(evaluate(&detector, validation, &metric)?)
+            };
             let is_best = report.is_some_and(|r| r.percent() > best);
             if let Some(report) = report
                 && is_best
             {
                 best = report.percent();
             }
-            let progress = Progress { step: done, loss: loss_sum / loss_count.max(1) as f32, learning_rate: lr, validation: report, best: is_best };
+            let progress = Progress {
+                step: done,
+                loss: loss_sum / loss_count.max(1) as f32,
+                learning_rate: lr,
+                validation: report,
+                best: is_best,
+            };
             on_progress(&progress);
             if is_best {
                 on_best(detector.model(), &progress)?;
@@ -199,15 +267,35 @@ pub fn train_on(
 
 /// The ceiling of the labels: the rendered targets of each sample pushed through the
 /// post-processing and the metric, as if the network were perfect.
-pub fn label_ceiling<'a>(samples: impl IntoIterator<Item = &'a Sample>, model: &ModelConfig, metric: &RectangleMetric) -> Report {
+pub fn label_ceiling<'a>(
+    samples: impl IntoIterator<Item = &'a Sample>,
+    model: &ModelConfig,
+    metric: &RectangleMetric,
+) -> Report {
     let size = model.input_size;
     let post = crate::postprocess::PostConfig::for_size(size);
     let mut report = Report::default();
     for sample in samples {
-        let transform = CropTransform::new(sample.depth.width, sample.depth.height, model.crop_px, size, sample.center);
-        let rects: Vec<_> = sample.rects.iter().map(|rect| rect.map(|p| transform.to_input(p))).collect();
+        let transform = CropTransform::new(
+            sample.depth.width,
+            sample.depth.height,
+            model.crop_px,
+            size,
+            sample.center,
+        );
+        let rects: Vec<_> = sample
+            .rects
+            .iter()
+            .map(|rect| rect.map(|p| transform.to_input(p)))
+            .collect();
         let maps = targets::render(&rects, size);
-        let output = crate::postprocess::OutputMaps { size, quality: maps.quality, cos: maps.cos, sin: maps.sin, width: maps.width };
+        let output = crate::postprocess::OutputMaps {
+            size,
+            quality: maps.quality,
+            cos: maps.cos,
+            sin: maps.sin,
+            width: maps.width,
+        };
         let predicted: Vec<_> = crate::postprocess::grasps(&output, &post)
             .iter()
             .take(1)

@@ -18,9 +18,24 @@ use super::args::GraspCommand;
 /// Runs one command.
 pub fn run(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> {
     match command {
-        GraspCommand::GenSynth { out: dir, n, seed, families, point_clouds } => gen_synth(dir, *n, *seed, families, *point_clouds, out),
+        GraspCommand::GenSynth {
+            out: dir,
+            n,
+            seed,
+            families,
+            point_clouds,
+        } => gen_synth(dir, *n, *seed, families, *point_clouds, out),
         GraspCommand::Train { .. } => run_train(command, out),
-        GraspCommand::Eval { data, split, folds, fold, split_seed, weights, raster_iou, crop_on_labels } => {
+        GraspCommand::Eval {
+            data,
+            split,
+            folds,
+            fold,
+            split_seed,
+            weights,
+            raster_iou,
+            crop_on_labels,
+        } => {
             let split = match split.as_deref() {
                 None => None,
                 Some("image") => Some(Split::ImageWise { seed: *split_seed }),
@@ -28,45 +43,114 @@ pub fn run(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> {
                 Some(other) => anyhow::bail!("--split must be image or object, not {other}"),
             };
             let detector = GraspDetector::new(load_weights(weights)?);
-            let metric = RectangleMetric { raster_iou: *raster_iou, ..RectangleMetric::default() };
-            eval(&detector, data, split, *folds, *fold, &metric, *crop_on_labels, out)
+            let metric = RectangleMetric {
+                raster_iou: *raster_iou,
+                ..RectangleMetric::default()
+            };
+            eval(
+                &detector,
+                data,
+                split,
+                *folds,
+                *fold,
+                &metric,
+                *crop_on_labels,
+                out,
+            )
         }
-        GraspCommand::Detect { depth, weights, json, n, intrinsics } => detect(depth, weights, *json, *n, intrinsics.as_deref(), out),
-        GraspCommand::Bench { model, size, iterations } => bench(model, size, *iterations, out),
+        GraspCommand::Detect {
+            depth,
+            weights,
+            json,
+            n,
+            intrinsics,
+        } => detect(depth, weights, *json, *n, intrinsics.as_deref(), out),
+        GraspCommand::Bench {
+            model,
+            size,
+            iterations,
+        } => bench(model, size, *iterations, out),
     }
 }
 
 /// Reads a weights file.
 pub fn load_weights(path: &Path) -> anyhow::Result<GgrCnn> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading weights {}", path.display()))?;
+    let bytes =
+        std::fs::read(path).with_context(|| format!("reading weights {}", path.display()))?;
     GgrCnn::from_bytes(&bytes).with_context(|| format!("loading weights {}", path.display()))
 }
 
-fn gen_synth(dir: &Path, n: usize, seed: u64, families: &str, point_clouds: bool, out: &mut dyn Write) -> anyhow::Result<()> {
-    let families = Family::parse_list(families).map_err(anyhow::Error::msg).context("--families")?;
-    let config = SynthConfig { families: families.clone(), ..SynthConfig::default() };
+fn gen_synth(
+    dir: &Path,
+    n: usize,
+    seed: u64,
+    families: &str,
+    point_clouds: bool,
+    out: &mut dyn Write,
+) -> anyhow::Result<()> {
+    let families = Family::parse_list(families)
+        .map_err(anyhow::Error::msg)
+        .context("--families")?;
+    let config = SynthConfig {
+        families: families.clone(),
+        ..SynthConfig::default()
+    };
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let options = cornell::WriteOptions { point_clouds, tiff: true };
+    let options = cornell::WriteOptions {
+        point_clouds,
+        tiff: true,
+    };
     let mut z = String::new();
     let mut n_rects = 0;
     for idx in 0..n {
         let scene = generate(&config, seed, idx as u64);
         n_rects += scene.rects.len();
-        z.push_str(&cornell::write_scene(dir, idx, &scene, &config.noise, options)?);
+        z.push_str(&cornell::write_scene(
+            dir,
+            idx,
+            &scene,
+            &config.noise,
+            options,
+        )?);
     }
-    std::fs::write(dir.join("z.txt"), z).with_context(|| format!("writing {}", dir.join("z.txt").display()))?;
+    std::fs::write(dir.join("z.txt"), z)
+        .with_context(|| format!("writing {}", dir.join("z.txt").display()))?;
     let names: Vec<&str> = families.iter().map(|family| family.name()).collect();
     let info = serde_json::json!({ "generator": "asha-grasp synth", "seed": seed, "scenes": n, "families": names, "grasps": n_rects });
-    std::fs::write(dir.join("synth.json"), serde_json::to_string_pretty(&info)? + "\n")?;
-    writeln!(out, "wrote {n} scenes ({n_rects} grasps; families {}) to {}", names.join(","), dir.display())?;
+    std::fs::write(
+        dir.join("synth.json"),
+        serde_json::to_string_pretty(&info)? + "\n",
+    )?;
+    writeln!(
+        out,
+        "wrote {n} scenes ({n_rects} grasps; families {}) to {}",
+        names.join(","),
+        dir.display()
+    )?;
     Ok(())
 }
 
 fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> {
-    let GraspCommand::Train { model, out: weights_path, steps, batch, lr, seed, families, minutes, eval_every, validation, cornell: cornell_dir, split } = command else {
+    let GraspCommand::Train {
+        model,
+        out: weights_path,
+        steps,
+        batch,
+        lr,
+        seed,
+        families,
+        minutes,
+        eval_every,
+        validation,
+        cornell: cornell_dir,
+        split,
+    } = command
+    else {
         unreachable!("run_train is called with Train")
     };
-    let families_list = Family::parse_list(families).map_err(anyhow::Error::msg).context("--families")?;
+    let families_list = Family::parse_list(families)
+        .map_err(anyhow::Error::msg)
+        .context("--families")?;
     let mut options = TrainOptions::new(ModelConfig::preset(model)?);
     options.synth.families = families_list.clone();
     options.steps = *steps;
@@ -77,7 +161,10 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
     options.validation_scenes = *validation;
     options.eval_every = *eval_every;
     if let Some(minutes) = minutes {
-        anyhow::ensure!(minutes.is_finite() && *minutes > 0.0, "--minutes must be a positive number");
+        anyhow::ensure!(
+            minutes.is_finite() && *minutes > 0.0,
+            "--minutes must be a positive number"
+        );
         options.time_budget = Some(std::time::Duration::from_secs_f64(minutes * 60.0));
     }
     let start = std::time::Instant::now();
@@ -89,21 +176,31 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
             progress.step,
             progress.loss,
             progress.learning_rate,
-            progress.validation.map(|report| report.to_string()).unwrap_or_else(|| "-".into()),
+            progress
+                .validation
+                .map(|report| report.to_string())
+                .unwrap_or_else(|| "-".into()),
             start.elapsed().as_secs_f64()
         );
         log.push(line);
     };
     let write_best = |model: &GgrCnn| -> Result<(), GraspError> {
-        std::fs::write(weights_path, model.to_bytes()?).map_err(|source| GraspError::Io { path: weights_path.display().to_string(), source })
+        std::fs::write(weights_path, model.to_bytes()?).map_err(|source| GraspError::Io {
+            path: weights_path.display().to_string(),
+            source,
+        })
     };
     let flush = |log: &mut Vec<String>, out: &mut dyn Write| {
         for line in log.drain(..) {
             let _ = writeln!(out, "{line}");
         }
     };
-    if let Some(parent) = weights_path.parent().filter(|parent| !parent.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    if let Some(parent) = weights_path
+        .parent()
+        .filter(|parent| !parent.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
     }
     let mut best_step = |model: &GgrCnn, progress: &Progress| {
         best = Some((*progress, model.n_parameters()));
@@ -128,17 +225,33 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
             let mut validation = Vec::new();
             for (idx, entry) in entries.iter().enumerate() {
                 let sample = cornell::load(entry)?;
-                if held.binary_search(&idx).is_ok() { validation.push(sample) } else { train_samples.push(sample) }
+                if held.binary_search(&idx).is_ok() {
+                    validation.push(sample)
+                } else {
+                    train_samples.push(sample)
+                }
             }
-            anyhow::ensure!(!train_samples.is_empty(), "{}: no training images after the split", dir.display());
+            anyhow::ensure!(
+                !train_samples.is_empty(),
+                "{}: no training images after the split",
+                dir.display()
+            );
             let mut rng = fastrand::Rng::with_seed(*seed);
             let mut next = |_: u64| train_samples[rng.usize(0..train_samples.len())].clone();
-            train_on(&options, &mut next, &validation, &mut on_progress, &mut best_step)?;
+            train_on(
+                &options,
+                &mut next,
+                &validation,
+                &mut on_progress,
+                &mut best_step,
+            )?;
             data_source = serde_json::json!({ "cornell": { "dir": dir.display().to_string(), "split": split_name(split), "held_out_fold": "0 of 5" } });
         }
     }
     flush(&mut log, out);
-    let (progress, n_parameters) = best.context("training ended before its first evaluation (raise --steps or lower --eval-every)")?;
+    let (progress, n_parameters) = best.context(
+        "training ended before its first evaluation (raise --steps or lower --eval-every)",
+    )?;
     let report = progress.validation.unwrap_or_default();
     let sidecar = serde_json::json!({
         "model": ModelConfig::preset(model)?,
@@ -152,8 +265,18 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
         "train_seconds": start.elapsed().as_secs_f64(),
     });
     let sidecar_path = weights_path.with_extension("json");
-    std::fs::write(&sidecar_path, serde_json::to_string_pretty(&sidecar)? + "\n").with_context(|| format!("writing {}", sidecar_path.display()))?;
-    writeln!(out, "best: step {} validation {report}; wrote {} and {}", progress.step, weights_path.display(), sidecar_path.display())?;
+    std::fs::write(
+        &sidecar_path,
+        serde_json::to_string_pretty(&sidecar)? + "\n",
+    )
+    .with_context(|| format!("writing {}", sidecar_path.display()))?;
+    writeln!(
+        out,
+        "best: step {} validation {report}; wrote {} and {}",
+        progress.step,
+        weights_path.display(),
+        sidecar_path.display()
+    )?;
     Ok(())
 }
 
@@ -165,7 +288,16 @@ fn split_name(split: Split) -> &'static str {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn eval(detector: &GraspDetector, data: &Path, split: Option<Split>, folds: usize, fold: usize, metric: &RectangleMetric, crop_on_labels: bool, out: &mut dyn Write) -> anyhow::Result<()> {
+fn eval(
+    detector: &GraspDetector,
+    data: &Path,
+    split: Option<Split>,
+    folds: usize,
+    fold: usize,
+    metric: &RectangleMetric,
+    crop_on_labels: bool,
+    out: &mut dyn Write,
+) -> anyhow::Result<()> {
     let entries = cornell::list(data)?;
     let ids: Vec<usize> = entries.iter().map(|entry| entry.object_id).collect();
     anyhow::ensure!(folds >= 1 && fold < folds, "--fold must be below --folds");
@@ -178,7 +310,11 @@ fn eval(detector: &GraspDetector, data: &Path, split: Option<Split>, folds: usiz
         let mut sample: Sample = cornell::load(&entries[idx])?;
         if crop_on_labels && !sample.rects.is_empty() {
             let n = sample.rects.len() as f32;
-            let sum = sample.rects.iter().map(|rect| rect.center()).fold([0.0, 0.0], |a, c| [a[0] + c[0], a[1] + c[1]]);
+            let sum = sample
+                .rects
+                .iter()
+                .map(|rect| rect.center())
+                .fold([0.0, 0.0], |a, c| [a[0] + c[0], a[1] + c[1]]);
             sample.center = Some([sum[0] / n, sum[1] / n]);
         }
         let grasps = detector.detect(&sample.depth, sample.center)?;
@@ -189,19 +325,43 @@ fn eval(detector: &GraspDetector, data: &Path, split: Option<Split>, folds: usiz
         Some(split) => format!("{} fold {}/{folds}", split_name(split), fold + 1),
         None => "all images".to_owned(),
     };
-    let iou = if metric.raster_iou { "raster IoU" } else { "IoU" };
-    writeln!(out, "{label}: {report} (top-1, {iou} > 0.25, angle <= 30 deg) on {}", data.display())?;
+    let iou = if metric.raster_iou {
+        "raster IoU"
+    } else {
+        "IoU"
+    };
+    writeln!(
+        out,
+        "{label}: {report} (top-1, {iou} > 0.25, angle <= 30 deg) on {}",
+        data.display()
+    )?;
     Ok(())
 }
 
 fn parse_intrinsics(text: &str) -> anyhow::Result<[f32; 4]> {
-    let values: Vec<f32> = text.split(',').map(|v| v.trim().parse::<f32>()).collect::<Result<_, _>>().context("--intrinsics must be four numbers fx,fy,cx,cy")?;
-    let values: [f32; 4] = values.try_into().map_err(|_| anyhow::anyhow!("--intrinsics must be four numbers fx,fy,cx,cy"))?;
-    anyhow::ensure!(values.iter().all(|v| v.is_finite()) && values[0] > 0.0 && values[1] > 0.0, "--intrinsics: fx and fy must be positive");
+    let values: Vec<f32> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .context("--intrinsics must be four numbers fx,fy,cx,cy")?;
+    let values: [f32; 4] = values
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("--intrinsics must be four numbers fx,fy,cx,cy"))?;
+    anyhow::ensure!(
+        values.iter().all(|v| v.is_finite()) && values[0] > 0.0 && values[1] > 0.0,
+        "--intrinsics: fx and fy must be positive"
+    );
     Ok(values)
 }
 
-fn detect(depth: &Path, weights: &Path, json: bool, n: usize, intrinsics: Option<&str>, out: &mut dyn Write) -> anyhow::Result<()> {
+fn detect(
+    depth: &Path,
+    weights: &Path,
+    json: bool,
+    n: usize,
+    intrinsics: Option<&str>,
+    out: &mut dyn Write,
+) -> anyhow::Result<()> {
     let intrinsics = intrinsics.map(parse_intrinsics).transpose()?;
     let image = depth_file::read(depth)?;
     let mut detector = GraspDetector::new(load_weights(weights)?);
@@ -209,7 +369,16 @@ fn detect(depth: &Path, weights: &Path, json: bool, n: usize, intrinsics: Option
     let grasps = detector.detect(&image, None)?;
     if !json {
         for grasp in &grasps {
-            writeln!(out, "x {:.1} y {:.1} angle {:.1} deg opening {:.1} px jaw {:.1} px quality {:.3}", grasp.x, grasp.y, grasp.angle_rad.to_degrees(), grasp.length_px, grasp.width_px, grasp.quality)?;
+            writeln!(
+                out,
+                "x {:.1} y {:.1} angle {:.1} deg opening {:.1} px jaw {:.1} px quality {:.3}",
+                grasp.x,
+                grasp.y,
+                grasp.angle_rad.to_degrees(),
+                grasp.length_px,
+                grasp.width_px,
+                grasp.quality
+            )?;
         }
         return Ok(());
     }
@@ -247,15 +416,32 @@ fn detect(depth: &Path, weights: &Path, json: bool, n: usize, intrinsics: Option
 }
 
 fn bench(models: &str, sizes: &str, iterations: usize, out: &mut dyn Write) -> anyhow::Result<()> {
-    let sizes: Vec<usize> = sizes.split(',').map(|s| s.trim().parse::<usize>()).collect::<Result<_, _>>().context("--size must be a comma-separated list of sizes")?;
-    let threads = std::env::var("RAYON_NUM_THREADS").ok().or_else(|| std::env::var("CANDLE_NUM_THREADS").ok()).unwrap_or_else(|| "all cores".into());
+    let sizes: Vec<usize> = sizes
+        .split(',')
+        .map(|s| s.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .context("--size must be a comma-separated list of sizes")?;
+    let threads = std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .or_else(|| std::env::var("CANDLE_NUM_THREADS").ok())
+        .unwrap_or_else(|| "all cores".into());
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let mut rows = Vec::new();
     for preset in models.split(',').map(str::trim) {
         for &size in &sizes {
-            let config = ModelConfig { input_size: size, crop_px: size, ..ModelConfig::preset(preset)? };
+            let config = ModelConfig {
+                input_size: size,
+                crop_px: size,
+                ..ModelConfig::preset(preset)?
+            };
             let detector = GraspDetector::new(GgrCnn::new(config)?);
-            let image = asha_grasp::preprocess::DepthImage { width: size, height: size, data: (0..size * size).map(|i| 0.6 + 0.0001 * (i % 97) as f32).collect() };
+            let image = asha_grasp::preprocess::DepthImage {
+                width: size,
+                height: size,
+                data: (0..size * size)
+                    .map(|i| 0.6 + 0.0001 * (i % 97) as f32)
+                    .collect(),
+            };
             let transform = detector.transform(&image, None);
             let input = candle_core_input(size)?;
             detector.model().forward_t(&input, false)?;
@@ -271,7 +457,10 @@ fn bench(models: &str, sizes: &str, iterations: usize, out: &mut dyn Write) -> a
             }
             let total_ms = start.elapsed().as_secs_f64() * 1e3 / iterations.max(1) as f64;
             let row = serde_json::json!({ "model": preset, "size": size, "parameters": detector.model().n_parameters(), "forward_ms": forward_ms, "with_pre_and_post_ms": total_ms });
-            writeln!(out, "{preset} {size}x{size}: {forward_ms:.1} ms per inference ({total_ms:.1} ms with pre- and post-processing)")?;
+            writeln!(
+                out,
+                "{preset} {size}x{size}: {forward_ms:.1} ms per inference ({total_ms:.1} ms with pre- and post-processing)"
+            )?;
             rows.push(row);
         }
     }
@@ -281,5 +470,9 @@ fn bench(models: &str, sizes: &str, iterations: usize, out: &mut dyn Write) -> a
 }
 
 fn candle_core_input(size: usize) -> anyhow::Result<asha_grasp::candle::Tensor> {
-    Ok(asha_grasp::candle::Tensor::zeros((1, 1, size, size), asha_grasp::candle::DType::F32, &asha_grasp::candle::Device::Cpu)?)
+    Ok(asha_grasp::candle::Tensor::zeros(
+        (1, 1, size, size),
+        asha_grasp::candle::DType::F32,
+        &asha_grasp::candle::Device::Cpu,
+    )?)
 }

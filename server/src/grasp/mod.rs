@@ -15,6 +15,8 @@ pub fn run(command: &args::GraspCommand, out: &mut dyn std::io::Write) -> anyhow
     #[cfg(not(feature = "grasp"))]
     {
         let _ = (command, out);
-        anyhow::bail!("this asha-server was built without the `grasp` feature (cargo build --features grasp)")
+        anyhow::bail!(
+            "this asha-server was built without the `grasp` feature (cargo build --features grasp)"
+        )
     }
 }

@@ -42,7 +42,10 @@ pub fn held_out(object_ids: &[usize], split: Split, n_folds: usize, fold: usize)
         Split::ImageWise { seed } => {
             let mut order: Vec<usize> = (0..object_ids.len()).collect();
             fastrand::Rng::with_seed(seed).shuffle(&mut order);
-            let (start, end) = (fold * order.len() / n_folds, (fold + 1) * order.len() / n_folds);
+            let (start, end) = (
+                fold * order.len() / n_folds,
+                (fold + 1) * order.len() / n_folds,
+            );
             let mut part = order[start..end].to_vec();
             part.sort_unstable();
             part
@@ -51,9 +54,14 @@ pub fn held_out(object_ids: &[usize], split: Split, n_folds: usize, fold: usize)
             let mut objects: Vec<usize> = object_ids.to_vec();
             objects.sort_unstable();
             objects.dedup();
-            let (start, end) = (fold * objects.len() / n_folds, (fold + 1) * objects.len() / n_folds);
+            let (start, end) = (
+                fold * objects.len() / n_folds,
+                (fold + 1) * objects.len() / n_folds,
+            );
             let chosen = &objects[start..end];
-            (0..object_ids.len()).filter(|&idx| chosen.binary_search(&object_ids[idx]).is_ok()).collect()
+            (0..object_ids.len())
+                .filter(|&idx| chosen.binary_search(&object_ids[idx]).is_ok())
+                .collect()
         }
     }
 }

@@ -23,7 +23,12 @@ pub struct Gripper {
 
 impl Default for Gripper {
     fn default() -> Self {
-        Gripper { max_opening_m: 0.11, clearance_m: 0.008, pad_thickness_m: 0.01, finger_depth_m: 0.03 }
+        Gripper {
+            max_opening_m: 0.11,
+            clearance_m: 0.008,
+            pad_thickness_m: 0.01,
+            finger_depth_m: 0.03,
+        }
     }
 }
 
@@ -45,43 +50,105 @@ fn candidates(shape: &Shape, gripper: &Gripper) -> Vec<LocalGrasp> {
     let mut grasps = Vec::new();
     let standing_z = |height: f32| (height - gripper.finger_depth_m).max(height / 2.0);
     let along = |half_length: f32| -> Vec<f32> {
-        if half_length > 0.04 { vec![-0.6 * half_length, 0.0, 0.6 * half_length] } else { vec![0.0] }
+        if half_length > 0.04 {
+            vec![-0.6 * half_length, 0.0, 0.6 * half_length]
+        } else {
+            vec![0.0]
+        }
     };
     let round = |extent_m: f32, z_m: f32, grasps: &mut Vec<LocalGrasp>| {
         for k in 0..6 {
-            grasps.push(LocalGrasp { x: 0.0, y: 0.0, angle_rad: k as f32 * std::f32::consts::PI / 6.0, extent_m, z_m });
+            grasps.push(LocalGrasp {
+                x: 0.0,
+                y: 0.0,
+                angle_rad: k as f32 * std::f32::consts::PI / 6.0,
+                extent_m,
+                z_m,
+            });
         }
     };
     match *shape {
-        Shape::Box { length, width, height } => {
+        Shape::Box {
+            length,
+            width,
+            height,
+        } => {
             let z_m = standing_z(height);
             for x in along(length / 2.0) {
-                grasps.push(LocalGrasp { x, y: 0.0, angle_rad: FRAC_PI_2, extent_m: width, z_m });
+                grasps.push(LocalGrasp {
+                    x,
+                    y: 0.0,
+                    angle_rad: FRAC_PI_2,
+                    extent_m: width,
+                    z_m,
+                });
             }
-            grasps.push(LocalGrasp { x: 0.0, y: 0.0, angle_rad: 0.0, extent_m: length, z_m });
+            grasps.push(LocalGrasp {
+                x: 0.0,
+                y: 0.0,
+                angle_rad: 0.0,
+                extent_m: length,
+                z_m,
+            });
         }
         Shape::Cylinder { radius, height } => round(2.0 * radius, standing_z(height), &mut grasps),
         Shape::LyingCylinder { radius, length } => {
             for x in along(length / 2.0) {
-                grasps.push(LocalGrasp { x, y: 0.0, angle_rad: FRAC_PI_2, extent_m: 2.0 * radius, z_m: radius });
+                grasps.push(LocalGrasp {
+                    x,
+                    y: 0.0,
+                    angle_rad: FRAC_PI_2,
+                    extent_m: 2.0 * radius,
+                    z_m: radius,
+                });
             }
         }
         Shape::Ellipsoid { a, b, c } => {
             for fraction in [-0.35f32, 0.0, 0.35] {
                 let extent_m = 2.0 * b * (1.0 - fraction * fraction).sqrt();
-                grasps.push(LocalGrasp { x: fraction * a, y: 0.0, angle_rad: FRAC_PI_2, extent_m, z_m: c });
+                grasps.push(LocalGrasp {
+                    x: fraction * a,
+                    y: 0.0,
+                    angle_rad: FRAC_PI_2,
+                    extent_m,
+                    z_m: c,
+                });
             }
-            grasps.push(LocalGrasp { x: 0.0, y: 0.0, angle_rad: 0.0, extent_m: 2.0 * a, z_m: c });
+            grasps.push(LocalGrasp {
+                x: 0.0,
+                y: 0.0,
+                angle_rad: 0.0,
+                extent_m: 2.0 * a,
+                z_m: c,
+            });
         }
         Shape::Capsule { radius, length } => {
             for x in along(length / 2.0 + radius) {
                 let x = x.clamp(-length / 2.0, length / 2.0);
-                grasps.push(LocalGrasp { x, y: 0.0, angle_rad: FRAC_PI_2, extent_m: 2.0 * radius, z_m: radius });
+                grasps.push(LocalGrasp {
+                    x,
+                    y: 0.0,
+                    angle_rad: FRAC_PI_2,
+                    extent_m: 2.0 * radius,
+                    z_m: radius,
+                });
             }
-            grasps.push(LocalGrasp { x: 0.0, y: 0.0, angle_rad: 0.0, extent_m: length + 2.0 * radius, z_m: radius });
+            grasps.push(LocalGrasp {
+                x: 0.0,
+                y: 0.0,
+                angle_rad: 0.0,
+                extent_m: length + 2.0 * radius,
+                z_m: radius,
+            });
         }
         Shape::Torus { major, minor } => round(2.0 * (major + minor), minor, &mut grasps),
-        Shape::Bottle { body_radius, body_length, shoulder, neck_radius, neck_length } => {
+        Shape::Bottle {
+            body_radius,
+            body_length,
+            shoulder,
+            neck_radius,
+            neck_length,
+        } => {
             let body_center = -shoulder / 2.0;
             for fraction in [-0.3f32, 0.0, 0.3] {
                 grasps.push(LocalGrasp {
@@ -107,7 +174,14 @@ fn candidates(shape: &Shape, gripper: &Gripper) -> Vec<LocalGrasp> {
 
 /// Whether both jaw pads of a grasp (camera-frame centre, unit closing direction in the table
 /// plane) have room: everything under their footprints is lower than the grasp height.
-fn jaws_free(scene: &Scene, center: [f32; 3], direction: [f32; 2], opening_m: f32, z_m: f32, gripper: &Gripper) -> bool {
+fn jaws_free(
+    scene: &Scene,
+    center: [f32; 3],
+    direction: [f32; 2],
+    opening_m: f32,
+    z_m: f32,
+    gripper: &Gripper,
+) -> bool {
     let across = [-direction[1], direction[0]];
     let jaw_half = opening_m / 4.0;
     for side in [-1.0f32, 1.0] {
@@ -140,12 +214,27 @@ pub fn object_grasps(scene: &Scene, object: &PlacedObject, gripper: &Gripper) ->
             continue;
         }
         let half = opening_m / 2.0;
-        let p0 = scene.intrinsics.project([center[0] - half * direction[0], center[1] - half * direction[1], center[2]]);
-        let p1 = scene.intrinsics.project([center[0] + half * direction[0], center[1] + half * direction[1], center[2]]);
+        let p0 = scene.intrinsics.project([
+            center[0] - half * direction[0],
+            center[1] - half * direction[1],
+            center[2],
+        ]);
+        let p1 = scene.intrinsics.project([
+            center[0] + half * direction[0],
+            center[1] + half * direction[1],
+            center[2],
+        ]);
         let mid = scene.intrinsics.project(center);
         let length_px = ((p1[0] - p0[0]).powi(2) + (p1[1] - p0[1]).powi(2)).sqrt();
         let angle_rad = crate::geometry::wrap_half_turn((-(p1[1] - p0[1])).atan2(p1[0] - p0[0]));
-        let grasp = Grasp { x: mid[0], y: mid[1], angle_rad, length_px, width_px: length_px / 2.0, quality: 1.0 };
+        let grasp = Grasp {
+            x: mid[0],
+            y: mid[1],
+            angle_rad,
+            length_px,
+            width_px: length_px / 2.0,
+            quality: 1.0,
+        };
         rects.push(grasp.rect());
     }
     rects

@@ -44,7 +44,12 @@ impl Family {
         Family::Bottle,
     ];
     /// The families the committed weights are trained on.
-    pub const TRAINING: [Family; 4] = [Family::Box, Family::Cylinder, Family::LyingCylinder, Family::Ellipsoid];
+    pub const TRAINING: [Family; 4] = [
+        Family::Box,
+        Family::Cylinder,
+        Family::LyingCylinder,
+        Family::Ellipsoid,
+    ];
     /// The families held out of training (the object-wise analogue).
     pub const HELD_OUT: [Family; 3] = [Family::Capsule, Family::Torus, Family::Bottle];
 
@@ -69,14 +74,21 @@ impl Family {
     /// Parses a comma-separated list; `training`, `held-out` and `all` name the sets.
     pub fn parse_list(list: &str) -> Result<Vec<Family>, String> {
         let mut families = Vec::new();
-        for name in list.split(',').map(str::trim).filter(|name| !name.is_empty()) {
+        for name in list
+            .split(',')
+            .map(str::trim)
+            .filter(|name| !name.is_empty())
+        {
             match name {
                 "training" => families.extend(Family::TRAINING),
                 "held-out" => families.extend(Family::HELD_OUT),
                 "all" => families.extend(Family::ALL),
                 _ => families.push(Family::parse(name).ok_or_else(|| {
                     let known: Vec<&str> = Family::ALL.iter().map(|family| family.name()).collect();
-                    format!("unknown shape family `{name}` (known: {}, training, held-out, all)", known.join(", "))
+                    format!(
+                        "unknown shape family `{name}` (known: {}, training, held-out, all)",
+                        known.join(", ")
+                    )
                 })?),
             }
         }
@@ -92,17 +104,37 @@ impl Family {
             Family::Box => {
                 let length = uniform(0.04, 0.16);
                 let width = uniform(0.025, 0.08).min(length);
-                Shape::Box { length, width, height: uniform(0.02, 0.10) }
+                Shape::Box {
+                    length,
+                    width,
+                    height: uniform(0.02, 0.10),
+                }
             }
-            Family::Cylinder => Shape::Cylinder { radius: uniform(0.015, 0.045), height: uniform(0.03, 0.15) },
-            Family::LyingCylinder => Shape::LyingCylinder { radius: uniform(0.012, 0.04), length: uniform(0.06, 0.18) },
+            Family::Cylinder => Shape::Cylinder {
+                radius: uniform(0.015, 0.045),
+                height: uniform(0.03, 0.15),
+            },
+            Family::LyingCylinder => Shape::LyingCylinder {
+                radius: uniform(0.012, 0.04),
+                length: uniform(0.06, 0.18),
+            },
             Family::Ellipsoid => {
                 let a = uniform(0.025, 0.08);
                 let b = uniform(0.02, a.max(0.021));
-                Shape::Ellipsoid { a, b, c: uniform(0.015, 0.05) }
+                Shape::Ellipsoid {
+                    a,
+                    b,
+                    c: uniform(0.015, 0.05),
+                }
             }
-            Family::Capsule => Shape::Capsule { radius: uniform(0.012, 0.035), length: uniform(0.04, 0.14) },
-            Family::Torus => Shape::Torus { major: uniform(0.025, 0.04), minor: uniform(0.008, 0.015) },
+            Family::Capsule => Shape::Capsule {
+                radius: uniform(0.012, 0.035),
+                length: uniform(0.04, 0.14),
+            },
+            Family::Torus => Shape::Torus {
+                major: uniform(0.025, 0.04),
+                minor: uniform(0.008, 0.015),
+            },
             Family::Bottle => Shape::Bottle {
                 body_radius: uniform(0.025, 0.04),
                 body_length: uniform(0.08, 0.14),
@@ -174,7 +206,10 @@ impl SynthScene {
 
 /// The seed of scene `idx` of a generator seed (splitmix64 of both).
 fn scene_seed(seed: u64, idx: u64) -> u64 {
-    let mut z = seed ^ idx.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x632B_E59B_D9B4_E019);
+    let mut z = seed
+        ^ idx
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(0x632B_E59B_D9B4_E019);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -193,7 +228,9 @@ pub fn generate(config: &SynthConfig, seed: u64, idx: u64) -> SynthScene {
         let mut objects: Vec<PlacedObject> = Vec::new();
         let mut families = Vec::new();
         for _ in 0..n_objects {
-            let family = config.families[rng.usize(0..config.families.len().max(1)).min(config.families.len() - 1)];
+            let family = config.families[rng
+                .usize(0..config.families.len().max(1))
+                .min(config.families.len() - 1)];
             let shape = family.sample(&mut rng);
             let footprint = shape.footprint_radius();
             for _attempt in 0..40 {
@@ -216,7 +253,11 @@ pub fn generate(config: &SynthConfig, seed: u64, idx: u64) -> SynthScene {
                 }
             }
         }
-        let scene = Scene { intrinsics: config.intrinsics, table, objects };
+        let scene = Scene {
+            intrinsics: config.intrinsics,
+            table,
+            objects,
+        };
         let mut rects = Vec::new();
         for (object_idx, object) in scene.objects.iter().enumerate() {
             for rect in object_grasps(&scene, object, &config.gripper) {
@@ -224,7 +265,12 @@ pub fn generate(config: &SynthConfig, seed: u64, idx: u64) -> SynthScene {
             }
         }
         if !rects.is_empty() {
-            return SynthScene { scene, families, rects, noise_seed: rng.u64(..) };
+            return SynthScene {
+                scene,
+                families,
+                rects,
+                noise_seed: rng.u64(..),
+            };
         }
     }
 }

@@ -26,12 +26,22 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// A Kinect-like 640×480 camera (the Cornell frame size).
     pub fn cornell() -> Intrinsics {
-        Intrinsics { fx: 580.0, fy: 580.0, cx: 319.5, cy: 239.5, width: 640, height: 480 }
+        Intrinsics {
+            fx: 580.0,
+            fy: 580.0,
+            cx: 319.5,
+            cy: 239.5,
+            width: 640,
+            height: 480,
+        }
     }
 
     /// Projects a camera-frame point (x right, y down, z forward; metres) to pixels.
     pub fn project(&self, point: [f32; 3]) -> [f32; 2] {
-        [self.cx + self.fx * point[0] / point[2], self.cy + self.fy * point[1] / point[2]]
+        [
+            self.cx + self.fx * point[0] / point[2],
+            self.cy + self.fy * point[1] / point[2],
+        ]
     }
 
     /// The unit ray through pixel (u, v).
@@ -59,8 +69,16 @@ impl PlacedObject {
     /// camera looks down), which preserves distances.
     pub fn to_local(&self, point: [f32; 3]) -> [f32; 3] {
         let (sin, cos) = self.yaw_rad.sin_cos();
-        let rel = [point[0] - self.origin[0], point[1] - self.origin[1], point[2] - self.origin[2]];
-        [cos * rel[0] + sin * rel[1], -sin * rel[0] + cos * rel[1], -rel[2]]
+        let rel = [
+            point[0] - self.origin[0],
+            point[1] - self.origin[1],
+            point[2] - self.origin[2],
+        ];
+        [
+            cos * rel[0] + sin * rel[1],
+            -sin * rel[0] + cos * rel[1],
+            -rel[2],
+        ]
     }
 
     /// Object frame → camera frame.
@@ -74,7 +92,10 @@ impl PlacedObject {
     }
 
     fn bounds(&self) -> ([f32; 3], f32) {
-        (self.to_camera(self.shape.bounds_center()), self.shape.bounds_radius())
+        (
+            self.to_camera(self.shape.bounds_center()),
+            self.shape.bounds_radius(),
+        )
     }
 }
 
@@ -113,7 +134,13 @@ pub struct NoiseModel {
 
 impl Default for NoiseModel {
     fn default() -> Self {
-        NoiseModel { noise_scale: 1.0, quantum_m: 0.001, edge_step_m: 0.008, edge_dropout: 0.5, max_blobs: 3 }
+        NoiseModel {
+            noise_scale: 1.0,
+            quantum_m: 0.001,
+            edge_step_m: 0.008,
+            edge_dropout: 0.5,
+            max_blobs: 3,
+        }
     }
 }
 
@@ -150,12 +177,17 @@ impl Scene {
         let ray = self.intrinsics.ray(u, v);
         let table = &self.table;
         let denom = ray[2] - table.tilt_x * ray[0] - table.tilt_y * ray[1];
-        let mut best = if denom > 1e-6 { table.distance / denom } else { f32::INFINITY };
+        let mut best = if denom > 1e-6 {
+            table.distance / denom
+        } else {
+            f32::INFINITY
+        };
         for object in &self.objects {
             let (center, radius) = object.bounds();
             // Ray–sphere interval.
             let b = ray[0] * center[0] + ray[1] * center[1] + ray[2] * center[2];
-            let c = center[0] * center[0] + center[1] * center[1] + center[2] * center[2] - radius * radius;
+            let c = center[0] * center[0] + center[1] * center[1] + center[2] * center[2]
+                - radius * radius;
             let disc = b * b - c;
             if disc <= 0.0 {
                 continue;
@@ -238,7 +270,11 @@ pub fn add_noise(depth: &mut [f32], width: usize, noise: &NoiseModel, rng: &mut 
         let z = *value;
         let sigma = noise.noise_scale * (0.0012 + 0.0019 * (z - 0.4) * (z - 0.4));
         let noisy = z + sigma * gaussian(rng);
-        *value = if noise.quantum_m > 0.0 { (noisy / noise.quantum_m).round() * noise.quantum_m } else { noisy };
+        *value = if noise.quantum_m > 0.0 {
+            (noisy / noise.quantum_m).round() * noise.quantum_m
+        } else {
+            noisy
+        };
         let (row, col) = (idx / width, idx % width);
         let mut step = 0.0f32;
         if col + 1 < width {
@@ -257,8 +293,14 @@ pub fn add_noise(depth: &mut [f32], width: usize, noise: &NoiseModel, rng: &mut 
         let cy = rng.f32() * height as f32;
         let rx = 1.0 + rng.f32() * 6.0;
         let ry = 1.0 + rng.f32() * 6.0;
-        let (x0, x1) = ((cx - rx).max(0.0) as usize, ((cx + rx) as usize).min(width.saturating_sub(1)));
-        let (y0, y1) = ((cy - ry).max(0.0) as usize, ((cy + ry) as usize).min(height.saturating_sub(1)));
+        let (x0, x1) = (
+            (cx - rx).max(0.0) as usize,
+            ((cx + rx) as usize).min(width.saturating_sub(1)),
+        );
+        let (y0, y1) = (
+            (cy - ry).max(0.0) as usize,
+            ((cy + ry) as usize).min(height.saturating_sub(1)),
+        );
         for row in y0..=y1 {
             for col in x0..=x1 {
                 let dx = (col as f32 - cx) / rx;

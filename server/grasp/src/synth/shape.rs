@@ -5,7 +5,11 @@
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Shape {
     /// Box of length (x), width (y) and height.
-    Box { length: f32, width: f32, height: f32 },
+    Box {
+        length: f32,
+        width: f32,
+        height: f32,
+    },
     /// Standing cylinder.
     Cylinder { radius: f32, height: f32 },
     /// Cylinder lying along x.
@@ -17,7 +21,13 @@ pub enum Shape {
     /// Torus lying flat (a ring).
     Torus { major: f32, minor: f32 },
     /// Bottle lying along x: body cylinder, conical shoulder, neck.
-    Bottle { body_radius: f32, body_length: f32, shoulder: f32, neck_radius: f32, neck_length: f32 },
+    Bottle {
+        body_radius: f32,
+        body_length: f32,
+        shoulder: f32,
+        neck_radius: f32,
+        neck_length: f32,
+    },
 }
 
 fn length2(x: f32, y: f32) -> f32 {
@@ -54,7 +64,11 @@ impl Shape {
     /// Signed distance from a point in the object frame (metres).
     pub fn distance(&self, x: f32, y: f32, z: f32) -> f32 {
         match *self {
-            Shape::Box { length, width, height } => {
+            Shape::Box {
+                length,
+                width,
+                height,
+            } => {
                 let qx = x.abs() - length / 2.0;
                 let qy = y.abs() - width / 2.0;
                 let qz = (z - height / 2.0).abs() - height / 2.0;
@@ -70,18 +84,35 @@ impl Shape {
                 let (px, py, pz) = (x / a, y / b, (z - c) / c);
                 let k0 = length3(px, py, pz);
                 let k1 = length3(x / (a * a), y / (b * b), (z - c) / (c * c));
-                if k1 <= 1e-9 { -a.min(b).min(c) } else { k0 * (k0 - 1.0) / k1 }
+                if k1 <= 1e-9 {
+                    -a.min(b).min(c)
+                } else {
+                    k0 * (k0 - 1.0) / k1
+                }
             }
             Shape::Capsule { radius, length } => {
                 let along = x.clamp(-length / 2.0, length / 2.0);
                 length3(x - along, y, z - radius) - radius
             }
             Shape::Torus { major, minor } => length2(length2(x, y) - major, z - minor) - minor,
-            Shape::Bottle { body_radius, body_length, shoulder, neck_radius, neck_length } => {
+            Shape::Bottle {
+                body_radius,
+                body_length,
+                shoulder,
+                neck_radius,
+                neck_length,
+            } => {
                 let radial = length2(y, z - body_radius);
-                let body = capped_cylinder(radial, x + shoulder / 2.0, body_radius, body_length / 2.0);
+                let body =
+                    capped_cylinder(radial, x + shoulder / 2.0, body_radius, body_length / 2.0);
                 let shoulder_center = body_length / 2.0;
-                let cone = capped_cone(radial, x - shoulder_center, shoulder / 2.0, body_radius, neck_radius);
+                let cone = capped_cone(
+                    radial,
+                    x - shoulder_center,
+                    shoulder / 2.0,
+                    body_radius,
+                    neck_radius,
+                );
                 let neck_center = body_length / 2.0 + shoulder / 2.0 + neck_length / 2.0;
                 let neck = capped_cylinder(radial, x - neck_center, neck_radius, neck_length / 2.0);
                 body.min(cone).min(neck)
@@ -96,7 +127,12 @@ impl Shape {
             Shape::LyingCylinder { radius, .. } | Shape::Capsule { radius, .. } => (0.0, radius),
             Shape::Ellipsoid { c, .. } => (0.0, c),
             Shape::Torus { minor, .. } => (0.0, minor),
-            Shape::Bottle { body_radius, shoulder, neck_length, .. } => (shoulder / 4.0 + neck_length / 2.0, body_radius),
+            Shape::Bottle {
+                body_radius,
+                shoulder,
+                neck_length,
+                ..
+            } => (shoulder / 4.0 + neck_length / 2.0, body_radius),
         };
         [cx, 0.0, cz]
     }
@@ -104,15 +140,27 @@ impl Shape {
     /// Half extents of the shape's box about `bounds_center`.
     fn half_extents(&self) -> [f32; 3] {
         match *self {
-            Shape::Box { length, width, height } => [length / 2.0, width / 2.0, height / 2.0],
+            Shape::Box {
+                length,
+                width,
+                height,
+            } => [length / 2.0, width / 2.0, height / 2.0],
             Shape::Cylinder { radius, height } => [radius, radius, height / 2.0],
             Shape::LyingCylinder { radius, length } => [length / 2.0, radius, radius],
             Shape::Ellipsoid { a, b, c } => [a, b, c],
             Shape::Capsule { radius, length } => [length / 2.0 + radius, radius, radius],
             Shape::Torus { major, minor } => [major + minor, major + minor, minor],
-            Shape::Bottle { body_radius, body_length, shoulder, neck_length, .. } => {
-                [(body_length + shoulder + neck_length) / 2.0, body_radius, body_radius]
-            }
+            Shape::Bottle {
+                body_radius,
+                body_length,
+                shoulder,
+                neck_length,
+                ..
+            } => [
+                (body_length + shoulder + neck_length) / 2.0,
+                body_radius,
+                body_radius,
+            ],
         }
     }
 
