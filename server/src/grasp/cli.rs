@@ -206,11 +206,10 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
         best = Some((*progress, model.n_parameters()));
         write_best(model)
     };
-    let data_source;
-    match cornell_dir {
+    let data_source = match cornell_dir {
         None => {
             train(&options, &mut on_progress, &mut best_step)?;
-            data_source = serde_json::json!({ "synthetic": { "seed": seed, "validation_seed": options.validation_seed, "families": families_list.iter().map(|f| f.name()).collect::<Vec<_>>() } });
+            serde_json::json!({ "synthetic": { "seed": seed, "validation_seed": options.validation_seed, "families": families_list.iter().map(|f| f.name()).collect::<Vec<_>>() } })
         }
         Some(dir) => {
             let split = match split.as_str() {
@@ -245,9 +244,9 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
                 &mut on_progress,
                 &mut best_step,
             )?;
-            data_source = serde_json::json!({ "cornell": { "dir": dir.display().to_string(), "split": split_name(split), "held_out_fold": "0 of 5" } });
+            serde_json::json!({ "cornell": { "dir": dir.display().to_string(), "split": split_name(split), "held_out_fold": "0 of 5" } })
         }
-    }
+    };
     flush(&mut log, out);
     let (progress, n_parameters) = best.context(
         "training ended before its first evaluation (raise --steps or lower --eval-every)",
