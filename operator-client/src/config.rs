@@ -735,7 +735,9 @@ impl RawConfig {
             }
         };
         if tls.is_none()
-            && let Some(endpoint) = connect.iter().find(|endpoint| endpoint.starts_with("tls/"))
+            && let Some(endpoint) = connect
+                .iter()
+                .find(|endpoint| endpoint.starts_with("tls/") || endpoint.starts_with("quic/"))
         {
             return Err(invalid(
                 "zenoh.tls",
@@ -983,9 +985,9 @@ fn check_endpoint(endpoint: &str) -> Result<(), String> {
     let (protocol, address) = endpoint
         .split_once('/')
         .ok_or_else(|| format!("endpoint {endpoint:?} is not <protocol>/<address>"))?;
-    if !["tcp", "udp", "tls", "unixsock-stream"].contains(&protocol) {
+    if !["tcp", "udp", "tls", "quic", "unixsock-stream"].contains(&protocol) {
         return Err(format!(
-            "endpoint {endpoint:?}: protocol {protocol:?} is not one of tcp, udp, tls, unixsock-stream"
+            "endpoint {endpoint:?}: protocol {protocol:?} is not one of tcp, udp, tls, quic, unixsock-stream"
         ));
     }
     if address.is_empty() {

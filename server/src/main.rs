@@ -100,7 +100,8 @@ enum Command {
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
         /// Zenoh endpoint the robot listens on (default tcp/127.0.0.1:7447; with --secure
-        /// tls/127.0.0.1:7448).
+        /// tls/127.0.0.1:7448, and its quic/ twin on the same address, which the built-in station
+        /// uses).
         #[arg(long, value_name = "ENDPOINT")]
         listen: Option<String>,
         /// TLS with client certificates (mTLS), usrpwd and access control on; the scripted

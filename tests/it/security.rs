@@ -33,6 +33,12 @@ fn tls_endpoint() -> String {
     asha_tests::free_endpoint().replacen("tcp/", "tls/", 1)
 }
 
+/// The `quic/` twin a secure demo also listens on (same address, UDP): the link for clients that
+/// both send and receive a steady stream (docs/security.md §1.3).
+fn quic_twin(tls: &str) -> String {
+    tls.replacen("tls/", "quic/", 1)
+}
+
 /// `asha-server demo --secure` writing into `dir`, up and listening.
 fn start_secure_robot(dir: &Path, endpoint: &str, extra: &[&str]) -> Proc {
     let dir_text = dir.to_string_lossy().into_owned();
@@ -411,16 +417,15 @@ async fn secure_demo_enforces_roles_and_hands_over_control() {
 
 /// `demo --secure` with an `asha-operator` station configured from the written secrets
 /// (TLS, client certificate, usrpwd): it takes control and its samples are accepted.
-/// Ignored: flaky here. The separate station process (a peer, see docs/security.md §8) sometimes
-/// gets no reply to its first `take_control` within 3 s and stops, or loses its link and control;
-/// it passed once in three runs. Run it with `--ignored`.
-#[ignore = "flaky: the station's first take_control sometimes goes unanswered (docs/security.md §8)"]
+/// It connects on the robot's `quic/` twin: over `tls/` the station's link failed every few
+/// seconds (zenoh's TLS link, docs/security.md §1.3).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_station_with_the_written_secrets_drives_the_secure_demo() {
     let _serial = asha_tests::serial().await;
     let dir = secrets_dir("secure-station");
     let endpoint = tls_endpoint();
     let _robot = start_secure_robot(&dir, &endpoint, &["--no-operator"]);
+    let endpoint = quic_twin(&endpoint);
     let viewer = connect_as(&endpoint, &dir, "viewer", "e2e-viewer", false).await;
     let statuses = viewer.subscribe::<Status>().await.unwrap();
 
@@ -466,9 +471,7 @@ async fn a_station_with_the_written_secrets_drives_the_secure_demo() {
             "8",
         ],
     );
-    // Authenticated, in control, and its samples accepted. (Teleop itself is not asserted: on
-    // this loaded machine the debug station's peer link to the TLS router flapped and it lost
-    // and retook control; the built-in station's test below shows the robot following.)
+    // Authenticated, in control, and its samples accepted.
     let teleop = statuses.wait_for(WAIT, |status| {
         status.pilot.as_deref() == Some("e2e-secure-station")
             && status
@@ -497,11 +500,7 @@ async fn a_station_with_the_written_secrets_drives_the_secure_demo() {
 /// `demo --secure` as a user runs it: the built-in scripted station connects with the operator's
 /// certificate and login and drives the robot; the banner names the tls/ endpoint and the
 /// secrets directory.
-///
-/// Ignored since the merge of session 6: on main the built-in station's TLS link drops about
-/// every 0.3 s (zenoh-link-tls logs "TX task failed: handshake not complete") and it never holds
-/// teleop; the same link drops as the separate station's test above. Run it with `--ignored`.
-#[ignore = "the station's TLS link drops and reconnects every ~0.3 s on main (docs/security.md §8)"]
+/// The station connects on the `quic/` twin, which the banner names too.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn secure_demo_with_its_builtin_station() {
     let _serial = asha_tests::serial().await;
@@ -509,6 +508,8 @@ async fn secure_demo_with_its_builtin_station() {
     let endpoint = tls_endpoint();
     let robot = start_secure_robot(&dir, &endpoint, &[]);
     let output = robot.output();
+    assert!(output.contains(&endpoint), "{output}");
+    let endpoint = quic_twin(&endpoint);
     assert!(output.contains(&endpoint), "{output}");
     assert!(
         output.contains(&dir.to_string_lossy().into_owned()),

@@ -77,6 +77,22 @@ fn fresh_secrets_dir() -> anyhow::Result<std::path::PathBuf> {
 struct Secrets {
     dir: std::path::PathBuf,
     operator: Login,
+    /// Where the built-in station connects: the `quic/` twin of a `tls/` endpoint.
+    station_endpoint: String,
+}
+
+/// The endpoint the built-in station uses on a secure robot listening on `listen`: for
+/// `tls/ADDR`, `quic/ADDR`, which the robot then also listens on. Zenoh 1.10's `tls/` link
+/// reads and writes one rustls connection from two tasks at once (eclipse-zenoh/zenoh#2557):
+/// under the demo's two-way load (video down, trackers up) the link fails with "handshake not
+/// complete" every few seconds and the station flaps between lost and rejoined. The `quic/`
+/// link (quinn) has separate send and receive streams and carries the same mTLS, logins and
+/// access control (docs/security.md §1.3).
+fn station_endpoint(listen: &str) -> String {
+    match listen.strip_prefix("tls/") {
+        Some(address) => format!("quic/{address}"),
+        None => listen.to_owned(),
+    }
 }
 
 /// Issues the CA, certificates and logins into the secrets directory and turns `config`'s
@@ -88,9 +104,11 @@ fn secure_robot(options: &SecureOptions, config: &mut RobotConfig) -> anyhow::Re
         .zenoh
         .listen
         .iter()
-        .all(|endpoint| endpoint.starts_with("tls/"))
+        .all(|endpoint| crate::config::is_tls_link(endpoint))
     {
-        anyhow::bail!("--secure listens on tls/ endpoints only (e.g. --listen tls/127.0.0.1:7448)");
+        anyhow::bail!(
+            "--secure listens on tls/ or quic/ endpoints only (e.g. --listen tls/127.0.0.1:7448)"
+        );
     }
     let dir = match &options.secrets_dir {
         Some(dir) => dir.clone(),
@@ -110,12 +128,26 @@ fn secure_robot(options: &SecureOptions, config: &mut RobotConfig) -> anyhow::Re
         enable_mtls: true,
     });
     config.zenoh.users_file = Some(users);
+    let station_endpoint = station_endpoint(
+        config
+            .zenoh
+            .listen
+            .first()
+            .context("--secure needs an endpoint to listen on")?,
+    );
+    if !config.zenoh.listen.contains(&station_endpoint) {
+        config.zenoh.listen.push(station_endpoint.clone());
+    }
     config.zenoh.access_control = Some(AccessControl::by_role_name());
     let operator = logins
         .get("operator")
         .cloned()
         .context("no operator login was generated")?;
-    Ok(Secrets { dir, operator })
+    Ok(Secrets {
+        dir,
+        operator,
+        station_endpoint,
+    })
 }
 
 /// The demo dashboard's default address.
@@ -240,6 +272,13 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             "asha demo: secure: TLS with client certificates (mTLS), usrpwd and access control by role on {}",
             options.listen
         )?;
+        if secrets.station_endpoint != options.listen {
+            writeln!(
+                out,
+                "asha demo: secure: the same on {} (QUIC; what the built-in station uses: Zenoh's tls/ link drops under two-way load, docs/security.md §1.3)",
+                secrets.station_endpoint
+            )?;
+        }
         writeln!(
             out,
             "asha demo: secrets in {} (ca.pem; operator, supervisor, viewer: <role>.pem, <role>-key.pem; credentials.json); docs/security.md",
@@ -321,7 +360,7 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
             .context("built-in operator configuration")?;
         if let Some(secrets) = &secrets {
             use crate::tools::gen_certs::{cert_path, key_path};
-            operator_config.zenoh.connect = vec![options.listen.clone()];
+            operator_config.zenoh.connect = vec![secrets.station_endpoint.clone()];
             // The station stays a peer that listens nowhere, with scouting and gossip off, so it
             // has no links the robot's access control does not see. (As a Zenoh `client`, its
             // declared publishers delivered nothing under access control: docs/security.md.)

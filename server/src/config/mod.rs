@@ -94,6 +94,12 @@ fn check_endpoint(path: &Path, key: &str, endpoint: &str) -> Result<(), ConfigEr
     }
 }
 
+/// Whether `endpoint` is a link Zenoh secures with `transport/link/tls` (`tls/` over TCP, `quic/`
+/// over UDP): such an endpoint needs `[zenoh.tls]`.
+pub fn is_tls_link(endpoint: &str) -> bool {
+    endpoint.starts_with("tls/") || endpoint.starts_with("quic/")
+}
+
 /// Checks the `[zenoh]` table's endpoints and mode.
 pub fn validate_zenoh(settings: &ZenohSettings, path: &Path) -> Result<(), ConfigError> {
     for endpoint in &settings.listen {
@@ -102,20 +108,17 @@ pub fn validate_zenoh(settings: &ZenohSettings, path: &Path) -> Result<(), Confi
     for endpoint in &settings.connect {
         check_endpoint(path, "zenoh.connect", endpoint)?;
     }
-    let tls_listen = settings
-        .listen
-        .iter()
-        .any(|endpoint| endpoint.starts_with("tls/"));
+    let tls_listen = settings.listen.iter().any(|endpoint| is_tls_link(endpoint));
     let tls_connect = settings
         .connect
         .iter()
-        .any(|endpoint| endpoint.starts_with("tls/"));
+        .any(|endpoint| is_tls_link(endpoint));
     match &settings.tls {
         None if tls_listen || tls_connect => {
             return Err(invalid(
                 path,
                 "zenoh.tls",
-                "tls/ endpoints need [zenoh.tls] (root_ca_certificate, and listen_certificate and listen_private_key to listen)",
+                "tls/ and quic/ endpoints need [zenoh.tls] (root_ca_certificate, and listen_certificate and listen_private_key to listen)",
             ));
         }
         Some(tls)
@@ -125,7 +128,7 @@ pub fn validate_zenoh(settings: &ZenohSettings, path: &Path) -> Result<(), Confi
             return Err(invalid(
                 path,
                 "zenoh.tls.listen_certificate",
-                "a tls/ listen endpoint needs listen_certificate and listen_private_key",
+                "a tls/ or quic/ listen endpoint needs listen_certificate and listen_private_key",
             ));
         }
         _ => {}
