@@ -330,7 +330,30 @@ pub struct VideoSettings {
     /// Where the VR app connects for the encoded frames (TCP), if anywhere.
     pub forward: Option<std::net::SocketAddr>,
     /// Show the first camera in a desktop window (feature `window`), and how.
-    pub window: Option<crate::media::video::display::WindowView>,
+    pub window: Option<WindowView>,
+}
+
+/// Which part of a stereo frame the window shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindowView {
+    /// The whole frame (both eyes of a side-by-side pair).
+    SideBySide,
+    /// The left eye (the left half of a side-by-side frame).
+    LeftEye,
+}
+
+impl std::str::FromStr for WindowView {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        match text {
+            "side_by_side" => Ok(WindowView::SideBySide),
+            "left" => Ok(WindowView::LeftEye),
+            other => Err(format!(
+                "{other:?} is not a window view (side_by_side or left)"
+            )),
+        }
+    }
 }
 
 /// The configuration file as written, before any value is checked.

@@ -237,5 +237,95 @@ async fn the_robot_records_itself_on_start_and_stop_recording() {
     assert!(inspection.metadata["asha"]["config_hash"].starts_with("fnv1a64:"));
     let recorder = stopped.recorder.unwrap();
     assert_eq!(recorder.file, None);
+    drop(demo);
+
+    replay_decodes_the_recorded_video(&file).await;
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `asha-server replay` of a recording with the camera: the republished video frames are the
+/// robot's ASHM frames again, which the station's own decoder (OpenH264 and the pixel stamp)
+/// decodes without a single refused frame; the audio is republished too.
+async fn replay_decodes_the_recorded_video(file: &std::path::Path) {
+    use asha_operator::media::video::VideoReceiver;
+    let endpoint = asha_tests::free_endpoint();
+    let file_arg = file.display().to_string();
+    let mut replay = asha_tests::Proc::spawn(
+        "asha-server",
+        &[
+            "replay",
+            &file_arg,
+            "--listen",
+            &endpoint,
+            "--robot",
+            "replay-v",
+            "--only",
+            "robot/video/**,robot/audio",
+            // Half speed: the subscriber below joins after the first frames, and a key frame
+            // comes every 2 s of the recording.
+            "--speed",
+            "0.5",
+        ],
+    );
+    let receiver = VideoReceiver::start("head_stereo", None).unwrap();
+    let sink = receiver.sink();
+    let audio = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let audio_count = audio.clone();
+    let address = endpoint.trim_start_matches("tcp/").to_owned();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(&address).is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "replay did not listen: {}",
+            replay.output()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"client\"").unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    let session = zenoh::open(config).await.unwrap();
+    let _video = session
+        .declare_subscriber("asha/replay-v/robot/video/head_stereo")
+        .callback(move |sample| sink(sample.payload().to_bytes().into_owned()))
+        .await
+        .unwrap();
+    let _audio = session
+        .declare_subscriber("asha/replay-v/robot/audio")
+        .callback(move |sample| {
+            if asha_protocol::media::AudioPacket::decode(&sample.payload().to_bytes()).is_ok() {
+                audio_count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        })
+        .await
+        .unwrap();
+    let status = replay.wait_exit(Duration::from_secs(60));
+    assert!(
+        status.is_some_and(|status| status.success()),
+        "{}",
+        replay.output()
+    );
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let output = replay.output();
+    assert!(output.contains("\"robot/video/head_stereo\""), "{output}");
+    assert!(output.contains("\"unrestorable\": {}"), "{output}");
+    let stats = receiver.stats();
+    assert!(stats.received > 0, "no video republished: {output}");
+    assert!(stats.decoded > 0, "{stats:?}");
+    assert_eq!(stats.bad_frames, 0, "{stats:?}");
+    assert_eq!(stats.decode_errors, 0, "{stats:?}");
+    assert!(
+        stats.last_counter.is_some(),
+        "no pixel stamp read: {stats:?}"
+    );
+    assert_eq!(stats.size, Some((2560, 720)), "{stats:?}");
+    assert!(
+        audio.load(std::sync::atomic::Ordering::Relaxed) > 0,
+        "no audio republished: {output}"
+    );
 }

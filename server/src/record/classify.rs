@@ -150,6 +150,17 @@ fn layout_name(layout: StereoLayout) -> &'static str {
     }
 }
 
+/// The layout a channel's `asha.layout` metadata names (the inverse of [`layout_name`]).
+pub(crate) fn layout_from_name(name: &str) -> Option<StereoLayout> {
+    [
+        StereoLayout::Mono,
+        StereoLayout::SideBySide,
+        StereoLayout::TopBottom,
+    ]
+    .into_iter()
+    .find(|layout| layout_name(*layout) == name)
+}
+
 impl Classifier {
     /// A classifier for robot `keys`; `urdf` enables the link transforms of joint states.
     pub fn new(keys: KeySpace, urdf: Option<&str>) -> Self {

@@ -8,6 +8,7 @@
 
 pub mod compare;
 pub mod into_sim;
+pub mod media;
 pub mod plan;
 
 use std::collections::BTreeMap;
@@ -100,8 +101,10 @@ pub struct ReplayReport {
     pub published: u64,
     /// Messages per topic.
     pub topics: BTreeMap<String, u64>,
-    /// Topics not republished (their recorded bytes are a conversion, e.g. video).
+    /// Topics not republished (derived channels, a media channel without its geometry).
     pub skipped_topics: Vec<String>,
+    /// Media messages left out because they did not rebuild into a frame, per topic.
+    pub unrestorable: BTreeMap<String, u64>,
     /// Passes made (more than one with `--loop`).
     pub passes: u64,
     /// The largest lateness of a message against its recorded time, ms.
@@ -252,6 +255,7 @@ pub async fn run(
         file: options.file.display().to_string(),
         robot: robot.as_str().to_owned(),
         skipped_topics: timeline.skipped_topics.clone(),
+        unrestorable: timeline.unrestorable.clone(),
         complete: timeline.complete,
         ..ReplayReport::default()
     };

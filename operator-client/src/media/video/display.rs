@@ -5,28 +5,7 @@
 
 use std::sync::Mutex;
 
-/// Which part of a stereo frame the window shows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WindowView {
-    /// The whole frame (both eyes of a side-by-side pair).
-    SideBySide,
-    /// The left eye (the left half of a side-by-side frame).
-    LeftEye,
-}
-
-impl std::str::FromStr for WindowView {
-    type Err = String;
-
-    fn from_str(text: &str) -> Result<Self, Self::Err> {
-        match text {
-            "side_by_side" => Ok(WindowView::SideBySide),
-            "left" => Ok(WindowView::LeftEye),
-            other => Err(format!(
-                "{other:?} is not a window view (side_by_side or left)"
-            )),
-        }
-    }
-}
+pub use crate::config::WindowView;
 
 /// One decoded I420 picture, tightly packed.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]

@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use super::super::reader::{self, ChannelInfo, ReadError};
 use super::super::writer::METADATA_NAME;
+use super::media::Restore;
 
 /// One message to send: `offset_ns` after the recording's first message (log time).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -30,9 +31,12 @@ pub struct Timeline {
     pub span_ns: u64,
     /// Selected messages.
     pub messages: Vec<TimedMessage>,
-    /// Topics left out because their recorded bytes are not what was published (Foxglove
-    /// conversions such as video, derived channels).
+    /// Topics left out because their recorded bytes cannot be turned back into what was
+    /// published (derived channels, a media channel without its geometry in the metadata).
     pub skipped_topics: Vec<String>,
+    /// Media messages left out because they did not rebuild (a corrupt protobuf, an invalid
+    /// frame), per topic; see [`super::media`].
+    pub unrestorable: BTreeMap<String, u64>,
     /// Whether the file ended cleanly (false: a killed recorder; read up to its last chunk).
     pub complete: bool,
 }
@@ -106,14 +110,11 @@ fn segments_match(pattern: &[String], topic: &[&str]) -> bool {
     }
 }
 
-/// Whether a channel's recorded bytes are the payload as published (JSON unchanged, media
-/// frames kept raw, unknown bytes), so a replay can republish them.
+/// Whether a replay can republish a channel: its recorded bytes are the payload as published
+/// (JSON unchanged, media frames kept raw, unknown bytes) or a Foxglove media message that
+/// rebuilds into the published frame ([`Restore`]).
 pub fn republishable(channel: &ChannelInfo) -> bool {
-    !channel.topic.starts_with("derived/")
-        && matches!(
-            channel.message_encoding.as_str(),
-            "json" | "asha.media" | "application/octet-stream"
-        )
+    Restore::for_channel(channel).is_some()
 }
 
 /// Reads `bytes` (the file at `path`) and keeps the messages of the channels `select` accepts,
@@ -129,18 +130,23 @@ pub fn load(
     let mut first_ns: Option<u64> = None;
     let mut last_ns = 0u64;
     let mut raw: Vec<(u64, u16, Vec<u8>)> = Vec::new();
-    let mut wanted: BTreeMap<u16, bool> = BTreeMap::new();
+    let mut wanted: BTreeMap<u16, Option<Restore>> = BTreeMap::new();
+    let mut unrestorable: BTreeMap<u16, u64> = BTreeMap::new();
     let scan = reader::scan(path, bytes, |scan, message| {
         first_ns =
             Some(first_ns.map_or(message.log_time_ns, |first| first.min(message.log_time_ns)));
         last_ns = last_ns.max(message.log_time_ns);
-        let keep = *wanted.entry(message.channel).or_insert_with(|| {
+        let restore = *wanted.entry(message.channel).or_insert_with(|| {
             scan.channels
                 .get(&message.channel)
-                .is_some_and(|channel| select(&channel.topic) && republishable(channel))
+                .filter(|channel| select(&channel.topic))
+                .and_then(Restore::for_channel)
         });
-        if keep {
-            raw.push((message.log_time_ns, message.channel, message.data.to_vec()));
+        if let Some(restore) = restore {
+            match restore.payload(message.data, message.sequence, message.publish_time_ns) {
+                Ok(payload) => raw.push((message.log_time_ns, message.channel, payload)),
+                Err(_) => *unrestorable.entry(message.channel).or_default() += 1,
+            }
         }
     })?;
     let first = first_ns.unwrap_or(0);
@@ -181,6 +187,13 @@ pub fn load(
         span_ns: last_ns.saturating_sub(first),
         messages,
         skipped_topics,
+        unrestorable: unrestorable
+            .into_iter()
+            .map(|(channel, count)| {
+                let topic = topics.get(&channel).map_or("", |topic| topic);
+                (topic.to_owned(), count)
+            })
+            .collect(),
         complete: scan.complete,
     })
 }
