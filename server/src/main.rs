@@ -214,6 +214,8 @@ enum Command {
         /// Start a new file every S seconds.
         #[arg(long, value_name = "S")]
         split_duration_s: Option<f64>,
+        #[command(flatten)]
+        secrets: SecretsArgs,
     },
     /// Show what a recording holds: channels, schemas, counts, rates, time range, gaps.
     Inspect {
@@ -239,6 +241,8 @@ enum Command {
         /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
         #[arg(long, value_name = "S")]
         duration_s: Option<f64>,
+        #[command(flatten)]
+        secrets: SecretsArgs,
     },
     /// Replay a recording: republish its robot streams with the recorded timing, or with
     /// `--into-sim` drive an emulated robot with its operator streams and compare the result.
@@ -546,15 +550,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             duration_s,
             split_size_mb,
             split_duration_s,
+            secrets,
         } => {
             init_logging();
             record(
                 connect,
                 robot,
                 out,
-                duration_s,
-                split_size_mb,
-                split_duration_s,
+                (duration_s, split_size_mb, split_duration_s),
+                secrets.login()?,
             )
         }
         Command::Inspect { file, json } => inspect(&file, json),
@@ -563,9 +567,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             robot,
             listen,
             duration_s,
+            secrets,
         } => {
             init_logging();
-            foxglove(connect, robot, listen, duration_s)
+            foxglove(connect, robot, listen, duration_s, secrets.login()?)
         }
         Command::Replay {
             file,
@@ -620,14 +625,51 @@ fn positive_seconds(flag: &str, value: Option<f64>) -> anyhow::Result<Option<std
     }
 }
 
+/// `--secrets DIR [--role ROLE]` of the tools that connect to a robot as a client.
+#[derive(Debug, clap::Args)]
+struct SecretsArgs {
+    /// A secure robot: the directory gen-certs or demo --secure wrote (ca.pem, <role>.pem,
+    /// <role>-key.pem, credentials.json); connect on its quic/ or tls/ endpoint.
+    #[arg(long, value_name = "DIR")]
+    secrets: Option<std::path::PathBuf>,
+    /// The role to connect as with --secrets: viewer (robot streams only), operator or
+    /// supervisor (docs/security.md §4).
+    #[arg(
+        long,
+        value_name = "ROLE",
+        default_value = "viewer",
+        requires = "secrets"
+    )]
+    role: String,
+}
+
+impl SecretsArgs {
+    /// The certificate and login of the role, when `--secrets` is given.
+    fn login(&self) -> anyhow::Result<Option<asha_server::transport::settings::ClientLogin>> {
+        use asha_server::transport::settings::ZenohRole;
+        let Some(dir) = &self.secrets else {
+            return Ok(None);
+        };
+        let role = ZenohRole::ALL
+            .into_iter()
+            .find(|role| role.as_str() == self.role)
+            .with_context(|| {
+                format!(
+                    "--role {:?}: not one of operator, supervisor, viewer",
+                    self.role
+                )
+            })?;
+        asha_server::tools::gen_certs::client_login(dir, role).map(Some)
+    }
+}
+
 #[cfg(feature = "record")]
 fn record(
     connect: String,
     robot: String,
     out: std::path::PathBuf,
-    duration_s: Option<f64>,
-    split_size_mb: Option<f64>,
-    split_duration_s: Option<f64>,
+    (duration_s, split_size_mb, split_duration_s): (Option<f64>, Option<f64>, Option<f64>),
+    login: Option<asha_server::transport::settings::ClientLogin>,
 ) -> anyhow::Result<()> {
     use asha_server::record;
     let robot =
@@ -649,6 +691,7 @@ fn record(
             split_duration_ns,
             ..record::WriterOptions::default()
         },
+        login,
     };
     let report = runtime()?.block_on(async {
         let shutdown = Shutdown::new();
@@ -680,6 +723,7 @@ fn foxglove(
     robot: String,
     listen: std::net::SocketAddr,
     duration_s: Option<f64>,
+    login: Option<asha_server::transport::settings::ClientLogin>,
 ) -> anyhow::Result<()> {
     use asha_server::foxglove;
     let robot =
@@ -689,6 +733,7 @@ fn foxglove(
         robot,
         settings: foxglove::FoxgloveSettings::new(listen),
         duration: positive_seconds("--duration-s", duration_s)?,
+        login,
     };
     let report = runtime()?.block_on(async {
         let shutdown = Shutdown::new();
@@ -699,7 +744,13 @@ fn foxglove(
 }
 
 #[cfg(not(feature = "foxglove"))]
-fn foxglove(_: String, _: String, _: std::net::SocketAddr, _: Option<f64>) -> anyhow::Result<()> {
+fn foxglove(
+    _: String,
+    _: String,
+    _: std::net::SocketAddr,
+    _: Option<f64>,
+    _: Option<asha_server::transport::settings::ClientLogin>,
+) -> anyhow::Result<()> {
     anyhow::bail!("this asha-server was built without the `foxglove` feature")
 }
 
@@ -844,9 +895,8 @@ fn record(
     _: String,
     _: String,
     _: std::path::PathBuf,
-    _: Option<f64>,
-    _: Option<f64>,
-    _: Option<f64>,
+    _: (Option<f64>, Option<f64>, Option<f64>),
+    _: Option<asha_server::transport::settings::ClientLogin>,
 ) -> anyhow::Result<()> {
     anyhow::bail!("this asha-server was built without the `record` feature")
 }

@@ -248,48 +248,23 @@ async fn the_robot_records_itself_on_start_and_stop_recording() {
 /// decodes without a single refused frame; the audio is republished too.
 async fn replay_decodes_the_recorded_video(file: &std::path::Path) {
     use asha_operator::media::video::VideoReceiver;
+    // The viewer listens and subscribes first; the replay connects to it, so every republished
+    // frame reaches it from the recording's first one (a key frame: the robot asks its cameras
+    // for one when a recording starts).
     let endpoint = asha_tests::free_endpoint();
-    let file_arg = file.display().to_string();
-    let mut replay = asha_tests::Proc::spawn(
-        "asha-server",
-        &[
-            "replay",
-            &file_arg,
-            "--listen",
-            &endpoint,
-            "--robot",
-            "replay-v",
-            "--only",
-            "robot/video/**,robot/audio",
-            // Half speed: the subscriber below joins after the first frames, and a key frame
-            // comes every 2 s of the recording.
-            "--speed",
-            "0.5",
-        ],
-    );
-    let receiver = VideoReceiver::start("head_stereo", None).unwrap();
-    let sink = receiver.sink();
-    let audio = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let audio_count = audio.clone();
-    let address = endpoint.trim_start_matches("tcp/").to_owned();
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(&address).is_err() {
-        assert!(
-            Instant::now() < deadline,
-            "replay did not listen: {}",
-            replay.output()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
     let mut config = zenoh::Config::default();
-    config.insert_json5("mode", "\"client\"").unwrap();
+    config.insert_json5("mode", "\"peer\"").unwrap();
     config
-        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
         .unwrap();
     config
         .insert_json5("scouting/multicast/enabled", "false")
         .unwrap();
     let session = zenoh::open(config).await.unwrap();
+    let receiver = VideoReceiver::start("head_stereo", None).unwrap();
+    let sink = receiver.sink();
+    let audio = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let audio_count = audio.clone();
     let _video = session
         .declare_subscriber("asha/replay-v/robot/video/head_stereo")
         .callback(move |sample| sink(sample.payload().to_bytes().into_owned()))
@@ -304,6 +279,20 @@ async fn replay_decodes_the_recorded_video(file: &std::path::Path) {
         })
         .await
         .unwrap();
+    let file_arg = file.display().to_string();
+    let mut replay = asha_tests::Proc::spawn(
+        "asha-server",
+        &[
+            "replay",
+            &file_arg,
+            "--connect",
+            &endpoint,
+            "--robot",
+            "replay-v",
+            "--only",
+            "robot/video/**,robot/audio",
+        ],
+    );
     let status = replay.wait_exit(Duration::from_secs(60));
     assert!(
         status.is_some_and(|status| status.success()),

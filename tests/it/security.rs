@@ -525,5 +525,69 @@ async fn secure_demo_with_its_builtin_station() {
         "the built-in station did not drive the secure robot:\n{}",
         robot.output()
     );
+
+    // `asha-server record` with the viewer's secrets records the robot's streams (a viewer may
+    // not see operator/**, and an `asha/<robot>/**` subscription would be denied whole).
+    let out = dir.join("viewer.mcap");
+    let dir_text = dir.to_string_lossy().into_owned();
+    let out_text = out.to_string_lossy().into_owned();
+    let record = std::process::Command::new(asha_tests::binary("asha-server"))
+        .args([
+            "record",
+            "--connect",
+            &endpoint,
+            "--robot",
+            asha_tests::DEMO_ROBOT,
+            "--out",
+            &out_text,
+            "--duration-s",
+            "4",
+            "--secrets",
+            &dir_text,
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&record.stderr);
+    assert!(record.status.success(), "{stderr}");
+    let inspection = asha_server::record::inspect::inspect(&out).unwrap();
+    let count = |topic: &str| {
+        inspection
+            .channels
+            .iter()
+            .find(|channel| channel.topic == topic)
+            .map_or(0, |channel| channel.count)
+    };
+    assert!(count("robot/joint_state") > 100, "{inspection:?}");
+    assert!(count("robot/status") > 5, "{inspection:?}");
+    assert!(
+        inspection
+            .channels
+            .iter()
+            .all(|channel| !channel.topic.starts_with("operator/")),
+        "a viewer recorded operator streams: {inspection:?}"
+    );
+    // A role the directory has no login for is one clear line.
+    let bad = std::process::Command::new(asha_tests::binary("asha-server"))
+        .args([
+            "record",
+            "--connect",
+            &endpoint,
+            "--robot",
+            "asha-1",
+            "--out",
+            &out_text,
+            "--secrets",
+            &dir_text,
+            "--role",
+            "admin",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success());
+    assert!(
+        stderr.contains("not one of operator, supervisor, viewer"),
+        "{stderr}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

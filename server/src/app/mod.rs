@@ -65,7 +65,7 @@ pub struct RobotServer {
 #[cfg(feature = "record")]
 struct OnboardRecording {
     recorder: Arc<crate::record::onboard::OnboardRecorder>,
-    _subscriber: zenoh::pubsub::Subscriber<()>,
+    _subscriber: crate::transport::RobotStreams,
 }
 
 /// Registers the session recorder for `start_recording` / `stop_recording` and feeds it every

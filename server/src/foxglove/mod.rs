@@ -49,12 +49,14 @@ mod enabled {
         pub settings: FoxgloveSettings,
         /// Stop after this long (tests); otherwise on Ctrl-C or SIGTERM.
         pub duration: Option<Duration>,
+        /// The certificate and login on a secure robot (`--secrets`).
+        pub login: Option<crate::transport::settings::ClientLogin>,
     }
 
     /// A live server fed from the robot's own session (`[foxglove]` of `run` and `demo`).
     pub struct SessionLiveView {
         server: LiveServer,
-        _subscriber: zenoh::pubsub::Subscriber<()>,
+        _subscriber: crate::transport::RobotStreams,
     }
 
     impl SessionLiveView {
@@ -102,13 +104,7 @@ mod enabled {
         shutdown: Shutdown,
         log: &mut (impl std::io::Write + Send),
     ) -> anyhow::Result<LiveReport> {
-        // A client that only connects: it must not listen on the robot's port.
-        let zenoh = ZenohSettings {
-            mode: crate::transport::settings::ZenohMode::Client,
-            connect: vec![options.connect.clone()],
-            listen: Vec::new(),
-            ..ZenohSettings::default()
-        };
+        let zenoh = ZenohSettings::client_of(&options.connect, options.login.as_ref());
         let keys = KeySpace::new(options.robot.clone());
         let server = LiveServer::start(
             &options.settings,

@@ -119,6 +119,17 @@ impl KeyframeSink for MediaHandle {
             camera: camera.to_owned(),
         })
     }
+
+    fn request_every_keyframe(&self) {
+        for state in self.cameras.iter() {
+            #[cfg(feature = "media")]
+            if let CameraState::Running(shared) = state {
+                shared.keyframe_requested.store(true, Ordering::Relaxed);
+            }
+            #[cfg(not(feature = "media"))]
+            let _ = state;
+        }
+    }
 }
 
 impl Media {

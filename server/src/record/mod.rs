@@ -54,6 +54,8 @@ pub struct RecordOptions {
     pub duration: Option<Duration>,
     /// Split options.
     pub writer: WriterOptions,
+    /// The certificate and login on a secure robot (`--secrets`).
+    pub login: Option<crate::transport::settings::ClientLogin>,
 }
 
 /// FNV-1a, 64 bits, as 16 hex digits: a stable fingerprint of the robot's configuration reply.
@@ -109,13 +111,7 @@ pub async fn run(
     shutdown: Shutdown,
     log: &mut (impl std::io::Write + Send),
 ) -> anyhow::Result<RecordReport> {
-    // A client that only connects: it must not listen on the robot's port.
-    let settings = ZenohSettings {
-        mode: crate::transport::settings::ZenohMode::Client,
-        connect: vec![options.connect.clone()],
-        listen: Vec::new(),
-        ..ZenohSettings::default()
-    };
+    let settings = ZenohSettings::client_of(&options.connect, options.login.as_ref());
     let keys = KeySpace::new(options.robot.clone());
     let mut watcher = RobotWatcher::open(&settings, &keys).await?;
     let config = watcher.query(Query::Config, CONFIG_QUERY_TIMEOUT).await;

@@ -44,12 +44,7 @@ impl Endpoint {
     /// The Zenoh settings of this endpoint.
     pub fn settings(&self) -> ZenohSettings {
         match self {
-            Self::Connect(endpoint) => ZenohSettings {
-                mode: ZenohMode::Client,
-                connect: vec![endpoint.clone()],
-                listen: Vec::new(),
-                ..ZenohSettings::default()
-            },
+            Self::Connect(endpoint) => ZenohSettings::client_of(endpoint, None),
             Self::Listen(endpoint) => ZenohSettings {
                 mode: ZenohMode::Peer,
                 connect: Vec::new(),

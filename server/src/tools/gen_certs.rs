@@ -234,5 +234,51 @@ pub fn write_logins(
     Ok((credentials, users))
 }
 
+/// The certificate and login of `role` from a directory [`write_certs`] and [`write_logins`]
+/// filled (`ca.pem`, `<role>.pem`, `<role>-key.pem`, `credentials.json`): what a tool needs to
+/// connect to a secure robot as that role. A missing file or role is an error naming it.
+pub fn client_login(
+    dir: &Path,
+    role: ZenohRole,
+) -> anyhow::Result<crate::transport::settings::ClientLogin> {
+    use crate::transport::settings::{ClientLogin, Credentials, TlsSettings};
+    let role = role.as_str();
+    let (ca, cert, key) = (
+        cert_path(dir, "ca"),
+        cert_path(dir, role),
+        key_path(dir, role),
+    );
+    for file in [&ca, &cert, &key] {
+        if !file.is_file() {
+            anyhow::bail!(
+                "{} is missing (--secrets DIR: the directory gen-certs or demo --secure wrote)",
+                file.display()
+            );
+        }
+    }
+    let path = dir.join("credentials.json");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut logins: BTreeMap<String, Login> = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a credentials file", path.display()))?;
+    let login = logins
+        .remove(role)
+        .with_context(|| format!("{}: no login for role {role}", path.display()))?;
+    Ok(ClientLogin {
+        tls: TlsSettings {
+            root_ca_certificate: ca,
+            listen_certificate: None,
+            listen_private_key: None,
+            connect_certificate: Some(cert),
+            connect_private_key: Some(key),
+            enable_mtls: true,
+        },
+        credentials: Credentials {
+            user: login.user,
+            password: login.password,
+        },
+    })
+}
+
 #[cfg(test)]
 mod tests;

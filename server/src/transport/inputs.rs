@@ -204,6 +204,8 @@ pub enum KeyframeRefusal {
 pub trait KeyframeSink: Send + Sync + std::fmt::Debug {
     /// Makes `camera`'s next frame a keyframe.
     fn request_keyframe(&self, camera: &str) -> Result<(), KeyframeRefusal>;
+    /// Makes every running camera's next frame a keyframe.
+    fn request_every_keyframe(&self);
 }
 
 /// The registered [`KeyframeSink`], if any.
@@ -216,6 +218,14 @@ impl KeyframeRequests {
     /// Registers the media side (once; later calls are ignored).
     pub fn register(&self, sink: Arc<dyn KeyframeSink>) {
         let _ = self.sink.set(sink);
+    }
+
+    /// Asks every running camera for a keyframe (a recording that starts: its video then
+    /// decodes from its first frames); nothing when no media side runs.
+    pub fn request_all(&self) {
+        if let Some(sink) = self.sink.get() {
+            sink.request_every_keyframe();
+        }
     }
 
     /// Applies a request: `UnknownCamera` when no media side runs.

@@ -383,6 +383,8 @@ pub fn admit_command_as(
             return answered(match hub.recording.start(name.as_deref()) {
                 Ok(file) => {
                     tracing::info!(client, file, "recording started");
+                    // Its video decodes from the first frames, not from the next periodic key.
+                    hub.keyframes.request_all();
                     CommandOutcome::Accepted
                 }
                 Err(refusal) => rejected(refusal.code(), refusal.to_string()),
@@ -766,7 +768,7 @@ pub async fn watch_stream<M: asha_protocol::Message + Send + 'static>(
 pub struct RobotWatcher {
     keys: KeySpace,
     session: zenoh::Session,
-    subscriber: Option<zenoh::pubsub::Subscriber<()>>,
+    subscriber: Option<RobotStreams>,
 }
 
 impl RobotWatcher {
@@ -894,7 +896,7 @@ impl RobotWatcher {
     /// Stops the subscription (no more callbacks after this returns).
     pub async fn unsubscribe(&mut self) {
         if let Some(subscriber) = self.subscriber.take() {
-            let _ = subscriber.undeclare().await;
+            subscriber.undeclare().await;
         }
     }
 }
@@ -907,17 +909,52 @@ pub async fn subscribe_robot_streams(
     session: &zenoh::Session,
     keys: &KeySpace,
     on_sample: impl Fn(&str, &[u8]) + Send + Sync + 'static,
-) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
-    let key = format!("{}/{}/**", asha_protocol::key::ROOT, keys.robot().as_str());
-    session
-        .declare_subscriber(key.clone())
-        .callback(move |sample| {
-            if sample.kind() == SampleKind::Put {
-                on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
-            }
-        })
-        .await
-        .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
+) -> anyhow::Result<RobotStreams> {
+    let on_sample = Arc::new(on_sample);
+    let mut families: Vec<&str> = Stream::ALL
+        .iter()
+        .filter_map(|stream| stream.suffix().split('/').next())
+        .collect();
+    families.sort_unstable();
+    families.dedup();
+    let mut subscribers = Vec::with_capacity(families.len());
+    for family in families {
+        let key = format!(
+            "{}/{}/{family}/**",
+            asha_protocol::key::ROOT,
+            keys.robot().as_str()
+        );
+        let on_sample = on_sample.clone();
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .callback(move |sample| {
+                if sample.kind() == SampleKind::Put {
+                    on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
+                }
+            })
+            .await
+            .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))?;
+        subscribers.push(subscriber);
+    }
+    Ok(RobotStreams { subscribers })
+}
+
+/// The subscriptions of [`subscribe_robot_streams`]: one per key family (`asha/<robot>/robot/**`,
+/// `asha/<robot>/operator/**`), not one on `asha/<robot>/**`, because Zenoh's access control
+/// matches a subscription by inclusion and denies the wider one whole; per family, a viewer's
+/// `robot/**` is allowed and only its `operator/**` stays empty (docs/security.md §4).
+/// Dropping it unsubscribes.
+pub struct RobotStreams {
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+impl RobotStreams {
+    /// Undeclares every subscription (no more callbacks after this returns).
+    pub async fn undeclare(self) {
+        for subscriber in self.subscribers {
+            let _ = subscriber.undeclare().await;
+        }
+    }
 }
 
 /// `asha/<robot>/robot/preview/*`: the JPEG previews of every camera (docs/protocol.md §8).

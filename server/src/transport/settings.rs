@@ -68,6 +68,31 @@ pub struct ZenohSettings {
     pub access_control: Option<AccessControl>,
 }
 
+/// A client's certificate and login for a secure robot (the files `gen-certs` and
+/// `demo --secure` write: `tools::gen_certs::client_login`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ClientLogin {
+    /// The CA and this client's certificate (mTLS).
+    pub tls: TlsSettings,
+    /// Its usrpwd login.
+    pub credentials: Credentials,
+}
+
+impl ZenohSettings {
+    /// A client session that only connects to `endpoint` (a tool must not listen on the robot's
+    /// port), logging in with `login` on a secure robot.
+    pub fn client_of(endpoint: &str, login: Option<&ClientLogin>) -> Self {
+        ZenohSettings {
+            mode: ZenohMode::Client,
+            connect: vec![endpoint.to_owned()],
+            listen: Vec::new(),
+            tls: login.map(|login| login.tls.clone()),
+            credentials: login.map(|login| login.credentials.clone()),
+            ..ZenohSettings::default()
+        }
+    }
+}
+
 /// `[zenoh.tls]`: file paths as Zenoh's `transport/link/tls` takes them (relative paths are
 /// resolved by the config loader against the config file's directory).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
