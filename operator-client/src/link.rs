@@ -632,7 +632,11 @@ async fn query_status(
     loop {
         let remaining = deadline.saturating_duration_since(Instant::now());
         let attempt = remaining.clamp(Duration::from_millis(50), Duration::from_millis(500));
-        if let Some(bytes) = get_once(session, &query, None, attempt).await? {
+        // An empty reply (a robot before its first status, older than the error reply it
+        // sends now) is asked again like no reply.
+        if let Some(bytes) = get_once(session, &query, None, attempt).await?
+            && !bytes.is_empty()
+        {
             let status: Status = decode(&bytes)
                 .map_err(|source| version_or_bad(options.robot.as_str(), &query, source))?;
             return Ok(status);

@@ -1024,6 +1024,9 @@ async fn declare_liveliness(
         .map_err(|error| anyhow::anyhow!("declaring liveliness subscriber: {error}"))
 }
 
+/// The error reply of `query/status` while the robot has no status yet (its first moments).
+pub const STATUS_NOT_READY: &str = "starting: no status yet; query again";
+
 async fn declare_status_queryable(
     session: &zenoh::Session,
     keys: &KeySpace,
@@ -1034,10 +1037,19 @@ async fn declare_status_queryable(
         .declare_queryable(key.clone())
         .callback(move |query| {
             let bytes: Vec<u8> = replies.status.load().as_ref().clone();
-            let _ = query
-                .reply(query.key_expr().clone(), bytes)
-                .encoding(Encoding::APPLICATION_JSON)
-                .wait();
+            // Before telemetry's first status there is nothing to send: an error reply, which a
+            // client retries, not an empty payload it cannot decode (docs/protocol.md §3.3).
+            let _ = if bytes.is_empty() {
+                query
+                    .reply_err(STATUS_NOT_READY.as_bytes().to_vec())
+                    .encoding(Encoding::TEXT_PLAIN)
+                    .wait()
+            } else {
+                query
+                    .reply(query.key_expr().clone(), bytes)
+                    .encoding(Encoding::APPLICATION_JSON)
+                    .wait()
+            };
         })
         .await
         .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))

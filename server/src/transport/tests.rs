@@ -22,15 +22,20 @@ struct Rig {
     hub: Arc<InputHub>,
     keys: KeySpace,
     client: zenoh::Session,
+    replies: Arc<QueryReplies>,
     _transport: Transport,
 }
 
 async fn rig() -> Rig {
+    rig_with_status(b"{}".to_vec()).await
+}
+
+async fn rig_with_status(status: Vec<u8>) -> Rig {
     let endpoint = free_endpoint();
     let keys = KeySpace::new(RobotId::new("test-bot").unwrap());
     let hub = Arc::new(InputHub::new());
     let replies = Arc::new(QueryReplies {
-        status: ArcSwap::from_pointee(b"{}".to_vec()),
+        status: ArcSwap::from_pointee(status),
         config: b"{}".to_vec(),
     });
     let settings = ZenohSettings {
@@ -41,7 +46,7 @@ async fn rig() -> Rig {
         &settings,
         keys.clone(),
         hub.clone(),
-        replies,
+        replies.clone(),
         Arc::new(SystemClock::new()),
     )
     .await
@@ -59,8 +64,39 @@ async fn rig() -> Rig {
         hub,
         keys,
         client,
+        replies,
         _transport: transport,
     }
+}
+
+/// The first reply of a `get` on `query/status` (the payload, or the error reply's text),
+/// asking again while nothing answers (the client's link is still coming up).
+async fn status_reply(rig: &Rig) -> Result<Vec<u8>, String> {
+    for _ in 0..50 {
+        let replies = rig
+            .client
+            .get(rig.keys.query(Query::Status))
+            .timeout(Duration::from_millis(500))
+            .await
+            .unwrap();
+        if let Ok(reply) = replies.recv_async().await {
+            return match reply.result() {
+                Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+                Err(error) => {
+                    Err(String::from_utf8_lossy(&error.payload().to_bytes()).into_owned())
+                }
+            };
+        }
+    }
+    panic!("query/status never answered");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn status_before_the_first_one_is_an_error_reply_not_an_empty_payload() {
+    let rig = rig_with_status(Vec::new()).await;
+    assert_eq!(status_reply(&rig).await, Err(STATUS_NOT_READY.to_owned()));
+    rig.replies.status.store(Arc::new(b"{\"x\":1}".to_vec()));
+    assert_eq!(status_reply(&rig).await, Ok(b"{\"x\":1}".to_vec()));
 }
 
 async fn eventually(what: &str, mut check: impl FnMut() -> bool) {
