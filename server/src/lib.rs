@@ -13,6 +13,7 @@
 //! [`placement`] pins threads to cores and gives the control thread a real-time priority.
 
 pub mod app;
+pub mod bringup;
 pub mod clock;
 pub mod config;
 pub mod control;

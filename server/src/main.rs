@@ -171,15 +171,33 @@ enum Command {
         /// Symlink to create (removed on exit).
         #[arg(long, value_name = "PATH")]
         link: std::path::PathBuf,
-        /// Servo series: sts, scs or smcl.
-        #[arg(long)]
+        /// Servo series of `--ids`: sts, scs or smcl.
+        #[arg(long, default_value = "sts")]
         series: String,
-        /// Servo IDs, A-B inclusive.
-        #[arg(long, value_name = "A-B")]
-        ids: String,
-        /// Bus baud rate (paces the emulated wire).
+        /// Servo IDs, A-B inclusive (with `--hardware`: extra servos beside the configured ones).
+        #[arg(long, value_name = "A-B", required_unless_present = "hardware")]
+        ids: Option<String>,
+        /// Emulate the servos a configured bus has (with `--bus`).
+        #[arg(long, value_name = "FILE", requires = "bus")]
+        hardware: Option<std::path::PathBuf>,
+        /// The configured bus to emulate (with `--hardware`).
+        #[arg(long, value_name = "NAME", requires = "hardware")]
+        bus: Option<String>,
+        /// Bus baud rate: the servos listen only when the client's line speed matches it.
         #[arg(long, default_value_t = 1_000_000)]
         baud: u32,
+        /// A servo that never answers (repeatable).
+        #[arg(long, value_name = "ID")]
+        dead: Vec<u8>,
+        /// A second servo answering to ID, so that their replies collide (repeatable).
+        #[arg(long, value_name = "ID")]
+        duplicate: Vec<u8>,
+        /// A servo listening at another baud (repeatable).
+        #[arg(long, value_name = "ID=BAUD")]
+        servo_baud: Vec<String>,
+        /// Error bits a servo reports in every reply, e.g. 3=0x20 for overload (repeatable).
+        #[arg(long, value_name = "ID=BITS")]
+        error_bits: Vec<String>,
         /// Probability of dropping a reply.
         #[arg(long, default_value_t = 0.0)]
         drop: f64,
@@ -273,6 +291,34 @@ enum Command {
         /// robot there) as its pilot and compare its joint trajectory with the recorded one.
         #[arg(long, conflicts_with_all = ["looped", "only", "listen"])]
         into_sim: bool,
+    },
+    /// Feetech bus bring-up: scan, ping, read, write, set-id, set-baud, torque, jog, monitor.
+    Bus(asha_server::bringup::bus::BusArgs),
+    /// Pololu Maestro bring-up: scan, monitor, set.
+    Maestro(asha_server::bringup::maestro::MaestroArgs),
+    /// Check every configured device against the configuration; non-zero exit on any problem.
+    Check {
+        /// Robot configuration.
+        #[arg(long, value_name = "FILE", default_value = "config/robot.toml")]
+        config: std::path::PathBuf,
+    },
+    /// Guided zero calibration: per servo, torque off, bring the joint to its zero mark, Enter.
+    Calibrate {
+        /// Robot configuration (its `calibration` file is written).
+        #[arg(long, value_name = "FILE", default_value = "config/robot.toml")]
+        config: std::path::PathBuf,
+        /// Only this joint (or wrist servo, e.g. R_wrist.a).
+        #[arg(long, value_name = "NAME")]
+        joint: Option<String>,
+        /// Offer a slow, load-limited sweep to both URDF limits after each zero.
+        #[arg(long)]
+        sweep: bool,
+        /// Sweep speed, ticks/s (at most 1000).
+        #[arg(long, default_value_t = 150)]
+        sweep_speed: u16,
+        /// Sweep load limit, 0.1 % of full drive.
+        #[arg(long, value_name = "PERMILLE", default_value_t = 700)]
+        max_load: u16,
     },
     /// Record every servo's present position as its zero offset (robot held in the zero pose).
     CalibrateZero {
@@ -517,17 +563,55 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             link,
             series,
             ids,
+            hardware,
+            bus,
             baud,
+            dead,
+            duplicate,
+            servo_baud,
+            error_bits,
             drop,
             corrupt,
         } => {
+            let mut servos = match (&hardware, &bus) {
+                (Some(file), Some(bus)) => {
+                    let config = asha_server::config::hardware::HardwareConfig::load(file)?;
+                    asha_server::devices::open::sim_bus_servos(&config, bus).with_context(|| {
+                        format!("{} has no [[bus]] named {bus:?}", file.display())
+                    })?
+                }
+                _ => Vec::new(),
+            };
+            if let Some(ids) = &ids {
+                let series = sim::pty::parse_series(&series)?;
+                for raw in sim::pty::parse_id_range(ids)? {
+                    let id = asha_server::devices::servo::ServoId::new(raw)?;
+                    servos.push(sim::pty::SimServo::factory(id, series));
+                }
+            }
+            let parse_all = |flag: &str, values: &[String]| {
+                values
+                    .iter()
+                    .map(|text| sim::pty::parse_id_value(flag, text))
+                    .collect::<Result<Vec<_>, _>>()
+            };
+            let error_bits = parse_all("error-bits", &error_bits)?
+                .into_iter()
+                .map(|(id, bits)| u8::try_from(bits).map(|bits| (id, bits)))
+                .collect::<Result<Vec<_>, _>>()
+                .context("--error-bits must be one byte")?;
             let options = sim::pty::SimBusOptions {
                 link,
-                series: sim::pty::parse_series(&series)?,
-                ids: sim::pty::parse_id_range(&ids)?,
+                servos,
                 baud,
                 drop,
                 corrupt,
+                faults: sim::pty::SimBusFaults {
+                    dead,
+                    duplicate,
+                    servo_baud: parse_all("servo-baud", &servo_baud)?,
+                    error_bits,
+                },
             };
             serve_until_signal(move |stop| {
                 sim::pty::run_sim_bus(&options, stop, &mut std::io::stdout())
@@ -592,6 +676,51 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 into_sim,
             })
         }
+        Command::Bus(args) => serve_until_signal(move |stop| {
+            asha_server::bringup::bus::run(
+                &args,
+                stop,
+                &mut std::io::stdout().lock(),
+                &mut std::io::stderr(),
+            )
+        }),
+        Command::Maestro(args) => serve_until_signal(move |stop| {
+            asha_server::bringup::maestro::run(&args, stop, &mut std::io::stdout().lock())
+        }),
+        Command::Check { config } => {
+            let summary =
+                asha_server::bringup::check::check(&config, &mut std::io::stdout().lock())?;
+            if summary.problems > 0 {
+                anyhow::bail!(
+                    "check found {} problem(s) in {} (listed above)",
+                    summary.problems,
+                    config.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Calibrate {
+            config,
+            joint,
+            sweep,
+            sweep_speed,
+            max_load,
+        } => serve_until_signal(move |stop| {
+            let options = asha_server::bringup::calibrate::CalibrateOptions {
+                joint,
+                sweep,
+                sweep_speed: sweep_speed.min(asha_server::bringup::bus::MAX_JOG_SPEED),
+                max_load: max_load.min(1000),
+            };
+            asha_server::bringup::calibrate::calibrate(
+                &config,
+                &options,
+                &mut std::io::stdin().lock(),
+                &mut std::io::stdout().lock(),
+                stop,
+            )
+            .map(|_| ())
+        }),
         Command::CalibrateZero { hardware, out } => {
             let clock = std::sync::Arc::new(sim::clock::RealClock::new());
             let offsets = asha_server::devices::open::calibrate_zero(&hardware, &out, clock)

@@ -1157,6 +1157,35 @@ pub fn apply_calibration_text(
     Ok(calibrated)
 }
 
+/// Reads a calibration file's entries as they are (each id checked; not matched against a
+/// hardware file: [`apply_calibration`] does that). `asha-server check` and `calibrate` use it.
+pub fn read_calibration(file: &Path) -> Result<Vec<ZeroOffset>, ConfigError> {
+    let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+        path: file.to_path_buf(),
+        source,
+    })?;
+    let raw: RawCalibration = toml::from_str(&text).map_err(|error| ConfigError::Parse {
+        path: file.to_path_buf(),
+        message: error.to_string(),
+    })?;
+    raw.servo
+        .into_iter()
+        .map(|entry| {
+            let id = ServoId::new(entry.id).map_err(|error| ConfigError::Invalid {
+                path: file.to_path_buf(),
+                key: format!("joint {}", entry.joint),
+                message: error.to_string(),
+            })?;
+            Ok(ZeroOffset {
+                joint: entry.joint,
+                bus: entry.bus,
+                id,
+                zero_ticks: entry.zero_ticks,
+            })
+        })
+        .collect()
+}
+
 /// Renders zero offsets as a calibration file.
 pub fn render_calibration(offsets: &[ZeroOffset]) -> String {
     let raw = RawCalibration {

@@ -798,6 +798,9 @@ pub struct RobotConfig {
     /// The robot's own recordings (`[record]`).
     #[cfg(feature = "record")]
     pub record: crate::record::settings::RecordSettings,
+    /// The calibration file `calibration` names (resolved against the robot file's folder),
+    /// whether or not it exists yet.
+    pub calibration_file: Option<PathBuf>,
     /// What the configuration could resolve but the operator should know (logged at start):
     /// for example a calibration file that does not exist yet.
     pub warnings: Vec<String>,
@@ -1005,6 +1008,10 @@ impl RobotConfig {
             foxglove,
             #[cfg(feature = "record")]
             record,
+            calibration_file: raw
+                .calibration
+                .as_ref()
+                .map(|name| file.parent().unwrap_or(Path::new(".")).join(name)),
             warnings,
         })
     }

@@ -88,6 +88,50 @@ pub fn emulator_for(hardware: &HardwareConfig, bus: &BusConfig) -> FeetechBusEmu
     emulator
 }
 
+/// The servos of the configured bus `bus_name` as `sim-bus --hardware FILE --bus NAME`
+/// emulates them: each at its nominal zero, with its configured model's bytes and multi-turn
+/// limits. `None` when the hardware file has no such bus.
+pub fn sim_bus_servos(
+    hardware: &HardwareConfig,
+    bus_name: &str,
+) -> Option<Vec<crate::sim::pty::SimServo>> {
+    hardware.buses.iter().find(|bus| bus.name == bus_name)?;
+    let mut servos = Vec::new();
+    for joint in hardware
+        .joints
+        .iter()
+        .filter(|joint| joint.servo.bus == bus_name)
+    {
+        servos.push(crate::sim::pty::SimServo {
+            id: joint.servo.spec.id,
+            series: joint.servo.spec.series,
+            model: crate::devices::servo::reg::model_bytes(&joint.servo.model),
+            position: Some(f64::from(joint.transmission.mount.zero_ticks)),
+            multi_turn: joint.servo.multi_turn,
+        });
+    }
+    for wrist in hardware
+        .wrists
+        .iter()
+        .filter(|wrist| wrist.a.bus == bus_name)
+    {
+        for (placement, mount) in [
+            (&wrist.a, wrist.transmission.a),
+            (&wrist.b, wrist.transmission.b),
+        ] {
+            servos.push(crate::sim::pty::SimServo {
+                id: placement.spec.id,
+                series: placement.spec.series,
+                model: crate::devices::servo::reg::model_bytes(&placement.model),
+                position: Some(f64::from(mount.zero_ticks)),
+                multi_turn: placement.multi_turn,
+            });
+        }
+    }
+    servos.sort_by_key(|servo| servo.id);
+    Some(servos)
+}
+
 /// Opens one bus: the serial port at its path, or an in-process emulator timed by `clock`.
 pub fn open_bus(
     hardware: &HardwareConfig,

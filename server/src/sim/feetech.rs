@@ -18,7 +18,8 @@
 //!
 //! Timing: a request ends when its last byte is on the wire; each addressed servo answers after
 //! its return delay (register 7 × 2 µs), sync-read replies back to back in ID-list order.
-//! A servo whose baud register does not match the bus baud hears nothing.
+//! A servo whose baud register does not match the line speed hears nothing (the pty server
+//! follows the speed the client set, [`FeetechBusEmulator::set_line_baud`]).
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -193,6 +194,23 @@ impl VirtualServo {
     /// The goal position register, decoded.
     pub fn goal_position(&self) -> i32 {
         self.map().position_from(self.word_raw(reg::GOAL_POSITION))
+    }
+
+    /// Sets the baud-rate register to `baud`'s code (the servo then listens only at that line
+    /// speed); false when Feetech defines no code for `baud`.
+    pub fn set_baud_register(&mut self, baud: u32) -> bool {
+        match reg::code_from_baud(baud) {
+            Some(code) => {
+                self.regs[usize::from(reg::BAUD_RATE)] = code;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Sets the raw model-number bytes (e.g. an SM40BL on the STS map).
+    pub fn set_model_bytes(&mut self, bytes: [u8; 2]) {
+        self.write_word_raw(reg::MODEL_NUMBER, bytes);
     }
 
     fn return_delay(&self) -> Duration {
@@ -565,6 +583,12 @@ impl FeetechBusEmulator {
     /// The bus baud rate.
     pub fn baud(&self) -> u32 {
         self.baud
+    }
+
+    /// Changes the line speed the host talks at (the speed a client set on the pseudo-terminal):
+    /// only servos whose baud register matches it hear anything. The servos' registers stay.
+    pub fn set_line_baud(&mut self, baud: u32) {
+        self.baud = baud;
     }
 
     /// Counters.

@@ -5,7 +5,8 @@
 //! and each status packet is written when its last byte would have left the servo (request end
 //! plus return delay plus its own wire time). The link path is a symlink to the pty's slave
 //! side, created on start and removed on stop; the slave stays open here so the master never
-//! sees a hang-up between clients.
+//! sees a hang-up between clients. The Feetech server reads the line speed the client set on
+//! the pty (its termios) before each request: servos hear only requests sent at their baud.
 
 use std::collections::VecDeque;
 use std::io::{Read, Write};
@@ -57,7 +58,7 @@ pub enum PtyError {
 /// A pty whose slave is reachable at a symlink.
 pub struct PtyLink {
     master: TTYPort,
-    _slave: TTYPort,
+    slave: TTYPort,
     link: PathBuf,
     slave_path: PathBuf,
 }
@@ -89,7 +90,7 @@ impl PtyLink {
         })?;
         Ok(Self {
             master,
-            _slave: slave,
+            slave,
             link: link.to_path_buf(),
             slave_path: PathBuf::from(slave_path),
         })
@@ -98,6 +99,12 @@ impl PtyLink {
     /// The symlink path.
     pub fn link(&self) -> &Path {
         &self.link
+    }
+
+    /// The line speed the client last set on the pseudo-terminal (its termios, which the pair
+    /// shares), if readable.
+    pub fn line_baud(&self) -> Option<u32> {
+        self.slave.baud_rate().ok()
     }
 
     /// The pseudo-terminal the symlink points at (`/dev/pts/N`).
@@ -152,7 +159,7 @@ pub fn serve_feetech(
     clock: &dyn SimClock,
     stop: &AtomicBool,
 ) -> Result<(), PtyError> {
-    let baud = bus.lock().map(|bus| bus.baud()).unwrap_or(1_000_000);
+    let mut baud = bus.lock().map(|bus| bus.baud()).unwrap_or(1_000_000);
     let mut outgoing: VecDeque<(Duration, Vec<u8>)> = VecDeque::new();
     let mut replies: Vec<Reply> = Vec::new();
     let mut buf = [0u8; 1024];
@@ -181,6 +188,14 @@ pub fn serve_feetech(
             return Ok(());
         };
         if n > 0 {
+            // Bytes sent at a speed the servos do not listen at are noise to them: follow the
+            // speed the client set, as a real bus does.
+            if let Some(line_baud) = pty.line_baud()
+                && line_baud != baud
+            {
+                baud = line_baud;
+                emulator.set_line_baud(baud);
+            }
             let request_end = now.max(wire_free) + wire_time(n, baud);
             wire_free = request_end;
             replies.clear();
@@ -239,21 +254,77 @@ pub fn serve_maestro(
     Ok(())
 }
 
+/// One servo `sim-bus` emulates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimServo {
+    /// Bus address.
+    pub id: ServoId,
+    /// Register map.
+    pub series: Series,
+    /// Raw model bytes (the series' factory model when absent).
+    pub model: Option<[u8; 2]>,
+    /// Resting position, ticks (mid-range when absent).
+    pub position: Option<f64>,
+    /// Angle limits 0/0 (multi-turn), as a configured multi-turn joint's servo has.
+    pub multi_turn: bool,
+}
+
+impl SimServo {
+    /// A factory-fresh servo of `series` at `id`.
+    pub fn factory(id: ServoId, series: Series) -> Self {
+        Self {
+            id,
+            series,
+            model: None,
+            position: None,
+            multi_turn: false,
+        }
+    }
+}
+
+/// Bring-up scenarios `sim-bus` can set up (all empty by default).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SimBusFaults {
+    /// Servos that never answer and ignore every write (`--dead ID`).
+    pub dead: Vec<u8>,
+    /// IDs answered by a second servo as well (`--duplicate ID`): their replies collide.
+    pub duplicate: Vec<u8>,
+    /// Servos listening at another baud than the bus's (`--servo-baud ID=BAUD`).
+    pub servo_baud: Vec<(u8, u32)>,
+    /// Error bits a servo reports in every reply (`--error-bits ID=BITS`).
+    pub error_bits: Vec<(u8, u8)>,
+}
+
 /// Options of `asha-server sim-bus`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimBusOptions {
     /// Symlink to create.
     pub link: PathBuf,
-    /// Series of every servo.
-    pub series: Series,
-    /// Servo IDs.
-    pub ids: RangeInclusive<u8>,
-    /// Bus baud rate.
+    /// The servos, in bus order.
+    pub servos: Vec<SimServo>,
+    /// Bus baud rate (every servo's baud register, unless a fault says otherwise).
     pub baud: u32,
     /// Reply drop probability.
     pub drop: f64,
     /// Reply corruption probability.
     pub corrupt: f64,
+    /// Bring-up scenarios.
+    pub faults: SimBusFaults,
+}
+
+/// Parses `ID=VALUE` (a `--servo-baud` or `--error-bits` value; VALUE decimal or `0x` hex).
+pub fn parse_id_value(flag: &str, text: &str) -> Result<(u8, u32), PtyError> {
+    let usage = || PtyError::Usage(format!("--{flag} must be ID=VALUE, got {text:?}"));
+    let (id, value) = text.split_once('=').ok_or_else(usage)?;
+    let id: u8 = id.trim().parse().map_err(|_| usage())?;
+    let value = value.trim();
+    let value = match value.strip_prefix("0x") {
+        Some(hex) => u32::from_str_radix(hex, 16),
+        None => value.parse(),
+    }
+    .map_err(|_| usage())?;
+    ServoId::new(id).map_err(|error| PtyError::Usage(error.to_string()))?;
+    Ok((id, value))
 }
 
 /// Parses `A-B` (or a single `A`) into an ID range.
@@ -294,12 +365,8 @@ fn check_probability(name: &str, p: f64) -> Result<f64, PtyError> {
     }
 }
 
-/// Runs `sim-bus` until `stop` is set (SIGTERM), then removes the link.
-pub fn run_sim_bus(
-    options: &SimBusOptions,
-    stop: &AtomicBool,
-    out: &mut dyn std::io::Write,
-) -> Result<(), PtyError> {
+/// Builds the emulated bus `options` describe.
+pub fn build_sim_bus(options: &SimBusOptions) -> Result<FeetechBusEmulator, PtyError> {
     if crate::devices::servo::reg::code_from_baud(options.baud).is_none() {
         return Err(PtyError::Usage(format!(
             "--baud {} is not a Feetech baud rate",
@@ -307,29 +374,120 @@ pub fn run_sim_bus(
         )));
     }
     let mut emulator = FeetechBusEmulator::new(options.baud);
-    for raw in options.ids.clone() {
-        let id = ServoId::new(raw).map_err(|error| PtyError::Usage(error.to_string()))?;
-        emulator.add_servo(id, options.series);
+    let faults = &options.faults;
+    let known = |id: u8| options.servos.iter().any(|servo| servo.id.get() == id);
+    for id in faults
+        .dead
+        .iter()
+        .chain(&faults.duplicate)
+        .chain(faults.servo_baud.iter().map(|(id, _)| id))
+        .chain(faults.error_bits.iter().map(|(id, _)| id))
+    {
+        if !known(*id) {
+            return Err(PtyError::Usage(format!("no emulated servo has id {id}")));
+        }
+    }
+    for spec in &options.servos {
+        let copies = 1 + usize::from(faults.duplicate.contains(&spec.id.get()));
+        for _ in 0..copies {
+            let servo = emulator.add_servo(spec.id, spec.series);
+            if let Some(model) = spec.model {
+                servo.set_model_bytes(model);
+            }
+            if spec.multi_turn {
+                servo.set_angle_limits(0, 0);
+            }
+            if let Some(position) = spec.position {
+                servo.set_position(position);
+            }
+            let raw = spec.id.get();
+            servo.dead = faults.dead.contains(&raw);
+            if let Some((_, baud)) = faults.servo_baud.iter().find(|(id, _)| *id == raw)
+                && !servo.set_baud_register(*baud)
+            {
+                return Err(PtyError::Usage(format!(
+                    "--servo-baud {raw}={baud}: {baud} is not a Feetech baud rate"
+                )));
+            }
+            if let Some((_, bits)) = faults.error_bits.iter().find(|(id, _)| *id == raw) {
+                servo.forced_error = crate::devices::servo::packet::ErrorFlags::from_bits(*bits);
+            }
+        }
     }
     emulator.set_faults(Faults {
         drop_reply: check_probability("drop", options.drop)?,
         corrupt_reply: check_probability("corrupt", options.corrupt)?,
         ..Faults::default()
     });
+    Ok(emulator)
+}
+
+/// What `sim-bus` says it emulates: `3 emulated sts servos, ids 1-3` for one series on a
+/// contiguous range, otherwise every servo by id and series.
+fn describe_servos(servos: &[SimServo]) -> String {
+    let first = servos.first();
+    let one_series = first.is_some_and(|first| servos.iter().all(|s| s.series == first.series));
+    let contiguous = servos
+        .windows(2)
+        .all(|pair| pair[1].id.get() == pair[0].id.get() + 1);
+    match (first, servos.last()) {
+        (Some(first), Some(last)) if one_series && contiguous => format!(
+            "{} emulated {} servos, ids {}-{}",
+            servos.len(),
+            first.series.name(),
+            first.id,
+            last.id
+        ),
+        _ => {
+            let list: Vec<String> = servos
+                .iter()
+                .map(|servo| format!("{}:{}", servo.id, servo.series.name()))
+                .collect();
+            format!("{} emulated servos ({})", servos.len(), list.join(" "))
+        }
+    }
+}
+
+fn describe_faults(faults: &SimBusFaults) -> String {
+    let mut parts = Vec::new();
+    let ids = |ids: &[u8]| ids.iter().map(u8::to_string).collect::<Vec<_>>().join(",");
+    if !faults.dead.is_empty() {
+        parts.push(format!("dead {}", ids(&faults.dead)));
+    }
+    if !faults.duplicate.is_empty() {
+        parts.push(format!("two servos at id {}", ids(&faults.duplicate)));
+    }
+    for (id, baud) in &faults.servo_baud {
+        parts.push(format!("id {id} at {baud} baud"));
+    }
+    for (id, bits) in &faults.error_bits {
+        parts.push(format!("id {id} reports error bits 0x{bits:02X}"));
+    }
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!("; {}", parts.join("; "))
+    }
+}
+
+/// Runs `sim-bus` until `stop` is set (SIGTERM), then removes the link.
+pub fn run_sim_bus(
+    options: &SimBusOptions,
+    stop: &AtomicBool,
+    out: &mut dyn std::io::Write,
+) -> Result<(), PtyError> {
+    let emulator = build_sim_bus(options)?;
     let bus = Arc::new(Mutex::new(emulator));
     let mut pty = PtyLink::create(&options.link)?;
-    let ids = options.ids.clone();
     announce(
         out,
         &format!(
-            "asha-server sim-bus: {} emulated {} servos, ids {}-{}, at {} baud (drop {}, corrupt {}) on {} -> {}; Ctrl-C or SIGTERM stops",
-            ids.clone().count(),
-            options.series.name(),
-            ids.start(),
-            ids.end(),
+            "asha-server sim-bus: {} at {} baud (drop {}, corrupt {}{}) on {} -> {}; it answers only at the line speed its servos listen at; Ctrl-C or SIGTERM stops",
+            describe_servos(&options.servos),
             options.baud,
             options.drop,
             options.corrupt,
+            describe_faults(&options.faults),
             pty.link().display(),
             pty.slave_path().display(),
         ),

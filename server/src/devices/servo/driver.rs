@@ -729,6 +729,22 @@ impl FeetechBus {
         Err(DriverError::Timeout { id })
     }
 
+    /// Broadcasts a PING and returns how many reply bytes arrived within `wait` (every servo
+    /// that hears it answers, so on a real bus the replies may collide: this only tells
+    /// whether anything listens at this baud, for a quick scan).
+    pub fn ping_broadcast(&mut self, wait: Duration) -> Result<usize, DriverError> {
+        self.tx.clear();
+        Instruction::Ping { id: BROADCAST_ID }.encode_into(&mut self.tx)?;
+        let n_expected = self.rx.len().min(256 * STATUS_OVERHEAD);
+        let n_read = self
+            .link
+            .transact(&self.tx, &mut self.rx, n_expected, wait)?;
+        self.stats.transactions += 1;
+        self.stats.tx_bytes += self.tx.len() as u64;
+        self.stats.rx_bytes += n_read as u64;
+        Ok(n_read)
+    }
+
     /// Reads one servo's present position (used by calibration).
     pub fn read_present_position(&mut self, id: ServoId) -> Result<ServoTicks, DriverError> {
         let index = self

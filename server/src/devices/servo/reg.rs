@@ -242,5 +242,218 @@ pub fn code_from_baud(baud: u32) -> Option<u8> {
     (0..8).find(|&code| baud_from_code(code) == Some(baud))
 }
 
+/// Known Feetech models, keyed on the raw bytes at [`MODEL_NUMBER`] (`byte[3], byte[4]`, as the
+/// FD tool's model table lists them; docs/bringup.md).
+pub const MODELS: &[(&str, Series, [u8; 2])] = &[
+    ("STS3032", Series::Sts, [0x09, 0x02]),
+    ("STS3215", Series::Sts, [0x09, 0x03]),
+    ("SM40BL", Series::Sts, [0x08, 0x28]),
+    ("SM8512BL", Series::Sts, [0x08, 0x2C]),
+    ("SCS40", Series::Scs, [0x05, 0x28]),
+    ("SCS0009", Series::Scs, [0x05, 0x04]),
+    ("SM60CL", Series::Smcl, [0x06, 0x08]),
+    ("SM60CL", Series::Smcl, [0x06, 0x1A]),
+];
+
+/// The model name and series of the raw model bytes, if known.
+pub fn identify_model(raw: [u8; 2]) -> Option<(&'static str, Series)> {
+    MODELS
+        .iter()
+        .find(|(_, _, bytes)| *bytes == raw)
+        .map(|(name, series, _)| (*name, *series))
+}
+
+/// The raw model bytes of a model name (case-insensitive), if known.
+pub fn model_bytes(name: &str) -> Option<[u8; 2]> {
+    MODELS
+        .iter()
+        .find(|(model, _, _)| model.eq_ignore_ascii_case(name))
+        .map(|(_, _, bytes)| *bytes)
+}
+
+/// How a named register's bytes read as a number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    /// One byte, unsigned.
+    Byte,
+    /// A word in the series' byte order, unsigned.
+    Word,
+    /// A position word (sign-magnitude where the series allows negatives).
+    Position,
+    /// A word with a sign bit.
+    Signed(u8),
+}
+
+/// A register by name, as the datasheets call it (lowercase, `_` between words).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NamedRegister {
+    /// Name (`goal_position`).
+    pub name: &'static str,
+    /// Address.
+    pub addr: u8,
+    /// Width, 1 or 2 bytes.
+    pub len: u8,
+    /// Value encoding.
+    pub encoding: Encoding,
+    /// Whether writes are allowed (false for read-only registers).
+    pub writable: bool,
+}
+
+impl NamedRegister {
+    const fn new(name: &'static str, addr: u8, encoding: Encoding, writable: bool) -> Self {
+        let len = match encoding {
+            Encoding::Byte => 1,
+            _ => 2,
+        };
+        Self {
+            name,
+            addr,
+            len,
+            encoding,
+            writable,
+        }
+    }
+
+    /// Whether the register lives in EEPROM (persisted; writes need the lock open).
+    pub fn is_eeprom(&self) -> bool {
+        self.addr < EEPROM_END
+    }
+}
+
+/// The named registers of `series`, in address order.
+pub fn named_registers(series: Series) -> Vec<NamedRegister> {
+    use Encoding::{Byte, Position, Signed, Word};
+    let map = series.map();
+    let mut list = vec![
+        NamedRegister::new("firmware_major", FIRMWARE_MAJOR, Byte, false),
+        NamedRegister::new("firmware_minor", FIRMWARE_MINOR, Byte, false),
+        NamedRegister::new("model", MODEL_NUMBER, Word, false),
+        NamedRegister::new("id", ID, Byte, true),
+        NamedRegister::new("baud_rate", BAUD_RATE, Byte, true),
+        NamedRegister::new("return_delay", RETURN_DELAY_TIME, Byte, true),
+        NamedRegister::new("status_level", RESPONSE_STATUS_LEVEL, Byte, true),
+        NamedRegister::new("min_angle_limit", MIN_ANGLE_LIMIT, Word, true),
+        NamedRegister::new("max_angle_limit", MAX_ANGLE_LIMIT, Word, true),
+        NamedRegister::new("max_temperature", MAX_TEMPERATURE, Byte, true),
+        NamedRegister::new("max_voltage", MAX_INPUT_VOLTAGE, Byte, true),
+        NamedRegister::new("min_voltage", MIN_INPUT_VOLTAGE, Byte, true),
+        NamedRegister::new("max_torque", MAX_TORQUE, Word, true),
+        NamedRegister::new("unloading_condition", 19, Byte, true),
+        NamedRegister::new("torque_enable", TORQUE_ENABLE, Byte, true),
+        NamedRegister::new("goal_position", GOAL_POSITION, Position, true),
+        NamedRegister::new("goal_time", GOAL_TIME, Word, true),
+        NamedRegister::new("goal_speed", GOAL_SPEED, Word, true),
+        NamedRegister::new("lock", map.lock, Byte, true),
+        NamedRegister::new("present_position", PRESENT_POSITION, Position, false),
+        NamedRegister::new("present_speed", PRESENT_SPEED, Signed(WORD_SIGN_BIT), false),
+        NamedRegister::new("present_load", PRESENT_LOAD, Signed(LOAD_SIGN_BIT), false),
+        NamedRegister::new("present_voltage", PRESENT_VOLTAGE, Byte, false),
+        NamedRegister::new("present_temperature", PRESENT_TEMPERATURE, Byte, false),
+        NamedRegister::new("status", SERVO_STATUS, Byte, false),
+        NamedRegister::new("moving", MOVING, Byte, false),
+        NamedRegister::new(
+            "present_current",
+            PRESENT_CURRENT,
+            Signed(WORD_SIGN_BIT),
+            false,
+        ),
+    ];
+    if let Some(addr) = map.position_offset {
+        list.push(NamedRegister::new(
+            "position_offset",
+            addr,
+            Signed(OFFSET_SIGN_BIT),
+            true,
+        ));
+    }
+    if let Some(addr) = map.mode {
+        list.push(NamedRegister::new("mode", addr, Byte, true));
+    }
+    if series != Series::Scs {
+        list.push(NamedRegister::new("acceleration", ACCELERATION, Byte, true));
+    }
+    if let Some(addr) = torque_limit(series) {
+        list.push(NamedRegister::new("torque_limit", addr, Word, true));
+    }
+    list.sort_by_key(|register| register.addr);
+    list
+}
+
+/// Sign bit of the position-offset register (STS: bit 11).
+pub const OFFSET_SIGN_BIT: u8 = 11;
+
+/// The SRAM torque-limit register (0–1000, 0.1 %), where the series has a confirmed one
+/// (STS: 48; on SCS and SMCL address 48 is the lock).
+pub fn torque_limit(series: Series) -> Option<u8> {
+    match series {
+        Series::Sts => Some(48),
+        Series::Scs | Series::Smcl => None,
+    }
+}
+
+/// Looks a register up by name, or by a decimal or `0x` address (then one byte wide unless a
+/// named register starts there).
+pub fn find_register(series: Series, text: &str) -> Option<NamedRegister> {
+    let registers = named_registers(series);
+    if let Some(register) = registers.iter().find(|register| register.name == text) {
+        return Some(*register);
+    }
+    let addr = match text.strip_prefix("0x") {
+        Some(hex) => u8::from_str_radix(hex, 16).ok()?,
+        None => text.parse::<u8>().ok()?,
+    };
+    Some(
+        registers
+            .iter()
+            .find(|register| register.addr == addr)
+            .copied()
+            .unwrap_or(NamedRegister {
+                name: "raw",
+                addr,
+                len: 1,
+                encoding: Encoding::Byte,
+                writable: addr < PRESENT_POSITION,
+            }),
+    )
+}
+
+impl RegisterMap {
+    /// Decodes a named register's bytes.
+    pub fn decode(&self, encoding: Encoding, bytes: &[u8]) -> i32 {
+        match (encoding, bytes) {
+            (Encoding::Byte, [byte, ..]) => i32::from(*byte),
+            (Encoding::Word, [a, b, ..]) => i32::from(self.word_from([*a, *b])),
+            (Encoding::Position, [a, b, ..]) => self.position_from([*a, *b]),
+            (Encoding::Signed(bit), [a, b, ..]) => self.signed_from([*a, *b], bit),
+            _ => 0,
+        }
+    }
+
+    /// Encodes a value for a named register; `None` when it does not fit.
+    pub fn encode(&self, encoding: Encoding, value: i64) -> Option<Vec<u8>> {
+        match encoding {
+            Encoding::Byte => u8::try_from(value).ok().map(|byte| vec![byte]),
+            Encoding::Word => u16::try_from(value)
+                .ok()
+                .map(|word| self.word_bytes(word).to_vec()),
+            Encoding::Position => {
+                let (low, high) = match self.position_sign_bit {
+                    Some(_) => (-0x7FFF, 0x7FFF),
+                    None => (0, i64::from(self.position_max)),
+                };
+                (low..=high)
+                    .contains(&value)
+                    .then(|| self.position_bytes(value as i32).to_vec())
+            }
+            Encoding::Signed(bit) => {
+                let max = (1i64 << bit) - 1;
+                (-max..=max)
+                    .contains(&value)
+                    .then(|| self.signed_bytes(value as i32, bit).to_vec())
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -64,3 +64,49 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn factory_model_bytes_identify_their_series() {
+    for map in [&SCS_MAP, &STS_MAP, &SMCL_MAP] {
+        let (_, series) = identify_model(map.default_model).expect("known model");
+        assert_eq!(series, map.series);
+    }
+    assert_eq!(identify_model([0x08, 0x28]), Some(("SM40BL", Series::Sts)));
+    assert_eq!(model_bytes("sm60cl"), Some([0x06, 0x08]));
+    assert_eq!(identify_model([0xAB, 0xCD]), None);
+}
+
+#[test]
+fn registers_are_found_by_name_and_by_address() {
+    let lock = find_register(Series::Sts, "lock").expect("lock");
+    assert_eq!((lock.addr, lock.len), (55, 1));
+    assert_eq!(
+        find_register(Series::Smcl, "lock").map(|r| r.addr),
+        Some(48)
+    );
+    assert_eq!(
+        find_register(Series::Sts, "0x2A").map(|r| r.name),
+        Some("goal_position")
+    );
+    assert_eq!(
+        find_register(Series::Sts, "200").map(|r| r.name),
+        Some("raw")
+    );
+    assert!(find_register(Series::Scs, "torque_limit").is_none());
+    assert!(find_register(Series::Sts, "nonsense").is_none());
+    assert!(find_register(Series::Sts, "id").is_some_and(|r| r.is_eeprom()));
+}
+
+#[test]
+fn named_values_round_trip_in_each_word_order() {
+    check_named(&STS_MAP, Encoding::Position, -100);
+    check_named(&SCS_MAP, Encoding::Word, 1000);
+    check_named(&STS_MAP, Encoding::Signed(OFFSET_SIGN_BIT), -300);
+    assert_eq!(SCS_MAP.encode(Encoding::Position, -1), None);
+    assert_eq!(STS_MAP.encode(Encoding::Byte, 256), None);
+}
+
+fn check_named(map: &RegisterMap, encoding: Encoding, value: i64) {
+    let bytes = map.encode(encoding, value).expect("fits");
+    assert_eq!(i64::from(map.decode(encoding, &bytes)), value);
+}
