@@ -3,6 +3,7 @@
 //! Build the binaries first: `cargo build --workspace --bins` (./test.sh does).
 
 mod audio;
+mod bringup;
 mod contract;
 mod dashboard;
 mod faults;

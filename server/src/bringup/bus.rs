@@ -433,7 +433,14 @@ fn parse_bauds(text: &str) -> anyhow::Result<Vec<u32>> {
 
 /// Parses `A-B` (or `A`) into servo ids.
 pub fn parse_ids(text: &str) -> anyhow::Result<RangeInclusive<u8>> {
-    crate::sim::pty::parse_id_range(text).map_err(|error| anyhow::anyhow!("{error}"))
+    let usage = || format!("--ids must be A-B with 0 <= A <= B <= 253, got {text:?}");
+    let (first, last) = text.split_once('-').unwrap_or((text, text));
+    let first: u8 = first.trim().parse().with_context(usage)?;
+    let last: u8 = last.trim().parse().with_context(usage)?;
+    if first > last || ServoId::new(last).is_err() {
+        anyhow::bail!(usage());
+    }
+    Ok(first..=last)
 }
 
 fn parse_value(text: &str) -> anyhow::Result<i64> {
@@ -677,7 +684,9 @@ pub fn write_register(
     let refuse = |message: String| Err(BringupError::Refused(message));
     match register.name {
         "id" => {
-            return refuse("use `bus set-id` to change an id (it checks the new id is free)".into());
+            return refuse(
+                "use `bus set-id` to change an id (it checks the new id is free)".into(),
+            );
         }
         "baud_rate" => return refuse("use `bus set-baud` to change a baud rate".into()),
         "lock" => {

@@ -383,9 +383,15 @@ pub(crate) fn open_error(path: &str, baud: u32, error: BusError) -> BringupError
     }
     let message = source.to_string();
     let lower = message.to_lowercase();
-    if lower.contains("busy")
-        || lower.contains("temporarily unavailable")
-        || lower.contains("would block")
+    // serialport takes an exclusive flock and TIOCEXCL: either failing means someone has it.
+    if [
+        "busy",
+        "exclusive lock",
+        "temporarily unavailable",
+        "would block",
+    ]
+    .iter()
+    .any(|needle| lower.contains(needle))
     {
         return BringupError::Busy {
             path: path.to_owned(),
