@@ -109,6 +109,17 @@ pub struct BusPort {
     path: String,
     baud: u32,
     bus: FeetechBus,
+    retries: u8,
+    timeout: Duration,
+}
+
+/// What an unanswered request heard.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Unanswered {
+    /// Nothing.
+    Silent,
+    /// Bytes that were no valid reply.
+    Garbled,
 }
 
 impl std::fmt::Debug for BusPort {
@@ -134,8 +145,10 @@ impl BusPort {
     ) -> Result<Self, BringupError> {
         let link =
             SerialPortLink::open(path, baud).map_err(|error| open_error(path, baud, error))?;
+        // Retries are done here, with a pause that lets a late reply pass (the next request's
+        // input flush then drops it instead of taking it for its own answer).
         let options = DriverOptions {
-            retries,
+            retries: 0,
             timeout_margin: timeout,
             ..DriverOptions::default()
         };
@@ -144,6 +157,8 @@ impl BusPort {
             path: path.to_owned(),
             baud,
             bus,
+            retries,
+            timeout,
         })
     }
 
@@ -162,17 +177,35 @@ impl BusPort {
         Ok(self.bus.ping_broadcast(wait)? > 0)
     }
 
+    /// Runs one driver request up to `1 + retries` times.
+    fn attempt<T>(
+        &mut self,
+        mut request: impl FnMut(&mut FeetechBus) -> Result<T, DriverError>,
+    ) -> Result<Result<T, Unanswered>, BringupError> {
+        let mut heard = Unanswered::Silent;
+        for _ in 0..=self.retries {
+            let before = self.bus.stats().rx_bytes;
+            match request(&mut self.bus) {
+                Ok(value) => return Ok(Ok(value)),
+                Err(DriverError::Timeout { .. }) => {
+                    if self.bus.stats().rx_bytes > before {
+                        heard = Unanswered::Garbled;
+                    }
+                    std::thread::sleep(self.timeout / 2);
+                }
+                Err(other) => return Err(other.into()),
+            }
+        }
+        Ok(Err(heard))
+    }
+
     /// Pings `id` and tells a reply, silence and a collision apart.
     pub fn probe(&mut self, id: ServoId) -> Result<Probe, BringupError> {
-        let before = self.bus.stats().rx_bytes;
-        match self.bus.ping(id) {
-            Ok(flags) => Ok(Probe::Answered(flags)),
-            Err(DriverError::Timeout { .. }) if self.bus.stats().rx_bytes > before => {
-                Ok(Probe::Collision)
-            }
-            Err(DriverError::Timeout { .. }) => Ok(Probe::Silent),
-            Err(other) => Err(other.into()),
-        }
+        Ok(match self.attempt(|bus| bus.ping(id))? {
+            Ok(flags) => Probe::Answered(flags),
+            Err(Unanswered::Garbled) => Probe::Collision,
+            Err(Unanswered::Silent) => Probe::Silent,
+        })
     }
 
     /// Pings `id`: its error bits, or why there is no usable reply.
@@ -199,6 +232,14 @@ impl BusPort {
         }
     }
 
+    fn answered<T>(&self, id: ServoId, outcome: Result<T, Unanswered>) -> Result<T, BringupError> {
+        match outcome {
+            Ok(value) => Ok(value),
+            Err(Unanswered::Silent) => Err(self.no_answer(id)),
+            Err(Unanswered::Garbled) => Err(self.collision(id)),
+        }
+    }
+
     /// Reads `len` bytes at `addr`; the bytes and the reply's error bits.
     pub fn read(
         &mut self,
@@ -207,15 +248,9 @@ impl BusPort {
         len: u8,
     ) -> Result<(Vec<u8>, ErrorFlags), BringupError> {
         let mut bytes = vec![0u8; usize::from(len)];
-        let before = self.bus.stats().rx_bytes;
-        match self.bus.read_register(id, addr, &mut bytes) {
-            Ok(flags) => Ok((bytes, flags)),
-            Err(DriverError::Timeout { .. }) if self.bus.stats().rx_bytes > before => {
-                Err(self.collision(id))
-            }
-            Err(DriverError::Timeout { .. }) => Err(self.no_answer(id)),
-            Err(other) => Err(other.into()),
-        }
+        let outcome = self.attempt(|bus| bus.read_register(id, addr, &mut bytes))?;
+        let flags = self.answered(id, outcome)?;
+        Ok((bytes, flags))
     }
 
     /// Writes raw bytes at `addr` and waits for the acknowledgement; its error bits.
@@ -225,15 +260,8 @@ impl BusPort {
         addr: u8,
         data: &[u8],
     ) -> Result<ErrorFlags, BringupError> {
-        let before = self.bus.stats().rx_bytes;
-        match self.bus.write_register(id, addr, data) {
-            Ok(flags) => Ok(flags),
-            Err(DriverError::Timeout { .. }) if self.bus.stats().rx_bytes > before => {
-                Err(self.collision(id))
-            }
-            Err(DriverError::Timeout { .. }) => Err(self.no_answer(id)),
-            Err(other) => Err(other.into()),
-        }
+        let outcome = self.attempt(|bus| bus.write_register(id, addr, data))?;
+        self.answered(id, outcome)
     }
 
     /// Identifies `id`: its model bytes, and the series (`series` when given, otherwise from
