@@ -5,6 +5,7 @@
 //! settings ([`crate::devices::open`], [`crate::devices::robot`]).
 //! Every error names the file and the key.
 
+pub mod collision;
 pub mod hardware;
 pub mod robot;
 

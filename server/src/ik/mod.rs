@@ -9,11 +9,16 @@
 //! `R_hand_palm_link` (7 DoF: shoulder pitch, roll, yaw, elbow pitch, wrist yaw, roll, pitch);
 //! the shoulder-girdle joints (elevation, protraction) are linear actuators and stay outside it.
 
+mod collision;
 mod model;
 mod retarget;
 mod solver;
 mod tracking;
 
+pub use collision::{
+    ArmCollision, Capsule, Closest, ClosestPair, CollisionConfig, CollisionError, CollisionModel,
+    Cuboid, MAX_ARM_SHAPES, Shape, capsule_capsule, capsule_cuboid, capsule_shape, segment_segment,
+};
 pub use model::{
     Chain, Jacobian, JointKind, JointLimits, JointVector, LinkTransform, MAX_CHAIN_JOINTS, MAX_DOF,
     MimicRelation, ModelError, RobotModel,

@@ -214,6 +214,13 @@ impl Frame {
         }
     }
 
+    pub(crate) fn inverse(&self) -> Frame {
+        Frame {
+            rotation: self.rotation.transpose(),
+            translation: -self.rotation.tr_mul(&self.translation),
+        }
+    }
+
     pub(crate) fn from_isometry(isometry: &Isometry3<f64>) -> Frame {
         Frame {
             rotation: *isometry.rotation.to_rotation_matrix().matrix(),
@@ -291,6 +298,11 @@ impl RobotModel {
                 })
             })
             .collect()
+    }
+
+    /// The parsed URDF.
+    pub(crate) fn robot(&self) -> &urdf_rs::Robot {
+        &self.robot
     }
 
     /// Names of all links.
@@ -386,6 +398,28 @@ impl RobotModel {
         }
         path.reverse();
         Chain::from_path(&self.robot, &path, base, tip)
+    }
+}
+
+/// Derivative of a point by every joint variable (metres per unit).
+pub(crate) type PointJacobian = SMatrix<f64, 3, MAX_DOF>;
+
+/// Per movable joint of a chain: moving frame, axis and origin in the base frame
+/// ([`Chain::poses`]).
+#[derive(Debug, Clone)]
+pub(crate) struct ChainPoses {
+    pub(crate) frames: [Frame; MAX_CHAIN_JOINTS],
+    pub(crate) axes: [Vector3<f64>; MAX_CHAIN_JOINTS],
+    pub(crate) points: [Vector3<f64>; MAX_CHAIN_JOINTS],
+}
+
+impl ChainPoses {
+    pub(crate) fn new() -> ChainPoses {
+        ChainPoses {
+            frames: [Frame::identity(); MAX_CHAIN_JOINTS],
+            axes: [Vector3::zeros(); MAX_CHAIN_JOINTS],
+            points: [Vector3::zeros(); MAX_CHAIN_JOINTS],
+        }
     }
 }
 
@@ -747,6 +781,57 @@ impl Chain {
             }
         }
         Some(point)
+    }
+
+    /// Every movable joint's moving frame (after its motion), axis and origin in the base frame
+    /// at `q` (no checks, no allocation); for the collision model's link poses and point
+    /// Jacobians.
+    pub(crate) fn poses(&self, q: &JointVector, poses: &mut ChainPoses) {
+        let mut frame = Frame::identity();
+        for (joint_idx, joint) in self.joints.iter().enumerate() {
+            frame = frame.compose(&joint.origin);
+            poses.axes[joint_idx] = frame.rotation * joint.axis;
+            poses.points[joint_idx] = frame.translation;
+            let value = joint.multiplier * q[joint.variable] + joint.offset;
+            frame = frame.compose(&Self::joint_motion(joint, value));
+            poses.frames[joint_idx] = frame;
+        }
+    }
+
+    /// The [`Chain::poses`] index of the last movable joint driven by `variable`.
+    pub(crate) fn moving_index_of_variable(&self, variable: usize) -> usize {
+        self.joints
+            .iter()
+            .rposition(|joint| joint.variable == variable)
+            .unwrap_or(0)
+    }
+
+    /// Number of movable joints, mimic followers included ([`Chain::poses`] indices).
+    #[allow(dead_code)]
+    pub(crate) fn n_moving(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// The derivative by every variable of `point` (base frame) carried rigidly by the moving
+    /// frame of joint `last` (an index of [`Chain::poses`]); `poses` at the same `q`.
+    pub(crate) fn attached_point_jacobian(
+        &self,
+        poses: &ChainPoses,
+        last: usize,
+        point: &Vector3<f64>,
+    ) -> PointJacobian {
+        let mut jacobian = PointJacobian::zeros();
+        for (joint_idx, joint) in self.joints[..=last].iter().enumerate() {
+            let axis = poses.axes[joint_idx];
+            let linear = if joint.prismatic {
+                axis
+            } else {
+                axis.cross(&(point - poses.points[joint_idx]))
+            };
+            let mut column = jacobian.column_mut(joint.variable);
+            column += linear * joint.multiplier;
+        }
+        jacobian
     }
 
     /// Forward kinematics and Jacobian on a padded vector (no checks, no allocation).
