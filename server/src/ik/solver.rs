@@ -160,6 +160,12 @@ pub struct SolveReport {
     pub seed_clamped: bool,
     /// The time budget ran out before the tight stage was met.
     pub timed_out: bool,
+    /// Tracking with a collision model only: the solution would have brought a checked pair
+    /// closer than the margin, so the output stops short of it (or holds).
+    pub collision_limited: bool,
+    /// Tracking with a collision model only: the closest checked pair at the output, when it
+    /// is within the barrier's activation distance.
+    pub closest: Option<super::collision::ClosestPair>,
 }
 
 /// Errors from the solvers: bad inputs or configuration, never a numerical failure (those are
@@ -830,6 +836,8 @@ impl Solver {
             jump_limited: false,
             seed_clamped,
             timed_out: budget.timed_out && !converged,
+            collision_limited: false,
+            closest: None,
         })
     }
 }

@@ -10,6 +10,7 @@
 
 use nalgebra::{Isometry3, Matrix6, Vector3};
 
+use super::collision::ArmCollision;
 use super::model::{Chain, Jacobian, JointVector};
 use super::solver::{
     Budget, Candidates, Descent, DescentEnd, IkError, PoseError, Rng, SolveReport, SolverConfig,
@@ -181,6 +182,7 @@ pub struct TrackingSolver {
     weights: JointVector,
     preferred: JointVector,
     point_goal: Option<PointGoal>,
+    collision: Option<ArmCollision>,
 }
 
 fn per_joint(
@@ -239,6 +241,7 @@ impl TrackingSolver {
             weights,
             preferred,
             point_goal: None,
+            collision: None,
         })
     }
 
@@ -341,8 +344,21 @@ impl TrackingSolver {
                 .joint_point_jacobian(q, goal.joint, &mut point_jacobian)?;
             Some((goal.point, point))
         });
-        let mut step = match goal_point {
-            None => {
+        // The collision barrier adds its gradient and Gauss–Newton Hessian (not diagonal).
+        let mut collision_gradient = JointVector::zeros();
+        let mut collision_hessian = PostureMatrix::zeros();
+        let collision_active = self.collision.as_ref().is_some_and(|collision| {
+            collision
+                .barrier(
+                    &self.chain,
+                    q,
+                    &mut collision_gradient,
+                    &mut collision_hessian,
+                )
+                .0
+        });
+        let mut step = match (goal_point, collision_active) {
+            (None, false) => {
                 let newton = -gradient.component_div(&padded(&curvature, n_joints));
                 let inverse = padded(&curvature, n_joints).map(|value| 1.0 / value);
                 let Some(null_space) = NullSpace::new(&jacobian, |columns| {
@@ -356,15 +372,19 @@ impl TrackingSolver {
                 };
                 null_space.project(&newton)
             }
-            Some((goal, point)) => {
+            (goal_point, _) => {
                 let mut hessian = PostureMatrix::identity();
                 for joint_idx in 0..n_joints {
                     hessian[(joint_idx, joint_idx)] = curvature[joint_idx];
                 }
-                let rows = point_jacobian.fixed_rows::<3>(0);
-                let scale = 2.0 * POINT_GOAL_WEIGHT / (POINT_GOAL_SCALE_M * POINT_GOAL_SCALE_M);
-                hessian += rows.transpose() * rows * scale;
-                gradient -= rows.transpose() * (goal - point) * scale;
+                if let Some((goal, point)) = goal_point {
+                    let rows = point_jacobian.fixed_rows::<3>(0);
+                    let scale = 2.0 * POINT_GOAL_WEIGHT / (POINT_GOAL_SCALE_M * POINT_GOAL_SCALE_M);
+                    hessian += rows.transpose() * rows * scale;
+                    gradient -= rows.transpose() * (goal - point) * scale;
+                }
+                hessian += collision_hessian;
+                gradient += collision_gradient;
                 let Some(hessian) = hessian.cholesky() else {
                     return *q;
                 };
@@ -482,6 +502,80 @@ impl TrackingSolver {
         self.point_goal.as_ref()
     }
 
+    /// Sets or clears the arm's collision view: while set, the null-space step keeps every
+    /// checked pair away from the activation distance (a barrier), and no solve returns a
+    /// configuration with a pair closer than the margin (it stops short of it, or holds).
+    pub fn set_collision(&mut self, collision: Option<ArmCollision>) {
+        self.collision = collision;
+    }
+
+    /// The collision view, if any.
+    pub fn collision(&self) -> Option<&ArmCollision> {
+        self.collision.as_ref()
+    }
+
+    /// The collision view, for updating the other arms' poses.
+    pub fn collision_mut(&mut self) -> Option<&mut ArmCollision> {
+        self.collision.as_mut()
+    }
+
+    /// The final check: when `result` brings a checked pair closer than the margin, the output
+    /// moves from the seed towards it only as far as the margin allows (bisection on the
+    /// segment, which lies inside the jump box); from a seed already closer than the margin
+    /// only a move that increases the closest distance is taken, otherwise the arm holds.
+    fn guard(
+        &self,
+        collision: &ArmCollision,
+        target: &Target,
+        seed_q: &JointVector,
+        result: JointVector,
+        mut report: SolveReport,
+    ) -> (JointVector, SolveReport) {
+        let margin = collision.margin_m();
+        let distance = |q: &JointVector| {
+            collision
+                .closest(&self.chain, q)
+                .map_or(f64::INFINITY, |pair| pair.distance_m)
+        };
+        let closest = collision.closest(&self.chain, &result);
+        report.closest = closest;
+        if closest.is_none_or(|pair| pair.distance_m >= margin) {
+            return (result, report);
+        }
+        report.collision_limited = true;
+        let seed_distance = distance(seed_q);
+        let output = if seed_distance >= margin {
+            let (mut low, mut high) = (0.0, 1.0);
+            for _ in 0..8 {
+                let middle = 0.5 * (low + high);
+                if distance(&(seed_q + (result - seed_q) * middle)) >= margin {
+                    low = middle;
+                } else {
+                    high = middle;
+                }
+            }
+            seed_q + (result - seed_q) * low
+        } else if closest.is_some_and(|pair| pair.distance_m > seed_distance) {
+            result
+        } else {
+            *seed_q
+        };
+        let error = target.error(&self.chain.fk_frame(&output));
+        let tight = self.config.solver.tight.as_vector();
+        let loose = self.config.solver.loose.as_vector();
+        report.stage = if error.within(&tight) {
+            Stage::Tight
+        } else if error.within(&loose) {
+            Stage::Loose
+        } else {
+            Stage::None
+        };
+        report.position_error_m = error.position_norm();
+        report.orientation_error_rad = error.orientation_norm();
+        report.closest = collision.closest(&self.chain, &output);
+        (output, report)
+    }
+
     /// The configured posture objective.
     pub(crate) fn default_posture(&self) -> Posture<'_> {
         const NO_PULL: JointVector = JointVector::from_array_storage(nalgebra::ArrayStorage(
@@ -584,8 +678,13 @@ impl TrackingSolver {
             jump_limited: stage != Stage::Tight && self.on_jump_box(&result, &lower, &upper),
             seed_clamped: false,
             timed_out: budget.timed_out && !converged,
+            collision_limited: false,
+            closest: None,
         };
-        (result, report)
+        match &self.collision {
+            Some(collision) => self.guard(collision, &target, &seed_q, result, report),
+            None => (result, report),
+        }
     }
 
     /// The joint limits intersected with `max_jump` around `seed_q`.

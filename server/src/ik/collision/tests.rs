@@ -141,3 +141,165 @@ fn the_barrier_gradient_matches_finite_differences() {
     }
     assert!(checked > 0, "no test posture is near a collision");
 }
+
+/// Both Open Arms arms as tracking solvers with their collision views, and their base frames
+/// in the torso frame.
+struct TwoArms {
+    model: CollisionModel,
+    solvers: [crate::ik::TrackingSolver; 2],
+    base_in_torso: [nalgebra::Isometry3<f64>; 2],
+    q: [Vec<f64>; 2],
+}
+
+impl TwoArms {
+    fn new(avoid: bool) -> TwoArms {
+        let model = open_arms_model();
+        let neutral: Vec<f64> = NEUTRAL_DEG.iter().map(|deg| deg.to_radians()).collect();
+        let make = |arm: usize, base: &str, tip: &str| {
+            let chain = Chain::from_urdf_str(OPEN_ARMS, base, tip).unwrap();
+            let mut solver =
+                crate::ik::TrackingSolver::new(chain, crate::ik::TrackingConfig::default())
+                    .unwrap();
+            // The collision view is always there for checking; without avoidance its margin
+            // and barrier are not applied (see `step`).
+            solver.set_collision(Some(model.arm(arm).unwrap()));
+            solver
+        };
+        let base = |name: &str| {
+            let chain = Chain::from_urdf_str(OPEN_ARMS, "torso_link", name).unwrap();
+            chain.fk(&vec![0.0; chain.dof()]).unwrap()
+        };
+        let mut arms = TwoArms {
+            model: model.clone(),
+            solvers: [
+                make(0, "L_clavicle_link", "L_hand_palm_link"),
+                make(1, "R_clavicle_link", "R_hand_palm_link"),
+            ],
+            base_in_torso: [base("L_clavicle_link"), base("R_clavicle_link")],
+            q: [neutral.clone(), neutral],
+        };
+        if !avoid {
+            for solver in &mut arms.solvers {
+                solver.set_collision(None);
+            }
+        }
+        arms
+    }
+
+    fn hand_in_torso(&self, arm: usize) -> nalgebra::Isometry3<f64> {
+        self.base_in_torso[arm] * self.solvers[arm].chain().fk(&self.q[arm]).unwrap()
+    }
+
+    /// One step of arm `arm` towards `target` (torso frame), against the other arm's latest
+    /// solution; returns the largest joint change.
+    fn step(&mut self, arm: usize, target: &nalgebra::Isometry3<f64>) -> f64 {
+        let other = 1 - arm;
+        let mut posed = [Capsule::sphere(Vector3::zeros(), 0.0); MAX_ARM_SHAPES];
+        let view = self.model.arm(other).unwrap();
+        view.posed_in_root(self.solvers[other].chain(), &self.q[other], &mut posed);
+        if let Some(collision) = self.solvers[arm].collision_mut() {
+            collision.set_other_arms(&posed[..view.shape_count()]);
+        }
+        let target = self.base_in_torso[arm].inv_mul(target);
+        let mut out = vec![0.0; 7];
+        self.solvers[arm]
+            .solve(&target, &self.q[arm], &mut out, &crate::ik::NoClock)
+            .unwrap();
+        let jump = out
+            .iter()
+            .zip(&self.q[arm])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        self.q[arm] = out;
+        jump
+    }
+
+    /// The closest checked pair of arm `arm` against the body, itself and the other arm, by an
+    /// independent view of the model.
+    fn clearance(&self, arm: usize) -> f64 {
+        let mut view = self.model.arm(arm).unwrap();
+        let other = self.model.arm(1 - arm).unwrap();
+        let mut posed = [Capsule::sphere(Vector3::zeros(), 0.0); MAX_ARM_SHAPES];
+        other.posed_in_root(self.solvers[1 - arm].chain(), &self.q[1 - arm], &mut posed);
+        view.set_other_arms(&posed[..other.shape_count()]);
+        let mut poses = ChainPoses::new();
+        view.contacts(
+            self.solvers[arm].chain(),
+            &vector(&self.q[arm]),
+            f64::INFINITY,
+            &mut poses,
+            |_| {},
+        )
+        .map_or(f64::INFINITY, |pair| pair.distance_m)
+    }
+}
+
+/// Minimum-jerk interpolation from `from` to `to` (positions; the orientation of `from`).
+fn min_jerk(
+    from: &nalgebra::Isometry3<f64>,
+    to: &Vector3<f64>,
+    fraction: f64,
+) -> nalgebra::Isometry3<f64> {
+    let s = fraction.clamp(0.0, 1.0);
+    let blend = 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
+    let position = from.translation.vector + (to - from.translation.vector) * blend;
+    nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(position), from.rotation)
+}
+
+/// Runs `steps` samples of both arms towards `goals` (torso frame; None keeps an arm still);
+/// returns (smallest clearance, largest joint step) over the run.
+fn run(arms: &mut TwoArms, goals: [Option<Vector3<f64>>; 2], steps: usize) -> (f64, f64) {
+    let starts = [arms.hand_in_torso(0), arms.hand_in_torso(1)];
+    let mut clearance = f64::INFINITY;
+    let mut jump: f64 = 0.0;
+    for step in 0..steps {
+        for arm in 0..2 {
+            let Some(goal) = goals[arm] else { continue };
+            let target = min_jerk(
+                &starts[arm],
+                &goal,
+                (step + 1) as f64 / (0.8 * steps as f64),
+            );
+            jump = jump.max(arms.step(arm, &target));
+        }
+        clearance = clearance.min(arms.clearance(0)).min(arms.clearance(1));
+    }
+    (clearance, jump)
+}
+
+#[test]
+fn a_hand_reaching_to_the_other_shoulder_never_collides_or_jumps() {
+    // The right hand goes to the left shoulder (torso frame: shoulders at z = 0.38 m).
+    let goal = Vector3::new(0.06, 0.17, 0.36);
+    let (free_clearance, _) = run(&mut TwoArms::new(false), [None, Some(goal)], 120);
+    assert!(
+        free_clearance < 0.0,
+        "the path must cross the body without avoidance"
+    );
+    let mut arms = TwoArms::new(true);
+    let (clearance, jump) = run(&mut arms, [None, Some(goal)], 120);
+    assert!(clearance >= 0.01 - 1e-9, "clearance {clearance}");
+    assert!(jump <= 0.1 + 1e-9, "jump {jump}");
+    // It got as near as the body lets it: within 15 cm of the shoulder.
+    let reached = (arms.hand_in_torso(1).translation.vector - goal).norm();
+    assert!(reached < 0.15, "hand {reached} m from the goal");
+}
+
+#[test]
+fn both_hands_meeting_in_front_of_the_chest_never_collide_or_jump() {
+    let goal = Vector3::new(0.25, 0.0, 0.2);
+    let (free_clearance, _) = run(&mut TwoArms::new(false), [Some(goal), Some(goal)], 120);
+    assert!(
+        free_clearance < 0.0,
+        "the hands must meet without avoidance"
+    );
+    let mut arms = TwoArms::new(true);
+    let (clearance, jump) = run(&mut arms, [Some(goal), Some(goal)], 120);
+    assert!(clearance >= 0.01 - 1e-9, "clearance {clearance}");
+    assert!(jump <= 0.1 + 1e-9, "jump {jump}");
+    // The hands end up side by side, close to the meeting point.
+    for arm in 0..2 {
+        let reached = (arms.hand_in_torso(arm).translation.vector - goal).norm();
+        assert!(reached < 0.12, "arm {arm}: hand {reached} m from the goal");
+    }
+}
