@@ -101,7 +101,7 @@ pub struct FingertipPressure {
 }
 
 /// What the IK solver achieved for one arm in one step.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct IkArmStatus {
     /// 0 = no solution within tolerance (the arm follows the solver's bounded step: a move
@@ -120,6 +120,19 @@ pub struct IkArmStatus {
     pub clamped: bool,
     /// False when the arm had no valid target this step.
     pub active: bool,
+    /// The solution stopped short of a self-collision: it would have brought two links closer
+    /// than the margin (optional: absent when false and from older senders).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub collision_limited: bool,
+    /// The closest pair of links the collision check found within its activation distance
+    /// (this arm's link first; optional: absent when none is that close or without a collision
+    /// model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closest_pair: Option<[String; 2]>,
+    /// Their surface distance, metres (negative when they overlap; optional, present with
+    /// `closest_pair`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closest_distance_m: Option<f64>,
 }
 
 /// IK status of both arms.
@@ -609,6 +622,9 @@ impl IkArmStatus {
             0.0,
             10.0,
         )?;
+        if let Some(distance) = self.closest_distance_m {
+            check_range("closest_distance_m", distance, -10.0, 10.0)?;
+        }
         check_range("solve_time_us", self.solve_time_us, 0.0, 1e9)
     }
 }

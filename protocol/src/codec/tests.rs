@@ -79,6 +79,9 @@ fn ik_arm() -> IkArmStatus {
         limited: false,
         clamped: false,
         active: true,
+        collision_limited: false,
+        closest_pair: None,
+        closest_distance_m: None,
     }
 }
 

@@ -28,6 +28,8 @@ use crate::media::settings::{CameraSettings, CameraSource, MediaSettings};
 pub const DEFAULT_ROBOT_TOML: &str = include_str!("../../../config/robot.toml");
 /// The default hardware description, compiled in for `asha-server demo`.
 pub const DEFAULT_HARDWARE_TOML: &str = include_str!("../../../config/hardware.toml");
+/// The compiled-in collision config of `open_arms.urdf`.
+pub const DEFAULT_COLLISION_TOML: &str = include_str!("../../../config/open_arms_collision.toml");
 /// The Open Arms robot description, compiled in for `asha-server demo`.
 pub const DEFAULT_URDF: &str = include_str!("../../../config/open_arms.urdf");
 
@@ -497,6 +499,10 @@ struct RawIk {
     lookahead_budget_us: f64,
     #[serde(default = "default_best_effort_orientation")]
     best_effort_orientation_m_per_rad: f64,
+    /// The collision config file (allowed pairs, shape overrides, margins), relative to this
+    /// file; absent: no self-collision avoidance.
+    #[serde(default)]
+    collision: Option<PathBuf>,
     arm: Vec<RawArm>,
 }
 
@@ -913,6 +919,7 @@ impl RobotConfig {
             |name| match name.to_str() {
                 Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
                 Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
+                Some("open_arms_collision.toml") => Ok(DEFAULT_COLLISION_TOML.to_owned()),
                 // The emulated servos rest at their nominal zeros: the demo's calibration is
                 // empty (no warning about a missing file, which a real robot would get).
                 Some("calibration.toml") => Ok(String::new()),
@@ -954,7 +961,25 @@ impl RobotConfig {
             None => hardware,
         };
         let urdf = read(&raw.urdf).map_err(|error| error.referenced_by(file, "urdf"))?;
-        let (ik, chains) = resolve_ik(file, &raw, &urdf)?;
+        let (mut ik, chains) = resolve_ik(file, &raw, &urdf)?;
+        if let Some(name) = &raw.ik.collision {
+            let path = file.parent().unwrap_or(Path::new(".")).join(name);
+            let config = read(name)
+                .and_then(|text| super::collision::parse(&path, &text))
+                .map_err(|error| error.referenced_by(file, "ik.collision"))?;
+            let arms: Vec<(&str, &str)> = ik
+                .arms
+                .iter()
+                .map(|arm| (arm.base.as_str(), arm.tip.as_str()))
+                .collect();
+            let root = ik
+                .arms
+                .first()
+                .map_or("torso_link", |arm| arm.torso.as_str());
+            crate::ik::CollisionModel::new(&urdf, root, &arms, config.clone())
+                .map_err(|error| invalid(file, "ik.collision", error.to_string()))?;
+            ik.collision = Some(config);
+        }
         let safety = &raw.safety;
         let max_velocity =
             positive(file, "safety.max_velocity_deg_s", safety.max_velocity_deg_s)?.to_radians();
@@ -1192,6 +1217,7 @@ fn resolve_ik(
         lookahead_budget_us: raw.ik.lookahead_budget_us,
         best_effort_orientation_m_per_rad: raw.ik.best_effort_orientation_m_per_rad,
         arms,
+        collision: None,
     };
     Ok((ik, chains))
 }

@@ -9,8 +9,9 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use super::settings::{ArmSettings, IkSettings, RetargetSettings};
 use crate::control::law::Side;
 use crate::ik::{
-    Calibration, Chain, IkError, Lookahead, LookaheadConfig, NeutralPose, PointGoal, RetargetError,
-    Retargeter, SolveReport, Stopwatch, TrackingConfig, TrackingSolver, Workspace,
+    ArmCollision, Calibration, Capsule, Chain, IkError, Lookahead, LookaheadConfig, NeutralPose,
+    PointGoal, RetargetError, Retargeter, SolveReport, Stopwatch, TrackingConfig, TrackingSolver,
+    Workspace,
 };
 
 /// Why an arm could not be set up.
@@ -364,6 +365,26 @@ impl ArmController {
                     - calibration.position_offset)
                 / calibration.scale;
         Isometry3::from_parts(Translation3::from(position), rotation)
+    }
+
+    /// Gives the arm its collision view (None: no avoidance); see `ik::CollisionModel::arm`.
+    pub fn set_collision(&mut self, collision: Option<ArmCollision>) {
+        self.solver.set_collision(collision);
+    }
+
+    /// This arm's collision shapes at `q`, in the torso frame, written to `out` (no
+    /// allocation); nothing without a collision view.
+    pub fn collision_shapes(&self, q: &[f64], out: &mut [Capsule]) {
+        if let Some(collision) = self.solver.collision() {
+            collision.posed_in_root(self.solver.chain(), q, out);
+        }
+    }
+
+    /// The other arm's shapes (torso frame), as [`ArmController::collision_shapes`] gives them.
+    pub fn set_other_arm(&mut self, shapes: &[Capsule]) {
+        if let Some(collision) = self.solver.collision_mut() {
+            collision.set_other_arms(shapes);
+        }
     }
 
     /// Forward kinematics of the hand in the torso frame.

@@ -58,6 +58,11 @@ pub struct ArmTelemetry {
     pub clamped: bool,
     /// The arm had a target this step.
     pub active: bool,
+    /// The solution stopped short of a self-collision (see `ik::TrackingSolver::set_collision`).
+    pub collision_limited: bool,
+    /// The closest checked pair within the barrier's activation distance (link indices into
+    /// [`TelemetryFrame::collision_links`]).
+    pub closest: Option<crate::ik::ClosestPair>,
 }
 
 /// Everything one step reports, in a reusable frame.
@@ -75,6 +80,8 @@ pub struct TelemetryFrame {
     pub pads: [PadReading; 10],
     /// IK per arm (left, right).
     pub arms: [ArmTelemetry; 2],
+    /// Link names of the collision model (empty without one), shared with every frame.
+    pub collision_links: std::sync::Arc<Vec<String>>,
     /// Base odometry.
     pub odometry: Odometry,
     /// Commands that were not applied (reason per command).
@@ -150,6 +157,9 @@ pub enum ControlError {
     /// The command queue was already taken.
     #[error("the command queue is already in use")]
     CommandQueue,
+    /// The collision model could not be built.
+    #[error(transparent)]
+    Collision(#[from] crate::ik::CollisionError),
 }
 
 struct ArmSlot {
@@ -158,6 +168,8 @@ struct ArmSlot {
     law_joints: Vec<usize>,
     seed: Vec<f64>,
     solution: Vec<f64>,
+    /// The other arm's collision shapes (torso frame), refreshed before each solve.
+    other_shapes: Vec<crate::ik::Capsule>,
 }
 
 fn face_weight_map(config: &LawConfig) -> Vec<(FaceChannel, usize)> {
@@ -184,6 +196,7 @@ pub struct Controller {
     positions: Vec<f64>,
     torque: Vec<bool>,
     arm_telemetry: [ArmTelemetry; 2],
+    collision_links: std::sync::Arc<Vec<String>>,
     odometry: Odometry,
     last_tracker_seq: Option<u64>,
     last_pilot_generation: u64,
@@ -230,7 +243,45 @@ impl Controller {
                 law_joints,
                 seed: vec![0.0; dof],
                 solution: vec![0.0; dof],
+                other_shapes: Vec::new(),
             });
+        }
+        let mut collision_links = Vec::new();
+        if let Some(config) = &parts.settings.ik.collision {
+            let chains: Vec<(&str, &str)> = parts
+                .settings
+                .ik
+                .arms
+                .iter()
+                .map(|arm| (arm.base.as_str(), arm.tip.as_str()))
+                .collect();
+            let root = parts
+                .settings
+                .ik
+                .arms
+                .first()
+                .map_or("torso_link", |arm| arm.torso.as_str());
+            let model = crate::ik::CollisionModel::new(
+                &parts.settings.urdf,
+                root,
+                &chains,
+                config.clone(),
+            )?;
+            let counts: Vec<usize> = (0..arms.len())
+                .map(|index| model.arm_shape_count(index))
+                .collect();
+            for (index, slot) in arms.iter_mut().enumerate() {
+                slot.controller.set_collision(model.arm(index));
+                let others: usize = counts
+                    .iter()
+                    .enumerate()
+                    .filter(|(other, _)| *other != index)
+                    .map(|(_, count)| count)
+                    .sum();
+                slot.other_shapes =
+                    vec![crate::ik::Capsule::sphere(Default::default(), 0.0); others];
+            }
+            collision_links = model.link_names().to_vec();
         }
         let n_joints = law_config.n_joints();
         let face_map = face_weight_map(&law_config);
@@ -250,6 +301,7 @@ impl Controller {
             face_map,
             pads: [PadReading::default(); 10],
             arm_telemetry: [ArmTelemetry::default(); 2],
+            collision_links: std::sync::Arc::new(collision_links),
             odometry: Odometry::default(),
             last_tracker_seq: None,
             last_pilot_generation: 0,
@@ -454,7 +506,20 @@ impl Controller {
 
     fn tracker_inputs(&mut self, frame: &TrackerFrame, stopwatch: &WallStopwatch) {
         let chest = isometry(frame.chest.position, frame.chest.orientation);
-        for arm in &mut self.arms {
+        for index in 0..self.arms.len() {
+            // Both arms are solved in turn: each against the other's latest solution.
+            if self.arms.len() == 2 {
+                let (first, second) = self.arms.split_at_mut(1);
+                let (this, that) = if index == 0 {
+                    (&mut first[0], &second[0])
+                } else {
+                    (&mut second[0], &first[0])
+                };
+                that.controller
+                    .collision_shapes(&that.solution, &mut this.other_shapes);
+                this.controller.set_other_arm(&this.other_shapes);
+            }
+            let arm = &mut self.arms[index];
             let side = arm.controller.side();
             let wrist = match side {
                 Side::Left => &frame.left_wrist,
@@ -508,6 +573,8 @@ impl Controller {
                         limited: step.report.jump_limited,
                         clamped: step.clamped,
                         active: true,
+                        collision_limited: step.report.collision_limited,
+                        closest: step.report.closest,
                     };
                 }
                 Err(_) => {
@@ -665,6 +732,7 @@ impl Controller {
                 outputs: StepOutputs::new(&self.law_config),
                 pads: [PadReading::default(); 10],
                 arms: [ArmTelemetry::default(); 2],
+                collision_links: self.collision_links.clone(),
                 odometry: Odometry::default(),
                 rejected_commands: 0,
                 rejected_calibrations: 0,

@@ -109,6 +109,8 @@ pub struct IkSettings {
     pub best_effort_orientation_m_per_rad: f64,
     /// Both arms.
     pub arms: Vec<ArmSettings>,
+    /// Self-collision avoidance (`[ik] collision`, the collision config file); None: off.
+    pub collision: Option<crate::ik::CollisionConfig>,
 }
 
 impl IkSettings {

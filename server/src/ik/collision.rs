@@ -668,4 +668,4 @@ impl ArmCollision {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -48,3 +48,9 @@ pub fn pose_error_target_frame(
     components.copy_from_slice(error.target_frame.as_slice());
     components
 }
+
+/// The Open Arms collision config, for tests elsewhere in the crate.
+#[cfg(test)]
+pub(crate) fn collision_tests_config() -> &'static str {
+    collision::tests::COLLISION
+}

@@ -257,8 +257,16 @@ fn percentiles_entry(stage: &str, window: &LatencyWindow, scratch: &mut Vec<f64>
     }
 }
 
-fn ik_arm(arm: &ArmTelemetry) -> IkArmStatus {
+fn ik_arm(arm: &ArmTelemetry, links: &[String]) -> IkArmStatus {
+    let name = |index: u16| links.get(usize::from(index)).cloned().unwrap_or_default();
     IkArmStatus {
+        collision_limited: arm.collision_limited,
+        closest_pair: arm
+            .closest
+            .map(|pair| [name(pair.links[0]), name(pair.links[1])]),
+        closest_distance_m: arm
+            .closest
+            .map(|pair| finite_or(pair.distance_m, 0.0).clamp(-10.0, 10.0)),
         stage: arm.stage.min(2),
         position_error_m: arm.position_error_m.clamp(0.0, 100.0),
         orientation_error_rad: arm.orientation_error_rad.clamp(0.0, 10.0),
@@ -806,8 +814,8 @@ impl Publisher {
         if self.ik_rate.due(now_us) {
             let ik = IkStatus {
                 header: Header::new(self.next_seq(2), now_us),
-                left: ik_arm(&frame.arms[0]),
-                right: ik_arm(&frame.arms[1]),
+                left: ik_arm(&frame.arms[0], &frame.collision_links),
+                right: ik_arm(&frame.arms[1], &frame.collision_links),
             };
             self.publish(&publishers.ik, &ik);
             self.parts.latest.send_modify(|latest| latest.ik = Some(ik));

@@ -126,6 +126,20 @@ pub struct IkBenchArgs {
     /// Generate independent random seeds instead of the middle of the limits.
     #[arg(long, requires = "generate")]
     pub random_seeds: bool,
+    /// Generate human-like 100 Hz motion instead: minimum-jerk reaches between random
+    /// reachable postures (hand chord peak speed 0.4–1.0 m/s, joints at most 2 rad/s), pauses of
+    /// 0.2–1.5 s, and slow wrist turns (only the wrist joints, at most 1 rad/s); every row's
+    /// seed is the true configuration.
+    #[arg(long, requires = "generate", conflicts_with = "trajectory")]
+    pub human: bool,
+    /// Tracking with self-collision avoidance: the collision config file (for example
+    /// `config/open_arms_collision.toml`). The other arm (the chain with `R_`/`L_` swapped, if
+    /// the URDF has it) stands in its zero posture.
+    #[arg(long)]
+    pub collision: Option<PathBuf>,
+    /// The collision model's root link (the body frame).
+    #[arg(long, default_value = "torso_link")]
+    pub collision_root: String,
     /// Output CSV (results, or the generated targets).
     #[arg(long)]
     pub out: PathBuf,
@@ -172,7 +186,9 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
     let chain = Chain::from_urdf_str(&urdf, &args.base, &args.tip)
         .with_context(|| format!("cannot build chain {} -> {}", args.base, args.tip))?;
     if let Some(count) = args.generate {
-        let rows = if args.trajectory {
+        let rows = if args.human {
+            generate_human(&chain, count, args.seed)
+        } else if args.trajectory {
             generate_trajectory(&chain, count, args.seed)
         } else {
             generate_samples(&chain, count, args.seed, args.random_seeds)
@@ -183,6 +199,7 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
             "dof": chain.dof(),
             "joints": chain.joint_names(),
             "trajectory": args.trajectory,
+            "human": args.human,
             "out": args.out.display().to_string(),
         });
         writeln!(summary, "{json}")?;
@@ -230,12 +247,11 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
                 ..LookaheadConfig::default()
             };
             let mut lookahead = Lookahead::new(chain.dof(), lookahead)?;
-            let results = run_tracking(
-                TrackingSolver::new(chain.clone(), config)?,
-                &mut lookahead,
-                &rows,
-                args,
-            )?;
+            let mut solver = TrackingSolver::new(chain.clone(), config)?;
+            if let Some(path) = &args.collision {
+                solver.set_collision(Some(collision_view(&urdf, path, args)?));
+            }
+            let results = run_tracking(solver, &mut lookahead, &rows, args)?;
             let stats = lookahead.stats();
             lookahead_json = serde_json::json!({
                 "horizon_steps": args.lookahead,
@@ -252,8 +268,59 @@ pub fn run(args: &IkBenchArgs, summary: &mut dyn Write) -> anyhow::Result<()> {
     if !lookahead_json.is_null() {
         json["lookahead"] = lookahead_json;
     }
+    if args.collision.is_some() {
+        let limited = results
+            .iter()
+            .filter(|result| result.report.collision_limited)
+            .count();
+        let closest = results
+            .iter()
+            .filter_map(|result| result.report.closest.map(|pair| pair.distance_m))
+            .fold(f64::INFINITY, f64::min);
+        json["collision"] = serde_json::json!({
+            "collision_limited": limited,
+            "rows_within_activation": results.iter().filter(|result| result.report.closest.is_some()).count(),
+            "min_closest_m": if closest.is_finite() { serde_json::json!(closest) } else { serde_json::Value::Null },
+        });
+    }
     writeln!(summary, "{json}")?;
     Ok(())
+}
+
+/// The bench arm's collision view: the model of `--collision` with this arm and, when the URDF
+/// has it, the mirrored arm (`R_` and `L_` swapped) in its zero posture.
+fn collision_view(urdf: &str, path: &Path, args: &IkBenchArgs) -> anyhow::Result<ik::ArmCollision> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let config = crate::config::collision::parse(path, &text)?;
+    let swap = |name: &str| {
+        if let Some(rest) = name.strip_prefix("R_") {
+            format!("L_{rest}")
+        } else if let Some(rest) = name.strip_prefix("L_") {
+            format!("R_{rest}")
+        } else {
+            name.to_owned()
+        }
+    };
+    let (other_base, other_tip) = (swap(&args.base), swap(&args.tip));
+    let other = (other_base != args.base)
+        .then(|| Chain::from_urdf_str(urdf, &other_base, &other_tip).ok())
+        .flatten();
+    let mut arms = vec![(args.base.as_str(), args.tip.as_str())];
+    if other.is_some() {
+        arms.push((other_base.as_str(), other_tip.as_str()));
+    }
+    let model = ik::CollisionModel::new(urdf, &args.collision_root, &arms, config)?;
+    let mut view = model
+        .arm(0)
+        .context("collision model without the bench arm")?;
+    if let (Some(other_chain), Some(other_view)) = (other, model.arm(1)) {
+        let mut shapes =
+            vec![ik::Capsule::sphere(Default::default(), 0.0); other_view.shape_count()];
+        other_view.posed_in_root(&other_chain, &vec![0.0; other_chain.dof()], &mut shapes);
+        view.set_other_arms(&shapes);
+    }
+    Ok(view)
 }
 
 /// One solve's outcome in a benchmark.
@@ -502,6 +569,82 @@ pub fn generate_trajectory(chain: &Chain, count: usize, seed: u64) -> Vec<(Vec<f
             (q.clone(), q)
         })
         .collect()
+}
+
+/// Human-like motion at 100 Hz, `count` rows: minimum-jerk reaches between random postures
+/// (within the middle 80 % of every range, so every pose is reachable), timed so that the hand
+/// would peak at 0.4–1.0 m/s on the straight line between the two poses (the joint-space path is
+/// curved: up to about 1.3 m/s) and no joint exceeds 2 rad/s; pauses of 0.2–1.5 s between them; and
+/// one segment in three a slow wrist turn (only the wrist joints, the last three, at most
+/// 1 rad/s). Minimum jerk: `s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`, peak speed 1.875 × distance / duration.
+/// The seed of each row is its true configuration.
+pub fn generate_human(chain: &Chain, count: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
+    const DT: f64 = 0.01;
+    let mut rng = Rng::new(seed);
+    let dof = chain.dof();
+    let posture = |rng: &mut Rng| -> Vec<f64> {
+        chain
+            .limits()
+            .iter()
+            .map(|limits| {
+                let (lower, upper) = limits.sampling_range();
+                let mid = 0.5 * (lower + upper);
+                mid + 0.8 * (upper - lower) * (rng.uniform(0.0, 1.0) - 0.5)
+            })
+            .collect()
+    };
+    let hand = |q: &[f64]| chain.fk(q).map(|pose| pose.translation.vector).ok();
+    let mut rows = Vec::with_capacity(count);
+    let mut current = posture(&mut rng);
+    while rows.len() < count {
+        let wrist_turn = rng.uniform(0.0, 1.0) < 1.0 / 3.0 && dof >= 3;
+        let next: Vec<f64> = if wrist_turn {
+            let fresh = posture(&mut rng);
+            current
+                .iter()
+                .zip(&fresh)
+                .enumerate()
+                .map(|(joint, (now, new))| if joint + 3 >= dof { *new } else { *now })
+                .collect()
+        } else {
+            posture(&mut rng)
+        };
+        let joint_distance = current
+            .iter()
+            .zip(&next)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let (peak_joint_speed, hand_time) = if wrist_turn {
+            (1.0, 0.0)
+        } else {
+            let hand_distance = match (hand(&current), hand(&next)) {
+                (Some(a), Some(b)) => (a - b).norm(),
+                _ => 0.0,
+            };
+            (2.0, 1.875 * hand_distance / rng.uniform(0.4, 1.0))
+        };
+        let duration = (1.875 * joint_distance / peak_joint_speed)
+            .max(hand_time)
+            .max(0.3);
+        let steps = (duration / DT).ceil() as usize;
+        for step in 1..=steps {
+            let tau = step as f64 / steps as f64;
+            let blend = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
+            let q: Vec<f64> = current
+                .iter()
+                .zip(&next)
+                .map(|(a, b)| a + (b - a) * blend)
+                .collect();
+            rows.push((q.clone(), q));
+        }
+        let pause = (rng.uniform(0.2, 1.5) / DT) as usize;
+        for _ in 0..pause {
+            rows.push((next.clone(), next.clone()));
+        }
+        current = next;
+    }
+    rows.truncate(count);
+    rows
 }
 
 fn write_targets(chain: &Chain, path: &Path, rows: &[(Vec<f64>, Vec<f64>)]) -> anyhow::Result<()> {

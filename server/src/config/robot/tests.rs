@@ -16,6 +16,7 @@ fn load_text(text: &str) -> Result<RobotConfig, ConfigError> {
     RobotConfig::from_parts(Path::new("robot.toml"), text, |name| match name.to_str() {
         Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
         Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
+        Some("open_arms_collision.toml") => Ok(DEFAULT_COLLISION_TOML.to_owned()),
         _ => Err(ConfigError::Read {
             path: name.to_owned(),
             source: std::io::Error::new(std::io::ErrorKind::NotFound, "not in this test"),
@@ -103,6 +104,7 @@ fn load_with_calibration(
         |name| match name.to_str() {
             Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
             Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
+            Some("open_arms_collision.toml") => Ok(DEFAULT_COLLISION_TOML.to_owned()),
             Some("calibration.toml") => {
                 calibration
                     .map(str::to_owned)

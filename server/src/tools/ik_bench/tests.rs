@@ -94,6 +94,9 @@ fn run_writes_one_result_row_per_target_and_a_summary() {
         seed: 3,
         trajectory: true,
         random_seeds: false,
+        human: false,
+        collision: None,
+        collision_root: "torso_link".into(),
         out: targets.clone(),
     };
     let mut summary = Vec::new();
@@ -245,4 +248,87 @@ fn lookahead_avoids_misses_on_the_recorded_segment() {
         "look-ahead {predicted} vs plain {plain} misses"
     );
     assert!(known.is_empty(), "with the true preview: {known:?}");
+}
+
+#[test]
+fn human_motion_is_smooth_reachable_and_pauses() {
+    let chain = Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand_palm_link").unwrap();
+    let rows = generate_human(&chain, 3000, 5);
+    assert_eq!(rows.len(), 3000);
+    let mut still = 0;
+    let mut peak_hand_speed: f64 = 0.0;
+    for pair in rows.windows(2) {
+        let (a, b) = (&pair[0].0, &pair[1].0);
+        let step = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        // At most 2 rad/s (×1.0 margin for the discretisation) at 100 Hz.
+        assert!(step <= 0.0201, "joint step {step}");
+        if step == 0.0 {
+            still += 1;
+        }
+        let hand = |q: &[f64]| chain.fk(q).unwrap().translation.vector;
+        peak_hand_speed = peak_hand_speed.max((hand(b) - hand(a)).norm() / 0.01);
+        for (value, limits) in b.iter().zip(chain.limits()) {
+            assert!(limits.contains(*value));
+        }
+    }
+    assert!(still > 300, "pauses: {still} still rows");
+    // The chord of each reach peaks at 0.4–1.0 m/s; the joint-space path is curved and faster.
+    assert!(
+        peak_hand_speed <= 1.6 && peak_hand_speed > 0.2,
+        "{peak_hand_speed} m/s"
+    );
+}
+
+#[test]
+fn tracking_with_the_collision_model_reports_it() {
+    let dir = std::env::temp_dir().join(format!("asha-ik-bench-collision-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = dir.join("arm.urdf");
+    std::fs::write(&urdf, OPEN_ARMS).unwrap();
+    let collision = dir.join("collision.toml");
+    std::fs::write(&collision, crate::ik::collision_tests_config()).unwrap();
+    let chain = Chain::from_urdf_str(OPEN_ARMS, "R_clavicle_link", "R_hand_palm_link").unwrap();
+    let targets = dir.join("targets.csv");
+    write_targets(&chain, &targets, &generate_human(&chain, 50, 1)).unwrap();
+    let args = IkBenchArgs {
+        urdf,
+        base: "R_clavicle_link".into(),
+        tip: "R_hand_palm_link".into(),
+        targets: Some(targets),
+        mode: Some(Mode::Tracking),
+        timeout_ms: 5.0,
+        eps: 1e-5,
+        max_iterations: 20_000,
+        deterministic: true,
+        max_jump: 0.1,
+        recovery_attempts: 24,
+        recovery_margin_weight: 0.5,
+        posture_hint: false,
+        posture_weight: None,
+        lookahead: 40,
+        lookahead_every: 5,
+        lookahead_candidates: 10,
+        elbow_hint: false,
+        elbow_noise_m: 0.0,
+        elbow_joint: 3,
+        preview: false,
+        rate_hz: 100.0,
+        generate: None,
+        seed: 3,
+        trajectory: false,
+        random_seeds: false,
+        human: false,
+        collision: Some(collision),
+        collision_root: "torso_link".into(),
+        out: dir.join("results.csv"),
+    };
+    let mut summary = Vec::new();
+    run(&args, &mut summary).unwrap();
+    let json: serde_json::Value = serde_json::from_slice(&summary).unwrap();
+    assert!(json["collision"]["collision_limited"].is_u64(), "{json}");
+    std::fs::remove_dir_all(&dir).ok();
 }
