@@ -101,10 +101,11 @@ pub fn parse(file: &Path, text: &str) -> Result<CollisionConfig, ConfigError> {
     for (index, entry) in raw.overrides.iter().enumerate() {
         let mut shapes = Vec::new();
         for (shape_idx, capsule) in entry.capsules.iter().enumerate() {
-            if !finite(&capsule.a)
-                || !finite(&capsule.b)
-                || !(capsule.radius.is_finite() && capsule.radius > 0.0)
-            {
+            let usable = finite(&capsule.a)
+                && finite(&capsule.b)
+                && capsule.radius.is_finite()
+                && capsule.radius > 0.0;
+            if !usable {
                 return Err(invalid(
                     file,
                     format!("override[{index}].capsules[{shape_idx}]"),

@@ -193,11 +193,14 @@ impl CollisionModel {
         arms: &[(&str, &str)],
         config: CollisionConfig,
     ) -> Result<CollisionModel, CollisionError> {
-        if !(config.margin_m.is_finite() && config.margin_m >= 0.0)
-            || !(config.activation_m.is_finite() && config.activation_m > config.margin_m)
-            || !(config.barrier_weight.is_finite() && config.barrier_weight >= 0.0)
-            || !positive(config.fitted_radius_m)
-        {
+        let usable = config.margin_m.is_finite()
+            && config.margin_m >= 0.0
+            && config.activation_m.is_finite()
+            && config.activation_m > config.margin_m
+            && config.barrier_weight.is_finite()
+            && config.barrier_weight >= 0.0
+            && positive(config.fitted_radius_m);
+        if !usable {
             return Err(CollisionError::InvalidConfig(
                 "need 0 <= margin_m < activation_m, barrier_weight >= 0 and fitted_radius_m > 0",
             ));
@@ -620,6 +623,7 @@ impl ArmCollision {
     pub fn closest(&self, chain: &Chain, q: &JointVector) -> Option<ClosestPair> {
         let mut poses = ChainPoses::new();
         self.contacts(chain, q, self.activation_m, &mut poses, |_| {})
+            .filter(|pair| pair.distance_m < self.activation_m)
     }
 
     /// Gradient of the barrier `w · Σ ((a − d) / (a − m))²` over the pairs closer than the

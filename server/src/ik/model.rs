@@ -806,12 +806,6 @@ impl Chain {
             .unwrap_or(0)
     }
 
-    /// Number of movable joints, mimic followers included ([`Chain::poses`] indices).
-    #[allow(dead_code)]
-    pub(crate) fn n_moving(&self) -> usize {
-        self.joints.len()
-    }
-
     /// The derivative by every variable of `point` (base frame) carried rigidly by the moving
     /// frame of joint `last` (an index of [`Chain::poses`]); `poses` at the same `q`.
     pub(crate) fn attached_point_jacobian(

@@ -90,9 +90,7 @@ fn arms_reaching_into_the_body_are_found() {
     }
     // Within Open Arms' limits (shoulder roll >= -10°, yaw <= 65°) one arm alone reaches the
     // head (hand over the shoulder), not the torso: that takes the other arm in the way.
-    for body in ["head_link"] {
-        assert!(hits.get(body).copied().unwrap_or(0) > 0, "{hits:?}");
-    }
+    assert!(hits.get("head_link").copied().unwrap_or(0) > 0, "{hits:?}");
 }
 
 #[test]
