@@ -109,12 +109,22 @@ fn the_barrier_gradient_matches_finite_differences() {
         total
     };
     let mut checked = 0;
-    for q in [
-        [0.0, -0.1, 1.0, 1.6, 0.0, 0.0, 0.0],
-        [0.3, -0.1, 0.9, 1.9, 0.5, 0.1, 0.1],
-        [0.6, 0.05, 1.1, 2.0, -0.4, 0.0, 0.2],
-    ] {
-        let q = vector(&q);
+    let mut rng = crate::ik::Rng::new(11);
+    for _ in 0..20_000 {
+        if checked == 5 {
+            break;
+        }
+        let mut q = JointVector::zeros();
+        for (joint, limits) in chain.limits().iter().enumerate() {
+            q[joint] = rng.uniform(limits.lower, limits.upper);
+        }
+        // Postures with a pair inside the barrier's reach but not overlapping.
+        if !arm
+            .closest(&chain, &q)
+            .is_some_and(|pair| pair.distance_m > 0.0)
+        {
+            continue;
+        }
         let mut gradient = JointVector::zeros();
         let mut hessian =
             nalgebra::SMatrix::<f64, { crate::ik::MAX_DOF }, { crate::ik::MAX_DOF }>::zeros();
@@ -124,7 +134,7 @@ fn the_barrier_gradient_matches_finite_differences() {
         }
         checked += 1;
         for joint in 0..7 {
-            let h = 1e-6;
+            let h = 1e-5;
             let mut plus = q;
             plus[joint] += h;
             let mut minus = q;
