@@ -884,6 +884,7 @@ fn foxglove(
 }
 
 /// `replay`'s flags as given.
+#[cfg_attr(not(feature = "record"), allow(dead_code))]
 struct ReplayArgs {
     file: std::path::PathBuf,
     speed: f64,

@@ -78,6 +78,8 @@ struct RawRobot {
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawRecord {
+    // Read by the recorder's settings, which only the `record` feature builds.
+    #[cfg_attr(not(feature = "record"), allow(dead_code))]
     #[serde(default)]
     dir: Option<PathBuf>,
     #[serde(default)]

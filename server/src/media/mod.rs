@@ -10,7 +10,7 @@
 //! robot's microphone → Opus → `robot/audio` and `operator/audio` → jitter buffer → speaker, and
 //! feeds lip sync into the control thread's latest-value slot.
 
-#[cfg(feature = "media")]
+// Always compiled: `audio::settings` is the `[audio]` table; `audio::robot` needs `media`.
 pub mod audio;
 pub mod lips;
 pub mod settings;
@@ -146,11 +146,11 @@ impl Media {
         let mut threads = Vec::new();
         for camera in &settings.cameras {
             #[cfg(feature = "media")]
-            #[cfg(feature = "media")]
             let placement = crate::placement::Placement {
                 cpus: settings.cpus.clone(),
                 realtime_priority: 0,
             };
+            #[cfg(feature = "media")]
             match start_camera(
                 camera,
                 session,
