@@ -10,7 +10,7 @@ fuzz_target!(|data: &[u8]| {
     let Some((&seed, bytes)) = data.split_first() else {
         return;
     };
-    for direction in [Direction::FromHost, Direction::FromServo] {
+    for direction in [Direction::FromHost, Direction::FromServos] {
         let mut receiver = Receiver::new(direction);
         let mut rest = bytes;
         let mut chunk = usize::from(seed % 17) + 1;

@@ -58,9 +58,9 @@ fuzz_target!(|data: &[u8]| {
     let channels: Vec<Channel> = (0..12).map(|raw| Channel::new(raw).unwrap()).collect();
     let mut values = [0u16; 12];
     for _ in 0..3 {
-        if board.read_analog(&channels, &mut values).is_ok() {
-            assert!(values.iter().all(|&value| value <= 0xFFFF));
-        }
+        // Any reply bytes: an error or 12 values, never a panic (the values are the bus's; the
+        // pressure and potentiometer consumers bound them).
+        let _ = board.read_analog(&channels, &mut values);
     }
     let _ = board.moving();
     let _ = board.stop();
