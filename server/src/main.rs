@@ -100,7 +100,8 @@ enum Command {
     /// Run the whole system on this machine: emulated robot plus a scripted operator.
     Demo {
         /// Zenoh endpoint the robot listens on (default tcp/127.0.0.1:7447; with --secure
-        /// tls/127.0.0.1:7448).
+        /// tls/127.0.0.1:7448, and its quic/ twin on the same address, which the built-in station
+        /// uses).
         #[arg(long, value_name = "ENDPOINT")]
         listen: Option<String>,
         /// TLS with client certificates (mTLS), usrpwd and access control on; the scripted
@@ -171,15 +172,33 @@ enum Command {
         /// Symlink to create (removed on exit).
         #[arg(long, value_name = "PATH")]
         link: std::path::PathBuf,
-        /// Servo series: sts, scs or smcl.
-        #[arg(long)]
+        /// Servo series of `--ids`: sts, scs or smcl.
+        #[arg(long, default_value = "sts")]
         series: String,
-        /// Servo IDs, A-B inclusive.
-        #[arg(long, value_name = "A-B")]
-        ids: String,
-        /// Bus baud rate (paces the emulated wire).
+        /// Servo IDs, A-B inclusive (with `--hardware`: extra servos beside the configured ones).
+        #[arg(long, value_name = "A-B", required_unless_present = "hardware")]
+        ids: Option<String>,
+        /// Emulate the servos a configured bus has (with `--bus`).
+        #[arg(long, value_name = "FILE", requires = "bus")]
+        hardware: Option<std::path::PathBuf>,
+        /// The configured bus to emulate (with `--hardware`).
+        #[arg(long, value_name = "NAME", requires = "hardware")]
+        bus: Option<String>,
+        /// Bus baud rate: the servos listen only when the client's line speed matches it.
         #[arg(long, default_value_t = 1_000_000)]
         baud: u32,
+        /// A servo that never answers (repeatable).
+        #[arg(long, value_name = "ID")]
+        dead: Vec<u8>,
+        /// A second servo answering to ID, so that their replies collide (repeatable).
+        #[arg(long, value_name = "ID")]
+        duplicate: Vec<u8>,
+        /// A servo listening at another baud (repeatable).
+        #[arg(long, value_name = "ID=BAUD")]
+        servo_baud: Vec<String>,
+        /// Error bits a servo reports in every reply, e.g. 3=0x20 for overload (repeatable).
+        #[arg(long, value_name = "ID=BITS")]
+        error_bits: Vec<String>,
         /// Probability of dropping a reply.
         #[arg(long, default_value_t = 0.0)]
         drop: f64,
@@ -213,6 +232,8 @@ enum Command {
         /// Start a new file every S seconds.
         #[arg(long, value_name = "S")]
         split_duration_s: Option<f64>,
+        #[command(flatten)]
+        secrets: SecretsArgs,
     },
     /// Show what a recording holds: channels, schemas, counts, rates, time range, gaps.
     Inspect {
@@ -238,6 +259,8 @@ enum Command {
         /// Stop after this many seconds (default: until Ctrl-C or SIGTERM).
         #[arg(long, value_name = "S")]
         duration_s: Option<f64>,
+        #[command(flatten)]
+        secrets: SecretsArgs,
     },
     /// Replay a recording: republish its robot streams with the recorded timing, or with
     /// `--into-sim` drive an emulated robot with its operator streams and compare the result.
@@ -278,6 +301,34 @@ enum Command {
     /// benchmark (docs/grasp.md; feature `grasp`).
     #[command(subcommand)]
     Grasp(asha_server::grasp::args::GraspCommand),
+    /// Feetech bus bring-up: scan, ping, read, write, set-id, set-baud, torque, jog, monitor.
+    Bus(asha_server::bringup::bus::BusArgs),
+    /// Pololu Maestro bring-up: scan, monitor, set.
+    Maestro(asha_server::bringup::maestro::MaestroArgs),
+    /// Check every configured device against the configuration; non-zero exit on any problem.
+    Check {
+        /// Robot configuration.
+        #[arg(long, value_name = "FILE", default_value = "config/robot.toml")]
+        config: std::path::PathBuf,
+    },
+    /// Guided zero calibration: per servo, torque off, bring the joint to its zero mark, Enter.
+    Calibrate {
+        /// Robot configuration (its `calibration` file is written).
+        #[arg(long, value_name = "FILE", default_value = "config/robot.toml")]
+        config: std::path::PathBuf,
+        /// Only this joint (or wrist servo, e.g. R_wrist.a).
+        #[arg(long, value_name = "NAME")]
+        joint: Option<String>,
+        /// Offer a slow, load-limited sweep to both URDF limits after each zero.
+        #[arg(long)]
+        sweep: bool,
+        /// Sweep speed, ticks/s (at most 1000).
+        #[arg(long, default_value_t = 150)]
+        sweep_speed: u16,
+        /// Sweep load limit, 0.1 % of full drive.
+        #[arg(long, value_name = "PERMILLE", default_value_t = 700)]
+        max_load: u16,
+    },
     /// Record every servo's present position as its zero offset (robot held in the zero pose).
     CalibrateZero {
         /// Hardware description.
@@ -522,17 +573,55 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             link,
             series,
             ids,
+            hardware,
+            bus,
             baud,
+            dead,
+            duplicate,
+            servo_baud,
+            error_bits,
             drop,
             corrupt,
         } => {
+            let mut servos = match (&hardware, &bus) {
+                (Some(file), Some(bus)) => {
+                    let config = asha_server::config::hardware::HardwareConfig::load(file)?;
+                    asha_server::devices::open::sim_bus_servos(&config, bus).with_context(|| {
+                        format!("{} has no [[bus]] named {bus:?}", file.display())
+                    })?
+                }
+                _ => Vec::new(),
+            };
+            if let Some(ids) = &ids {
+                let series = sim::pty::parse_series(&series)?;
+                for raw in sim::pty::parse_id_range(ids)? {
+                    let id = asha_server::devices::servo::ServoId::new(raw)?;
+                    servos.push(sim::pty::SimServo::factory(id, series));
+                }
+            }
+            let parse_all = |flag: &str, values: &[String]| {
+                values
+                    .iter()
+                    .map(|text| sim::pty::parse_id_value(flag, text))
+                    .collect::<Result<Vec<_>, _>>()
+            };
+            let error_bits = parse_all("error-bits", &error_bits)?
+                .into_iter()
+                .map(|(id, bits)| u8::try_from(bits).map(|bits| (id, bits)))
+                .collect::<Result<Vec<_>, _>>()
+                .context("--error-bits must be one byte")?;
             let options = sim::pty::SimBusOptions {
                 link,
-                series: sim::pty::parse_series(&series)?,
-                ids: sim::pty::parse_id_range(&ids)?,
+                servos,
                 baud,
                 drop,
                 corrupt,
+                faults: sim::pty::SimBusFaults {
+                    dead,
+                    duplicate,
+                    servo_baud: parse_all("servo-baud", &servo_baud)?,
+                    error_bits,
+                },
             };
             serve_until_signal(move |stop| {
                 sim::pty::run_sim_bus(&options, stop, &mut std::io::stdout())
@@ -550,15 +639,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             duration_s,
             split_size_mb,
             split_duration_s,
+            secrets,
         } => {
             init_logging();
             record(
                 connect,
                 robot,
                 out,
-                duration_s,
-                split_size_mb,
-                split_duration_s,
+                (duration_s, split_size_mb, split_duration_s),
+                secrets.login()?,
             )
         }
         Command::Inspect { file, json } => inspect(&file, json),
@@ -567,9 +656,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             robot,
             listen,
             duration_s,
+            secrets,
         } => {
             init_logging();
-            foxglove(connect, robot, listen, duration_s)
+            foxglove(connect, robot, listen, duration_s, secrets.login()?)
         }
         Command::Replay {
             file,
@@ -597,6 +687,51 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 into_sim,
             })
         }
+        Command::Bus(args) => serve_until_signal(move |stop| {
+            asha_server::bringup::bus::run(
+                &args,
+                stop,
+                &mut std::io::stdout().lock(),
+                &mut std::io::stderr(),
+            )
+        }),
+        Command::Maestro(args) => serve_until_signal(move |stop| {
+            asha_server::bringup::maestro::run(&args, stop, &mut std::io::stdout().lock())
+        }),
+        Command::Check { config } => {
+            let summary =
+                asha_server::bringup::check::check(&config, &mut std::io::stdout().lock())?;
+            if summary.problems > 0 {
+                anyhow::bail!(
+                    "check found {} problem(s) in {} (listed above)",
+                    summary.problems,
+                    config.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Calibrate {
+            config,
+            joint,
+            sweep,
+            sweep_speed,
+            max_load,
+        } => serve_until_signal(move |stop| {
+            let options = asha_server::bringup::calibrate::CalibrateOptions {
+                joint,
+                sweep,
+                sweep_speed: sweep_speed.min(asha_server::bringup::bus::MAX_JOG_SPEED),
+                max_load: max_load.min(1000),
+            };
+            asha_server::bringup::calibrate::calibrate(
+                &config,
+                &options,
+                &mut std::io::stdin().lock(),
+                &mut std::io::stdout().lock(),
+                stop,
+            )
+            .map(|_| ())
+        }),
         Command::CalibrateZero { hardware, out } => {
             let clock = std::sync::Arc::new(sim::clock::RealClock::new());
             let offsets = asha_server::devices::open::calibrate_zero(&hardware, &out, clock)
@@ -624,14 +759,51 @@ fn positive_seconds(flag: &str, value: Option<f64>) -> anyhow::Result<Option<std
     }
 }
 
+/// `--secrets DIR [--role ROLE]` of the tools that connect to a robot as a client.
+#[derive(Debug, clap::Args)]
+struct SecretsArgs {
+    /// A secure robot: the directory gen-certs or demo --secure wrote (ca.pem, <role>.pem,
+    /// <role>-key.pem, credentials.json); connect on its quic/ or tls/ endpoint.
+    #[arg(long, value_name = "DIR")]
+    secrets: Option<std::path::PathBuf>,
+    /// The role to connect as with --secrets: viewer (robot streams only), operator or
+    /// supervisor (docs/security.md §4).
+    #[arg(
+        long,
+        value_name = "ROLE",
+        default_value = "viewer",
+        requires = "secrets"
+    )]
+    role: String,
+}
+
+impl SecretsArgs {
+    /// The certificate and login of the role, when `--secrets` is given.
+    fn login(&self) -> anyhow::Result<Option<asha_server::transport::settings::ClientLogin>> {
+        use asha_server::transport::settings::ZenohRole;
+        let Some(dir) = &self.secrets else {
+            return Ok(None);
+        };
+        let role = ZenohRole::ALL
+            .into_iter()
+            .find(|role| role.as_str() == self.role)
+            .with_context(|| {
+                format!(
+                    "--role {:?}: not one of operator, supervisor, viewer",
+                    self.role
+                )
+            })?;
+        asha_server::tools::gen_certs::client_login(dir, role).map(Some)
+    }
+}
+
 #[cfg(feature = "record")]
 fn record(
     connect: String,
     robot: String,
     out: std::path::PathBuf,
-    duration_s: Option<f64>,
-    split_size_mb: Option<f64>,
-    split_duration_s: Option<f64>,
+    (duration_s, split_size_mb, split_duration_s): (Option<f64>, Option<f64>, Option<f64>),
+    login: Option<asha_server::transport::settings::ClientLogin>,
 ) -> anyhow::Result<()> {
     use asha_server::record;
     let robot =
@@ -653,6 +825,7 @@ fn record(
             split_duration_ns,
             ..record::WriterOptions::default()
         },
+        login,
     };
     let report = runtime()?.block_on(async {
         let shutdown = Shutdown::new();
@@ -684,6 +857,7 @@ fn foxglove(
     robot: String,
     listen: std::net::SocketAddr,
     duration_s: Option<f64>,
+    login: Option<asha_server::transport::settings::ClientLogin>,
 ) -> anyhow::Result<()> {
     use asha_server::foxglove;
     let robot =
@@ -693,6 +867,7 @@ fn foxglove(
         robot,
         settings: foxglove::FoxgloveSettings::new(listen),
         duration: positive_seconds("--duration-s", duration_s)?,
+        login,
     };
     let report = runtime()?.block_on(async {
         let shutdown = Shutdown::new();
@@ -703,11 +878,18 @@ fn foxglove(
 }
 
 #[cfg(not(feature = "foxglove"))]
-fn foxglove(_: String, _: String, _: std::net::SocketAddr, _: Option<f64>) -> anyhow::Result<()> {
+fn foxglove(
+    _: String,
+    _: String,
+    _: std::net::SocketAddr,
+    _: Option<f64>,
+    _: Option<asha_server::transport::settings::ClientLogin>,
+) -> anyhow::Result<()> {
     anyhow::bail!("this asha-server was built without the `foxglove` feature")
 }
 
 /// `replay`'s flags as given.
+#[cfg_attr(not(feature = "record"), allow(dead_code))]
 struct ReplayArgs {
     file: std::path::PathBuf,
     speed: f64,
@@ -848,9 +1030,8 @@ fn record(
     _: String,
     _: String,
     _: std::path::PathBuf,
-    _: Option<f64>,
-    _: Option<f64>,
-    _: Option<f64>,
+    _: (Option<f64>, Option<f64>, Option<f64>),
+    _: Option<asha_server::transport::settings::ClientLogin>,
 ) -> anyhow::Result<()> {
     anyhow::bail!("this asha-server was built without the `record` feature")
 }

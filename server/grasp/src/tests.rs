@@ -450,10 +450,10 @@ fn splits_partition_images_and_objects() {
 #[test]
 fn short_training_lowers_the_loss() {
     // A tiny network on single boxes and lying cylinders at 48², 60 steps (seconds).
-    // FIXME(#17): the issue also asks that the best grasp lands on a valid rectangle in most
-    // held-out scenes after a seconds-long run; 200 steps of this net put it on one in 3 of 32
-    // (the width and quality maps converge last), so only the loss is asserted here and the
-    // trained accuracy is measured in release (docs/grasp.md).
+    // Only the loss is asserted: #17 also asks that the best grasp lands on a valid rectangle
+    // in most held-out scenes after a seconds-long run, which 200 steps of this net do not
+    // reach (3 of 32: the width and quality maps converge last; open in docs/grasp.md). The
+    // trained accuracy is measured in release (`grasp eval`).
     let model = ModelConfig {
         preset: "custom".into(),
         channels: [8, 8, 16, 16],

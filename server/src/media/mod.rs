@@ -10,7 +10,7 @@
 //! robot's microphone → Opus → `robot/audio` and `operator/audio` → jitter buffer → speaker, and
 //! feeds lip sync into the control thread's latest-value slot.
 
-#[cfg(feature = "media")]
+// Always compiled: `audio::settings` is the `[audio]` table; `audio::robot` needs `media`.
 pub mod audio;
 pub mod lips;
 pub mod settings;
@@ -119,6 +119,17 @@ impl KeyframeSink for MediaHandle {
             camera: camera.to_owned(),
         })
     }
+
+    fn request_every_keyframe(&self) {
+        for state in self.cameras.iter() {
+            #[cfg(feature = "media")]
+            if let CameraState::Running(shared) = state {
+                shared.keyframe_requested.store(true, Ordering::Relaxed);
+            }
+            #[cfg(not(feature = "media"))]
+            let _ = state;
+        }
+    }
 }
 
 impl Media {
@@ -135,11 +146,11 @@ impl Media {
         let mut threads = Vec::new();
         for camera in &settings.cameras {
             #[cfg(feature = "media")]
-            #[cfg(feature = "media")]
             let placement = crate::placement::Placement {
                 cpus: settings.cpus.clone(),
                 realtime_priority: 0,
             };
+            #[cfg(feature = "media")]
             match start_camera(
                 camera,
                 session,

@@ -383,6 +383,8 @@ pub fn admit_command_as(
             return answered(match hub.recording.start(name.as_deref()) {
                 Ok(file) => {
                     tracing::info!(client, file, "recording started");
+                    // Its video decodes from the first frames, not from the next periodic key.
+                    hub.keyframes.request_all();
                     CommandOutcome::Accepted
                 }
                 Err(refusal) => rejected(refusal.code(), refusal.to_string()),
@@ -766,7 +768,7 @@ pub async fn watch_stream<M: asha_protocol::Message + Send + 'static>(
 pub struct RobotWatcher {
     keys: KeySpace,
     session: zenoh::Session,
-    subscriber: Option<zenoh::pubsub::Subscriber<()>>,
+    subscriber: Option<RobotStreams>,
 }
 
 impl RobotWatcher {
@@ -894,7 +896,7 @@ impl RobotWatcher {
     /// Stops the subscription (no more callbacks after this returns).
     pub async fn unsubscribe(&mut self) {
         if let Some(subscriber) = self.subscriber.take() {
-            let _ = subscriber.undeclare().await;
+            subscriber.undeclare().await;
         }
     }
 }
@@ -907,17 +909,52 @@ pub async fn subscribe_robot_streams(
     session: &zenoh::Session,
     keys: &KeySpace,
     on_sample: impl Fn(&str, &[u8]) + Send + Sync + 'static,
-) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
-    let key = format!("{}/{}/**", asha_protocol::key::ROOT, keys.robot().as_str());
-    session
-        .declare_subscriber(key.clone())
-        .callback(move |sample| {
-            if sample.kind() == SampleKind::Put {
-                on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
-            }
-        })
-        .await
-        .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
+) -> anyhow::Result<RobotStreams> {
+    let on_sample = Arc::new(on_sample);
+    let mut families: Vec<&str> = Stream::ALL
+        .iter()
+        .filter_map(|stream| stream.suffix().split('/').next())
+        .collect();
+    families.sort_unstable();
+    families.dedup();
+    let mut subscribers = Vec::with_capacity(families.len());
+    for family in families {
+        let key = format!(
+            "{}/{}/{family}/**",
+            asha_protocol::key::ROOT,
+            keys.robot().as_str()
+        );
+        let on_sample = on_sample.clone();
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .callback(move |sample| {
+                if sample.kind() == SampleKind::Put {
+                    on_sample(sample.key_expr().as_str(), &sample.payload().to_bytes());
+                }
+            })
+            .await
+            .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))?;
+        subscribers.push(subscriber);
+    }
+    Ok(RobotStreams { subscribers })
+}
+
+/// The subscriptions of [`subscribe_robot_streams`]: one per key family (`asha/<robot>/robot/**`,
+/// `asha/<robot>/operator/**`), not one on `asha/<robot>/**`, because Zenoh's access control
+/// matches a subscription by inclusion and denies the wider one whole; per family, a viewer's
+/// `robot/**` is allowed and only its `operator/**` stays empty (docs/security.md §4).
+/// Dropping it unsubscribes.
+pub struct RobotStreams {
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+impl RobotStreams {
+    /// Undeclares every subscription (no more callbacks after this returns).
+    pub async fn undeclare(self) {
+        for subscriber in self.subscribers {
+            let _ = subscriber.undeclare().await;
+        }
+    }
 }
 
 /// `asha/<robot>/robot/preview/*`: the JPEG previews of every camera (docs/protocol.md §8).
@@ -987,6 +1024,9 @@ async fn declare_liveliness(
         .map_err(|error| anyhow::anyhow!("declaring liveliness subscriber: {error}"))
 }
 
+/// The error reply of `query/status` while the robot has no status yet (its first moments).
+pub const STATUS_NOT_READY: &str = "starting: no status yet; query again";
+
 async fn declare_status_queryable(
     session: &zenoh::Session,
     keys: &KeySpace,
@@ -997,10 +1037,19 @@ async fn declare_status_queryable(
         .declare_queryable(key.clone())
         .callback(move |query| {
             let bytes: Vec<u8> = replies.status.load().as_ref().clone();
-            let _ = query
-                .reply(query.key_expr().clone(), bytes)
-                .encoding(Encoding::APPLICATION_JSON)
-                .wait();
+            // Before telemetry's first status there is nothing to send: an error reply, which a
+            // client retries, not an empty payload it cannot decode (docs/protocol.md §3.3).
+            let _ = if bytes.is_empty() {
+                query
+                    .reply_err(STATUS_NOT_READY.as_bytes().to_vec())
+                    .encoding(Encoding::TEXT_PLAIN)
+                    .wait()
+            } else {
+                query
+                    .reply(query.key_expr().clone(), bytes)
+                    .encoding(Encoding::APPLICATION_JSON)
+                    .wait()
+            };
         })
         .await
         .map_err(|error| anyhow::anyhow!("declaring {key}: {error}"))
