@@ -68,7 +68,7 @@ fn bad_endpoint_is_refused() {
         r#"connect = ["tcp/127.0.0.1:7447"]"#,
         r#"connect = ["http://robot"]"#,
         expect_test::expect![[
-            r#"config file /etc/asha/operator.toml: key zenoh.connect: endpoint "http://robot": protocol "http:" is not one of tcp, udp, tls, unixsock-stream"#
+            r#"config file /etc/asha/operator.toml: key zenoh.connect: endpoint "http://robot": protocol "http:" is not one of tcp, udp, tls, quic, unixsock-stream"#
         ]],
     );
 }
