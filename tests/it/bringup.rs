@@ -331,7 +331,7 @@ fn config_with_ttl_at(dir: &Path, link: &str) -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
     let cfg = dir.join("cfg");
     std::fs::create_dir_all(&cfg).expect("config dir");
-    for name in ["robot.toml", "open_arms.urdf"] {
+    for name in ["robot.toml", "open_arms.urdf", "open_arms_collision.toml"] {
         std::fs::copy(root.join(name), cfg.join(name)).expect("copying the config");
     }
     let hardware = std::fs::read_to_string(root.join("hardware.toml")).expect("hardware.toml");
