@@ -66,6 +66,10 @@ type Socket =
 struct FoxgloveClient {
     socket: Socket,
     channels: BTreeMap<String, Advertised>,
+    /// Every channel id advertised per topic (a topic can have more than one channel, e.g. a
+    /// raw one for samples that did not decode as its type): `subscribe` takes them all, as the
+    /// Foxglove app shows them all.
+    ids_by_topic: BTreeMap<String, Vec<u64>>,
     subscriptions: HashMap<u32, String>,
     received: BTreeMap<String, Vec<Vec<u8>>>,
     next_subscription: u32,
@@ -90,6 +94,7 @@ impl FoxgloveClient {
         FoxgloveClient {
             socket,
             channels: BTreeMap::new(),
+            ids_by_topic: BTreeMap::new(),
             subscriptions: HashMap::new(),
             received: BTreeMap::new(),
             next_subscription: 1,
@@ -102,6 +107,10 @@ impl FoxgloveClient {
             Some("advertise") => {
                 for channel in value["channels"].as_array().cloned().unwrap_or_default() {
                     let text = |key: &str| channel[key].as_str().unwrap_or_default().to_owned();
+                    self.ids_by_topic
+                        .entry(text("topic"))
+                        .or_default()
+                        .push(channel["id"].as_u64().unwrap());
                     self.channels.insert(
                         text("topic"),
                         Advertised {
@@ -123,6 +132,9 @@ impl FoxgloveClient {
                     .collect();
                 self.channels
                     .retain(|_, channel| !ids.contains(&channel.id));
+                for topic_ids in self.ids_by_topic.values_mut() {
+                    topic_ids.retain(|id| !ids.contains(id));
+                }
             }
             _ => {}
         }
@@ -162,11 +174,12 @@ impl FoxgloveClient {
     async fn subscribe(&mut self, topics: &[&str]) {
         let mut subscriptions = Vec::new();
         for topic in topics {
-            let channel = &self.channels[*topic];
-            let id = self.next_subscription;
-            self.next_subscription += 1;
-            self.subscriptions.insert(id, (*topic).to_owned());
-            subscriptions.push(serde_json::json!({ "id": id, "channelId": channel.id }));
+            for channel in self.ids_by_topic[*topic].clone() {
+                let id = self.next_subscription;
+                self.next_subscription += 1;
+                self.subscriptions.insert(id, (*topic).to_owned());
+                subscriptions.push(serde_json::json!({ "id": id, "channelId": channel }));
+            }
         }
         let message = serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions });
         self.socket
