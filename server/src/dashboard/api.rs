@@ -13,7 +13,7 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 
 use super::settings::Role;
-use super::{AppState, assets};
+use super::{AppState, assets, recordings};
 use crate::telemetry::ExternalEvent;
 use crate::transport::{Authority, COMMAND_ANSWER_TIMEOUT, admit_command_as, command_outcome};
 
@@ -30,6 +30,8 @@ pub enum ApiError {
     Forbidden(String),
     /// 404: nothing there.
     NotFound(String),
+    /// 409: not now (a recording still being written).
+    Conflict(String),
     /// 429: too many wrong tokens from this address.
     TooManyRequests {
         /// Seconds until the lockout ends.
@@ -52,6 +54,7 @@ impl IntoResponse for ApiError {
             ),
             ApiError::Forbidden(message) => (StatusCode::FORBIDDEN, "forbidden", message),
             ApiError::NotFound(message) => (StatusCode::NOT_FOUND, "not_found", message),
+            ApiError::Conflict(message) => (StatusCode::CONFLICT, "conflict", message),
             ApiError::TooManyRequests { retry_after_s } => {
                 let body = serde_json::json!({
                     "error": "too_many_requests",
@@ -238,17 +241,45 @@ pub async fn command(
     Ok(json_bytes(bytes))
 }
 
-/// `GET /api/recordings`: the recordings list (empty: this build has no recorder).
-pub async fn recordings() -> Response {
-    no_store(axum::Json(serde_json::json!({ "recorder": false, "recordings": [] })).into_response())
+/// `GET /api/recordings`: the robot's recordings (`{"recorder": false, "recordings": []}`
+/// when this server has no session recorder).
+pub async fn recordings(State(state): State<Arc<AppState>>) -> Result<Response, ApiError> {
+    let requests = &state.parts.hub.recording;
+    let Some(recorder) = requests.recorder().cloned() else {
+        return Ok(no_store(
+            axum::Json(serde_json::json!({ "recorder": false, "recordings": [] })).into_response(),
+        ));
+    };
+    let recording = requests.status().and_then(|status| status.file);
+    let folder = recorder.folder().to_owned();
+    let listing = tokio::task::spawn_blocking(move || {
+        recordings::list(&folder, &recorder.unfinished()).map_err(|error| {
+            format!(
+                "cannot read the recordings folder {}: {error}",
+                folder.display()
+            )
+        })
+    })
+    .await
+    .map_err(|error| ApiError::Internal(format!("listing recordings: {error}")))?
+    .map_err(ApiError::Unavailable)?;
+    Ok(no_store(
+        axum::Json(serde_json::json!({
+            "recorder": true,
+            "recording": recording,
+            "recordings": listing.recordings,
+            "skipped": listing.skipped,
+        }))
+        .into_response(),
+    ))
 }
 
 /// A recording name: an identifier, optionally with one `.mcap` extension; nothing that could
-/// leave the recordings folder.
-fn check_recording_name(name: &str) -> Result<(), ApiError> {
+/// leave the recordings folder. Returns the file name (with `.mcap`).
+fn check_recording_name(name: &str) -> Result<String, ApiError> {
     let stem = name.strip_suffix(".mcap").unwrap_or(name);
     if asha_protocol::validate::is_identifier(stem) {
-        Ok(())
+        Ok(format!("{stem}.mcap"))
     } else {
         Err(ApiError::BadRequest(format!(
             "{name:?} is not a recording name (letters, digits, _ and -, optionally .mcap)"
@@ -256,12 +287,46 @@ fn check_recording_name(name: &str) -> Result<(), ApiError> {
     }
 }
 
-/// `GET /api/recordings/{name}`: download (400 for a bad name, 404: no recorder yet).
-pub async fn recording(Path(name): Path<String>) -> Result<Response, ApiError> {
-    check_recording_name(&name)?;
-    Err(ApiError::NotFound(format!(
-        "no recording {name}: this server build has no session recorder"
-    )))
+/// `GET /api/recordings/{name}`: downloads a finished recording (400 for a bad name, 404 when
+/// there is no such file or no recorder, 409 while it is still being written); HTTP ranges are
+/// honoured.
+pub async fn recording(
+    State(state): State<Arc<AppState>>,
+    Path(name): Path<String>,
+    request: axum::extract::Request,
+) -> Result<Response, ApiError> {
+    let file = check_recording_name(&name)?;
+    let Some(recorder) = state.parts.hub.recording.recorder().cloned() else {
+        return Err(ApiError::NotFound(format!(
+            "no recording {name}: this server has no session recorder"
+        )));
+    };
+    if recordings::is_unfinished(&file, &recorder.unfinished()) {
+        return Err(ApiError::Conflict(format!(
+            "{file} is still being recorded: stop the recording (and let it finish) first"
+        )));
+    }
+    let path = recorder.folder().join(&file);
+    // The entry itself: a link is not served, as the listing does not list it.
+    match tokio::fs::symlink_metadata(&path).await {
+        Ok(metadata) if metadata.is_file() => {}
+        _ => return Err(ApiError::NotFound(format!("no recording {file}"))),
+    }
+    let mut response = tower_http::services::ServeFile::new(&path)
+        .try_call(request)
+        .await
+        .map_err(|error| ApiError::Internal(format!("serving {}: {error}", path.display())))?
+        .map(axum::body::Body::new);
+    response.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/octet-stream"),
+    );
+    if let Ok(disposition) = HeaderValue::from_str(&format!("attachment; filename=\"{file}\"")) {
+        response
+            .headers_mut()
+            .insert(header::CONTENT_DISPOSITION, disposition);
+    }
+    Ok(no_store(response))
 }
 
 /// `GET /api/preview/{camera}`: the newest JPEG preview of a camera.

@@ -14,6 +14,7 @@ pub mod assets;
 pub mod auth;
 pub mod live;
 pub mod previews;
+pub mod recordings;
 pub mod settings;
 
 #[cfg(test)]

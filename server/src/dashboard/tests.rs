@@ -333,6 +333,145 @@ async fn recordings_are_an_empty_list_and_downloads_404_without_a_recorder() {
     .await;
 }
 
+/// A session recorder over a folder, with a fixed set of unfinished files.
+#[derive(Debug)]
+struct FolderRecorder {
+    dir: std::path::PathBuf,
+    unfinished: Vec<String>,
+}
+
+impl crate::transport::inputs::SessionRecorder for FolderRecorder {
+    fn start(&self, _: Option<&str>) -> Result<String, crate::transport::inputs::RecordingRefusal> {
+        Err(crate::transport::inputs::RecordingRefusal::NoRecorder)
+    }
+    fn stop(&self) -> Result<String, crate::transport::inputs::RecordingRefusal> {
+        Err(crate::transport::inputs::RecordingRefusal::NotRecording)
+    }
+    fn status(&self) -> asha_protocol::robot_to_operator::RecorderStatus {
+        asha_protocol::robot_to_operator::RecorderStatus {
+            file: self.unfinished.first().cloned(),
+            received: 0,
+            dropped: 0,
+            refused: 0,
+            finished: 1,
+        }
+    }
+    fn folder(&self) -> &std::path::Path {
+        &self.dir
+    }
+    fn unfinished(&self) -> Vec<String> {
+        self.unfinished.clone()
+    }
+}
+
+#[tokio::test]
+async fn recordings_are_listed_and_finished_ones_download_with_ranges() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes: Vec<u8> = (0..=255u8).cycle().take(10_000).collect();
+    std::fs::write(dir.path().join("done.mcap"), &bytes).unwrap();
+    std::fs::write(dir.path().join("live.mcap"), b"partial").unwrap();
+    std::fs::write(dir.path().join("live-001.mcap"), b"partial").unwrap();
+    std::fs::write(dir.path().join("readme.txt"), b"x").unwrap();
+    std::os::unix::fs::symlink(dir.path().join("done.mcap"), dir.path().join("alias.mcap"))
+        .unwrap();
+    let fixture = fixture();
+    fixture
+        .state
+        .parts
+        .hub
+        .recording
+        .register(Arc::new(FolderRecorder {
+            dir: dir.path().to_owned(),
+            unfinished: vec!["live.mcap".to_owned()],
+        }));
+    let body = check(
+        &fixture,
+        get("/api/recordings", Some(VIEWER)),
+        StatusCode::OK,
+    )
+    .await;
+    let value: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(value["recorder"], true);
+    assert_eq!(value["recording"], "live.mcap");
+    assert_eq!(value["skipped"], 2, "{value}");
+    let files = value["recordings"].as_array().unwrap();
+    let entry = |name: &str| {
+        files
+            .iter()
+            .find(|file| file["name"] == name)
+            .unwrap_or_else(|| panic!("{name} not in {value}"))
+    };
+    assert_eq!(files.len(), 3, "{value}");
+    assert_eq!(entry("done.mcap")["size_bytes"], 10_000);
+    assert_eq!(entry("done.mcap")["active"], false);
+    assert_eq!(entry("live.mcap")["active"], true);
+    assert_eq!(entry("live-001.mcap")["active"], true);
+    assert!(entry("done.mcap")["modified_unix_ms"].as_u64().unwrap() > 1_700_000_000_000);
+
+    // A viewer downloads a finished file, whole or by range; the name may omit `.mcap`.
+    let (status, headers, body) =
+        send(&fixture, get("/api/recordings/done.mcap", Some(VIEWER))).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(body, bytes);
+    assert_eq!(headers[header::CONTENT_TYPE], "application/octet-stream");
+    assert_eq!(
+        headers[header::CONTENT_DISPOSITION],
+        "attachment; filename=\"done.mcap\""
+    );
+    let mut ranged = get("/api/recordings/done", Some(VIEWER));
+    ranged
+        .headers_mut()
+        .insert(header::RANGE, "bytes=9000-".parse().unwrap());
+    let (status, _, body) = send(&fixture, ranged).await;
+    assert_eq!(status, StatusCode::PARTIAL_CONTENT);
+    assert_eq!(body, &bytes[9000..]);
+
+    // Unfinished files, links, missing files.
+    for (path, expected) in [
+        ("/api/recordings/live.mcap", StatusCode::CONFLICT),
+        ("/api/recordings/live-001.mcap", StatusCode::CONFLICT),
+        ("/api/recordings/alias.mcap", StatusCode::NOT_FOUND),
+        ("/api/recordings/missing.mcap", StatusCode::NOT_FOUND),
+        ("/api/recordings/readme.txt", StatusCode::BAD_REQUEST),
+    ] {
+        check(&fixture, get(path, Some(VIEWER)), expected).await;
+    }
+    check(
+        &fixture,
+        get("/api/recordings/done.mcap", None),
+        StatusCode::UNAUTHORIZED,
+    )
+    .await;
+}
+
+#[tokio::test]
+async fn an_unreadable_recordings_folder_is_a_503_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("not-a-folder");
+    std::fs::write(&file, b"x").unwrap();
+    let fixture = fixture();
+    fixture
+        .state
+        .parts
+        .hub
+        .recording
+        .register(Arc::new(FolderRecorder {
+            dir: file,
+            unfinished: Vec::new(),
+        }));
+    let body = check(
+        &fixture,
+        get("/api/recordings", Some(VIEWER)),
+        StatusCode::SERVICE_UNAVAILABLE,
+    )
+    .await;
+    let value: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert!(
+        value["message"].as_str().unwrap().contains("not-a-folder"),
+        "{value}"
+    );
+}
+
 #[tokio::test]
 async fn a_viewer_command_is_403_and_logged() {
     let fixture = fixture();

@@ -73,6 +73,8 @@ pub struct OnboardRecorder {
     /// What the sample callback offers to (lock-free).
     sink: ArcSwapOption<SampleSink>,
     finishing: Mutex<Vec<std::thread::JoinHandle<()>>>,
+    /// The files of stopped recordings whose writer has not finished yet.
+    finishing_files: Arc<Mutex<Vec<String>>>,
     finished: Arc<AtomicU64>,
     last_counts: Arc<(AtomicU64, AtomicU64)>,
 }
@@ -103,6 +105,7 @@ impl OnboardRecorder {
             running: Mutex::new(None),
             sink: ArcSwapOption::empty(),
             finishing: Mutex::new(Vec::new()),
+            finishing_files: Arc::new(Mutex::new(Vec::new())),
             finished: Arc::new(AtomicU64::new(0)),
             last_counts: Arc::new((AtomicU64::new(0), AtomicU64::new(0))),
         }
@@ -189,14 +192,20 @@ impl SessionRecorder for OnboardRecorder {
     }
 
     fn stop(&self) -> Result<String, RecordingRefusal> {
-        let Some(Running { recorder, file }) = self.lock().take() else {
+        let mut running = self.lock();
+        let Some(Running { recorder, file }) = running.take() else {
             return Err(RecordingRefusal::NotRecording);
         };
+        // Listed as finishing before it stops being the running one: never neither.
+        let finishing_files = self.finishing_files.clone();
+        lock_files(&finishing_files).push(file.clone());
+        drop(running);
         self.sink.store(None);
         let (finished, counts) = (self.finished.clone(), self.last_counts.clone());
         let name = file.clone();
         let finish = move || {
             let report = recorder.stop();
+            lock_files(&finishing_files).retain(|unfinished| *unfinished != name);
             counts.0.store(report.received, Ordering::Relaxed);
             counts.1.store(report.dropped, Ordering::Relaxed);
             finished.fetch_add(1, Ordering::Relaxed);
@@ -222,6 +231,7 @@ impl SessionRecorder for OnboardRecorder {
                 .push(handle),
             Err(error) => {
                 tracing::error!(%error, "cannot spawn the recorder's stop thread");
+                lock_files(&self.finishing_files).retain(|unfinished| *unfinished != file);
             }
         }
         Ok(file)
@@ -246,6 +256,24 @@ impl SessionRecorder for OnboardRecorder {
             },
         }
     }
+
+    fn folder(&self) -> &std::path::Path {
+        &self.settings.dir
+    }
+
+    fn unfinished(&self) -> Vec<String> {
+        let mut files = lock_files(&self.finishing_files).clone();
+        if let Some(current) = self.lock().as_ref() {
+            files.push(current.file.clone());
+        }
+        files
+    }
+}
+
+fn lock_files(files: &Mutex<Vec<String>>) -> std::sync::MutexGuard<'_, Vec<String>> {
+    files
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 #[cfg(test)]

@@ -291,6 +291,12 @@ pub trait SessionRecorder: Send + Sync + std::fmt::Debug {
     fn stop(&self) -> Result<String, RecordingRefusal>;
     /// The recorder's status (without `refused`, which [`RecordingRequests`] counts).
     fn status(&self) -> asha_protocol::robot_to_operator::RecorderStatus;
+    /// The folder the recordings go to.
+    fn folder(&self) -> &std::path::Path;
+    /// The files not finished yet: the running recording's and those still being finished
+    /// after a stop (names in the folder, each the recording's first file; its split parts
+    /// `<stem>-NNN.mcap` are as unfinished).
+    fn unfinished(&self) -> Vec<String>;
 }
 
 /// The registered [`SessionRecorder`], if any, and the refused requests.
@@ -334,6 +340,11 @@ impl RecordingRequests {
         self.recorder
             .get()
             .is_some_and(|recorder| recorder.status().file.is_some())
+    }
+
+    /// The registered recorder, if any (the dashboard lists and serves its folder).
+    pub fn recorder(&self) -> Option<&Arc<dyn SessionRecorder>> {
+        self.recorder.get()
     }
 
     /// The status entry: none without a recorder.

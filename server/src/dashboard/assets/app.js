@@ -209,6 +209,40 @@ function updatePreviews(frame) {
   }
 }
 
+let recordingsKey = null;
+let recordingsFetched = 0;
+
+function formatBytes(bytes) {
+  if (bytes >= 1e9) return `${(bytes / 1e9).toFixed(2)} GB`;
+  if (bytes >= 1e6) return `${(bytes / 1e6).toFixed(1)} MB`;
+  if (bytes >= 1e3) return `${(bytes / 1e3).toFixed(1)} kB`;
+  return `${bytes} B`;
+}
+
+async function refreshRecordings() {
+  const body = $('recording-files').querySelector('tbody');
+  try {
+    const response = await fetch('/api/recordings');
+    const list = await response.json();
+    if (!response.ok) {
+      body.innerHTML = `<tr><td colspan="3" class="small">${esc(list.message || response.status)}</td></tr>`;
+      return;
+    }
+    body.innerHTML = list.recordings.length ? '' : '<tr><td colspan="3" class="small">no recordings yet</td></tr>';
+    for (const file of list.recordings) {
+      const row = document.createElement('tr');
+      const when = file.modified_unix_ms ? new Date(file.modified_unix_ms).toLocaleString() : '–';
+      const name = file.active
+        ? `${esc(file.name)} <span class="small">(recording)</span>`
+        : `<a href="/api/recordings/${encodeURIComponent(file.name)}" download>${esc(file.name)}</a>`;
+      row.innerHTML = `<td>${name}</td><td>${formatBytes(file.size_bytes)}</td><td class="small">${esc(when)}</td>`;
+      body.append(row);
+    }
+  } catch (error) {
+    body.innerHTML = `<tr><td colspan="3" class="small">cannot list recordings: ${esc(String(error))}</td></tr>`;
+  }
+}
+
 function updateRecorder(frame) {
   const recorder = frame.status && frame.status.recorder;
   if (!frame.recorder || !recorder) {
@@ -219,6 +253,15 @@ function updateRecorder(frame) {
   $('recordings').innerHTML = `<span class="small">${state} · ${recorder.received} samples, ${recorder.dropped} dropped · ${recorder.finished} finished, ${recorder.refused} refused requests</span>`;
   $('record-start').disabled = Boolean(recorder.file);
   $('record-stop').disabled = !recorder.file;
+  // The file list follows the recorder: at once when a recording starts or finishes, else
+  // every 10 s (sizes grow while recording).
+  const key = `${recorder.file}|${recorder.finished}`;
+  const now = Date.now();
+  if (key !== recordingsKey || now - recordingsFetched > 10000) {
+    recordingsKey = key;
+    recordingsFetched = now;
+    refreshRecordings();
+  }
 }
 
 function onFrame(frame) {
