@@ -264,39 +264,7 @@ enum Command {
     },
     /// Replay a recording: republish its robot streams with the recorded timing, or with
     /// `--into-sim` drive an emulated robot with its operator streams and compare the result.
-    Replay {
-        /// The recording.
-        #[arg(value_name = "FILE.mcap")]
-        file: std::path::PathBuf,
-        /// Playback speed (1 = as recorded).
-        #[arg(long, value_name = "F", default_value_t = 1.0)]
-        speed: f64,
-        /// Start this many seconds after the recording's first message.
-        #[arg(long, value_name = "S")]
-        from: Option<f64>,
-        /// Stop this many seconds after the recording's first message.
-        #[arg(long, value_name = "S")]
-        to: Option<f64>,
-        /// Start again after the end, until Ctrl-C.
-        #[arg(long = "loop")]
-        looped: bool,
-        /// Publish under this robot id (default: the recorded one).
-        #[arg(long, value_name = "ID")]
-        robot: Option<String>,
-        /// Connect to this Zenoh endpoint (a robot or a router) as a client.
-        #[arg(long, value_name = "ENDPOINT", conflicts_with = "listen")]
-        connect: Option<String>,
-        /// Listen on this endpoint as a peer (default tcp/127.0.0.1:7447 without --connect).
-        #[arg(long, value_name = "ENDPOINT")]
-        listen: Option<String>,
-        /// Only topics matching this pattern (`robot/joint_state`, `robot/*`, `a,b`).
-        #[arg(long, value_name = "PATTERN")]
-        only: Option<String>,
-        /// Feed the recorded operator streams to an emulated robot (or, with --connect, to the
-        /// robot there) as its pilot and compare its joint trajectory with the recorded one.
-        #[arg(long, conflicts_with_all = ["looped", "only", "listen"])]
-        into_sim: bool,
-    },
+    Replay(ReplayArgs),
     /// GGR-CNN grasp detection from depth: synthetic data, training, evaluation, detection,
     /// benchmark (docs/grasp.md; feature `grasp`).
     #[command(subcommand)]
@@ -661,31 +629,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             init_logging();
             foxglove(connect, robot, listen, duration_s, secrets.login()?)
         }
-        Command::Replay {
-            file,
-            speed,
-            from,
-            to,
-            looped,
-            robot,
-            connect,
-            listen,
-            only,
-            into_sim,
-        } => {
+        Command::Replay(args) => {
             init_logging();
-            replay(ReplayArgs {
-                file,
-                speed,
-                from,
-                to,
-                looped,
-                robot,
-                connect,
-                listen,
-                only,
-                into_sim,
-            })
+            replay(args)
         }
         Command::Bus(args) => serve_until_signal(move |stop| {
             asha_server::bringup::bus::run(
@@ -888,19 +834,46 @@ fn foxglove(
     anyhow::bail!("this asha-server was built without the `foxglove` feature")
 }
 
-/// `replay`'s flags as given.
+/// `replay`'s flags.
+#[derive(Debug, clap::Args)]
 #[cfg_attr(not(feature = "record"), allow(dead_code))]
 struct ReplayArgs {
+    /// The recording.
+    #[arg(value_name = "FILE.mcap")]
     file: std::path::PathBuf,
+    /// Playback speed (1 = as recorded).
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
     speed: f64,
+    /// Start this many seconds after the recording's first message.
+    #[arg(long, value_name = "S")]
     from: Option<f64>,
+    /// Stop this many seconds after the recording's first message.
+    #[arg(long, value_name = "S")]
     to: Option<f64>,
+    /// Start again after the end, until Ctrl-C.
+    #[arg(long = "loop")]
     looped: bool,
+    /// Publish under this robot id (default: the recorded one).
+    #[arg(long, value_name = "ID")]
     robot: Option<String>,
+    /// Connect to this Zenoh endpoint (a robot or a router) as a client.
+    #[arg(long, value_name = "ENDPOINT", conflicts_with = "listen")]
     connect: Option<String>,
+    /// Listen on this endpoint as a peer (default tcp/127.0.0.1:7447 without --connect).
+    #[arg(long, value_name = "ENDPOINT")]
     listen: Option<String>,
+    /// Only topics matching this pattern (`robot/joint_state`, `robot/*`, `a,b`).
+    #[arg(long, value_name = "PATTERN")]
     only: Option<String>,
+    /// Feed the recorded operator streams to an emulated robot (or, with --connect, to the
+    /// robot there) as its pilot and compare its joint trajectory with the recorded one.
+    #[arg(long, conflicts_with_all = ["looped", "only", "listen"])]
     into_sim: bool,
+    /// With --into-sim --connect to a secure robot: the directory gen-certs or demo --secure
+    /// wrote; the replay logs in as the operator role (it pilots the robot). Republishing a
+    /// recording onto a secure robot's network is not offered: robot/** is the robot's own.
+    #[arg(long, value_name = "DIR", requires_all = ["into_sim", "connect"])]
+    secrets: Option<std::path::PathBuf>,
 }
 
 #[cfg(feature = "record")]
@@ -947,6 +920,16 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
             to,
             robot,
             connect: args.connect,
+            login: args
+                .secrets
+                .as_deref()
+                .map(|dir| {
+                    asha_server::tools::gen_certs::client_login(
+                        dir,
+                        asha_server::transport::settings::ZenohRole::Operator,
+                    )
+                })
+                .transpose()?,
         };
         let report = runtime.block_on(replay::into_sim::run(
             options,

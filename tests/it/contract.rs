@@ -279,6 +279,18 @@ async fn watchdogs_count_not_pilot_drops_and_a_client_without_token_cannot_pilot
         pilot_client.put(&heartbeat);
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
+    // Hellos and calibrations that cannot be read are counted in their own entries.
+    let hello = asha_protocol::operator_to_robot::OperatorHello {
+        header: pilot_client.header(),
+        client_id: pilot_client.client_id.clone(),
+        role: asha_protocol::operator_to_robot::Role::Pilot,
+        software: "asha-tests".to_owned(),
+    };
+    pilot_client.put(&hello);
+    for _ in 0..3 {
+        ghost.put_raw(Stream::Hello, b"{not a hello".to_vec());
+        ghost.put_raw(Stream::Calibration, b"[]".to_vec());
+    }
     let status = statuses
         .wait_for(WAIT, |status| {
             status
@@ -287,11 +299,17 @@ async fn watchdogs_count_not_pilot_drops_and_a_client_without_token_cannot_pilot
                 && status
                     .watchdog("heartbeat")
                     .is_some_and(|heartbeat| heartbeat.accepted >= 20)
+                && status
+                    .watchdog("hello")
+                    .is_some_and(|hello| hello.rejected >= 3 && hello.accepted >= 1)
+                && status
+                    .watchdog("calibration")
+                    .is_some_and(|calibration| calibration.rejected >= 3)
         })
-        .expect("not-pilot drops counted in status");
+        .expect("not-pilot drops and bad hellos and calibrations counted in status");
     let pedals = status.watchdog("pedals").unwrap();
     assert_eq!((pedals.accepted, pedals.rejected), (0, 0), "{pedals:?}");
-    for stream in ["heartbeat", "command", "audio"] {
+    for stream in ["heartbeat", "command", "audio", "hello", "calibration"] {
         assert!(status.watchdog(stream).is_some(), "no {stream} entry");
     }
     // take_control (twice: not_alive, then accepted) and nothing else so far.

@@ -172,6 +172,39 @@ async fn a_recorded_demo_replays_at_its_recorded_rate_and_reproduces_in_the_simu
         stderr.contains("R_elbow") || stderr.contains("L_elbow"),
         "{stderr}"
     );
+
+    // Into a secure robot: the operator role's secrets, on the quic/ twin.
+    let secrets = crate::security::secrets_dir("replay-secure");
+    let tls = crate::security::tls_endpoint();
+    let secure = crate::security::start_secure_robot(&secrets, &tls, &["--no-operator"]);
+    let secrets_arg = secrets.display().to_string();
+    let quic = crate::security::quic_twin(&tls);
+    let (ok, stdout, stderr) = run_replay(&[
+        &file_arg,
+        "--into-sim",
+        "--to",
+        "6",
+        "--connect",
+        &quic,
+        "--secrets",
+        &secrets_arg,
+    ]);
+    assert!(ok, "{stdout}\n{stderr}\nrobot: {}", secure.output());
+    let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(report["target"], quic.as_str(), "{report}");
+    assert!(
+        report["fed"]["operator/trackers"].as_u64().unwrap_or(0) > 200,
+        "{report}"
+    );
+    assert!(
+        report["reproduced_samples"].as_u64().unwrap_or(0) > 100,
+        "{report}"
+    );
+    drop(secure);
+    // Without --into-sim --connect, --secrets is refused by the argument parser.
+    let (ok, _, stderr) = run_replay(&[&file_arg, "--secrets", &secrets_arg]);
+    assert!(!ok && stderr.contains("--into-sim"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&secrets);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -56,6 +56,45 @@ pub(crate) fn post_command(
     (code, json)
 }
 
+/// One `GET` with a bearer token; returns the status code and the body's bytes.
+fn http_get(address: &str, token: &str, path: &str) -> (u16, Vec<u8>) {
+    let mut stream = std::net::TcpStream::connect(address).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    write!(
+        stream,
+        "GET {path} HTTP/1.1\r\nHost: {address}\r\nAuthorization: Bearer {token}\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut response = Vec::new();
+    let _ = stream.read_to_end(&mut response);
+    let split = response
+        .windows(4)
+        .position(|window| window == b"\r\n\r\n")
+        .expect("no end of headers");
+    let head = String::from_utf8_lossy(&response[..split]).to_string();
+    let code = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|code| code.parse().ok())
+        .unwrap_or(0);
+    assert!(
+        !head
+            .to_ascii_lowercase()
+            .contains("transfer-encoding: chunked"),
+        "{head}"
+    );
+    (code, response[split + 4..].to_vec())
+}
+
+/// The dashboard's recordings list, as JSON.
+fn recordings_list(address: &str, token: &str) -> serde_json::Value {
+    let (code, body) = http_get(address, token, "/api/recordings");
+    assert_eq!(code, 200, "{}", String::from_utf8_lossy(&body));
+    serde_json::from_slice(&body).unwrap()
+}
+
 pub(crate) fn outcome(reply: &serde_json::Value) -> (String, String) {
     let outcome = &reply["outcome"];
     (
@@ -174,6 +213,17 @@ async fn the_robot_records_itself_on_start_and_stop_recording() {
     assert_eq!(recorder.file.as_deref(), Some("robot-run.mcap"));
     assert_eq!(recorder.refused, 4);
 
+    // The dashboard lists the file as being recorded and does not serve it yet.
+    let list = recordings_list(&address, &token);
+    assert_eq!(list["recorder"], true, "{list}");
+    assert_eq!(list["recording"], "robot-run.mcap", "{list}");
+    assert_eq!(list["recordings"][0]["name"], "robot-run.mcap", "{list}");
+    assert_eq!(list["recordings"][0]["active"], true, "{list}");
+    assert_eq!(
+        http_get(&address, &token, "/api/recordings/robot-run.mcap").0,
+        409
+    );
+
     tokio::time::sleep(Duration::from_secs(5)).await;
     let (_, reply) = post_command(
         &address,
@@ -237,6 +287,27 @@ async fn the_robot_records_itself_on_start_and_stop_recording() {
     assert!(inspection.metadata["asha"]["config_hash"].starts_with("fnv1a64:"));
     let recorder = stopped.recorder.unwrap();
     assert_eq!(recorder.file, None);
+
+    // Finished: listed with its size, and downloaded byte for byte.
+    let on_disk = std::fs::read(&file).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let list = loop {
+        let list = recordings_list(&address, &token);
+        if list["recordings"][0]["active"] == false || Instant::now() > deadline {
+            break list;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert_eq!(list["recording"], serde_json::Value::Null, "{list}");
+    assert_eq!(list["recordings"][0]["active"], false, "{list}");
+    assert_eq!(
+        list["recordings"][0]["size_bytes"].as_u64(),
+        Some(on_disk.len() as u64),
+        "{list}"
+    );
+    let (code, downloaded) = http_get(&address, &token, "/api/recordings/robot-run.mcap");
+    assert_eq!(code, 200);
+    assert!(downloaded == on_disk, "the download differs from the file");
     drop(demo);
 
     replay_decodes_the_recorded_video(&file).await;

@@ -23,24 +23,24 @@ fn code_of(reply: &CommandReply) -> &str {
     }
 }
 
-fn secrets_dir(name: &str) -> PathBuf {
+pub(crate) fn secrets_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("asha-it-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }
 
-fn tls_endpoint() -> String {
+pub(crate) fn tls_endpoint() -> String {
     asha_tests::free_endpoint().replacen("tcp/", "tls/", 1)
 }
 
 /// The `quic/` twin a secure demo also listens on (same address, UDP): the link for clients that
 /// both send and receive a steady stream (docs/security.md §1.3).
-fn quic_twin(tls: &str) -> String {
+pub(crate) fn quic_twin(tls: &str) -> String {
     tls.replacen("tls/", "quic/", 1)
 }
 
 /// `asha-server demo --secure` writing into `dir`, up and listening.
-fn start_secure_robot(dir: &Path, endpoint: &str, extra: &[&str]) -> Proc {
+pub(crate) fn start_secure_robot(dir: &Path, endpoint: &str, extra: &[&str]) -> Proc {
     let dir_text = dir.to_string_lossy().into_owned();
     let mut args = vec![
         "demo",

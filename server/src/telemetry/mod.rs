@@ -287,7 +287,7 @@ pub fn wire_name<T: serde::Serialize>(value: &T) -> String {
 
 /// Input streams reported in `status.watchdogs`: the law's five, then heartbeat, command and
 /// operator audio.
-const WATCHED_STREAMS: usize = 8;
+const WATCHED_STREAMS: usize = 10;
 
 /// The heartbeat's own freshness threshold: three missed 10 Hz heartbeats.
 const HEARTBEAT_STALE_US: u64 = 300_000;
@@ -527,6 +527,8 @@ impl Publisher {
         let heartbeat_rx = hub.heartbeat.last_rx_us();
         let audio_rx = hub.audio.last_rx_us();
         let command_rx = hub.command.last_rx_us();
+        let hello_rx = hub.hello.last_rx_us();
+        let (calibration_counters, calibration_rx) = slot(&hub.calibration);
         let entries: [(&str, &StreamCounters, Option<u64>, WireWatchdog, u64); WATCHED_STREAMS] = [
             law_stream("trackers", Stream::Trackers, slot(&hub.trackers)),
             law_stream("hmd", Stream::Hmd, slot(&hub.hmd)),
@@ -561,6 +563,20 @@ impl Publisher {
                     Some(control.hold_after_us),
                     control.park_after_us,
                 ),
+                0,
+            ),
+            (
+                "hello",
+                &hub.hello.counters,
+                hello_rx,
+                unwatched_state(age_us(hello_rx), None, u64::MAX),
+                0,
+            ),
+            (
+                "calibration",
+                calibration_counters,
+                calibration_rx,
+                unwatched_state(age_us(calibration_rx), None, u64::MAX),
                 0,
             ),
         ];

@@ -372,8 +372,9 @@ pub struct InputHub {
     pub face: Slot<FaceFrame>,
     /// Operator calibration.
     pub calibration: Slot<Calibration>,
-    /// Counters of hello samples (and of samples on keys that are no stream).
-    pub session_counters: StreamCounters,
+    /// Hello samples of every client (`rejected` also counts samples on operator keys that
+    /// are no stream).
+    pub hello: StreamActivity,
     /// Heartbeats from any client.
     pub heartbeat: StreamActivity,
     /// Command requests, on either path.
@@ -445,7 +446,7 @@ impl InputHub {
             pedals: Slot::default(),
             face: Slot::default(),
             calibration: Slot::default(),
-            session_counters: StreamCounters::default(),
+            hello: StreamActivity::default(),
             heartbeat: StreamActivity::default(),
             command: StreamActivity::default(),
             audio: StreamActivity::default(),
@@ -651,11 +652,9 @@ impl InputHub {
     }
 
     /// Handles a hello sample from any client.
-    pub fn ingest_hello(&self, payload: &[u8]) -> Result<OperatorHello, IngestError> {
-        let hello = decode_counted::<OperatorHello>(&self.session_counters, payload)?;
-        self.session_counters
-            .accepted
-            .fetch_add(1, Ordering::Relaxed);
+    pub fn ingest_hello(&self, payload: &[u8], rx_us: u64) -> Result<OperatorHello, IngestError> {
+        let hello = decode_counted::<OperatorHello>(&self.hello.counters, payload)?;
+        self.hello.accept(rx_us);
         self.lock_operators()
             .entry(hello.client_id.clone())
             .or_default()

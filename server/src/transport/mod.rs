@@ -606,9 +606,7 @@ impl OperatorIngest {
         let payload = sample.payload().to_bytes();
         let sender = attachment_client(sample.attachment());
         let Ok(KeyKind::Stream { stream, .. }) = self.keys.parse(sample.key_expr().as_str()) else {
-            hub.session_counters
-                .rejected
-                .fetch_add(1, Ordering::Relaxed);
+            hub.hello.counters.rejected.fetch_add(1, Ordering::Relaxed);
             return;
         };
         let sender = sender.as_deref();
@@ -620,7 +618,7 @@ impl OperatorIngest {
             Stream::Face => hub.ingest(&hub.face, &payload, sender, rx_us),
             Stream::Calibration => hub.ingest(&hub.calibration, &payload, sender, rx_us),
             Stream::OperatorAudio => hub.ingest_audio(&payload, sender, rx_us),
-            Stream::Hello => hub.ingest_hello(&payload).map(|_| ()),
+            Stream::Hello => hub.ingest_hello(&payload, rx_us).map(|_| ()),
             Stream::Heartbeat => hub.ingest_heartbeat(&payload, rx_us, self.clock.wall_us()),
             Stream::Command => {
                 match self.commands.admit(&payload, sender, CommandKey::Operator) {

@@ -22,11 +22,12 @@ use asha_protocol::{Header, KeySpace, RobotId};
 
 use super::compare::{self, Comparison, Sample, Trajectory};
 use super::plan::TimedMessage;
-use super::{Endpoint, load_timeline, refuse_piloted, target_robot};
+use super::{load_timeline, refuse_piloted, target_robot};
 use crate::app::RobotServer;
 use crate::app::shutdown::Shutdown;
 use crate::config::robot::RobotConfig;
 use crate::transport::RobotWatcher;
+use crate::transport::settings::ZenohSettings;
 
 /// The operator streams a replay feeds (the pilot's own hello, heartbeat and commands are
 /// generated, not replayed).
@@ -69,6 +70,8 @@ pub struct IntoSimOptions {
     pub robot: Option<RobotId>,
     /// A robot to drive instead of the in-process emulated one.
     pub connect: Option<String>,
+    /// The operator's certificate and login for a secure robot at `connect`.
+    pub login: Option<crate::transport::settings::ClientLogin>,
 }
 
 /// What a reproduction did and how close it came.
@@ -315,8 +318,11 @@ async fn drive(
     shutdown: Shutdown,
     log: &mut (impl std::io::Write + Send),
 ) -> anyhow::Result<Driven> {
-    let watcher =
-        RobotWatcher::open(&Endpoint::Connect(endpoint.to_owned()).settings(), keys).await?;
+    let watcher = RobotWatcher::open(
+        &ZenohSettings::client_of(endpoint, options.login.as_ref()),
+        keys,
+    )
+    .await?;
     let robot = keys.robot().clone();
     refuse_piloted(&watcher, &robot).await?;
     let settle = soft_start(
