@@ -234,6 +234,8 @@ struct RawLink {
 #[serde(deny_unknown_fields)]
 struct RawScript {
     kind: String,
+    #[serde(default)]
+    elbows: bool,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -545,6 +547,8 @@ pub struct OperatorConfig {
     pub sources: Sources,
     /// Script for scripted streams.
     pub script: ScriptKind,
+    /// `[script] elbows`: the scripted tracker frames carry elbow trackers (protocol 1.2).
+    pub script_elbows: bool,
     /// UDP bridge.
     pub bridge: BridgeSettings,
     /// Haptic mapping.
@@ -966,6 +970,7 @@ impl RawConfig {
             link,
             sources,
             script,
+            script_elbows: self.script.elbows,
             bridge,
             haptics: HapticMapper {
                 curve,

@@ -37,6 +37,11 @@ pub const MAX_REACH_M: f64 = 0.55;
 /// The scripted operator's straight-arm length (shoulder to wrist centre), metres: what a
 /// calibration from [`calibration_trackers`] measures.
 pub const ARM_LENGTH_M: f64 = 0.55;
+/// The scripted operator's upper arm (shoulder to elbow centre), metres; the forearm is the rest
+/// of [`ARM_LENGTH_M`].
+pub const UPPER_ARM_M: f64 = 0.30;
+/// The scripted operator's forearm (elbow centre to wrist centre), metres.
+pub const FOREARM_M: f64 = ARM_LENGTH_M - UPPER_ARM_M;
 
 const WAVE_S: f64 = 6.0;
 const REACH_S: f64 = 6.0;
@@ -138,6 +143,7 @@ pub struct OperatorFrames {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Script {
     kind: ScriptKind,
+    elbows: bool,
 }
 
 /// Which part of a script is active at a time, and the time inside that part.
@@ -155,13 +161,30 @@ struct Body {
     right_wrist: Vector3<f64>,
     left_wrist_orientation: UnitQuaternion<f64>,
     right_wrist_orientation: UnitQuaternion<f64>,
+    left_elbow: Vector3<f64>,
+    right_elbow: Vector3<f64>,
     head_orientation: UnitQuaternion<f64>,
 }
 
 impl Script {
-    /// The script `kind`.
+    /// The script `kind`, without elbow trackers.
     pub fn new(kind: ScriptKind) -> Self {
-        Self { kind }
+        Self {
+            kind,
+            elbows: false,
+        }
+    }
+
+    /// The same script with (`true`) or without elbow trackers in its tracker frames (protocol
+    /// 1.2): each elbow is where the scripted arm's own two-link model (upper arm
+    /// [`UPPER_ARM_M`], forearm [`FOREARM_M`]) puts it for that wrist, hanging down and out.
+    pub fn with_elbows(self, elbows: bool) -> Self {
+        Self { elbows, ..self }
+    }
+
+    /// Whether the tracker frames carry elbow trackers.
+    pub fn elbows(&self) -> bool {
+        self.elbows
     }
 
     /// Which script this is.
@@ -190,6 +213,12 @@ impl Script {
             chest: tracker(body.chest_position, body.chest_orientation),
             left_wrist: tracker(body.left_wrist, body.left_wrist_orientation),
             right_wrist: tracker(body.right_wrist, body.right_wrist_orientation),
+            left_elbow: self
+                .elbows
+                .then(|| tracker(body.left_elbow, body.chest_orientation)),
+            right_elbow: self
+                .elbows
+                .then(|| tracker(body.right_elbow, body.chest_orientation)),
         }
     }
 
@@ -339,6 +368,24 @@ impl Side {
     }
 }
 
+/// The elbow of a two-link arm (upper arm [`UPPER_ARM_M`], forearm [`FOREARM_M`]) whose wrist is
+/// at `wrist` from the shoulder (chest axes): on the circle of elbow points, the one closest to
+/// hanging down and slightly out to `side`, as a relaxed person's elbow.
+fn elbow_for(side: Side, wrist: Vector3<f64>) -> Vector3<f64> {
+    let reach = wrist
+        .norm()
+        .clamp((UPPER_ARM_M - FOREARM_M).abs() + 1e-6, ARM_LENGTH_M - 1e-6);
+    let axis = wrist.try_normalize(1e-9).unwrap_or_else(Vector3::x);
+    // Distance of the circle's centre from the shoulder along the axis, and its radius.
+    let along = (UPPER_ARM_M * UPPER_ARM_M - FOREARM_M * FOREARM_M + reach * reach) / (2.0 * reach);
+    let radius = (UPPER_ARM_M * UPPER_ARM_M - along * along).max(0.0).sqrt();
+    let preferred = Vector3::new(0.0, 0.35 * side.sign(), -1.0);
+    let swivel = (preferred - axis * axis.dot(&preferred))
+        .try_normalize(1e-9)
+        .unwrap_or_else(|| Vector3::new(0.0, side.sign(), 0.0));
+    axis * along + swivel * radius
+}
+
 /// A wrist target relative to the shoulder, reached with weight `weight` (0 = neutral, 1 = target):
 /// the direction and the length are interpolated separately, so the reach stays between the two.
 fn reach_towards(side: Side, target: Vector3<f64>, weight: f64) -> Vector3<f64> {
@@ -406,6 +453,8 @@ fn body(phase: Phase) -> Body {
         right_wrist: shoulder(Side::Right) + chest_orientation * right,
         left_wrist_orientation: chest_orientation * left_rotation,
         right_wrist_orientation: chest_orientation * right_rotation,
+        left_elbow: shoulder(Side::Left) + chest_orientation * elbow_for(Side::Left, left),
+        right_elbow: shoulder(Side::Right) + chest_orientation * elbow_for(Side::Right, right),
         head_orientation: head,
     }
 }
@@ -447,6 +496,8 @@ pub fn calibration_trackers(
         chest: tracker(chest_position + wobble, UnitQuaternion::identity()),
         left_wrist: wrist(Side::Left),
         right_wrist: wrist(Side::Right),
+        left_elbow: None,
+        right_elbow: None,
     }
 }
 

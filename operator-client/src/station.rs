@@ -26,7 +26,7 @@ use crate::link::monitor::{LinkMonitor, LinkState};
 use crate::link::{Link, LinkError, LinkOptions, RobotInput, now_us};
 use crate::rate::RateMeter;
 use crate::replay::{Replay, ReplayError};
-use crate::script::{Script, ScriptKind};
+use crate::script::Script;
 use crate::tui::{self, StationView};
 
 /// Capacity of the source channel.
@@ -124,12 +124,11 @@ fn wants(sources: &Sources, kind: SourceKind, stream: Stream) -> bool {
 
 /// Spawns one task per scripted stream, each at the protocol's nominal rate.
 fn spawn_scripted(
-    kind: ScriptKind,
+    script: Script,
     sources: &Sources,
     start: Instant,
     tx: &mpsc::Sender<OperatorSample>,
 ) -> Vec<tokio::task::JoinHandle<()>> {
-    let script = Script::new(kind);
     let mut tasks = Vec::new();
     for stream in [
         Stream::Trackers,
@@ -530,7 +529,12 @@ pub async fn run(
     })?;
 
     let start = Instant::now();
-    let mut tasks = spawn_scripted(config.script, &config.sources, start, &tx);
+    let mut tasks = spawn_scripted(
+        Script::new(config.script).with_elbows(config.script_elbows),
+        &config.sources,
+        start,
+        &tx,
+    );
     if let Some(replay) = replay {
         let sources = config.sources;
         let repeat = config.replay.as_ref().is_some_and(|replay| replay.repeat);

@@ -42,7 +42,8 @@ impl TrackerPose {
     }
 }
 
-/// The three body trackers (chest, left wrist, right wrist), sampled together.
+/// The body trackers (chest, left wrist, right wrist and, since 1.2, optional elbows), sampled
+/// together.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct TrackerFrame {
@@ -54,6 +55,13 @@ pub struct TrackerFrame {
     pub left_wrist: TrackerPose,
     /// Tracker on the back of the right wrist.
     pub right_wrist: TrackerPose,
+    /// Since 1.2: tracker on the left elbow (on the outside of the joint), when the station has
+    /// one; absent on the wire otherwise, so a 1.1 receiver ignores it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_elbow: Option<TrackerPose>,
+    /// Since 1.2: tracker on the right elbow; as `left_elbow`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub right_elbow: Option<TrackerPose>,
 }
 
 /// The head-mounted display's pose.
@@ -372,7 +380,14 @@ impl TrackerFrame {
         self.left_wrist
             .validate("left_wrist.position", "left_wrist.orientation")?;
         self.right_wrist
-            .validate("right_wrist.position", "right_wrist.orientation")
+            .validate("right_wrist.position", "right_wrist.orientation")?;
+        if let Some(elbow) = &self.left_elbow {
+            elbow.validate("left_elbow.position", "left_elbow.orientation")?;
+        }
+        if let Some(elbow) = &self.right_elbow {
+            elbow.validate("right_elbow.position", "right_elbow.orientation")?;
+        }
+        Ok(())
     }
 }
 

@@ -133,6 +133,10 @@ pub struct IkArmStatus {
     /// `closest_pair`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closest_distance_m: Option<f64>,
+    /// Since 1.2: the elbow goal came from a fresh elbow tracker rather than the estimate from
+    /// the wrist tracker (optional: absent when false and from older senders).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub elbow_tracked: bool,
 }
 
 /// IK status of both arms.

@@ -679,6 +679,8 @@ fn flood(client: &mut Client, span: Duration) -> u64 {
                     ..identity
                 },
                 right_wrist: right,
+                left_elbow: None,
+                right_elbow: None,
             });
             let header = client.header();
             client.put(&HmdPose {

@@ -187,6 +187,8 @@ async fn invalid_input_is_rejected_counted_and_moves_nothing() {
             position: [0.3, -0.2, -0.2],
             ..identity
         },
+        left_elbow: None,
+        right_elbow: None,
     };
     let json = String::from_utf8(asha_protocol::encode(&valid).unwrap()).unwrap();
     let bad = [

@@ -110,6 +110,8 @@ fn tracker_frame(client: &mut Client) -> TrackerFrame {
             ..wrist
         },
         right_wrist: wrist,
+        left_elbow: None,
+        right_elbow: None,
     }
 }
 

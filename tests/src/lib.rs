@@ -516,6 +516,8 @@ impl TrackerStreamer {
                             ..identity
                         },
                         right_wrist: right,
+                        left_elbow: None,
+                        right_elbow: None,
                     };
                     if let Ok(bytes) = asha_protocol::encode(&frame) {
                         let _ = session

@@ -174,6 +174,10 @@ struct WireTrackers {
     chest: WirePose,
     left_wrist: WirePose,
     right_wrist: WirePose,
+    #[serde(default)]
+    left_elbow: Option<WirePose>,
+    #[serde(default)]
+    right_elbow: Option<WirePose>,
 }
 
 #[derive(Deserialize)]
@@ -330,6 +334,8 @@ pub fn parse_value(
                     chest: convert(wire.chest),
                     left_wrist: convert(wire.left_wrist),
                     right_wrist: convert(wire.right_wrist),
+                    left_elbow: wire.left_elbow.map(convert),
+                    right_elbow: wire.right_elbow.map(convert),
                 }),
             )
         }

@@ -72,6 +72,8 @@ impl Body {
             },
             left_wrist: wrist(0),
             right_wrist: wrist(1),
+            left_elbow: None,
+            right_elbow: None,
         }
     }
 

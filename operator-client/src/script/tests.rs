@@ -252,3 +252,48 @@ fn calibration_from_the_scripted_poses_measures_the_scripted_operator() {
         assert!((measured - scripted).abs() < 0.005, "{calibration:?}");
     }
 }
+
+#[test]
+fn elbows_are_sent_only_when_asked() {
+    let header = Header::new(0, STAMP_US);
+    let plain = Script::new(ScriptKind::Demo);
+    assert!(!plain.elbows());
+    let frame = plain.trackers_at(3.0, header);
+    assert_eq!((frame.left_elbow, frame.right_elbow), (None, None));
+    let with = plain.with_elbows(true).trackers_at(3.0, header);
+    assert!(with.left_elbow.is_some() && with.right_elbow.is_some());
+    // The wrists do not change with the elbows.
+    assert_eq!(
+        (with.left_wrist, with.right_wrist),
+        (frame.left_wrist, frame.right_wrist)
+    );
+}
+
+proptest! {
+    /// The scripted elbows follow the scripted arm: upper arm from the shoulder, forearm to the
+    /// wrist, below the shoulder–wrist line and continuous at the tracker rate.
+    #[test]
+    fn elbows_sit_on_the_scripted_arm(kind in any_kind(), t_s in 0.0f64..60.0) {
+        let script = Script::new(kind).with_elbows(true);
+        let header = Header::new(0, STAMP_US);
+        let frame = script.trackers_at(t_s, header);
+        let next = script.trackers_at(t_s + 1.0 / 120.0, header);
+        prop_assert!(encode(&frame).is_ok());
+        let shoulders = script.shoulders_at(t_s);
+        for (index, (elbow, wrist, next_elbow)) in [
+            (frame.left_elbow, frame.left_wrist, next.left_elbow),
+            (frame.right_elbow, frame.right_wrist, next.right_elbow),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let elbow = elbow.expect("elbows asked for").position;
+            let shoulder = shoulders[index];
+            prop_assert!((distance(elbow, shoulder) - UPPER_ARM_M).abs() < 1e-6);
+            prop_assert!((distance(elbow, wrist.position) - FOREARM_M).abs() < 1e-6);
+            let midpoint_z = 0.5 * (shoulder[2] + wrist.position[2]);
+            prop_assert!(elbow[2] < midpoint_z, "{kind} at {t_s} s: elbow above the arm line");
+            prop_assert!(distance(elbow, next_elbow.unwrap().position) < 2.0 / 120.0);
+        }
+    }
+}

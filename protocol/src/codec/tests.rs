@@ -45,6 +45,8 @@ fn tracker_frame() -> TrackerFrame {
         chest: tracker([0.0, 0.0, 1.3]),
         left_wrist: tracker([0.3, 0.25, 1.0]),
         right_wrist: tracker([0.3, -0.25, 1.0]),
+        left_elbow: None,
+        right_elbow: None,
     }
 }
 
@@ -82,6 +84,7 @@ fn ik_arm() -> IkArmStatus {
         collision_limited: false,
         closest_pair: None,
         closest_distance_m: None,
+        elbow_tracked: false,
     }
 }
 
@@ -150,8 +153,92 @@ fn golden_tracker_frame() {
     check(
         &tracker_frame(),
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#
         ]],
+    );
+}
+
+#[test]
+fn golden_tracker_frame_with_elbows() {
+    let frame = TrackerFrame {
+        left_elbow: Some(tracker([0.05, 0.22, 0.95])),
+        right_elbow: Some(TrackerPose {
+            valid: false,
+            ..tracker([0.05, -0.22, 0.95])
+        }),
+        ..tracker_frame()
+    };
+    check(
+        &frame,
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_elbow":{"position":[0.05,0.22,0.95],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_elbow":{"position":[0.05,-0.22,0.95],"orientation":[0.0,0.0,0.0,1.0],"valid":false}}"#
+        ]],
+    );
+}
+
+#[test]
+fn golden_tracker_frame_with_one_elbow() {
+    let frame = TrackerFrame {
+        right_elbow: Some(tracker([0.05, -0.22, 0.95])),
+        ..tracker_frame()
+    };
+    check(
+        &frame,
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_elbow":{"position":[0.05,-0.22,0.95],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#
+        ]],
+    );
+}
+
+/// A 1.1 tracker frame (no elbow fields) still decodes, its elbows absent.
+#[test]
+fn protocol_1_1_tracker_frame_decodes_without_elbows() {
+    let frame: TrackerFrame = decode(
+        br#"{"header":{"version":{"major":1,"minor":1},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#,
+    )
+    .expect("1.1 frames are compatible");
+    assert_eq!(frame.left_elbow, None);
+    assert_eq!(frame.right_elbow, None);
+    assert_eq!(frame.left_wrist, tracker_frame().left_wrist);
+}
+
+#[test]
+fn decode_rejects_a_bad_elbow_like_a_bad_wrist() {
+    let good = TrackerFrame {
+        left_elbow: Some(tracker([0.05, 0.22, 0.95])),
+        ..tracker_frame()
+    };
+    let json = String::from_utf8(encode(&good).unwrap()).unwrap();
+    let bad_quaternion = json.replacen(
+        r#""left_elbow":{"position":[0.05,0.22,0.95],"orientation":[0.0,0.0,0.0,1.0]"#,
+        r#""left_elbow":{"position":[0.05,0.22,0.95],"orientation":[0.0,0.0,0.5,1.0]"#,
+        1,
+    );
+    assert_ne!(bad_quaternion, json);
+    let error = decode_err::<TrackerFrame>(&bad_quaternion);
+    assert!(
+        error.to_string().contains("left_elbow.orientation"),
+        "{error}"
+    );
+    let far = json.replacen("[0.05,0.22,0.95]", "[0.05,0.22,950.0]", 1);
+    let error = decode_err::<TrackerFrame>(&far);
+    assert!(error.to_string().contains("left_elbow.position"), "{error}");
+    let not_a_pose = json.replacen(
+        r#""left_elbow":{"position":[0.05,0.22,0.95],"orientation":[0.0,0.0,0.0,1.0],"valid":true}"#,
+        r#""left_elbow":{"valid":true}"#,
+        1,
+    );
+    decode_err::<TrackerFrame>(&not_a_pose);
+    let bad = TrackerFrame {
+        right_elbow: Some(TrackerPose {
+            orientation: [0.0, 0.0, 0.0, 2.0],
+            ..tracker([0.05, -0.22, 0.95])
+        }),
+        ..tracker_frame()
+    };
+    assert!(
+        encode(&bad).is_err(),
+        "encoders refuse what decoders reject"
     );
 }
 
@@ -167,7 +254,7 @@ fn golden_hmd_pose() {
             valid: true,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":2,"stamp_us":1765000000000000},"pose":{"position":[0.0,0.0,1.6],"orientation":[0.0,0.0,0.0,1.0]},"valid":true}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":2,"stamp_us":1765000000000000},"pose":{"position":[0.0,0.0,1.6],"orientation":[0.0,0.0,0.0,1.0]},"valid":true}"#
         ]],
     );
 }
@@ -181,7 +268,7 @@ fn golden_glove_frame() {
             right: hand(0.75),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":3,"stamp_us":1765000000000000},"left":{"thumb":0.0,"index":0.0,"middle":0.0,"ring":0.0,"pinky":0.0,"thumb_roll":0.5,"spread":0.25,"valid":true},"right":{"thumb":0.75,"index":0.75,"middle":0.75,"ring":0.75,"pinky":0.75,"thumb_roll":0.5,"spread":0.25,"valid":true}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":3,"stamp_us":1765000000000000},"left":{"thumb":0.0,"index":0.0,"middle":0.0,"ring":0.0,"pinky":0.0,"thumb_roll":0.5,"spread":0.25,"valid":true},"right":{"thumb":0.75,"index":0.75,"middle":0.75,"ring":0.75,"pinky":0.75,"thumb_roll":0.5,"spread":0.25,"valid":true}}"#
         ]],
     );
 }
@@ -196,7 +283,7 @@ fn golden_pedal_frame() {
             buttons: 0b101,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":5,"stamp_us":1765000000000000},"axes":[0.5,0.0,0.25],"deadman":true,"buttons":5}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":5,"stamp_us":1765000000000000},"axes":[0.5,0.0,0.25],"deadman":true,"buttons":5}"#
         ]],
     );
 }
@@ -214,7 +301,7 @@ fn golden_face_frame() {
             weights,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":6,"stamp_us":1765000000000000},"weights":{"jaw_open":0.4,"blink_left":1.0,"gaze_yaw":-0.2}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":6,"stamp_us":1765000000000000},"weights":{"jaw_open":0.4,"blink_left":1.0,"gaze_yaw":-0.2}}"#
         ]],
     );
 }
@@ -229,7 +316,7 @@ fn golden_hello() {
             software: "asha-operator 0.0.0".into(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","role":"pilot","software":"asha-operator 0.0.0"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","role":"pilot","software":"asha-operator 0.0.0"}"#
         ]],
     );
 }
@@ -242,7 +329,7 @@ fn golden_heartbeat() {
             client_id: "station-1".into(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1"}"#
         ]],
     );
 }
@@ -252,7 +339,7 @@ fn golden_calibration() {
     check(
         &calibration(),
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","left_arm_length_m":0.55,"right_arm_length_m":0.56,"left_shoulder_in_chest":[0.0,0.18,0.1],"right_shoulder_in_chest":[0.0,-0.18,0.1],"left_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"right_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"chest_neutral":[0.0,0.0,0.0,1.0],"left_wrist_neutral":[0.0,0.0,0.0,1.0],"right_wrist_neutral":[0.0,0.0,0.0,1.0]}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","left_arm_length_m":0.55,"right_arm_length_m":0.56,"left_shoulder_in_chest":[0.0,0.18,0.1],"right_shoulder_in_chest":[0.0,-0.18,0.1],"left_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"right_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"chest_neutral":[0.0,0.0,0.0,1.0],"left_wrist_neutral":[0.0,0.0,0.0,1.0],"right_wrist_neutral":[0.0,0.0,0.0,1.0]}"#
         ]],
     );
 }
@@ -292,16 +379,16 @@ fn golden_command_requests() {
         })
         .collect();
     expect![[r#"
-        {"header":{"version":{"major":1,"minor":1},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","request_id":0,"command":{"type":"e_stop"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":1,"stamp_us":1765000000000000},"client_id":"station-1","request_id":1,"command":{"type":"release"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":2,"stamp_us":1765000000000000},"client_id":"station-1","request_id":2,"command":{"type":"torque_on"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":3,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"command":{"type":"torque_off"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","request_id":4,"command":{"type":"set_mode","mode":"park"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":5,"stamp_us":1765000000000000},"client_id":"station-1","request_id":5,"command":{"type":"calibrate"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":6,"stamp_us":1765000000000000},"client_id":"station-1","request_id":6,"command":{"type":"start_recording","name":"session-1"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1","request_id":7,"command":{"type":"stop_recording"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":8,"stamp_us":1765000000000000},"client_id":"station-1","request_id":8,"command":{"type":"take_control"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":9,"stamp_us":1765000000000000},"client_id":"station-1","request_id":9,"command":{"type":"release_control"}}"#]].assert_eq(&lines.join("\n"));
+        {"header":{"version":{"major":1,"minor":2},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","request_id":0,"command":{"type":"e_stop"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":1,"stamp_us":1765000000000000},"client_id":"station-1","request_id":1,"command":{"type":"release"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":2,"stamp_us":1765000000000000},"client_id":"station-1","request_id":2,"command":{"type":"torque_on"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":3,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"command":{"type":"torque_off"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","request_id":4,"command":{"type":"set_mode","mode":"park"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":5,"stamp_us":1765000000000000},"client_id":"station-1","request_id":5,"command":{"type":"calibrate"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":6,"stamp_us":1765000000000000},"client_id":"station-1","request_id":6,"command":{"type":"start_recording","name":"session-1"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1","request_id":7,"command":{"type":"stop_recording"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":8,"stamp_us":1765000000000000},"client_id":"station-1","request_id":8,"command":{"type":"take_control"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":9,"stamp_us":1765000000000000},"client_id":"station-1","request_id":9,"command":{"type":"release_control"}}"#]].assert_eq(&lines.join("\n"));
 }
 
 #[test]
@@ -320,7 +407,7 @@ fn golden_joint_state() {
             }],
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":10,"stamp_us":1765000000000000},"joints":[{"name":"R_elbow_pitch_joint","position":0.5,"velocity":-0.1,"effort":0.2,"temperature_c":41.0,"health":["derated"],"commanded":0.52}]}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":10,"stamp_us":1765000000000000},"joints":[{"name":"R_elbow_pitch_joint","position":0.5,"velocity":-0.1,"effort":0.2,"temperature_c":41.0,"health":["derated"],"commanded":0.52}]}"#
         ]],
     );
 }
@@ -339,7 +426,7 @@ fn golden_fingertip_pressure() {
             right: [pad, zero, zero, zero, zero],
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":11,"stamp_us":1765000000000000},"left":[{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}],"right":[{"grams":120.5,"raw":310},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}]}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":11,"stamp_us":1765000000000000},"left":[{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}],"right":[{"grams":120.5,"raw":310},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}]}"#
         ]],
     );
 }
@@ -353,7 +440,24 @@ fn golden_ik_status() {
             right: ik_arm(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true}}"#
+        ]],
+    );
+}
+
+#[test]
+fn golden_ik_status_with_a_tracked_elbow() {
+    check(
+        &IkStatus {
+            header: header(12),
+            left: ik_arm(),
+            right: IkArmStatus {
+                elbow_tracked: true,
+                ..ik_arm()
+            },
+        },
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true,"elbow_tracked":true}}"#
         ]],
     );
 }
@@ -371,7 +475,7 @@ fn golden_base_state() {
             mode: BaseMode::Driving,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":13,"stamp_us":1765000000000000},"x_m":1.0,"y_m":-0.5,"theta_rad":0.25,"linear_mps":0.3,"angular_radps":0.1,"mode":"driving"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":13,"stamp_us":1765000000000000},"x_m":1.0,"y_m":-0.5,"theta_rad":0.25,"linear_mps":0.3,"angular_radps":0.1,"mode":"driving"}"#
         ]],
     );
 }
@@ -386,7 +490,7 @@ fn golden_base_command() {
             enabled: true,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":14,"stamp_us":1765000000000000},"linear_mps":0.3,"angular_radps":-0.2,"enabled":true}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":14,"stamp_us":1765000000000000},"linear_mps":0.3,"angular_radps":-0.2,"enabled":true}"#
         ]],
     );
 }
@@ -396,7 +500,7 @@ fn golden_status() {
     check(
         &status(),
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":9,"stamp_us":1765000000000000},"robot_id":"asha-1","mode":"teleop","pilot":"station-1","watchdogs":[{"stream":"trackers","state":"fresh","age_ms":4.0,"accepted":1200,"rejected":2,"not_pilot":5,"rate_hz":120.0}],"faults":[{"code":"overheat","source":"R_elbow_pitch_joint","message":"71 C, derated to 50% speed"}],"buses":[{"name":"right_arm","transactions":1000,"timeouts":3,"checksum_errors":1,"retries":4,"cycle_hz":200.0}],"latency":[{"stage":"ik","p50_us":9.0,"p99_us":30.0,"max_us":80.0}],"echoes":[{"client_id":"station-1","client_seq":7,"client_stamp_us":1765000000000000,"robot_rx_us":1765000000000150}],"recording":false}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":9,"stamp_us":1765000000000000},"robot_id":"asha-1","mode":"teleop","pilot":"station-1","watchdogs":[{"stream":"trackers","state":"fresh","age_ms":4.0,"accepted":1200,"rejected":2,"not_pilot":5,"rate_hz":120.0}],"faults":[{"code":"overheat","source":"R_elbow_pitch_joint","message":"71 C, derated to 50% speed"}],"buses":[{"name":"right_arm","transactions":1000,"timeouts":3,"checksum_errors":1,"retries":4,"cycle_hz":200.0}],"latency":[{"stage":"ik","p50_us":9.0,"p99_us":30.0,"max_us":80.0}],"echoes":[{"client_id":"station-1","client_seq":7,"client_stamp_us":1765000000000000,"robot_rx_us":1765000000000150}],"recording":false}"#
         ]],
     );
 }
@@ -413,7 +517,7 @@ fn golden_event() {
             fields: BTreeMap::new(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#
         ]],
     );
 }
@@ -431,7 +535,7 @@ fn golden_command_reply() {
             },
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":16,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"outcome":{"status":"rejected","code":"not_pilot","reason":"station-2 holds control"}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":16,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"outcome":{"status":"rejected","code":"not_pilot","reason":"station-2 holds control"}}"#
         ]],
     );
 }
@@ -702,7 +806,7 @@ fn golden_event_with_code_and_fields() {
                 .collect(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":18,"stamp_us":1765000000000000},"level":"info","source":"safety","message":"mode teleop -> hold","code":"mode_changed","fields":{"from":"teleop","to":"hold"}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":18,"stamp_us":1765000000000000},"level":"info","source":"safety","message":"mode teleop -> hold","code":"mode_changed","fields":{"from":"teleop","to":"hold"}}"#
         ]],
     );
 }
@@ -779,8 +883,10 @@ fn arb_stamp() -> impl Strategy<Value = u64> {
 proptest! {
     #[test]
     fn tracker_frames_round_trip(seq: u64, stamp_us in arb_stamp(), chest in arb_tracker(),
-                                 left in arb_tracker(), right in arb_tracker()) {
-        let frame = TrackerFrame { header: Header::new(seq, stamp_us), chest, left_wrist: left, right_wrist: right };
+                                 left in arb_tracker(), right in arb_tracker(),
+                                 left_elbow in proptest::option::of(arb_tracker()),
+                                 right_elbow in proptest::option::of(arb_tracker())) {
+        let frame = TrackerFrame { header: Header::new(seq, stamp_us), chest, left_wrist: left, right_wrist: right, left_elbow, right_elbow };
         let back: TrackerFrame = decode(&encode(&frame).unwrap()).unwrap();
         prop_assert_eq!(back, frame);
     }

@@ -1129,6 +1129,14 @@ fn check_scalars(file: &Path, raw: &RawRobot) -> Result<(), ConfigError> {
         "retarget.operator_forearm_length_m",
         raw.retarget.operator_forearm_length_m,
     )?;
+    let max_age_ms = raw.retarget.elbow_tracker_max_age_ms;
+    if !(max_age_ms.is_finite() && (0.0..=10_000.0).contains(&max_age_ms)) {
+        return Err(invalid(
+            file,
+            "retarget.elbow_tracker_max_age_ms",
+            format!("must be between 0 and 10000 ms, got {max_age_ms}"),
+        ));
+    }
     positive(file, "hands.pad_full_scale_g", raw.hands.pad_full_scale_g)?;
     if raw.hands.pad_rest_raw > 1022 {
         return Err(invalid(

@@ -46,6 +46,19 @@ pub struct ArmStep {
     pub clamped: bool,
     /// The target in the torso frame.
     pub target_in_torso: Isometry3<f64>,
+    /// Where this step's elbow goal came from.
+    pub elbow_source: ElbowSource,
+}
+
+/// Where an arm step's elbow point goal came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ElbowSource {
+    /// No elbow goal: elbow following is off, or no tracker is fresh and the estimate is off.
+    None,
+    /// A fresh elbow tracker ([`ArmController::observe_elbow_tracker`]).
+    Tracker,
+    /// The estimate from the wrist tracker ([`ArmController::operator_elbow`]).
+    Estimate,
 }
 
 /// Retargeting and IK of one arm.
@@ -61,6 +74,9 @@ pub struct ArmController {
     robot_arm_length_m: f64,
     settings: RetargetSettings,
     elbow: Option<ElbowFollow>,
+    /// The latest elbow tracker sample: its position in the chest tracker's frame and the
+    /// operator-clock time (s) of the frame that carried it.
+    elbow_tracker: Option<(Vector3<f64>, f64)>,
 }
 
 /// How the robot's elbow follows the operator's.
@@ -73,6 +89,9 @@ struct ElbowFollow {
     /// The forearm direction (elbow to wrist) in the wrist tracker's frame, from the neutral
     /// pose.
     forearm_in_tracker: Vector3<f64>,
+    /// Fall back to the wrist-based estimate (`follow_operator_elbow`) when no elbow tracker
+    /// is fresh.
+    estimate: bool,
 }
 
 fn quaternion(xyzw: [f64; 4]) -> UnitQuaternion<f64> {
@@ -137,7 +156,8 @@ impl ArmController {
                 ..LookaheadConfig::default()
             },
         )?;
-        let elbow = match (&arm.elbow, retarget.follow_operator_elbow) {
+        let follows = retarget.follow_operator_elbow || retarget.elbow_tracker_max_age_ms > 0.0;
+        let elbow = match (&arm.elbow, follows) {
             (Some(name), true) => {
                 let joint = chain
                     .joint_names()
@@ -150,6 +170,7 @@ impl ArmController {
                     joint,
                     upper_arm_m: (point.coords - robot_shoulder).norm(),
                     forearm_in_tracker: Vector3::x(),
+                    estimate: retarget.follow_operator_elbow,
                 })
             }
             _ => None,
@@ -178,6 +199,7 @@ impl ArmController {
             robot_arm_length_m,
             settings: *retarget,
             elbow,
+            elbow_tracker: None,
         };
         controller.calibrate_default()?;
         Ok(controller)
@@ -289,7 +311,7 @@ impl ArmController {
     /// the wrist position minus the forearm length along the calibrated forearm axis. None
     /// when elbow following is off.
     pub fn operator_elbow(&self, wrist_in_chest: &Isometry3<f64>) -> Option<Vector3<f64>> {
-        let elbow = self.elbow.as_ref()?;
+        let elbow = self.elbow.as_ref().filter(|elbow| elbow.estimate)?;
         let forearm = wrist_in_chest.rotation * elbow.forearm_in_tracker;
         Some(wrist_in_chest.translation.vector - forearm * self.settings.operator_forearm_length_m)
     }
@@ -299,9 +321,34 @@ impl ArmController {
     /// elbow from the operator's shoulder (mapped into torso axes). None when elbow following
     /// is off or the estimate is degenerate.
     pub fn robot_elbow_goal(&self, wrist_in_chest: &Isometry3<f64>) -> Option<Vector3<f64>> {
+        self.robot_elbow_goal_for(self.operator_elbow(wrist_in_chest)?)
+    }
+
+    /// Records an elbow tracker sample: the operator's elbow in the chest tracker's frame, from
+    /// the tracker frame stamped `time_s` (operator clock, s). It is the elbow goal of the steps
+    /// up to `[retarget] elbow_tracker_max_age_ms` later (by their frames' stamps).
+    pub fn observe_elbow_tracker(&mut self, elbow_in_chest: Vector3<f64>, time_s: f64) {
+        if elbow_in_chest.iter().all(|value| value.is_finite()) && time_s.is_finite() {
+            self.elbow_tracker = Some((elbow_in_chest, time_s));
+        }
+    }
+
+    /// The elbow tracker sample if it is fresh at `time_s`: not older than the configured
+    /// maximum age and not from the future (a station clock that jumped back).
+    fn fresh_elbow_tracker(&self, time_s: f64) -> Option<Vector3<f64>> {
+        let (elbow, sampled_s) = self.elbow_tracker?;
+        let age_ms = (time_s - sampled_s) * 1e3;
+        let max_age_ms = self.settings.elbow_tracker_max_age_ms;
+        (max_age_ms > 0.0 && (-1e-6..=max_age_ms + 1e-6).contains(&age_ms)).then_some(elbow)
+    }
+
+    /// The robot elbow goal (torso frame) for the operator's elbow at `operator_elbow` (chest
+    /// tracker frame): the robot's upper-arm length from its shoulder, in the direction of the
+    /// operator's upper arm. None when elbow following is off or the upper arm is degenerate.
+    pub fn robot_elbow_goal_for(&self, operator_elbow: Vector3<f64>) -> Option<Vector3<f64>> {
         let elbow = self.elbow.as_ref()?;
         let calibration = self.retargeter.calibration();
-        let upper_arm = self.operator_elbow(wrist_in_chest)? - calibration.operator_shoulder;
+        let upper_arm = operator_elbow - calibration.operator_shoulder;
         let length = upper_arm.norm();
         if !(length.is_finite() && length > 0.01) {
             return None;
@@ -324,16 +371,31 @@ impl ArmController {
     ) -> Result<ArmStep, ArmError> {
         let retargeted = self.retargeter.retarget(wrist_in_chest)?;
         let target_in_base = self.torso_to_base.inv_mul(&retargeted.target);
+        let mut elbow_source = ElbowSource::None;
         if let Some(elbow) = &self.elbow {
-            let goal = self
-                .robot_elbow_goal(wrist_in_chest)
-                .map(|point| PointGoal {
-                    joint: elbow.joint,
-                    point: self
-                        .torso_to_base
-                        .inverse_transform_point(&point.into())
-                        .coords,
-                });
+            let tracked = self
+                .fresh_elbow_tracker(time_s)
+                .and_then(|operator_elbow| self.robot_elbow_goal_for(operator_elbow));
+            let goal = match tracked {
+                Some(point) => {
+                    elbow_source = ElbowSource::Tracker;
+                    Some(point)
+                }
+                None => {
+                    let estimated = self.robot_elbow_goal(wrist_in_chest);
+                    if estimated.is_some() {
+                        elbow_source = ElbowSource::Estimate;
+                    }
+                    estimated
+                }
+            };
+            let goal = goal.map(|point| PointGoal {
+                joint: elbow.joint,
+                point: self
+                    .torso_to_base
+                    .inverse_transform_point(&point.into())
+                    .coords,
+            });
             self.solver.set_point_goal(goal)?;
         }
         let report = self.lookahead.track(
@@ -348,6 +410,7 @@ impl ArmController {
             report,
             clamped: retargeted.clamped,
             target_in_torso: retargeted.target,
+            elbow_source,
         })
     }
 

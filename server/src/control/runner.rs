@@ -16,7 +16,7 @@ use asha_protocol::operator_to_robot::{Calibration, Command, FaceChannel, Tracke
 use asha_protocol::robot_to_operator::CommandOutcome;
 use nalgebra::Isometry3;
 
-use super::arm::{ArmController, ArmStep, isometry};
+use super::arm::{ArmController, ArmStep, ElbowSource, isometry};
 use super::assembly::{OperatorSamples, Sample, assemble_streams, feedback_from_readings};
 use super::commands::{self, EStopState};
 use super::law::{
@@ -63,6 +63,8 @@ pub struct ArmTelemetry {
     /// The closest checked pair within the barrier's activation distance (link indices into
     /// [`TelemetryFrame::collision_links`]).
     pub closest: Option<crate::ik::ClosestPair>,
+    /// The elbow goal came from a fresh elbow tracker (not the wrist-based estimate).
+    pub elbow_tracked: bool,
 }
 
 /// Everything one step reports, in a reusable frame.
@@ -521,9 +523,9 @@ impl Controller {
             }
             let arm = &mut self.arms[index];
             let side = arm.controller.side();
-            let wrist = match side {
-                Side::Left => &frame.left_wrist,
-                Side::Right => &frame.right_wrist,
+            let (wrist, elbow) = match side {
+                Side::Left => (&frame.left_wrist, &frame.left_elbow),
+                Side::Right => (&frame.right_wrist, &frame.right_elbow),
             };
             let telemetry = &mut self.arm_telemetry[side.index()];
             let target = &mut self.inputs.ik[side.index()];
@@ -534,6 +536,13 @@ impl Controller {
             }
             let wrist_in_chest: Isometry3<f64> =
                 chest.inverse() * isometry(wrist.position, wrist.orientation);
+            let time_s = frame.header.stamp_us as f64 * 1e-6;
+            if let Some(elbow) = elbow.as_ref().filter(|elbow| elbow.valid) {
+                // Mapped from the chest frame like the wrist; fresh for the configured age.
+                let position = nalgebra::Point3::from(elbow.position);
+                arm.controller
+                    .observe_elbow_tracker(chest.inverse_transform_point(&position).coords, time_s);
+            }
             for (seed, law_idx) in arm.seed.iter_mut().zip(&arm.law_joints) {
                 let measured = self
                     .readings
@@ -546,7 +555,7 @@ impl Controller {
             let started = stopwatch.elapsed_us();
             let result: Result<ArmStep, _> = arm.controller.step(
                 &wrist_in_chest,
-                frame.header.stamp_us as f64 * 1e-6,
+                time_s,
                 &arm.seed,
                 &mut arm.solution,
                 stopwatch,
@@ -575,6 +584,7 @@ impl Controller {
                         active: true,
                         collision_limited: step.report.collision_limited,
                         closest: step.report.closest,
+                        elbow_tracked: step.elbow_source == ElbowSource::Tracker,
                     };
                 }
                 Err(_) => {

@@ -145,6 +145,12 @@ pub struct RetargetSettings {
     /// default false (not yet validated with a human operator). Needs `elbow` on the
     /// `[[ik.arm]]`.
     pub follow_operator_elbow: bool,
+    /// An elbow tracker sample (protocol 1.2, `TrackerFrame.left_elbow`/`right_elbow`) is the
+    /// elbow goal for this long after the tracker frame that carried it, judged by the frames'
+    /// own timestamps (ms); older, and the arm falls back to the estimate above (when
+    /// `follow_operator_elbow`) or to no elbow goal. 0 ignores elbow trackers. Default 50.
+    /// Needs `elbow` on the `[[ik.arm]]`.
+    pub elbow_tracker_max_age_ms: f64,
 }
 
 impl Default for RetargetSettings {
@@ -158,6 +164,7 @@ impl Default for RetargetSettings {
             min_reach_m: 0.08,
             operator_forearm_length_m: 0.26,
             follow_operator_elbow: false,
+            elbow_tracker_max_age_ms: 50.0,
         }
     }
 }

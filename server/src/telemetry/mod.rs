@@ -261,6 +261,7 @@ fn ik_arm(arm: &ArmTelemetry, links: &[String]) -> IkArmStatus {
     let name = |index: u16| links.get(usize::from(index)).cloned().unwrap_or_default();
     IkArmStatus {
         collision_limited: arm.collision_limited,
+        elbow_tracked: arm.elbow_tracked,
         closest_pair: arm
             .closest
             .map(|pair| [name(pair.links[0]), name(pair.links[1])]),

@@ -88,6 +88,10 @@ pub struct IkBenchArgs {
     /// (0.1–1 Hz) and phase, scaled to this RMS (metres); seeded by `--seed`.
     #[arg(long, default_value_t = 0.0, requires = "elbow_hint")]
     pub elbow_noise_m: f64,
+    /// Tracking: the `--elbow-hint` goal lags the hand by this many rows (a late elbow
+    /// tracker): it is the elbow of the seed configuration of the row that many rows earlier.
+    #[arg(long, default_value_t = 0, requires = "elbow_hint")]
+    pub elbow_lag_rows: usize,
     /// Tracking: chain index (from 0) of the elbow joint for `--elbow-hint`.
     #[arg(long, default_value_t = 3)]
     pub elbow_joint: usize,
@@ -383,9 +387,10 @@ fn run_tracking(
             None => row.seed.clone(),
         };
         if args.elbow_hint {
+            let lagged = &rows[row_idx.saturating_sub(args.elbow_lag_rows)].seed;
             let point = solver
                 .chain()
-                .joint_point(&row.seed, args.elbow_joint)
+                .joint_point(lagged, args.elbow_joint)
                 .with_context(|| format!("row {}", row_idx + 1))?;
             solver.set_point_goal(Some(ik::PointGoal {
                 joint: args.elbow_joint,

@@ -39,6 +39,47 @@ fn trackers_are_accepted_with_their_stamp() {
 }
 
 #[test]
+fn trackers_without_elbows_have_none_and_elbows_are_converted_when_sent() {
+    let OperatorSample::Trackers(frame) = parse(TRACKERS).unwrap() else {
+        panic!("not trackers")
+    };
+    assert_eq!((frame.left_elbow, frame.right_elbow), (None, None));
+    let with_elbows = TRACKERS.replacen(
+        r#""chest""#,
+        r#""left_elbow":{"position":[0.0,0.2,1.0],"orientation":[0,0,0,1]},"right_elbow":{"position":[0.0,-0.2,1.0],"orientation":[0,0,0,1],"valid":false},"chest""#,
+        1,
+    );
+    let OperatorSample::Trackers(frame) = parse(&with_elbows).unwrap() else {
+        panic!("not trackers")
+    };
+    let left = frame.left_elbow.expect("left elbow sent");
+    assert_eq!((left.position, left.valid), ([0.0, 0.2, 1.0], true));
+    assert!(!frame.right_elbow.expect("right elbow sent").valid);
+    let openxr = ParseContext {
+        frame: BridgeFrame::Openxr,
+        ..context()
+    };
+    let Ok(OperatorSample::Trackers(frame)) = parse_datagram(with_elbows.as_bytes(), &openxr)
+    else {
+        panic!("not trackers")
+    };
+    // OpenXR [x, y, z] = [0, 0.2, 1] is REP-103 [−z, −x, y] = [−1, 0, 0.2].
+    assert_eq!(frame.left_elbow.unwrap().position, [-1.0, -0.0, 0.2]);
+    let bad = with_elbows.replacen(
+        "[0.0,0.2,1.0],\"orientation\":[0,0,0,1]",
+        "[0.0,0.2,1.0],\"orientation\":[0,0,0,3]",
+        1,
+    );
+    assert_ne!(bad, with_elbows);
+    check_rejected(
+        &bad,
+        expect_test::expect![
+            "out_of_range: invalid trackers message: field left_elbow.orientation is not a unit quaternion (norm 3)"
+        ],
+    );
+}
+
+#[test]
 fn missing_stamp_uses_the_station_clock() {
     let sample = parse(r#"{"type":"pedals","axes":[0,0.5,1],"deadman":true}"#).unwrap();
     let OperatorSample::Pedals(frame) = sample else {

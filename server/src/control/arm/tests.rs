@@ -225,3 +225,100 @@ fn the_scripted_demo_operator_asks_for_reachable_poses() {
         "{shares:?} {parts:?}"
     );
 }
+
+fn arm_with_tracker_age(follow_operator_elbow: bool, max_age_ms: f64) -> ArmController {
+    let mut config = RobotConfig::builtin_demo().unwrap();
+    config.retarget.follow_operator_elbow = follow_operator_elbow;
+    config.retarget.elbow_tracker_max_age_ms = max_age_ms;
+    let arm = config.ik.arm(Side::Right).unwrap();
+    ArmController::new(&config.urdf, arm, &config.ik, &config.retarget).unwrap()
+}
+
+/// The robot elbow joint's position in the torso frame at `q`.
+fn robot_elbow(arm: &ArmController, q: &[f64]) -> Vector3<f64> {
+    let joint = arm.elbow.unwrap().joint;
+    (arm.torso_to_base * nalgebra::Point3::from(arm.solver.chain().joint_point(q, joint).unwrap()))
+        .coords
+}
+
+/// Runs 300 steps at 100 Hz towards the hand at `q0`, with an elbow tracker at
+/// `operator_elbow` (chest frame) observed with every frame; returns the final posture and the
+/// elbow sources seen.
+fn follow_tracker(
+    arm: &mut ArmController,
+    q0: &[f64; 7],
+    operator_elbow: Vector3<f64>,
+) -> ([f64; 7], Vec<ElbowSource>) {
+    let (wrist, target) = wrist_for(arm, q0);
+    let mut q = *q0;
+    let mut out = [0.0; 7];
+    let mut sources = Vec::new();
+    for step_idx in 0..300 {
+        let time_s = step_idx as f64 * 0.01;
+        arm.observe_elbow_tracker(operator_elbow, time_s);
+        let step = arm.step(&wrist, time_s, &q, &mut out, &NoClock).unwrap();
+        for (a, b) in q.iter().zip(&out) {
+            assert!((a - b).abs() <= 0.1 + 1e-9, "jump {a} -> {b}");
+        }
+        sources.push(step.elbow_source);
+        q = out;
+    }
+    let hand = arm.hand_in_torso(&q).unwrap();
+    assert!((hand.translation.vector - target.translation.vector).norm() < 1e-4);
+    (q, sources)
+}
+
+#[test]
+fn the_robot_elbow_follows_a_fresh_elbow_tracker() {
+    // Elbow trackers are used without the wrist-based estimate (`follow_operator_elbow` off):
+    // the same hand target with the operator's elbow out to the side or tucked in ends with the
+    // robot's elbow on the matching side.
+    let q0 = [0.6, 0.3, 0.1, 1.2, 0.0, 0.0, 0.0];
+    let mut elbow_y = Vec::new();
+    for out_m in [0.15, -0.10] {
+        let mut arm = arm_with_tracker_age(false, 50.0);
+        let shoulder = arm.retargeter().calibration().operator_shoulder;
+        // Right arm: out to the side is −y; the elbow hangs 0.2 m below the shoulder.
+        let operator_elbow = shoulder + Vector3::new(0.05, -out_m, -0.2);
+        let (q, sources) = follow_tracker(&mut arm, &q0, operator_elbow);
+        assert!(sources.iter().all(|source| *source == ElbowSource::Tracker));
+        let goal = arm.robot_elbow_goal_for(operator_elbow).unwrap();
+        let reached = robot_elbow(&arm, &q);
+        elbow_y.push(reached.y);
+        assert!(
+            (reached - goal).norm() < (robot_elbow(&arm, &q0) - goal).norm(),
+            "the elbow moved towards the tracker's goal: {reached} vs {goal}"
+        );
+    }
+    assert!(elbow_y[0] < elbow_y[1] - 0.01, "elbow y: {elbow_y:?}");
+}
+
+#[test]
+fn a_stale_elbow_tracker_falls_back_to_the_estimate_or_to_none() {
+    let q0 = [0.6, 0.3, 0.1, 1.2, 0.0, 0.0, 0.0];
+    let elbow = Vector3::new(0.05, -0.3, -0.2);
+    for (follow, fallback) in [(true, ElbowSource::Estimate), (false, ElbowSource::None)] {
+        let mut arm = arm_with_tracker_age(follow, 50.0);
+        let (wrist, _) = wrist_for(&arm, &q0);
+        let mut out = [0.0; 7];
+        arm.observe_elbow_tracker(elbow, 1.0);
+        let source_at = |arm: &mut ArmController, time_s: f64, out: &mut [f64; 7]| {
+            arm.step(&wrist, time_s, &q0, out, &NoClock)
+                .unwrap()
+                .elbow_source
+        };
+        assert_eq!(source_at(&mut arm, 1.0, &mut out), ElbowSource::Tracker);
+        assert_eq!(source_at(&mut arm, 1.049, &mut out), ElbowSource::Tracker);
+        assert_eq!(source_at(&mut arm, 1.051, &mut out), fallback, "stale");
+        // A frame stamped before the sample (the station clock stepped back) is not fresh.
+        assert_eq!(source_at(&mut arm, 0.9, &mut out), fallback, "future");
+    }
+    // 0 ignores elbow trackers; without `follow_operator_elbow` there is then no elbow goal.
+    let mut arm = arm_with_tracker_age(false, 0.0);
+    assert!(arm.elbow.is_none());
+    let (wrist, _) = wrist_for(&arm, &q0);
+    arm.observe_elbow_tracker(elbow, 1.0);
+    let mut out = [0.0; 7];
+    let step = arm.step(&wrist, 1.0, &q0, &mut out, &NoClock).unwrap();
+    assert_eq!(step.elbow_source, ElbowSource::None);
+}

@@ -181,3 +181,27 @@ fn an_urgent_shutdown_skips_the_park() {
     rig.controller.park_for_shutdown(5_000);
     assert_ne!(rig.controller.law_state.mode(), Mode::Parked);
 }
+
+/// The scripted station's elbow trackers (protocol 1.2) go through the wire codec and the hub
+/// and become both arms' elbow goals (reported in telemetry); without them the arms report no
+/// tracked elbow.
+#[test]
+fn the_scripted_stations_elbow_trackers_reach_the_arms_and_are_used() {
+    for elbows in [true, false] {
+        let mut rig = rig(0.0);
+        rig.script = Script::new(ScriptKind::Demo).with_elbows(elbows);
+        rig.join(PILOT);
+        let mut last = None;
+        for _ in 0..10 {
+            let frame = rig.step_with_trackers(PILOT);
+            last = Some(frame.arms);
+            rig.give_back(frame);
+        }
+        let arms = last.unwrap();
+        assert!(arms.iter().all(|arm| arm.active), "{arms:?}");
+        assert!(
+            arms.iter().all(|arm| arm.elbow_tracked == elbows),
+            "elbows sent: {elbows}; {arms:?}"
+        );
+    }
+}
