@@ -89,7 +89,7 @@ pub enum ReplayPayload {
     /// A bridge datagram without its `stamp_us` (it is stamped again when played).
     Datagram(serde_json::Value),
     /// A decoded protocol message from an MCAP recording (stamped again when played).
-    Sample(OperatorSample),
+    Sample(Box<OperatorSample>),
 }
 
 /// One recorded datagram.
@@ -223,7 +223,7 @@ impl Replay {
                 parse_value(datagram.clone(), &context(self.frame, stamp_us)).ok()
             }
             ReplayPayload::Sample(sample) => {
-                let mut sample = sample.clone();
+                let mut sample = OperatorSample::clone(sample);
                 sample.header_mut().stamp_us = stamp_us;
                 Some(sample)
             }

@@ -119,7 +119,7 @@ fn parse_checked(bytes: &[u8]) -> Result<(Vec<ReplayEntry>, RecordingNotes), Rep
         .map(|(log_time, sample)| ReplayEntry {
             offset: Duration::from_nanos(log_time - first),
             stream: sample.stream(),
-            payload: ReplayPayload::Sample(sample),
+            payload: ReplayPayload::Sample(Box::new(sample)),
         })
         .collect();
     Ok((entries, notes))
