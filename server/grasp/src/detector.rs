@@ -1,10 +1,13 @@
 //! `GraspDetector`: a depth image in, ranked grasps in image pixels out (pre-processing,
-//! network, post-processing, and the input → image mapping of the results).
+//! network, post-processing, and the input → image mapping of the results). The network runs
+//! through `inference::FusedNet` (batch norm folded in at construction); `unfused` keeps the
+//! training model's eval forward (the bench's baseline).
 
 use candle_core::{Device, Tensor};
 
 use crate::GraspError;
 use crate::geometry::Grasp;
+use crate::inference::FusedNet;
 use crate::model::GgrCnn;
 use crate::postprocess::{OutputMaps, PostConfig, grasps};
 use crate::preprocess::{CropTransform, DepthImage, network_input};
@@ -12,15 +15,45 @@ use crate::preprocess::{CropTransform, DepthImage, network_input};
 /// The network with its pre- and post-processing.
 pub struct GraspDetector {
     model: GgrCnn,
+    /// The fused inference network (`None`: the eval forward of `model`).
+    fused: Option<FusedNet>,
     /// Post-processing settings (input pixels).
     pub post: PostConfig,
 }
 
 impl GraspDetector {
-    /// A detector around a network, with the reference post-processing for its input size.
+    /// A detector around a network, with the reference post-processing for its input size; the
+    /// network's batch norms are folded into its convolutions here (the weights are frozen: a
+    /// detector built before further training keeps the old weights).
     pub fn new(model: GgrCnn) -> GraspDetector {
         let post = PostConfig::for_size(model.config().input_size);
-        GraspDetector { model, post }
+        // Folding reads the model's own tensors, whose shapes the model guarantees; should it
+        // ever fail, the eval forward gives the same results, only slower.
+        let fused = FusedNet::new(&model).ok();
+        GraspDetector { model, fused, post }
+    }
+
+    /// A detector that runs the training model's eval forward (no folding): the reference the
+    /// fused path is measured against.
+    pub fn unfused(model: GgrCnn) -> GraspDetector {
+        let post = PostConfig::for_size(model.config().input_size);
+        GraspDetector {
+            model,
+            fused: None,
+            post,
+        }
+    }
+
+    /// Re-folds the fused network from the model's current weights (after training steps).
+    pub fn refresh(&mut self) {
+        if self.fused.is_some() {
+            self.fused = FusedNet::new(&self.model).ok();
+        }
+    }
+
+    /// Whether the network runs fused.
+    pub fn is_fused(&self) -> bool {
+        self.fused.is_some()
     }
 
     /// The network.
@@ -59,20 +92,39 @@ impl GraspDetector {
                 image.data.len()
             )));
         }
-        let size = transform.size;
-        let input = network_input(image, transform);
-        let tensor = Tensor::from_vec(input, (1, 1, size, size), &Device::Cpu)?;
-        let output = self.model.forward_t(&tensor, false)?;
-        let channel = |idx: usize| -> Result<Vec<f32>, GraspError> {
-            Ok(output.narrow(1, idx, 1)?.flatten_all()?.to_vec1::<f32>()?)
+        self.network_maps(network_input(image, transform), transform.size)
+    }
+
+    /// The network's output maps for a pre-processed `size × size` input.
+    pub fn network_maps(&self, input: Vec<f32>, size: usize) -> Result<OutputMaps, GraspError> {
+        let output = match &self.fused {
+            Some(fused) => fused.forward(input, size)?.data,
+            None => {
+                let tensor = Tensor::from_vec(input, (1, 1, size, size), &Device::Cpu)?;
+                let output = self.model.forward_t(&tensor, false)?;
+                output.flatten_all()?.to_vec1::<f32>()?
+            }
         };
+        let plane = size * size;
+        if output.len() != 4 * plane {
+            return Err(GraspError::BadInput(format!(
+                "the network gave {} values for a {size}² input",
+                output.len()
+            )));
+        }
+        let channel = |idx: usize| output[idx * plane..(idx + 1) * plane].to_vec();
         Ok(OutputMaps {
             size,
-            quality: channel(0)?,
-            cos: channel(1)?,
-            sin: channel(2)?,
-            width: channel(3)?,
+            quality: channel(0),
+            cos: channel(1),
+            sin: channel(2),
+            width: channel(3),
         })
+    }
+
+    /// The fused network (`None` for an `unfused` detector).
+    pub fn fused(&self) -> Option<&FusedNet> {
+        self.fused.as_ref()
     }
 
     /// Ranked grasps (best first) in image pixels.

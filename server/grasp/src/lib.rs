@@ -10,6 +10,7 @@
 pub mod dataset;
 pub mod detector;
 pub mod geometry;
+pub mod inference;
 pub mod metric;
 pub mod model;
 pub mod postprocess;

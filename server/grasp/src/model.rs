@@ -172,6 +172,34 @@ impl Residual {
     }
 }
 
+/// One convolution's parameters and the batch norm after it, for the fused inference path.
+pub(crate) struct LayerParams {
+    /// `[c_out, c_in, k, k]` (convolution) or `[c_in, c_out, k, k]` (transposed).
+    pub(crate) weight: Tensor,
+    pub(crate) bias: Option<Tensor>,
+    pub(crate) stride: usize,
+    pub(crate) padding: usize,
+    pub(crate) bn: Option<BatchNorm>,
+}
+
+/// Every layer's parameters in forward order.
+pub(crate) struct NetParams {
+    pub(crate) down: Vec<LayerParams>,
+    pub(crate) residual: Vec<(LayerParams, LayerParams)>,
+    pub(crate) up: Vec<LayerParams>,
+    pub(crate) head: LayerParams,
+}
+
+fn conv_params(conv: &Conv2d, bn: Option<&BatchNorm>) -> LayerParams {
+    LayerParams {
+        weight: conv.weight().clone(),
+        bias: conv.bias().cloned(),
+        stride: conv.config().stride,
+        padding: conv.config().padding,
+        bn: bn.cloned(),
+    }
+}
+
 /// The network with its variables.
 pub struct GgrCnn {
     config: ModelConfig,
@@ -235,6 +263,39 @@ impl GgrCnn {
             .filter(|(name, _)| !name.contains("running"))
             .map(|(_, var)| var.elem_count())
             .sum()
+    }
+
+    /// Every layer's parameters (shared tensors, not copies), for `inference::FusedNet`.
+    pub(crate) fn layer_params(&self) -> NetParams {
+        NetParams {
+            down: self
+                .down
+                .iter()
+                .map(|layer| conv_params(&layer.conv, Some(&layer.bn)))
+                .collect(),
+            residual: self
+                .residual
+                .iter()
+                .map(|block| {
+                    (
+                        conv_params(&block.conv1, Some(&block.bn1)),
+                        conv_params(&block.conv2, Some(&block.bn2)),
+                    )
+                })
+                .collect(),
+            up: self
+                .up
+                .iter()
+                .map(|layer| LayerParams {
+                    weight: layer.conv.weight().clone(),
+                    bias: layer.conv.bias().cloned(),
+                    stride: layer.conv.config().stride,
+                    padding: layer.conv.config().padding,
+                    bn: Some(layer.bn.clone()),
+                })
+                .collect(),
+            head: conv_params(&self.head, None),
+        }
     }
 
     /// Forward pass: `[batch, 1, size, size]` → `[batch, 4, size, size]` (quality, cos, sin, width).

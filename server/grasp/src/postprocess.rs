@@ -54,9 +54,10 @@ pub struct OutputMaps {
     pub width: Vec<f32>,
 }
 
-/// Separable Gaussian blur with reflected borders (radius 4σ, like skimage's truncate 4).
+/// Separable Gaussian blur with reflected borders (radius 4σ, like skimage's truncate 4): each
+/// row, then each column, is copied into a reflect-padded line and convolved with the kernel.
 pub fn gaussian_blur(values: &[f32], size: usize, sigma: f32) -> Vec<f32> {
-    if sigma <= 0.0 || size == 0 {
+    if sigma <= 0.0 || size == 0 || values.len() != size * size {
         return values.to_vec();
     }
     let radius = (4.0 * sigma).ceil() as i64;
@@ -73,25 +74,65 @@ pub fn gaussian_blur(values: &[f32], size: usize, sigma: f32) -> Vec<f32> {
         }
         i as usize
     };
+    // Source index of each padded position.
+    let source: Vec<usize> = (-radius..size as i64 + radius).map(reflect).collect();
+    let mut line = vec![0.0f32; source.len()];
+    let convolve = |line: &[f32], out: &mut dyn FnMut(usize, f32)| {
+        for idx in 0..size {
+            let window = &line[idx..idx + kernel.len()];
+            let sum = kernel
+                .iter()
+                .zip(window)
+                .fold(0.0f32, |sum, (weight, value)| sum + weight * value);
+            out(idx, sum);
+        }
+    };
     let mut horizontal = vec![0.0f32; values.len()];
     for row in 0..size {
-        for col in 0..size {
-            let mut sum = 0.0;
-            for (k, weight) in kernel.iter().enumerate() {
-                sum += weight * values[row * size + reflect(col as i64 + k as i64 - radius)];
-            }
-            horizontal[row * size + col] = sum;
-        }
+        let values_row = &values[row * size..(row + 1) * size];
+        line.iter_mut()
+            .zip(&source)
+            .for_each(|(l, &s)| *l = values_row[s]);
+        convolve(&line, &mut |col, sum| horizontal[row * size + col] = sum);
     }
     let mut out = vec![0.0f32; values.len()];
-    for row in 0..size {
-        for col in 0..size {
-            let mut sum = 0.0;
-            for (k, weight) in kernel.iter().enumerate() {
-                sum += weight * horizontal[reflect(row as i64 + k as i64 - radius) * size + col];
-            }
-            out[row * size + col] = sum;
+    for col in 0..size {
+        line.iter_mut()
+            .zip(&source)
+            .for_each(|(l, &s)| *l = horizontal[s * size + col]);
+        convolve(&line, &mut |row, sum| out[row * size + col] = sum);
+    }
+    out
+}
+
+/// The maximum of each pixel's `(2d+1)²` window (clamped to the image; NaN ignored), as a
+/// separable pass over rows, then columns.
+fn window_max(values: &[f32], size: usize, d: usize) -> Vec<f32> {
+    let line_max = |line: &[f32], out: &mut dyn FnMut(usize, f32)| {
+        for idx in 0..size {
+            let (lo, hi) = (idx.saturating_sub(d), (idx + d).min(size - 1));
+            out(
+                idx,
+                line[lo..=hi]
+                    .iter()
+                    .fold(f32::NEG_INFINITY, |m, &v| m.max(v)),
+            );
         }
+    };
+    let mut rows = vec![f32::NEG_INFINITY; values.len()];
+    for row in 0..size {
+        line_max(&values[row * size..(row + 1) * size], &mut |col, m| {
+            rows[row * size + col] = m
+        });
+    }
+    let mut out = vec![f32::NEG_INFINITY; values.len()];
+    let mut column = vec![0.0f32; size];
+    for col in 0..size {
+        column
+            .iter_mut()
+            .enumerate()
+            .for_each(|(row, v)| *v = rows[row * size + col]);
+        line_max(&column, &mut |row, m| out[row * size + col] = m);
     }
     out
 }
@@ -105,28 +146,17 @@ pub fn peaks(
     threshold: f32,
     n_peaks: usize,
 ) -> Vec<usize> {
-    let d = min_distance as i64;
-    let mut candidates: Vec<usize> = Vec::new();
-    for row in 0..size as i64 {
-        for col in 0..size as i64 {
-            let value = values[(row * size as i64 + col) as usize];
-            if value.is_nan() || value <= threshold {
-                continue;
-            }
-            let mut is_max = true;
-            'window: for r in (row - d).max(0)..=(row + d).min(size as i64 - 1) {
-                for c in (col - d).max(0)..=(col + d).min(size as i64 - 1) {
-                    if values[(r * size as i64 + c) as usize] > value {
-                        is_max = false;
-                        break 'window;
-                    }
-                }
-            }
-            if is_max {
-                candidates.push((row * size as i64 + col) as usize);
-            }
-        }
+    if size == 0 || values.len() != size * size {
+        return Vec::new();
     }
+    let d = min_distance as i64;
+    let maxima = window_max(values, size, min_distance);
+    let mut candidates: Vec<usize> = (0..values.len())
+        .filter(|&idx| {
+            let value = values[idx];
+            !value.is_nan() && value > threshold && maxima[idx] <= value
+        })
+        .collect();
     candidates.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
     let mut chosen: Vec<usize> = Vec::new();
     for idx in candidates {
@@ -154,16 +184,30 @@ pub fn peaks(
     chosen
 }
 
+/// The blurred maps the grasps are read from (quality, cos, sin and width each filtered).
+pub fn blurred(maps: &OutputMaps, config: &PostConfig) -> OutputMaps {
+    let size = maps.size;
+    OutputMaps {
+        size,
+        quality: gaussian_blur(&maps.quality, size, config.quality_sigma),
+        cos: gaussian_blur(&maps.cos, size, config.angle_sigma),
+        sin: gaussian_blur(&maps.sin, size, config.angle_sigma),
+        width: gaussian_blur(&maps.width, size, config.width_sigma),
+    }
+}
+
 /// Ranked grasps in input pixels from the output maps.
 pub fn grasps(maps: &OutputMaps, config: &PostConfig) -> Vec<Grasp> {
-    let size = maps.size;
-    let quality = gaussian_blur(&maps.quality, size, config.quality_sigma);
-    let cos = gaussian_blur(&maps.cos, size, config.angle_sigma);
-    let sin = gaussian_blur(&maps.sin, size, config.angle_sigma);
-    let width = gaussian_blur(&maps.width, size, config.width_sigma);
+    grasps_from_blurred(&blurred(maps, config), config)
+}
+
+/// Ranked grasps from maps already passed through `blurred`.
+pub fn grasps_from_blurred(blurred: &OutputMaps, config: &PostConfig) -> Vec<Grasp> {
+    let size = blurred.size;
+    let (quality, cos, sin, width) = (&blurred.quality, &blurred.cos, &blurred.sin, &blurred.width);
     let scale = width_scale(size);
     peaks(
-        &quality,
+        quality,
         size,
         config.min_distance,
         config.threshold,

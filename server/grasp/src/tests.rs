@@ -5,11 +5,12 @@ use std::f32::consts::{FRAC_PI_2, FRAC_PI_6, PI};
 
 use crate::dataset::{self, Split, cornell, depth_file};
 use crate::geometry::{Grasp, angle_difference, wrap_half_turn};
+use crate::inference::FusedNet;
 use crate::metric::RectangleMetric;
 use crate::model::{GgrCnn, ModelConfig};
 use crate::preprocess::DepthImage;
 use crate::synth::{Family, SynthConfig, generate};
-use crate::train::{TrainOptions, label_ceiling, synth_sample, train};
+use crate::train::{TrainOptions, evaluate, label_ceiling, synth_sample, train};
 use crate::{GraspDetector, GraspError};
 
 fn grasp(x: f32, y: f32, angle_deg: f32, length_px: f32, width_px: f32) -> Grasp {
@@ -451,9 +452,10 @@ fn splits_partition_images_and_objects() {
 fn short_training_lowers_the_loss() {
     // A tiny network on single boxes and lying cylinders at 48², 60 steps (seconds).
     // Only the loss is asserted: #17 also asks that the best grasp lands on a valid rectangle
-    // in most held-out scenes after a seconds-long run, which 200 steps of this net do not
-    // reach (3 of 32: the width and quality maps converge last; open in docs/grasp.md). The
-    // trained accuracy is measured in release (`grasp eval`).
+    // in most held-out scenes after a seconds-long run, which this net does not reach (0 of 32
+    // after 60 steps, and 0 of 32 after 200 steps of batch 8 on boxes at a 200 px crop in
+    // release, 90 s loaded: the width and quality maps converge last; open in docs/grasp.md).
+    // The trained accuracy is measured in release (`grasp eval`).
     let model = ModelConfig {
         preset: "custom".into(),
         channels: [8, 8, 16, 16],
@@ -485,9 +487,131 @@ fn short_training_lowers_the_loss() {
         "losses {losses:?}"
     );
     let detector = GraspDetector::new(trained);
-    let sample = synth_sample(&synth, &model, 77, 0);
-    let best = detector.detect(&sample.depth, sample.center).unwrap()[0];
+    let held_out: Vec<_> = (0..4)
+        .map(|idx| synth_sample(&synth, &model, 77, idx))
+        .collect();
+    let report = evaluate(&detector, &held_out, &RectangleMetric::default()).unwrap();
+    assert_eq!(report.total, 4);
+    let best = detector.detect(&held_out[0].depth, None).unwrap()[0];
     assert!(best.rect().is_finite() && best.quality.is_finite());
+}
+
+#[test]
+fn fused_forward_matches_eval_forward() {
+    // Random weights with non-trivial batch-norm statistics and affine parameters, at two sizes.
+    let config = ModelConfig {
+        preset: "custom".into(),
+        channels: [8, 16, 24, 32],
+        n_residual: 2,
+        input_size: 64,
+        crop_px: 64,
+    };
+    let model = GgrCnn::new(config).unwrap();
+    {
+        let mut rng = fastrand::Rng::with_seed(5);
+        let data = model.varmap().data().lock().unwrap();
+        for (name, var) in data.iter() {
+            let n = var.elem_count();
+            let values: Vec<f32> = if name.ends_with("running_var") {
+                (0..n).map(|_| 0.2 + 2.0 * rng.f32()).collect()
+            } else if name.contains("bn") {
+                (0..n).map(|_| 2.0 * rng.f32() - 1.0).collect()
+            } else {
+                continue;
+            };
+            let tensor =
+                crate::candle::Tensor::from_vec(values, var.dims(), &crate::candle::Device::Cpu)
+                    .unwrap();
+            var.set(&tensor).unwrap();
+        }
+    }
+    let fused = FusedNet::new(&model).unwrap();
+    for size in [64, 72] {
+        let mut rng = fastrand::Rng::with_seed(size as u64);
+        let input: Vec<f32> = (0..size * size).map(|_| 2.0 * rng.f32() - 1.0).collect();
+        let tensor = crate::candle::Tensor::from_vec(
+            input.clone(),
+            (1, 1, size, size),
+            &crate::candle::Device::Cpu,
+        )
+        .unwrap();
+        let expected = model
+            .forward_t(&tensor, false)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let actual = fused.forward(input, size).unwrap();
+        assert_eq!(
+            (actual.channels, actual.height, actual.width),
+            (4, size, size)
+        );
+        let scale = expected.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let max_diff = expected
+            .iter()
+            .zip(&actual.data)
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(scale > 0.1, "outputs of magnitude {scale}");
+        assert!(
+            max_diff <= 1e-4 * scale.max(1.0),
+            "max abs diff {max_diff} at {size}² (outputs up to {scale})"
+        );
+    }
+    assert!(matches!(
+        fused.forward(vec![0.0; 60 * 60], 60),
+        Err(GraspError::BadInput(_))
+    ));
+    assert!(matches!(
+        fused.forward(vec![0.0; 10], 64),
+        Err(GraspError::BadInput(_))
+    ));
+}
+
+#[test]
+fn peaks_match_a_brute_force_window_search() {
+    let size = 40;
+    let mut rng = fastrand::Rng::with_seed(11);
+    let mut values: Vec<f32> = (0..size * size).map(|_| rng.f32()).collect();
+    let values_blurred = crate::postprocess::gaussian_blur(&values, size, 1.5);
+    values.copy_from_slice(&values_blurred);
+    values[3] = f32::NAN;
+    values[5 * size + 7] = 2.0;
+    values[5 * size + 9] = 2.0;
+    for d in [1, 3, 6] {
+        let brute: Vec<usize> = {
+            let mut candidates: Vec<usize> = (0..size * size)
+                .filter(|&idx| {
+                    let value = values[idx];
+                    let (row, col) = ((idx / size) as i64, (idx % size) as i64);
+                    !value.is_nan()
+                        && value > 0.3
+                        && (0..size * size).all(|other| {
+                            let (r, c) = ((other / size) as i64, (other % size) as i64);
+                            (r - row).abs().max((c - col).abs()) > d as i64
+                                || values[other].partial_cmp(&value)
+                                    != Some(std::cmp::Ordering::Greater)
+                        })
+                })
+                .collect();
+            candidates.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
+            let mut chosen: Vec<usize> = Vec::new();
+            for idx in candidates {
+                let (row, col) = ((idx / size) as i64, (idx % size) as i64);
+                if chosen.iter().all(|&other| {
+                    let (r, c) = ((other / size) as i64, (other % size) as i64);
+                    (r - row).abs().max((c - col).abs()) > d as i64
+                }) && chosen.len() < 8
+                {
+                    chosen.push(idx);
+                }
+            }
+            chosen
+        };
+        let found = crate::postprocess::peaks(&values, size, d, 0.3, 8);
+        assert!(!found.is_empty());
+        assert_eq!(found, brute, "min distance {d}");
+    }
 }
 
 /// The committed weights (config/grasp/ggrcnn-small-synth.safetensors).

@@ -206,7 +206,7 @@ pub fn train_on(
     let metric = RectangleMetric::default();
     let (mut loss_sum, mut loss_count) = (0.0f32, 0usize);
     let mut best = -1.0f64;
-    let detector = GraspDetector::new(model);
+    let mut detector = GraspDetector::new(model);
     let start = std::time::Instant::now();
     for step in 0..options.steps {
         let by_time = options.time_budget.map_or(0.0, |budget| {
@@ -237,6 +237,7 @@ pub fn train_on(
             let report = if validation.is_empty() {
                 None
             } else {
+                detector.refresh();
                 Some(evaluate(&detector, validation, &metric)?)
             };
             let is_best = report.is_some_and(|r| r.percent() > best);

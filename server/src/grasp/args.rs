@@ -125,5 +125,11 @@ pub enum GraspCommand {
         /// Timed inferences per case (after one warm-up).
         #[arg(long, value_name = "N", default_value_t = 10)]
         iterations: usize,
+        /// Also time the unfused forward (the training model in eval mode) and print the ratio.
+        #[arg(long)]
+        baseline: bool,
+        /// Also print the fused forward's time per layer.
+        #[arg(long)]
+        layers: bool,
     },
 }

@@ -9,6 +9,7 @@ use asha_grasp::dataset::{self, Sample, Split, cornell, depth_file};
 use asha_grasp::metric::{RectangleMetric, Report};
 use asha_grasp::model::{GgrCnn, ModelConfig};
 use asha_grasp::postprocess::grasp_3d;
+use asha_grasp::preprocess::DepthImage;
 use asha_grasp::synth::{Family, SynthConfig, generate};
 use asha_grasp::train::{Progress, TrainOptions, train, train_on};
 use asha_grasp::{GraspDetector, GraspError};
@@ -69,7 +70,18 @@ pub fn run(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> {
             model,
             size,
             iterations,
-        } => bench(model, size, *iterations, out),
+            baseline,
+            layers,
+        } => bench(
+            model,
+            size,
+            &BenchOptions {
+                iterations: (*iterations).max(1),
+                baseline: *baseline,
+                layers: *layers,
+            },
+            out,
+        ),
     }
 }
 
@@ -414,7 +426,71 @@ fn detect(
     Ok(())
 }
 
-fn bench(models: &str, sizes: &str, iterations: usize, out: &mut dyn Write) -> anyhow::Result<()> {
+/// What `grasp bench` measures besides the fused pipeline.
+struct BenchOptions {
+    iterations: usize,
+    baseline: bool,
+    layers: bool,
+}
+
+/// Mean milliseconds per stage over a bench case's iterations.
+#[derive(Default)]
+struct StageTimes {
+    resample: f64,
+    inpaint: f64,
+    normalise: f64,
+    forward: f64,
+    blur: f64,
+    peaks: f64,
+}
+
+impl StageTimes {
+    fn total(&self) -> f64 {
+        self.resample + self.inpaint + self.normalise + self.forward + self.blur + self.peaks
+    }
+}
+
+fn elapsed_ms(start: std::time::Instant) -> f64 {
+    start.elapsed().as_secs_f64() * 1e3
+}
+
+/// The whole pipeline on one image, each stage timed (fused network).
+fn timed_pipeline(
+    detector: &GraspDetector,
+    image: &DepthImage,
+    times: &mut StageTimes,
+) -> anyhow::Result<()> {
+    use asha_grasp::postprocess::{blurred, grasps_from_blurred};
+    use asha_grasp::preprocess::{inpaint, normalise, resample};
+    let transform = detector.transform(image, None);
+    let start = std::time::Instant::now();
+    let mut input = resample(image, &transform);
+    times.resample += elapsed_ms(start);
+    let start = std::time::Instant::now();
+    inpaint(&mut input, transform.size);
+    times.inpaint += elapsed_ms(start);
+    let start = std::time::Instant::now();
+    normalise(&mut input);
+    times.normalise += elapsed_ms(start);
+    let start = std::time::Instant::now();
+    let maps = detector.network_maps(input, transform.size)?;
+    times.forward += elapsed_ms(start);
+    let start = std::time::Instant::now();
+    let maps = blurred(&maps, &detector.post);
+    times.blur += elapsed_ms(start);
+    let start = std::time::Instant::now();
+    let grasps = grasps_from_blurred(&maps, &detector.post);
+    times.peaks += elapsed_ms(start);
+    anyhow::ensure!(!grasps.is_empty(), "the pipeline found no grasp");
+    Ok(())
+}
+
+fn bench(
+    models: &str,
+    sizes: &str,
+    options: &BenchOptions,
+    out: &mut dyn Write,
+) -> anyhow::Result<()> {
     let sizes: Vec<usize> = sizes
         .split(',')
         .map(|s| s.trim().parse::<usize>())
@@ -425,6 +501,21 @@ fn bench(models: &str, sizes: &str, iterations: usize, out: &mut dyn Write) -> a
         .or_else(|| std::env::var("CANDLE_NUM_THREADS").ok())
         .unwrap_or_else(|| "all cores".into());
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    // A synthetic scene (objects on a table, noise and holes) as the depth image.
+    let synth = SynthConfig::default();
+    let intrinsics = synth.intrinsics;
+    let window = asha_grasp::synth::scene::Window {
+        x0: 0,
+        y0: 0,
+        width: intrinsics.width,
+        height: intrinsics.height,
+    };
+    let image = DepthImage {
+        width: intrinsics.width,
+        height: intrinsics.height,
+        data: generate(&synth, 1, 0).depth(window, &synth.noise),
+    };
+    let n = options.iterations;
     let mut rows = Vec::new();
     for preset in models.split(',').map(str::trim) {
         for &size in &sizes {
@@ -433,37 +524,96 @@ fn bench(models: &str, sizes: &str, iterations: usize, out: &mut dyn Write) -> a
                 crop_px: size,
                 ..ModelConfig::preset(preset)?
             };
-            let detector = GraspDetector::new(GgrCnn::new(config)?);
-            let image = asha_grasp::preprocess::DepthImage {
-                width: size,
-                height: size,
-                data: (0..size * size)
-                    .map(|i| 0.6 + 0.0001 * (i % 97) as f32)
-                    .collect(),
-            };
-            let transform = detector.transform(&image, None);
-            let input = candle_core_input(size)?;
-            detector.model().forward_t(&input, false)?;
-            let start = std::time::Instant::now();
-            for _ in 0..iterations.max(1) {
-                detector.model().forward_t(&input, false)?;
+            let model = GgrCnn::new(config)?;
+            let n_parameters = model.n_parameters();
+            let detector = GraspDetector::new(model);
+            anyhow::ensure!(detector.is_fused(), "the network could not be fused");
+            let mut times = StageTimes::default();
+            timed_pipeline(&detector, &image, &mut StageTimes::default())?;
+            for _ in 0..n {
+                timed_pipeline(&detector, &image, &mut times)?;
             }
-            let forward_ms = start.elapsed().as_secs_f64() * 1e3 / iterations.max(1) as f64;
-            let start = std::time::Instant::now();
-            for _ in 0..iterations.max(1) {
-                let maps = detector.maps(&image, &transform)?;
-                asha_grasp::postprocess::grasps(&maps, &detector.post);
-            }
-            let total_ms = start.elapsed().as_secs_f64() * 1e3 / iterations.max(1) as f64;
-            let row = serde_json::json!({ "model": preset, "size": size, "parameters": detector.model().n_parameters(), "forward_ms": forward_ms, "with_pre_and_post_ms": total_ms });
+            let mean = |total: f64| total / n as f64;
+            let (forward_ms, total_ms) = (mean(times.forward), mean(times.total()));
+            let pre_ms = mean(times.resample + times.inpaint + times.normalise);
+            let share = |ms: f64| 100.0 * mean(ms) / total_ms.max(1e-9);
+            let mut row = serde_json::json!({
+                "model": preset,
+                "size": size,
+                "parameters": n_parameters,
+                "forward_ms": forward_ms,
+                "with_pre_and_post_ms": total_ms,
+                "stages_ms": {
+                    "resample": mean(times.resample),
+                    "inpaint": mean(times.inpaint),
+                    "normalise": mean(times.normalise),
+                    "forward": forward_ms,
+                    "blur": mean(times.blur),
+                    "peaks": mean(times.peaks),
+                },
+            });
             writeln!(
                 out,
-                "{preset} {size}x{size}: {forward_ms:.1} ms per inference ({total_ms:.1} ms with pre- and post-processing)"
+                "{preset} {size}x{size}: {forward_ms:.1} ms per inference ({total_ms:.1} ms with \
+                 pre- and post-processing: pre-processing {pre_ms:.1} ms = resample {:.0}% + \
+                 inpaint {:.0}% + normalise {:.0}%, forward {:.0}%, blur {:.0}%, peaks {:.0}%)",
+                share(times.resample),
+                share(times.inpaint),
+                share(times.normalise),
+                share(times.forward),
+                share(times.blur),
+                share(times.peaks),
             )?;
+            if options.layers {
+                let fused = detector.fused().context("the network is not fused")?;
+                let mut layer_ms: Vec<(String, f64)> = Vec::new();
+                for iteration in 0..=n {
+                    let input = vec![0.0f32; size * size];
+                    let mut idx = 0;
+                    fused.forward_timed(input, size, &mut |name, duration| {
+                        if iteration > 0 {
+                            if layer_ms.len() <= idx {
+                                layer_ms.push((name.to_owned(), 0.0));
+                            }
+                            layer_ms[idx].1 += duration.as_secs_f64() * 1e3 / n as f64;
+                        }
+                        idx += 1;
+                    })?;
+                }
+                let list: Vec<String> = layer_ms
+                    .iter()
+                    .map(|(name, ms)| format!("{name} {ms:.1}"))
+                    .collect();
+                writeln!(out, "  layers (ms): {}", list.join(", "))?;
+                row["layers_ms"] = serde_json::Value::Object(
+                    layer_ms
+                        .into_iter()
+                        .map(|(name, ms)| (name, serde_json::json!(ms)))
+                        .collect(),
+                );
+            }
+            if options.baseline {
+                let unfused = GraspDetector::unfused(detector.into_model());
+                let input = candle_core_input(size)?;
+                unfused.model().forward_t(&input, false)?;
+                let start = std::time::Instant::now();
+                for _ in 0..n {
+                    unfused.model().forward_t(&input, false)?;
+                }
+                let baseline_ms = elapsed_ms(start) / n as f64;
+                writeln!(
+                    out,
+                    "  unfused baseline (candle conv2d/conv_transpose2d + batch norm): \
+                     {baseline_ms:.1} ms per inference; fused is {:.2}x faster",
+                    baseline_ms / forward_ms.max(1e-9)
+                )?;
+                row["baseline_forward_ms"] = serde_json::json!(baseline_ms);
+                row["speedup"] = serde_json::json!(baseline_ms / forward_ms.max(1e-9));
+            }
             rows.push(row);
         }
     }
-    let report = serde_json::json!({ "threads": threads, "loadavg": load.trim(), "iterations": iterations, "results": rows });
+    let report = serde_json::json!({ "threads": threads, "loadavg": load.trim(), "iterations": n, "results": rows });
     writeln!(out, "{}", serde_json::to_string(&report)?)?;
     Ok(())
 }
