@@ -13,7 +13,8 @@ use crate::operator_to_robot::{
     PedalFrame, TrackerFrame,
 };
 use crate::robot_to_operator::{
-    BaseCommand, BaseState, CommandReply, Event, FingertipPressure, IkStatus, JointState, Status,
+    BaseCommand, BaseState, CommandReply, Event, FingertipPressure, GraspDetections, IkStatus,
+    JointState, Status,
 };
 use crate::validate::ValidationError;
 use crate::version::{ProtocolVersion, VERSION};
@@ -228,6 +229,7 @@ impl_message! {
     Status => Stream::Status, 256 * 1024;
     Event => Stream::Events, 4 * 1024;
     CommandReply => Stream::CommandReply, 4 * 1024;
+    GraspDetections => Stream::Grasp, 32 * 1024;
 }
 
 #[cfg(test)]

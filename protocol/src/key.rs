@@ -125,11 +125,13 @@ pub enum Stream {
     Events,
     /// Replies to command samples ([`crate::robot_to_operator::CommandReply`]).
     CommandReply,
+    /// Grasps detected in the depth stream ([`crate::robot_to_operator::GraspDetections`]).
+    Grasp,
 }
 
 impl Stream {
     /// Every stream.
-    pub const ALL: [Stream; 22] = [
+    pub const ALL: [Stream; 23] = [
         Stream::Trackers,
         Stream::Hmd,
         Stream::Gloves,
@@ -152,6 +154,7 @@ impl Stream {
         Stream::Status,
         Stream::Events,
         Stream::CommandReply,
+        Stream::Grasp,
     ];
 
     /// The key suffix after `asha/<robot>/` (for per-camera streams, before `/<camera>`).
@@ -179,6 +182,7 @@ impl Stream {
             Stream::Status => "robot/status",
             Stream::Events => "robot/events",
             Stream::CommandReply => "robot/command_reply",
+            Stream::Grasp => "robot/grasp",
         }
     }
 

@@ -90,6 +90,7 @@ pub fn qos(stream: Stream) -> Qos {
         Stream::Status => (Reliable, Drop, DataHigh, false, 10.0),
         Stream::Events => (Reliable, Block, DataLow, false, 0.0),
         Stream::CommandReply => (Reliable, Block, RealTime, true, 0.0),
+        Stream::Grasp => (BestEffort, Drop, DataLow, false, 2.0),
     };
     Qos {
         reliability,

@@ -742,3 +742,159 @@ impl CommandReply {
         Ok(())
     }
 }
+
+/// Largest number of grasps in one [`GraspDetections`].
+pub const MAX_GRASPS: usize = 32;
+/// Largest image side a grasp message may refer to, pixels.
+pub const MAX_IMAGE_SIDE: u32 = 16_384;
+
+/// The grasps the robot detected in one depth frame of one camera (`robot/grasp`), best first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct GraspDetections {
+    /// Common header.
+    pub header: Header,
+    /// The camera whose depth was used (identifier).
+    pub camera: String,
+    /// The depth frame's capture time, µs since the Unix epoch (its `robot/depth` stamp).
+    pub frame_stamp_us: u64,
+    /// The depth frame's sequence number on `robot/depth/<camera>`.
+    pub frame_seq: u64,
+    /// The depth image the pixel coordinates refer to.
+    pub image: ImageSize,
+    /// The grasps, best first.
+    pub grasps: Vec<GraspDetection>,
+    /// What detected them.
+    pub detector: GraspDetectorInfo,
+}
+
+/// An image size, pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct ImageSize {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+}
+
+/// One grasp rectangle in image pixels (x right, y down), with its 3D poses when known.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct GraspDetection {
+    /// The four corners in Cornell order; the first edge (p0 → p1) is the closing direction.
+    pub corners: [[f64; 2]; 4],
+    /// The centre.
+    pub center: [f64; 2],
+    /// Closing direction, counter-clockwise on screen, in [−π/2, π/2).
+    pub angle_rad: f64,
+    /// Jaw size, pixels.
+    pub width_px: f64,
+    /// Opening along the closing direction, pixels.
+    pub length_px: f64,
+    /// Grasp quality, 0–1.
+    pub quality: f64,
+    /// The grasp in the camera's optical frame; null when the depth under the centre is missing.
+    pub grasp_3d: Option<Grasp3d>,
+    /// The grasp in the robot frame; null when the camera frame's pose or the head joints are
+    /// unknown.
+    pub grasp_robot: Option<Grasp3d>,
+}
+
+/// A 3D grasp: a point, the closing and approach directions, and the opening.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct Grasp3d {
+    /// The frame (`camera` for the optical frame, else a URDF link name).
+    pub frame: String,
+    /// The grasp centre on the surface, metres.
+    pub position_m: [f64; 3],
+    /// Unit closing direction.
+    pub closing_axis: [f64; 3],
+    /// Unit approach direction (along the camera ray towards the surface).
+    pub approach_axis: [f64; 3],
+    /// Gripper opening, metres.
+    pub opening_m: f64,
+}
+
+/// The detector behind a [`GraspDetections`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct GraspDetectorInfo {
+    /// The weights file's name (no directories).
+    pub weights: String,
+    /// Pre-processing, network and post-processing time of this frame, ms.
+    pub inference_ms: f64,
+}
+
+impl GraspDetections {
+    pub(crate) fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate()?;
+        check_identifier("camera", &self.camera)?;
+        crate::validate::check_stamp(self.frame_stamp_us)?;
+        check_range(
+            "image.width",
+            f64::from(self.image.width),
+            1.0,
+            f64::from(MAX_IMAGE_SIDE),
+        )?;
+        check_range(
+            "image.height",
+            f64::from(self.image.height),
+            1.0,
+            f64::from(MAX_IMAGE_SIDE),
+        )?;
+        check_len("grasps", self.grasps.len(), MAX_GRASPS)?;
+        check_text("detector.weights", &self.detector.weights)?;
+        check_range(
+            "detector.inference_ms",
+            self.detector.inference_ms,
+            0.0,
+            1e7,
+        )?;
+        let side = f64::from(MAX_IMAGE_SIDE);
+        for grasp in &self.grasps {
+            for corner in &grasp.corners {
+                for value in corner {
+                    check_range("grasps.corners", *value, -side, 2.0 * side)?;
+                }
+            }
+            for value in &grasp.center {
+                check_range("grasps.center", *value, -side, 2.0 * side)?;
+            }
+            check_range(
+                "grasps.angle_rad",
+                grasp.angle_rad,
+                -std::f64::consts::FRAC_PI_2 - 1e-6,
+                std::f64::consts::FRAC_PI_2 + 1e-6,
+            )?;
+            check_range("grasps.width_px", grasp.width_px, 0.0, side)?;
+            check_range("grasps.length_px", grasp.length_px, 0.0, side)?;
+            check_range("grasps.quality", grasp.quality, -0.5, 1.5)?;
+            for pose in [&grasp.grasp_3d, &grasp.grasp_robot].into_iter().flatten() {
+                pose.validate()?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Grasp3d {
+    fn validate(&self) -> Result<(), ValidationError> {
+        check_identifier("grasps.frame", &self.frame)?;
+        for value in &self.position_m {
+            check_range("grasps.position_m", *value, -100.0, 100.0)?;
+        }
+        for (field, axis) in [
+            ("grasps.closing_axis", &self.closing_axis),
+            ("grasps.approach_axis", &self.approach_axis),
+        ] {
+            for value in axis {
+                check_finite(field, *value)?;
+            }
+            let norm = axis.iter().map(|v| v * v).sum::<f64>().sqrt();
+            check_range(field, norm, 0.99, 1.01)?;
+        }
+        check_range("grasps.opening_m", self.opening_m, 0.0, 10.0)
+    }
+}

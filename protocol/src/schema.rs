@@ -12,7 +12,8 @@ use crate::operator_to_robot::{
     PedalFrame, TrackerFrame,
 };
 use crate::robot_to_operator::{
-    BaseCommand, BaseState, CommandReply, Event, FingertipPressure, IkStatus, JointState, Status,
+    BaseCommand, BaseState, CommandReply, Event, FingertipPressure, GraspDetections, IkStatus,
+    JointState, Status,
 };
 
 /// A message type's schema: its name (`asha.<Type>`) and the JSON Schema text.
@@ -57,6 +58,7 @@ pub fn for_stream(stream: Stream) -> Option<MessageSchema> {
         Stream::Status => of::<Status>(),
         Stream::Events => of::<Event>(),
         Stream::CommandReply => of::<CommandReply>(),
+        Stream::Grasp => of::<GraspDetections>(),
         Stream::OperatorAudio
         | Stream::Video
         | Stream::Depth

@@ -17,7 +17,7 @@ pub struct ProtocolVersion {
 }
 
 /// The version this crate speaks.
-pub const VERSION: ProtocolVersion = ProtocolVersion { major: 1, minor: 1 };
+pub const VERSION: ProtocolVersion = ProtocolVersion { major: 1, minor: 2 };
 
 impl ProtocolVersion {
     /// Whether a receiver speaking `self` can read a message written with `other`.

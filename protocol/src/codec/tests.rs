@@ -150,7 +150,7 @@ fn golden_tracker_frame() {
     check(
         &tracker_frame(),
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":1,"stamp_us":1765000000000000},"chest":{"position":[0.0,0.0,1.3],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"left_wrist":{"position":[0.3,0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true},"right_wrist":{"position":[0.3,-0.25,1.0],"orientation":[0.0,0.0,0.0,1.0],"valid":true}}"#
         ]],
     );
 }
@@ -167,7 +167,7 @@ fn golden_hmd_pose() {
             valid: true,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":2,"stamp_us":1765000000000000},"pose":{"position":[0.0,0.0,1.6],"orientation":[0.0,0.0,0.0,1.0]},"valid":true}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":2,"stamp_us":1765000000000000},"pose":{"position":[0.0,0.0,1.6],"orientation":[0.0,0.0,0.0,1.0]},"valid":true}"#
         ]],
     );
 }
@@ -181,7 +181,7 @@ fn golden_glove_frame() {
             right: hand(0.75),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":3,"stamp_us":1765000000000000},"left":{"thumb":0.0,"index":0.0,"middle":0.0,"ring":0.0,"pinky":0.0,"thumb_roll":0.5,"spread":0.25,"valid":true},"right":{"thumb":0.75,"index":0.75,"middle":0.75,"ring":0.75,"pinky":0.75,"thumb_roll":0.5,"spread":0.25,"valid":true}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":3,"stamp_us":1765000000000000},"left":{"thumb":0.0,"index":0.0,"middle":0.0,"ring":0.0,"pinky":0.0,"thumb_roll":0.5,"spread":0.25,"valid":true},"right":{"thumb":0.75,"index":0.75,"middle":0.75,"ring":0.75,"pinky":0.75,"thumb_roll":0.5,"spread":0.25,"valid":true}}"#
         ]],
     );
 }
@@ -196,7 +196,7 @@ fn golden_pedal_frame() {
             buttons: 0b101,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":5,"stamp_us":1765000000000000},"axes":[0.5,0.0,0.25],"deadman":true,"buttons":5}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":5,"stamp_us":1765000000000000},"axes":[0.5,0.0,0.25],"deadman":true,"buttons":5}"#
         ]],
     );
 }
@@ -214,7 +214,7 @@ fn golden_face_frame() {
             weights,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":6,"stamp_us":1765000000000000},"weights":{"jaw_open":0.4,"blink_left":1.0,"gaze_yaw":-0.2}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":6,"stamp_us":1765000000000000},"weights":{"jaw_open":0.4,"blink_left":1.0,"gaze_yaw":-0.2}}"#
         ]],
     );
 }
@@ -229,7 +229,7 @@ fn golden_hello() {
             software: "asha-operator 0.0.0".into(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","role":"pilot","software":"asha-operator 0.0.0"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","role":"pilot","software":"asha-operator 0.0.0"}"#
         ]],
     );
 }
@@ -242,7 +242,7 @@ fn golden_heartbeat() {
             client_id: "station-1".into(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1"}"#
         ]],
     );
 }
@@ -252,7 +252,7 @@ fn golden_calibration() {
     check(
         &calibration(),
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","left_arm_length_m":0.55,"right_arm_length_m":0.56,"left_shoulder_in_chest":[0.0,0.18,0.1],"right_shoulder_in_chest":[0.0,-0.18,0.1],"left_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"right_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"chest_neutral":[0.0,0.0,0.0,1.0],"left_wrist_neutral":[0.0,0.0,0.0,1.0],"right_wrist_neutral":[0.0,0.0,0.0,1.0]}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","left_arm_length_m":0.55,"right_arm_length_m":0.56,"left_shoulder_in_chest":[0.0,0.18,0.1],"right_shoulder_in_chest":[0.0,-0.18,0.1],"left_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"right_tracker_to_wrist":{"position":[0.0,0.0,-0.03],"orientation":[0.0,0.0,0.0,1.0]},"chest_neutral":[0.0,0.0,0.0,1.0],"left_wrist_neutral":[0.0,0.0,0.0,1.0],"right_wrist_neutral":[0.0,0.0,0.0,1.0]}"#
         ]],
     );
 }
@@ -292,16 +292,16 @@ fn golden_command_requests() {
         })
         .collect();
     expect![[r#"
-        {"header":{"version":{"major":1,"minor":1},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","request_id":0,"command":{"type":"e_stop"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":1,"stamp_us":1765000000000000},"client_id":"station-1","request_id":1,"command":{"type":"release"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":2,"stamp_us":1765000000000000},"client_id":"station-1","request_id":2,"command":{"type":"torque_on"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":3,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"command":{"type":"torque_off"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","request_id":4,"command":{"type":"set_mode","mode":"park"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":5,"stamp_us":1765000000000000},"client_id":"station-1","request_id":5,"command":{"type":"calibrate"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":6,"stamp_us":1765000000000000},"client_id":"station-1","request_id":6,"command":{"type":"start_recording","name":"session-1"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1","request_id":7,"command":{"type":"stop_recording"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":8,"stamp_us":1765000000000000},"client_id":"station-1","request_id":8,"command":{"type":"take_control"}}
-        {"header":{"version":{"major":1,"minor":1},"seq":9,"stamp_us":1765000000000000},"client_id":"station-1","request_id":9,"command":{"type":"release_control"}}"#]].assert_eq(&lines.join("\n"));
+        {"header":{"version":{"major":1,"minor":2},"seq":0,"stamp_us":1765000000000000},"client_id":"station-1","request_id":0,"command":{"type":"e_stop"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":1,"stamp_us":1765000000000000},"client_id":"station-1","request_id":1,"command":{"type":"release"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":2,"stamp_us":1765000000000000},"client_id":"station-1","request_id":2,"command":{"type":"torque_on"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":3,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"command":{"type":"torque_off"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":4,"stamp_us":1765000000000000},"client_id":"station-1","request_id":4,"command":{"type":"set_mode","mode":"park"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":5,"stamp_us":1765000000000000},"client_id":"station-1","request_id":5,"command":{"type":"calibrate"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":6,"stamp_us":1765000000000000},"client_id":"station-1","request_id":6,"command":{"type":"start_recording","name":"session-1"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":7,"stamp_us":1765000000000000},"client_id":"station-1","request_id":7,"command":{"type":"stop_recording"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":8,"stamp_us":1765000000000000},"client_id":"station-1","request_id":8,"command":{"type":"take_control"}}
+        {"header":{"version":{"major":1,"minor":2},"seq":9,"stamp_us":1765000000000000},"client_id":"station-1","request_id":9,"command":{"type":"release_control"}}"#]].assert_eq(&lines.join("\n"));
 }
 
 #[test]
@@ -320,7 +320,7 @@ fn golden_joint_state() {
             }],
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":10,"stamp_us":1765000000000000},"joints":[{"name":"R_elbow_pitch_joint","position":0.5,"velocity":-0.1,"effort":0.2,"temperature_c":41.0,"health":["derated"],"commanded":0.52}]}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":10,"stamp_us":1765000000000000},"joints":[{"name":"R_elbow_pitch_joint","position":0.5,"velocity":-0.1,"effort":0.2,"temperature_c":41.0,"health":["derated"],"commanded":0.52}]}"#
         ]],
     );
 }
@@ -339,7 +339,7 @@ fn golden_fingertip_pressure() {
             right: [pad, zero, zero, zero, zero],
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":11,"stamp_us":1765000000000000},"left":[{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}],"right":[{"grams":120.5,"raw":310},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}]}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":11,"stamp_us":1765000000000000},"left":[{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}],"right":[{"grams":120.5,"raw":310},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0},{"grams":0.0,"raw":0}]}"#
         ]],
     );
 }
@@ -353,7 +353,7 @@ fn golden_ik_status() {
             right: ik_arm(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":12,"stamp_us":1765000000000000},"left":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true},"right":{"stage":2,"position_error_m":1e-6,"orientation_error_rad":2e-6,"solve_time_us":8.5,"limited":false,"clamped":false,"active":true}}"#
         ]],
     );
 }
@@ -371,7 +371,7 @@ fn golden_base_state() {
             mode: BaseMode::Driving,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":13,"stamp_us":1765000000000000},"x_m":1.0,"y_m":-0.5,"theta_rad":0.25,"linear_mps":0.3,"angular_radps":0.1,"mode":"driving"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":13,"stamp_us":1765000000000000},"x_m":1.0,"y_m":-0.5,"theta_rad":0.25,"linear_mps":0.3,"angular_radps":0.1,"mode":"driving"}"#
         ]],
     );
 }
@@ -386,7 +386,7 @@ fn golden_base_command() {
             enabled: true,
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":14,"stamp_us":1765000000000000},"linear_mps":0.3,"angular_radps":-0.2,"enabled":true}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":14,"stamp_us":1765000000000000},"linear_mps":0.3,"angular_radps":-0.2,"enabled":true}"#
         ]],
     );
 }
@@ -396,7 +396,7 @@ fn golden_status() {
     check(
         &status(),
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":9,"stamp_us":1765000000000000},"robot_id":"asha-1","mode":"teleop","pilot":"station-1","watchdogs":[{"stream":"trackers","state":"fresh","age_ms":4.0,"accepted":1200,"rejected":2,"not_pilot":5,"rate_hz":120.0}],"faults":[{"code":"overheat","source":"R_elbow_pitch_joint","message":"71 C, derated to 50% speed"}],"buses":[{"name":"right_arm","transactions":1000,"timeouts":3,"checksum_errors":1,"retries":4,"cycle_hz":200.0}],"latency":[{"stage":"ik","p50_us":9.0,"p99_us":30.0,"max_us":80.0}],"echoes":[{"client_id":"station-1","client_seq":7,"client_stamp_us":1765000000000000,"robot_rx_us":1765000000000150}],"recording":false}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":9,"stamp_us":1765000000000000},"robot_id":"asha-1","mode":"teleop","pilot":"station-1","watchdogs":[{"stream":"trackers","state":"fresh","age_ms":4.0,"accepted":1200,"rejected":2,"not_pilot":5,"rate_hz":120.0}],"faults":[{"code":"overheat","source":"R_elbow_pitch_joint","message":"71 C, derated to 50% speed"}],"buses":[{"name":"right_arm","transactions":1000,"timeouts":3,"checksum_errors":1,"retries":4,"cycle_hz":200.0}],"latency":[{"stage":"ik","p50_us":9.0,"p99_us":30.0,"max_us":80.0}],"echoes":[{"client_id":"station-1","client_seq":7,"client_stamp_us":1765000000000000,"robot_rx_us":1765000000000150}],"recording":false}"#
         ]],
     );
 }
@@ -413,7 +413,7 @@ fn golden_event() {
             fields: BTreeMap::new(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":15,"stamp_us":1765000000000000},"level":"warn","source":"safety","message":"trackers stale: holding"}"#
         ]],
     );
 }
@@ -431,7 +431,7 @@ fn golden_command_reply() {
             },
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":16,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"outcome":{"status":"rejected","code":"not_pilot","reason":"station-2 holds control"}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":16,"stamp_us":1765000000000000},"client_id":"station-1","request_id":3,"outcome":{"status":"rejected","code":"not_pilot","reason":"station-2 holds control"}}"#
         ]],
     );
 }
@@ -702,7 +702,7 @@ fn golden_event_with_code_and_fields() {
                 .collect(),
         },
         expect![[
-            r#"{"header":{"version":{"major":1,"minor":1},"seq":18,"stamp_us":1765000000000000},"level":"info","source":"safety","message":"mode teleop -> hold","code":"mode_changed","fields":{"from":"teleop","to":"hold"}}"#
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":18,"stamp_us":1765000000000000},"level":"info","source":"safety","message":"mode teleop -> hold","code":"mode_changed","fields":{"from":"teleop","to":"hold"}}"#
         ]],
     );
 }
@@ -928,4 +928,87 @@ fn protocol_1_0_golden_vectors_still_decode() {
     reads::<CommandRequest>(
         r#"{"header":{"version":{"major":1,"minor":0},"seq":9,"stamp_us":1765000000000000},"client_id":"station-1","request_id":9,"command":{"type":"release_control"}}"#,
     );
+}
+
+fn grasp_detections() -> GraspDetections {
+    let pose = |frame: &str| Grasp3d {
+        frame: frame.into(),
+        position_m: [0.01, 0.05, 0.6],
+        closing_axis: [1.0, 0.0, 0.0],
+        approach_axis: [0.0, 0.0, 1.0],
+        opening_m: 0.06,
+    };
+    GraspDetections {
+        header: header(17),
+        camera: "head".into(),
+        frame_stamp_us: STAMP - 40_000,
+        frame_seq: 9,
+        image: ImageSize {
+            width: 320,
+            height: 240,
+        },
+        grasps: vec![GraspDetection {
+            corners: [
+                [140.0, 110.0],
+                [180.0, 110.0],
+                [180.0, 130.0],
+                [140.0, 130.0],
+            ],
+            center: [160.0, 120.0],
+            angle_rad: 0.0,
+            width_px: 20.0,
+            length_px: 40.0,
+            quality: 0.9,
+            grasp_3d: Some(pose("camera")),
+            grasp_robot: Some(pose("base_link")),
+        }],
+        detector: GraspDetectorInfo {
+            weights: "ggrcnn-small-synth.safetensors".into(),
+            inference_ms: 21.5,
+        },
+    }
+}
+
+#[test]
+fn golden_grasp_detections() {
+    check(
+        &grasp_detections(),
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":17,"stamp_us":1765000000000000},"camera":"head","frame_stamp_us":1764999999960000,"frame_seq":9,"image":{"width":320,"height":240},"grasps":[{"corners":[[140.0,110.0],[180.0,110.0],[180.0,130.0],[140.0,130.0]],"center":[160.0,120.0],"angle_rad":0.0,"width_px":20.0,"length_px":40.0,"quality":0.9,"grasp_3d":{"frame":"camera","position_m":[0.01,0.05,0.6],"closing_axis":[1.0,0.0,0.0],"approach_axis":[0.0,0.0,1.0],"opening_m":0.06},"grasp_robot":{"frame":"base_link","position_m":[0.01,0.05,0.6],"closing_axis":[1.0,0.0,0.0],"approach_axis":[0.0,0.0,1.0],"opening_m":0.06}}],"detector":{"weights":"ggrcnn-small-synth.safetensors","inference_ms":21.5}}"#
+        ]],
+    );
+}
+
+#[test]
+fn grasp_detections_out_of_range_are_refused_by_the_encoder_and_the_decoder() {
+    let good = grasp_detections();
+    let json = String::from_utf8(encode(&good).unwrap()).unwrap();
+    let mut bad_quality = good.clone();
+    bad_quality.grasps[0].quality = f64::NAN;
+    let mut bad_axis = good.clone();
+    bad_axis.grasps[0].grasp_3d.as_mut().unwrap().closing_axis = [2.0, 0.0, 0.0];
+    let mut too_many = good.clone();
+    too_many.grasps = vec![good.grasps[0].clone(); MAX_GRASPS + 1];
+    let mut bad_camera = good.clone();
+    bad_camera.camera = "head cam".into();
+    let mut no_image = good.clone();
+    no_image.image.width = 0;
+    for bad in [bad_quality, bad_axis, too_many, bad_camera, no_image] {
+        assert!(
+            matches!(encode(&bad), Err(EncodeError::Invalid { .. })),
+            "{bad:?}"
+        );
+    }
+    let far = json.replace(
+        "\"position_m\":[0.01,0.05,0.6]",
+        "\"position_m\":[0.01,0.05,600.0]",
+    );
+    assert_ne!(far, json);
+    assert!(matches!(
+        decode_err::<GraspDetections>(&far),
+        DecodeError::Invalid { .. }
+    ));
+    let missing_depth = json.replacen("\"grasp_3d\":{", "\"grasp_3d\":null,\"x\":{", 1);
+    let back: GraspDetections = decode(missing_depth.as_bytes()).unwrap();
+    assert_eq!(back.grasps[0].grasp_3d, None);
 }

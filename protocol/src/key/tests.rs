@@ -55,7 +55,8 @@ fn stream_keys_are_stable() {
         asha/asha-1/robot/audio
         asha/asha-1/robot/status
         asha/asha-1/robot/events
-        asha/asha-1/robot/command_reply"#]]
+        asha/asha-1/robot/command_reply
+        asha/asha-1/robot/grasp"#]]
     .assert_eq(&all.join("\n"));
 }
 

@@ -42,14 +42,14 @@ fn audio() -> AudioPacket {
 #[test]
 fn golden_video_frame() {
     let bytes = video().encode().unwrap();
-    expect_test::expect!["41 53 48 4d 01 01 01 01 03 00 00 00 07 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 00 0a d0 02 00 00 00 00 05 00 00 00 00 00 00 01 67"].assert_eq(&hex(&bytes));
+    expect_test::expect!["41 53 48 4d 01 02 01 01 03 00 00 00 07 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 00 0a d0 02 00 00 00 00 05 00 00 00 00 00 00 01 67"].assert_eq(&hex(&bytes));
     assert_eq!(VideoFrame::decode(&bytes).unwrap(), video());
 }
 
 #[test]
 fn golden_audio_packet() {
     let bytes = audio().encode().unwrap();
-    expect_test::expect!["41 53 48 4d 01 01 02 01 00 00 00 00 03 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 01 00 c0 03 80 bb 00 00 03 00 00 00 fc ff fe"].assert_eq(&hex(&bytes));
+    expect_test::expect!["41 53 48 4d 01 02 02 01 00 00 00 00 03 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 01 00 c0 03 80 bb 00 00 03 00 00 00 fc ff fe"].assert_eq(&hex(&bytes));
     assert_eq!(AudioPacket::decode(&bytes).unwrap(), audio());
 }
 
@@ -204,7 +204,7 @@ fn depth() -> VideoFrame {
 #[test]
 fn golden_depth_frame() {
     let bytes = depth().encode().unwrap();
-    expect_test::expect!["41 53 48 4d 01 01 01 04 01 00 00 00 02 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 02 00 01 00 00 00 00 00 04 00 00 00 e8 03 00 00"].assert_eq(&hex(&bytes));
+    expect_test::expect!["41 53 48 4d 01 02 01 04 01 00 00 00 02 00 00 00 00 00 00 00 00 50 07 16 42 45 06 00 02 00 01 00 00 00 00 00 04 00 00 00 e8 03 00 00"].assert_eq(&hex(&bytes));
     assert_eq!(VideoFrame::decode(&bytes).unwrap(), depth());
 }
 
