@@ -200,6 +200,7 @@ pub async fn run(options: DemoOptions, out: Announce<'_>) -> anyhow::Result<()> 
     };
     if options.no_media {
         config.media.cameras.clear();
+        config.grasp = None;
     }
     #[cfg(feature = "record")]
     if let Some(dir) = &options.record_dir {

@@ -59,6 +59,9 @@ pub struct RobotServer {
     pub foxglove: Option<crate::foxglove::SessionLiveView>,
     #[cfg(feature = "record")]
     recorder: Option<OnboardRecording>,
+    /// Live grasp detection (`[grasp]`).
+    #[cfg(feature = "grasp")]
+    pub grasp: Option<crate::grasp::runtime::GraspWorker>,
 }
 
 /// The robot's session recorder and the subscription that feeds it.
@@ -253,6 +256,8 @@ impl RobotServer {
         let media = Media::start(&config.media, &transport.session, &keys, clock.clone()).await;
         hub.keyframes.register(Arc::new(media.handle()));
         let (latest_tx, latest_rx) = tokio::sync::watch::channel(Latest::default());
+        #[cfg(feature = "grasp")]
+        let latest_for_grasp = latest_rx.clone();
         let (events, external_events) = EventSender::channel();
         let redacted = redacted_config(&config, &replies.config);
         // The dashboard binds before the devices start, so a taken port stops nothing half-way.
@@ -296,6 +301,27 @@ impl RobotServer {
         if config.foxglove.is_some() {
             tracing::warn!(
                 "[foxglove] is enabled but this build has no `foxglove` feature: no live view"
+            );
+        }
+        #[cfg(feature = "grasp")]
+        let grasp = match &config.grasp {
+            Some(settings) => crate::grasp::runtime::start(
+                settings,
+                &config.urdf,
+                &media.handle(),
+                &transport.session,
+                &keys,
+                latest_for_grasp,
+                clock.clone(),
+            )
+            .await
+            .context("starting grasp detection")?,
+            None => None,
+        };
+        #[cfg(not(feature = "grasp"))]
+        if config.grasp.is_some() {
+            tracing::warn!(
+                "[grasp] is enabled but this build has no `grasp` feature: no robot/grasp"
             );
         }
         #[cfg(feature = "media")]
@@ -397,6 +423,8 @@ impl RobotServer {
             foxglove,
             #[cfg(feature = "record")]
             recorder,
+            #[cfg(feature = "grasp")]
+            grasp,
         })
     }
 
@@ -460,6 +488,10 @@ impl RobotServer {
         #[cfg(feature = "record")]
         if let Some(recording) = self.recorder.take() {
             recording.recorder.shutdown();
+        }
+        #[cfg(feature = "grasp")]
+        if let Some(mut grasp) = self.grasp.take() {
+            grasp.stop();
         }
         self.media.stop();
         reports

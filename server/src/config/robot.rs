@@ -32,6 +32,10 @@ pub const DEFAULT_HARDWARE_TOML: &str = include_str!("../../../config/hardware.t
 pub const DEFAULT_COLLISION_TOML: &str = include_str!("../../../config/open_arms_collision.toml");
 /// The Open Arms robot description, compiled in for `asha-server demo`.
 pub const DEFAULT_URDF: &str = include_str!("../../../config/open_arms.urdf");
+/// The committed grasp weights, compiled in for the built-in demo (feature `grasp`).
+#[cfg(feature = "grasp")]
+const DEMO_GRASP_WEIGHTS: &[u8] =
+    include_bytes!("../../../config/grasp/ggrcnn-small-synth.safetensors");
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -71,6 +75,115 @@ struct RawRobot {
     foxglove: Option<RawFoxglove>,
     #[serde(default)]
     record: RawRecord,
+    grasp: Option<RawGrasp>,
+}
+
+/// `[grasp]`: live grasp detection on a camera's depth (docs/grasp.md §8).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGrasp {
+    #[serde(default = "enabled_by_default")]
+    enabled: bool,
+    weights: PathBuf,
+    camera: String,
+    #[serde(default = "default_grasp_rate_hz")]
+    rate_hz: f64,
+    #[serde(default = "default_max_grasps")]
+    max_grasps: usize,
+    #[serde(default = "default_min_quality")]
+    min_quality: f64,
+    #[serde(default = "default_robot_frame")]
+    robot_frame: String,
+    #[serde(default = "default_camera_link")]
+    camera_link: String,
+}
+
+fn enabled_by_default() -> bool {
+    true
+}
+fn default_grasp_rate_hz() -> f64 {
+    2.0
+}
+fn default_max_grasps() -> usize {
+    5
+}
+fn default_min_quality() -> f64 {
+    0.2
+}
+fn default_robot_frame() -> String {
+    "base_link".to_owned()
+}
+fn default_camera_link() -> String {
+    "camera_optical_frame".to_owned()
+}
+
+/// `[grasp]` resolved: the camera must have depth, the weights file must be readable, the links
+/// must be in the URDF.
+fn resolve_grasp(
+    file: &Path,
+    raw: Option<&RawGrasp>,
+    media: &MediaSettings,
+    urdf: &str,
+) -> Result<Option<crate::grasp::settings::GraspSettings>, ConfigError> {
+    let Some(raw) = raw.filter(|raw| raw.enabled) else {
+        return Ok(None);
+    };
+    if !media
+        .cameras
+        .iter()
+        .any(|camera| camera.name == raw.camera && camera.depth_hz > 0.0)
+    {
+        return Err(invalid(
+            file,
+            "grasp.camera",
+            format!(
+                "{:?} is not a [[camera]] with depth_hz > 0 (only the pattern source has depth)",
+                raw.camera
+            ),
+        ));
+    }
+    let rate_hz = positive(file, "grasp.rate_hz", raw.rate_hz)?;
+    if rate_hz > 30.0 {
+        return Err(invalid(file, "grasp.rate_hz", "at most 30 Hz"));
+    }
+    let max = asha_protocol::robot_to_operator::MAX_GRASPS;
+    if !(1..=max).contains(&raw.max_grasps) {
+        return Err(invalid(
+            file,
+            "grasp.max_grasps",
+            format!("between 1 and {max}"),
+        ));
+    }
+    if !(raw.min_quality.is_finite() && (0.0..=1.0).contains(&raw.min_quality)) {
+        return Err(invalid(file, "grasp.min_quality", "between 0 and 1"));
+    }
+    crate::ik::Chain::from_urdf_str(urdf, &raw.robot_frame, &raw.camera_link).map_err(|error| {
+        invalid(
+            file,
+            "grasp.camera_link",
+            format!(
+                "no URDF chain {} → {}: {error}",
+                raw.robot_frame, raw.camera_link
+            ),
+        )
+    })?;
+    let weights = file.parent().unwrap_or(Path::new(".")).join(&raw.weights);
+    std::fs::File::open(&weights).map_err(|error| {
+        invalid(
+            file,
+            "grasp.weights",
+            format!("cannot read {}: {error}", weights.display()),
+        )
+    })?;
+    Ok(Some(crate::grasp::settings::GraspSettings {
+        weights: crate::grasp::settings::GraspWeights::File(weights),
+        camera: raw.camera.clone(),
+        rate_hz,
+        max_grasps: raw.max_grasps,
+        min_quality: raw.min_quality,
+        robot_frame: raw.robot_frame.clone(),
+        camera_link: raw.camera_link.clone(),
+    }))
 }
 
 /// `[record]`: the robot's own recordings (docs/recording.md); read whatever the build, used
@@ -806,6 +919,8 @@ pub struct RobotConfig {
     /// The robot's own recordings (`[record]`).
     #[cfg(feature = "record")]
     pub record: crate::record::settings::RecordSettings,
+    /// Live grasp detection (`[grasp]`; none when absent or `enabled = false`).
+    pub grasp: Option<crate::grasp::settings::GraspSettings>,
     /// The calibration file `calibration` names (resolved against the robot file's folder),
     /// whether or not it exists yet.
     pub calibration_file: Option<PathBuf>,
@@ -937,6 +1052,27 @@ impl RobotConfig {
         config.hardware = config.hardware.with_all_emulated();
         // The demo and the benchmarks start their own dashboard (with tokens of their own).
         config.dashboard = None;
+        // The demo detects grasps on its pattern camera's depth with the committed weights.
+        #[cfg(feature = "grasp")]
+        if let Some(camera) = config
+            .media
+            .cameras
+            .iter()
+            .find(|camera| camera.depth_hz > 0.0)
+        {
+            config.grasp = Some(crate::grasp::settings::GraspSettings {
+                weights: crate::grasp::settings::GraspWeights::Builtin {
+                    name: "ggrcnn-small-synth.safetensors",
+                    bytes: DEMO_GRASP_WEIGHTS,
+                },
+                camera: camera.name.clone(),
+                rate_hz: 2.0,
+                max_grasps: 5,
+                min_quality: 0.2,
+                robot_frame: "base_link".to_owned(),
+                camera_link: "camera_optical_frame".to_owned(),
+            });
+        }
         Ok(config)
     }
 
@@ -1012,6 +1148,7 @@ impl RobotConfig {
         media.cpus = raw.media.cpus.clone();
         let dashboard = resolve_dashboard(file, raw.dashboard.as_ref())?;
         let foxglove = resolve_foxglove(file, raw.foxglove.as_ref())?;
+        let grasp = resolve_grasp(file, raw.grasp.as_ref(), &media, &urdf)?;
         #[cfg(feature = "record")]
         let record = resolve_record(file, &raw.record)?;
         #[cfg(not(feature = "record"))]
@@ -1035,6 +1172,7 @@ impl RobotConfig {
             foxglove,
             #[cfg(feature = "record")]
             record,
+            grasp,
             calibration_file: raw
                 .calibration
                 .as_ref()

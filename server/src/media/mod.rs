@@ -97,6 +97,25 @@ impl MediaHandle {
     }
 }
 
+impl MediaHandle {
+    /// The in-process tap of `camera`'s depth frames (none for a camera that is not running).
+    pub fn depth_tap(&self, camera: &str) -> Option<Arc<video::depth_tap::DepthTap>> {
+        self.cameras.iter().find_map(|state| match state {
+            #[cfg(feature = "media")]
+            CameraState::Running(shared) if shared.settings.name == camera => Some(
+                shared
+                    .depth_tap
+                    .get_or_init(|| Arc::new(video::depth_tap::DepthTap::default()))
+                    .clone(),
+            ),
+            _ => {
+                let _ = camera;
+                None
+            }
+        })
+    }
+}
+
 impl KeyframeSink for MediaHandle {
     fn request_keyframe(&self, camera: &str) -> Result<(), KeyframeRefusal> {
         for state in self.cameras.iter() {

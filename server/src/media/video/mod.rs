@@ -1,6 +1,7 @@
 //! Video: camera sources, the synthetic pattern camera with its frame stamp and depth, H.264
 //! encoding, the JPEG preview, and the threads that run one camera (docs/media.md).
 
+pub mod depth_tap;
 pub mod frame;
 pub mod handoff;
 pub mod pattern;

@@ -6,7 +6,9 @@
 //! stereo pair sees the same scene shifted by the disparity of each point (focal length
 //! 0.8 × view width in pixels, a 63 mm baseline, as on a ZED mini), so stereo and depth agree.
 //! The frame stamp (capture time and counter, [`asha_protocol::stamp`]) goes into the top-left
-//! of the left view. Pure: the caller passes the counter and the capture time.
+//! of the left view. The depth stream is a different scene, a table top seen from above with
+//! three objects on it (so a grasp detector has something to find; [`PatternScene::depth`]).
+//! Pure: the caller passes the counter and the capture time.
 
 use asha_protocol::media::StereoLayout;
 
@@ -183,18 +185,49 @@ impl PatternScene {
         frame.embed_stamp(view_w);
     }
 
-    /// The depth of the left view at half its size (each sample the centre of a 2×2 block).
-    pub fn depth(&self, counter: u32, stamp_us: u64) -> DepthFrame {
+    /// The pinhole intrinsics of the depth image, `[fx, fy, cx, cy]` in depth pixels (the
+    /// stated focal length 0.8 × view width, halved with the image; principal point at the
+    /// centre).
+    pub fn depth_intrinsics(&self) -> [f64; 4] {
+        let (width, height) = self.depth_size();
+        let focal = self.focal_px() / 2.0;
+        [focal, focal, width as f64 / 2.0, height as f64 / 2.0]
+    }
+
+    fn depth_size(&self) -> (usize, usize) {
         let (view_w, view_h) = self.view();
-        let (width, height) = (view_w / 2, view_h / 2);
-        let rect = box_rect(counter, view_w, view_h);
+        (view_w / 2, view_h / 2)
+    }
+
+    /// The depth image at half the left view's size: the table-top scene ([`TABLE_MM`],
+    /// [`TABLE_OBJECTS`], slowly turning), not the stereo pair's wall and box (docs/media.md).
+    pub fn depth(&self, counter: u32, stamp_us: u64) -> DepthFrame {
+        let (width, height) = self.depth_size();
+        let [fx, fy, cx, cy] = self.depth_intrinsics();
+        let t = f64::from(counter) / 30.0;
+        let objects: Vec<(f64, f64, f64, f64, &TableObject)> = TABLE_OBJECTS
+            .iter()
+            .map(|object| {
+                let angle = object.angle_rad + object.turn_rad_s * t;
+                let top_mm = f64::from(TABLE_MM) - object.height_mm;
+                (angle.cos(), angle.sin(), top_mm, top_mm / 1000.0, object)
+            })
+            .collect();
         let mut mm = Vec::with_capacity(width * height);
         for row in 0..height {
-            let (y, wall) = ((row * 2) as i64, wall_mm(row * 2, view_h).round() as u16);
+            let ray_y = (row as f64 + 0.5 - cy) / fy;
             for col in 0..width {
-                let x = (col * 2) as i64;
-                let inside = y >= rect.1 && y < rect.3 && x >= rect.0 && x < rect.2;
-                mm.push(if inside { BOX_MM } else { wall });
+                let ray_x = (col as f64 + 0.5 - cx) / fx;
+                // The nearest object top the pixel's ray meets (sides are not drawn).
+                let mut depth = f64::from(TABLE_MM);
+                for &(cos, sin, top_mm, top_m, object) in &objects {
+                    let (dx, dy) = (ray_x * top_m - object.x_m, ray_y * top_m - object.y_m);
+                    let (along, across) = (cos * dx + sin * dy, -sin * dx + cos * dy);
+                    if top_mm < depth && object.shape.contains(along, across) {
+                        depth = top_mm;
+                    }
+                }
+                mm.push(depth.round() as u16);
             }
         }
         DepthFrame {
@@ -205,6 +238,90 @@ impl PatternScene {
         }
     }
 }
+
+/// Distance of the depth scene's table from the camera (looking straight down), millimetres.
+pub const TABLE_MM: u16 = 650;
+
+/// An object's footprint in its own frame (metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Footprint {
+    /// A rectangle, `length × width`, along × across.
+    Block {
+        /// Along its axis.
+        length_m: f64,
+        /// Across it.
+        width_m: f64,
+    },
+    /// A disc.
+    Disc {
+        /// Radius.
+        radius_m: f64,
+    },
+}
+
+impl Footprint {
+    /// Whether the point `(along, across)` of the object's frame is on it.
+    pub fn contains(self, along: f64, across: f64) -> bool {
+        match self {
+            Footprint::Block { length_m, width_m } => {
+                along.abs() <= length_m / 2.0 && across.abs() <= width_m / 2.0
+            }
+            Footprint::Disc { radius_m } => along * along + across * across <= radius_m * radius_m,
+        }
+    }
+}
+
+/// One object on the depth scene's table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableObject {
+    /// Centre on the table, metres in the camera's x (right) and y (down).
+    pub x_m: f64,
+    /// See `x_m`.
+    pub y_m: f64,
+    /// Footprint.
+    pub shape: Footprint,
+    /// Height above the table, millimetres.
+    pub height_mm: f64,
+    /// Orientation at frame 0.
+    pub angle_rad: f64,
+    /// Turning rate.
+    pub turn_rad_s: f64,
+}
+
+/// The objects of the depth scene: a block, a can and a bar, inside the central 300-pixel square
+/// that the grasp detector crops.
+pub const TABLE_OBJECTS: [TableObject; 3] = [
+    TableObject {
+        x_m: -0.09,
+        y_m: 0.03,
+        shape: Footprint::Block {
+            length_m: 0.09,
+            width_m: 0.045,
+        },
+        height_mm: 50.0,
+        angle_rad: 0.4,
+        turn_rad_s: 0.2,
+    },
+    TableObject {
+        x_m: 0.02,
+        y_m: -0.06,
+        shape: Footprint::Disc { radius_m: 0.03 },
+        height_mm: 80.0,
+        angle_rad: 0.0,
+        turn_rad_s: 0.0,
+    },
+    TableObject {
+        x_m: 0.09,
+        y_m: 0.06,
+        shape: Footprint::Block {
+            length_m: 0.14,
+            width_m: 0.03,
+        },
+        height_mm: 35.0,
+        angle_rad: -0.9,
+        turn_rad_s: -0.15,
+    },
+];
 
 fn tile_row_at(tile: &[u8], x: usize, y: usize) -> u32 {
     u32::from(tile[(y % TILE) * TILE + x % TILE])

@@ -44,6 +44,8 @@ pub struct CameraShared {
     run_encode_ms: Mutex<Vec<f32>>,
     error: Mutex<Option<String>>,
     last_report: Mutex<(Instant, u64)>,
+    /// The in-process depth consumer, once one asked ([`crate::media::MediaHandle::depth_tap`]).
+    pub depth_tap: std::sync::OnceLock<Arc<super::depth_tap::DepthTap>>,
 }
 
 impl CameraShared {
@@ -64,6 +66,7 @@ impl CameraShared {
             run_encode_ms: Mutex::new(Vec::new()),
             error: Mutex::new(None),
             last_report: Mutex::new((Instant::now(), 0)),
+            depth_tap: std::sync::OnceLock::new(),
         }
     }
 
@@ -458,6 +461,13 @@ fn aux_loop(
                     shared.depth_published.fetch_add(1, Ordering::Relaxed);
                 }
                 Err(error) => shared.fail(format!("depth: {error}")),
+            }
+            if let Some(tap) = shared.depth_tap.get() {
+                tap.offer(super::depth_tap::TappedDepth {
+                    seq: depth_seq - 1,
+                    intrinsics: scene.depth_intrinsics(),
+                    frame: depth,
+                });
             }
         }
     }

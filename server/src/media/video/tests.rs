@@ -7,7 +7,7 @@ use openh264::formats::YUVSource;
 
 use super::encoder::{EncoderSettings, H264Encoder};
 use super::frame::I420Frame;
-use super::pattern::{BOX_MM, PatternScene};
+use super::pattern::{PatternScene, TABLE_MM, TABLE_OBJECTS};
 use super::preview::encode_preview;
 
 const STAMP0: u64 = 1_765_000_000_000_000;
@@ -133,15 +133,35 @@ fn a_decoder_that_joins_late_decodes_from_the_next_keyframe() {
 }
 
 #[test]
-fn depth_of_the_pattern_is_the_scene_distance() {
+fn depth_of_the_pattern_is_the_table_top_scene() {
     let scene = PatternScene::new(2560, 720, StereoLayout::SideBySide);
     let depth = scene.depth(10, STAMP0);
     assert_eq!((depth.width, depth.height), (640, 360));
     assert_eq!(depth.mm.len(), 640 * 360);
-    assert!(depth.mm.contains(&BOX_MM));
-    // The wall: 3.5 m at the top, 2 m at the bottom.
-    assert_eq!(depth.mm[0], 3500);
-    assert!(depth.mm[359 * 640] < 2010 && depth.mm[359 * 640] > 1990);
+    assert_eq!(scene.depth_intrinsics(), [512.0, 512.0, 320.0, 180.0]);
+    // The table at the corners, every object's top somewhere, nothing else.
+    assert_eq!(depth.mm[0], TABLE_MM);
+    assert_eq!(depth.mm[359 * 640 + 639], TABLE_MM);
+    for object in TABLE_OBJECTS {
+        let top = TABLE_MM - object.height_mm as u16;
+        assert!(depth.mm.contains(&top), "no pixel at {top} mm");
+    }
+    let heights: Vec<u16> = TABLE_OBJECTS
+        .iter()
+        .map(|object| TABLE_MM - object.height_mm as u16)
+        .chain([TABLE_MM])
+        .collect();
+    assert!(depth.mm.iter().all(|mm| heights.contains(mm)));
+    // The can (a disc of 30 mm radius at 570 mm) projects to a disc of 512 × 0.03 / 0.57 px.
+    let can = TABLE_OBJECTS[1];
+    let (col, row) = (
+        (320.0 + 512.0 * can.x_m / 0.57) as usize,
+        (180.0 + 512.0 * can.y_m / 0.57) as usize,
+    );
+    assert_eq!(depth.mm[row * 640 + col], 570);
+    assert_eq!(depth.mm[row * 640 + col + 30], TABLE_MM);
+    // The block and the bar turn: a later frame differs.
+    assert_ne!(scene.depth(100, STAMP0).mm, depth.mm);
 }
 
 #[test]
