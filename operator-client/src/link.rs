@@ -21,7 +21,8 @@ use asha_protocol::key::{Query, Stream};
 use asha_protocol::operator_to_robot::{Command, CommandRequest, Heartbeat, OperatorHello, Role};
 use asha_protocol::qos::{Congestion, Priority, qos};
 use asha_protocol::robot_to_operator::{
-    BaseState, CommandOutcome, CommandReply, Event, FingertipPressure, IkStatus, Status,
+    BaseState, CommandOutcome, CommandReply, Event, FingertipPressure, GraspDetections, IkStatus,
+    Status,
 };
 use asha_protocol::{ClientId, Header, KeySpace, ProtocolVersion, RobotId, VERSION};
 use tokio::sync::mpsc;
@@ -149,6 +150,8 @@ pub enum RobotInput {
     Ik(IkStatus, u64),
     /// Base state.
     Base(BaseState, u64),
+    /// Grasps the robot detected (`robot/grasp`).
+    Grasp(Box<GraspDetections>, u64),
     /// An event.
     Event(Event, u64),
     /// The robot's liveliness token appeared (`true`) or went away.
@@ -393,6 +396,7 @@ impl Link {
             Stream::Ik,
             Stream::Base,
             Stream::Events,
+            Stream::Grasp,
         ] {
             let forward = forward.clone();
             let subscriber = session
@@ -737,6 +741,9 @@ pub fn decode_robot(stream: Stream, bytes: &[u8], rx_us: u64) -> RobotInput {
         }),
         Stream::Ik => or_error(stream, bytes, |ik| RobotInput::Ik(ik, rx_us)),
         Stream::Base => or_error(stream, bytes, |base| RobotInput::Base(base, rx_us)),
+        Stream::Grasp => or_error(stream, bytes, |grasp: GraspDetections| {
+            RobotInput::Grasp(Box::new(grasp), rx_us)
+        }),
         Stream::Events => or_error(stream, bytes, |event| RobotInput::Event(event, rx_us)),
         other => RobotInput::Undecodable {
             stream: other,

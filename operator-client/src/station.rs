@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use asha_protocol::codec::decode;
 use asha_protocol::key::Stream;
 use asha_protocol::operator_to_robot::{Calibration, Command, Role};
-use asha_protocol::robot_to_operator::{FingertipPressure, Status};
+use asha_protocol::robot_to_operator::{FingertipPressure, GraspDetections, Status};
 use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 
@@ -196,6 +196,7 @@ struct State {
     #[cfg(feature = "media")]
     video: Vec<VideoCamera>,
     audio_line: Option<String>,
+    grasp: Option<GraspDetections>,
 }
 
 /// A decoded camera and when the station last asked for its keyframe.
@@ -440,6 +441,7 @@ impl State {
                 self.audio_line.as_deref(),
                 status.and_then(|status| status.audio.as_ref()),
             ),
+            grasp: self.grasp.as_ref().map(tui::grasp_line),
         }
     }
 }
@@ -574,7 +576,7 @@ pub async fn run(
             .filter(|stream| !wants(&config.sources, SourceKind::Off, **stream))
             .map(|stream| (*stream, RateMeter::default()))
             .collect(),
-        received: [Stream::Status, Stream::Pressure]
+        received: [Stream::Status, Stream::Pressure, Stream::Grasp]
             .map(|stream| (stream, RateMeter::default()))
             .to_vec(),
         summary: RunSummary::default(),
@@ -583,6 +585,7 @@ pub async fn run(
         #[cfg(feature = "media")]
         video,
         audio_line: None,
+        grasp: None,
     };
     // The handshake saw the token and a status: the link is up from the start.
     state.monitor.server_alive(true);
@@ -841,6 +844,12 @@ fn handle_robot(state: &mut State, config: &OperatorConfig, input: RobotInput) {
                 .one_way_us(pressure.header.stamp_us, rx_us)
                 .map(|latency| latency / 1000.0);
             state.pressure = Some((pressure, Instant::now()));
+        }
+        RobotInput::Grasp(grasp, _) => {
+            if let Some(meter) = State::meter(&mut state.received, Stream::Grasp) {
+                meter.record(now);
+            }
+            state.grasp = Some(*grasp);
         }
         RobotInput::ServerAlive(alive) => state.monitor.server_alive(alive),
         RobotInput::Undecodable { stream, reason } => {

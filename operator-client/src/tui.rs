@@ -60,6 +60,35 @@ pub struct StationView {
     pub video: Vec<VideoLine>,
     /// Audio: packets sent, robot-audio buffer depth and loss (absent without audio).
     pub audio: Option<String>,
+    /// The robot's latest grasp detections (absent until one arrived).
+    pub grasp: Option<String>,
+}
+
+/// The TUI's grasp line: count, best quality and where, the detector's time.
+pub fn grasp_line(grasp: &asha_protocol::robot_to_operator::GraspDetections) -> String {
+    let best = grasp.grasps.first().map_or_else(
+        || "none".to_owned(),
+        |best| {
+            let at = best
+                .grasp_robot
+                .as_ref()
+                .or(best.grasp_3d.as_ref())
+                .map(|pose| {
+                    format!(
+                        " at {:.2},{:.2},{:.2} m ({})",
+                        pose.position_m[0], pose.position_m[1], pose.position_m[2], pose.frame
+                    )
+                })
+                .unwrap_or_default();
+            format!("best {:.2}{at}", best.quality)
+        },
+    );
+    format!(
+        "{} grasps on {}, {best}, {:.0} ms",
+        grasp.grasps.len(),
+        grasp.camera,
+        grasp.detector.inference_ms
+    )
 }
 
 /// One camera's video numbers for the views.
@@ -218,6 +247,9 @@ pub fn summary_line(view: &StationView) -> String {
     if let Some(audio) = &view.audio {
         line.push_str(&format!(" audio=\"{audio}\""));
     }
+    if let Some(grasp) = &view.grasp {
+        line.push_str(&format!(" grasp=\"{grasp}\""));
+    }
     line
 }
 
@@ -233,7 +265,7 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
-            Constraint::Length(5),
+            Constraint::Length(6),
             Constraint::Length(4 + view.video.len() as u16),
             Constraint::Min(7),
             Constraint::Length(4),
@@ -271,6 +303,7 @@ pub fn draw(frame: &mut Frame<'_>, view: &StationView) {
                 .map(|audio| format!("  audio: {audio}"))
                 .unwrap_or_default(),
         )),
+        Line::raw(format!("grasp {}", view.grasp.as_deref().unwrap_or("-"))),
     ];
     frame.render_widget(
         Paragraph::new(header).block(

@@ -9,6 +9,7 @@ mod dashboard;
 mod faults;
 mod firstrun;
 mod foxglove;
+mod grasp;
 mod operator;
 mod record;
 mod replay;

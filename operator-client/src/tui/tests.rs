@@ -30,7 +30,56 @@ fn view() -> StationView {
         log: vec!["WARN link to robot asha lost".into()],
         video: Vec::new(),
         audio: None,
+        grasp: None,
     }
+}
+
+#[test]
+fn summary_line_shows_the_robots_grasps() {
+    use asha_protocol::robot_to_operator::{
+        Grasp3d, GraspDetection, GraspDetections, GraspDetectorInfo, ImageSize,
+    };
+    let grasp = GraspDetections {
+        header: asha_protocol::Header::new(1, 1_765_000_000_000_000),
+        camera: "head_stereo".into(),
+        frame_stamp_us: 1_765_000_000_000_000,
+        frame_seq: 3,
+        image: ImageSize {
+            width: 640,
+            height: 360,
+        },
+        grasps: vec![GraspDetection {
+            corners: [[0.0; 2]; 4],
+            center: [10.0, 10.0],
+            angle_rad: 0.0,
+            width_px: 10.0,
+            length_px: 20.0,
+            quality: 0.874,
+            grasp_3d: None,
+            grasp_robot: Some(Grasp3d {
+                frame: "base_link".into(),
+                position_m: [0.5, -0.1, 1.2],
+                closing_axis: [0.0, 1.0, 0.0],
+                approach_axis: [1.0, 0.0, 0.0],
+                opening_m: 0.05,
+            }),
+        }],
+        detector: GraspDetectorInfo {
+            weights: "w.safetensors".into(),
+            inference_ms: 41.6,
+        },
+    };
+    let view = StationView {
+        grasp: Some(grasp_line(&grasp)),
+        ..view()
+    };
+    assert!(
+        summary_line(&view).ends_with(
+            " grasp=\"1 grasps on head_stereo, best 0.87 at 0.50,-0.10,1.20 m (base_link), 42 ms\""
+        ),
+        "{}",
+        summary_line(&view)
+    );
 }
 
 #[test]
