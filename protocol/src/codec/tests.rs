@@ -1035,3 +1035,86 @@ fn protocol_1_0_golden_vectors_still_decode() {
         r#"{"header":{"version":{"major":1,"minor":0},"seq":9,"stamp_us":1765000000000000},"client_id":"station-1","request_id":9,"command":{"type":"release_control"}}"#,
     );
 }
+
+fn grasp_detections() -> GraspDetections {
+    let pose = |frame: &str| Grasp3d {
+        frame: frame.into(),
+        position_m: [0.01, 0.05, 0.6],
+        closing_axis: [1.0, 0.0, 0.0],
+        approach_axis: [0.0, 0.0, 1.0],
+        opening_m: 0.06,
+    };
+    GraspDetections {
+        header: header(17),
+        camera: "head".into(),
+        frame_stamp_us: STAMP - 40_000,
+        frame_seq: 9,
+        image: ImageSize {
+            width: 320,
+            height: 240,
+        },
+        grasps: vec![GraspDetection {
+            corners: [
+                [140.0, 110.0],
+                [180.0, 110.0],
+                [180.0, 130.0],
+                [140.0, 130.0],
+            ],
+            center: [160.0, 120.0],
+            angle_rad: 0.0,
+            width_px: 20.0,
+            length_px: 40.0,
+            quality: 0.9,
+            grasp_3d: Some(pose("camera")),
+            grasp_robot: Some(pose("base_link")),
+        }],
+        detector: GraspDetectorInfo {
+            weights: "ggrcnn-small-synth.safetensors".into(),
+            inference_ms: 21.5,
+        },
+    }
+}
+
+#[test]
+fn golden_grasp_detections() {
+    check(
+        &grasp_detections(),
+        expect![[
+            r#"{"header":{"version":{"major":1,"minor":2},"seq":17,"stamp_us":1765000000000000},"camera":"head","frame_stamp_us":1764999999960000,"frame_seq":9,"image":{"width":320,"height":240},"grasps":[{"corners":[[140.0,110.0],[180.0,110.0],[180.0,130.0],[140.0,130.0]],"center":[160.0,120.0],"angle_rad":0.0,"width_px":20.0,"length_px":40.0,"quality":0.9,"grasp_3d":{"frame":"camera","position_m":[0.01,0.05,0.6],"closing_axis":[1.0,0.0,0.0],"approach_axis":[0.0,0.0,1.0],"opening_m":0.06},"grasp_robot":{"frame":"base_link","position_m":[0.01,0.05,0.6],"closing_axis":[1.0,0.0,0.0],"approach_axis":[0.0,0.0,1.0],"opening_m":0.06}}],"detector":{"weights":"ggrcnn-small-synth.safetensors","inference_ms":21.5}}"#
+        ]],
+    );
+}
+
+#[test]
+fn grasp_detections_out_of_range_are_refused_by_the_encoder_and_the_decoder() {
+    let good = grasp_detections();
+    let json = String::from_utf8(encode(&good).unwrap()).unwrap();
+    let mut bad_quality = good.clone();
+    bad_quality.grasps[0].quality = f64::NAN;
+    let mut bad_axis = good.clone();
+    bad_axis.grasps[0].grasp_3d.as_mut().unwrap().closing_axis = [2.0, 0.0, 0.0];
+    let mut too_many = good.clone();
+    too_many.grasps = vec![good.grasps[0].clone(); MAX_GRASPS + 1];
+    let mut bad_camera = good.clone();
+    bad_camera.camera = "head cam".into();
+    let mut no_image = good.clone();
+    no_image.image.width = 0;
+    for bad in [bad_quality, bad_axis, too_many, bad_camera, no_image] {
+        assert!(
+            matches!(encode(&bad), Err(EncodeError::Invalid { .. })),
+            "{bad:?}"
+        );
+    }
+    let far = json.replace(
+        "\"position_m\":[0.01,0.05,0.6]",
+        "\"position_m\":[0.01,0.05,600.0]",
+    );
+    assert_ne!(far, json);
+    assert!(matches!(
+        decode_err::<GraspDetections>(&far),
+        DecodeError::Invalid { .. }
+    ));
+    let missing_depth = json.replacen("\"grasp_3d\":{", "\"grasp_3d\":null,\"x\":{", 1);
+    let back: GraspDetections = decode(missing_depth.as_bytes()).unwrap();
+    assert_eq!(back.grasps[0].grasp_3d, None);
+}
