@@ -81,6 +81,6 @@ fn garbage_from_the_robot_is_reported_not_fatal() {
 fn other_major_version_is_a_version_mismatch() {
     let error = decode::<Status>(&status_bytes(VERSION.major + 1)).unwrap_err();
     let error = version_or_bad("asha", "asha/asha/query/status", error);
-    expect_test::expect!["robot asha speaks protocol 2.1, this client speaks 1.1"]
+    expect_test::expect!["robot asha speaks protocol 2.2, this client speaks 1.2"]
         .assert_eq(&error.to_string());
 }

@@ -1,3 +1,6 @@
+//! Tests of the grasp worker: detections filtered and posed in the camera and robot frames, the
+//! committed detector on the pattern's depth, and the worker taking the newest frame.
+
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
