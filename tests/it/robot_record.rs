@@ -27,65 +27,60 @@ pub(crate) fn post_command(
         "command": command,
     })
     .to_string();
-    let mut stream = std::net::TcpStream::connect(address).unwrap();
-    stream
-        .set_read_timeout(Some(Duration::from_secs(10)))
-        .unwrap();
-    write!(
-        stream,
+    let request = format!(
         "POST /api/command HTTP/1.1\r\nHost: {address}\r\nAuthorization: Bearer {token}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
         body.len()
-    )
-    .unwrap();
-    let mut response = String::new();
-    let _ = stream.read_to_string(&mut response);
-    let code = response
-        .split_whitespace()
-        .nth(1)
-        .and_then(|code| code.parse().ok())
-        .unwrap_or(0);
-    let json = response
-        .split_once("\r\n\r\n")
-        .and_then(|(_, body)| {
-            // A chunked body: the JSON object sits between the first `{` and the last `}`.
-            let start = body.find('{')?;
-            let end = body.rfind('}')?;
-            serde_json::from_str(&body[start..=end]).ok()
-        })
+    );
+    let (code, _, body) = exchange(address, &request);
+    let body = String::from_utf8_lossy(&body);
+    // A chunked body: the JSON object sits between the first `{` and the last `}`.
+    let json = body
+        .find('{')
+        .zip(body.rfind('}'))
+        .and_then(|(start, end)| serde_json::from_str(&body[start..=end]).ok())
         .unwrap_or(serde_json::Value::Null);
     (code, json)
 }
 
-/// One `GET` with a bearer token; returns the status code and the body's bytes.
-fn http_get(address: &str, token: &str, path: &str) -> (u16, Vec<u8>) {
+/// Sends one HTTP/1.1 request (`Connection: close`) and reads the whole answer: status code,
+/// headers, body bytes.
+fn exchange(address: &str, request: &str) -> (u16, String, Vec<u8>) {
     let mut stream = std::net::TcpStream::connect(address).unwrap();
     stream
         .set_read_timeout(Some(Duration::from_secs(10)))
         .unwrap();
-    write!(
-        stream,
-        "GET {path} HTTP/1.1\r\nHost: {address}\r\nAuthorization: Bearer {token}\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
+    stream.write_all(request.as_bytes()).unwrap();
     let mut response = Vec::new();
     let _ = stream.read_to_end(&mut response);
     let split = response
         .windows(4)
         .position(|window| window == b"\r\n\r\n")
-        .expect("no end of headers");
+        .unwrap_or(response.len());
     let head = String::from_utf8_lossy(&response[..split]).to_string();
     let code = head
         .split_whitespace()
         .nth(1)
         .and_then(|code| code.parse().ok())
         .unwrap_or(0);
+    let body = response.get(split + 4..).unwrap_or_default().to_vec();
+    (code, head, body)
+}
+
+/// One `GET` with a bearer token; returns the status code and the body's bytes.
+fn http_get(address: &str, token: &str, path: &str) -> (u16, Vec<u8>) {
+    let (code, head, body) = exchange(
+        address,
+        &format!(
+            "GET {path} HTTP/1.1\r\nHost: {address}\r\nAuthorization: Bearer {token}\r\nConnection: close\r\n\r\n"
+        ),
+    );
     assert!(
         !head
             .to_ascii_lowercase()
             .contains("transfer-encoding: chunked"),
         "{head}"
     );
-    (code, response[split + 4..].to_vec())
+    (code, body)
 }
 
 /// The dashboard's recordings list, as JSON.

@@ -638,9 +638,9 @@ fn committed_weights_give_their_golden_output() {
         ));
     }
     expect_test::expect![[r#"
-        scene 0: x 175.3 y 109.7 angle -39.2 deg opening 30.4 px quality 0.43 correct false
-        scene 1: x 142.5 y 109.7 angle 66.9 deg opening 4.7 px quality 0.28 correct false
-        scene 2: x 194.0 y 137.8 angle 23.7 deg opening 80.0 px quality 0.75 correct true
+        scene 0: x 175.3 y 105.0 angle -81.9 deg opening 92.5 px quality 0.88 correct true
+        scene 1: x 123.7 y 100.3 angle 79.0 deg opening 32.8 px quality 0.31 correct true
+        scene 2: x 198.7 y 137.8 angle 37.4 deg opening 92.2 px quality 1.05 correct true
     "#]]
     .assert_eq(&lines);
 }

@@ -364,6 +364,21 @@ impl crate::transport::inputs::SessionRecorder for FolderRecorder {
     }
 }
 
+/// The fixture with a [`FolderRecorder`] over `dir` registered.
+fn fixture_with_recorder(dir: &std::path::Path, unfinished: &[&str]) -> Fixture {
+    let fixture = fixture();
+    fixture
+        .state
+        .parts
+        .hub
+        .recording
+        .register(Arc::new(FolderRecorder {
+            dir: dir.to_owned(),
+            unfinished: unfinished.iter().map(|file| (*file).to_owned()).collect(),
+        }));
+    fixture
+}
+
 #[tokio::test]
 async fn recordings_are_listed_and_finished_ones_download_with_ranges() {
     let dir = tempfile::tempdir().unwrap();
@@ -374,16 +389,7 @@ async fn recordings_are_listed_and_finished_ones_download_with_ranges() {
     std::fs::write(dir.path().join("readme.txt"), b"x").unwrap();
     std::os::unix::fs::symlink(dir.path().join("done.mcap"), dir.path().join("alias.mcap"))
         .unwrap();
-    let fixture = fixture();
-    fixture
-        .state
-        .parts
-        .hub
-        .recording
-        .register(Arc::new(FolderRecorder {
-            dir: dir.path().to_owned(),
-            unfinished: vec!["live.mcap".to_owned()],
-        }));
+    let fixture = fixture_with_recorder(dir.path(), &["live.mcap"]);
     let body = check(
         &fixture,
         get("/api/recordings", Some(VIEWER)),
@@ -449,16 +455,7 @@ async fn an_unreadable_recordings_folder_is_a_503_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("not-a-folder");
     std::fs::write(&file, b"x").unwrap();
-    let fixture = fixture();
-    fixture
-        .state
-        .parts
-        .hub
-        .recording
-        .register(Arc::new(FolderRecorder {
-            dir: file,
-            unfinished: Vec::new(),
-        }));
+    let fixture = fixture_with_recorder(&file, &[]);
     let body = check(
         &fixture,
         get("/api/recordings", Some(VIEWER)),
