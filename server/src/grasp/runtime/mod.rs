@@ -6,7 +6,7 @@
 //! `robot/grasp`. The control thread never waits for it: the worker only reads the telemetry's
 //! latest joint state and the camera's tap, and nothing waits on the worker.
 //!
-//! [`detections`] is the pure part.
+//! [`mod@detections`] is the pure part.
 
 pub mod detections;
 
