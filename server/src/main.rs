@@ -52,6 +52,9 @@ enum Command {
         /// Run without the demo's camera (and the operator without video).
         #[arg(long)]
         no_media: bool,
+        /// Run without the grasp worker (the demo's `[grasp]`, on the camera's depth).
+        #[arg(long)]
+        no_grasp: bool,
         /// Also serve the dashboard to this many WebSocket clients reading at the full rate.
         #[arg(long, default_value_t = 0)]
         dashboard_clients: usize,
@@ -386,6 +389,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             elbow_follow,
             best_effort_orientation,
             no_media,
+            no_grasp,
             dashboard_clients,
             record,
             record_to,
@@ -397,6 +401,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 elbow_follow,
                 best_effort_orientation_m_per_rad: best_effort_orientation,
                 media: !no_media,
+                grasp: !no_grasp,
                 dashboard_clients,
                 record,
                 record_to,

@@ -101,6 +101,21 @@ try {
   check(first && second && first !== second, 'live joint values change');
   const colours = await waitFor(`${canvasColours} > 8 && ${canvasColours}`);
   check(colours > 8, `the 3D canvas is not blank (${colours} colours)`);
+  // The demo's grasp detector runs on its camera's depth: its rectangles are drawn over the preview.
+  const drawn = await waitFor(`(() => { const c = document.querySelector('#previews canvas.grasps'); return c && Number(c.dataset.drawn) > 0 && c.dataset.drawn; })()`, 60_000);
+  const caption = await evaluate(`document.querySelector('#previews figcaption') ? document.querySelector('#previews figcaption').textContent : ''`);
+  check(!!drawn && caption.startsWith('grasps: '), `grasps are drawn over the preview (${drawn} drawn; "${caption}")`);
+  const inked = await evaluate(`(() => {
+    const c = document.querySelector('#previews canvas.grasps');
+    const data = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let green = 0, amber = 0;
+    for (let i = 0; i < data.length; i += 4) {
+      if (data[i + 3] < 128) continue;
+      if (data[i + 1] > 200 && data[i] < 80) green++; else if (data[i] > 200) amber++;
+    }
+    return { green, amber, width: c.width, height: c.height };
+  })()`);
+  check(inked.green > 40, `the best grasp is inked green on the ${inked.width}×${inked.height} overlay (${inked.green} green, ${inked.amber} amber pixels)`);
   await evaluate(`document.getElementById('estop').click(); true`);
   const refused = await waitFor(`document.getElementById('command-result').textContent.includes('refused') && document.getElementById('command-result').textContent`);
   check(!!refused && refused.includes('403'), `a viewer's e-stop click is refused: ${refused}`);
@@ -119,7 +134,7 @@ try {
   await waitFor(`document.getElementById('command-result').textContent.startsWith('e_stop: accepted')`, 45_000);
   const mode = await waitFor(`fetch('/api/status').then(r => r.json()).then(s => s.mode === 'e_stop' && s.mode)`, 45_000);
   check(mode === 'e_stop', `the supervisor's e-stop click puts the robot's status in e_stop (${mode})`);
-  console.log('browser test: 8 passed, 0 failed');
+  console.log('browser test: 10 passed, 0 failed');
   finish(0);
 } catch (error) {
   console.log(`FAIL: ${error.stack ?? error}`);

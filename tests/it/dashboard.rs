@@ -1,6 +1,7 @@
 //! The dashboard in a real browser: `asha-server demo` spawned on 127.0.0.1, headless Chromium
 //! driven by `tests/browser/dashboard.mjs` (Node, the DevTools protocol over a pipe): the page
-//! goes live, joint values change, the 3D canvas is not blank, a viewer's e-stop click is
+//! goes live, joint values change, the 3D canvas is not blank, the grasp detector's rectangles
+//! are drawn over the camera preview, a viewer's e-stop click is
 //! refused and a supervisor's puts the robot in e-stop. `.ci/run` installs chromium and node
 //! (scripts/setup.sh).
 
@@ -59,7 +60,7 @@ fn the_dashboard_goes_live_in_a_browser_and_only_a_supervisor_can_e_stop() {
         .expect("running node (scripts/setup.sh installs nodejs and chromium for the tests)");
     let printed = String::from_utf8_lossy(&output.stdout);
     assert!(
-        output.status.success() && printed.contains("8 passed, 0 failed"),
+        output.status.success() && printed.contains("10 passed, 0 failed"),
         "{printed}\n{}",
         String::from_utf8_lossy(&output.stderr)
     );

@@ -40,6 +40,19 @@ fn hold_bound() -> Duration {
     }
 }
 
+/// The hold bound for a link that stalls (connections open, nothing arriving): the robot can
+/// only see it by the inputs' age, so the hold comes `[watchdog] hold_after_ms` (100 ms) after
+/// the last sample, which left up to one tracker period (8 ms) before the stall, plus up to one
+/// control period and the event's way out: 125 ms with `ASHA_STRICT_TIMING=1` (docs/safety.md
+/// §3), else the loose [`hold_bound`].
+fn stall_hold_bound() -> Duration {
+    if std::env::var_os("ASHA_STRICT_TIMING").is_some_and(|v| v == "1") {
+        Duration::from_millis(125)
+    } else {
+        hold_bound()
+    }
+}
+
 /// The lowest control rate asserted: 95 % of the timer rate with `ASHA_STRICT_TIMING=1` (an
 /// idle machine), else half of it (two shared cores at a load of 10 starve the loop itself;
 /// the rate measured is printed either way).
@@ -368,7 +381,12 @@ async fn a_cut_or_stalled_link_holds_and_the_robot_resumes_only_through_soft_sta
             seen.as_secs_f64() * 1e3,
             hold.message
         );
-        assert!(seen < hold_bound(), "{fault}: hold after {seen:?}");
+        let bound = if fault == "stall" {
+            stall_hold_bound()
+        } else {
+            hold_bound()
+        };
+        assert!(seen < bound, "{fault}: hold after {seen:?}");
         // Held for a second (less than the 2 s park threshold), then the link comes back.
         std::thread::sleep(Duration::from_millis(800));
         let held = statuses.latest(WAIT).unwrap();
@@ -544,13 +562,14 @@ fn malformed_payloads() -> Vec<Vec<u8>> {
 }
 
 /// Operator streams whose rejections the status counts, by their StreamHealth name.
-const COUNTED: [(Stream, &str); 6] = [
+const COUNTED: [(Stream, &str); 7] = [
     (Stream::Trackers, "trackers"),
     (Stream::Hmd, "hmd"),
     (Stream::Gloves, "gloves"),
     (Stream::Pedals, "pedals"),
     (Stream::Face, "face"),
     (Stream::OperatorAudio, "audio"),
+    (Stream::Calibration, "calibration"),
 ];
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -601,12 +620,13 @@ async fn malformed_messages_of_every_type_are_rejected_counted_and_move_nothing(
                 status
                     .watchdog(name)
                     .is_some_and(|health| health.rejected >= n_sent)
-            }) && status
-                .watchdog("heartbeat")
-                .is_some_and(|health| health.rejected >= n_sent)
-                && status
-                    .watchdog("command")
+            }) && ["heartbeat", "hello"].iter().all(|name| {
+                status
+                    .watchdog(name)
                     .is_some_and(|health| health.rejected >= n_sent)
+            }) && status
+                .watchdog("command")
+                .is_some_and(|health| health.rejected >= n_sent)
         })
         .unwrap_or_else(|| {
             panic!(

@@ -28,6 +28,12 @@ pub use detector::GraspDetector;
 pub use geometry::{Grasp, GraspRect};
 pub use model::{GgrCnn, ModelConfig};
 
+/// The weights committed with the project, `config/grasp/ggrcnn-small-synth.safetensors` (the
+/// small model trained on synthetic scenes, docs/grasp.md §7): the built-in demo's, and the
+/// golden test's.
+pub const COMMITTED_WEIGHTS: &[u8] =
+    include_bytes!("../../../config/grasp/ggrcnn-small-synth.safetensors");
+
 /// What can go wrong in grasp detection, training and dataset handling.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

@@ -11,7 +11,7 @@ use crate::model::{GgrCnn, ModelConfig};
 use crate::preprocess::DepthImage;
 use crate::synth::{Family, SynthConfig, generate};
 use crate::train::{TrainOptions, evaluate, label_ceiling, synth_sample, train};
-use crate::{GraspDetector, GraspError};
+use crate::{COMMITTED_WEIGHTS, GraspDetector, GraspError};
 
 fn grasp(x: f32, y: f32, angle_deg: f32, length_px: f32, width_px: f32) -> Grasp {
     Grasp {
@@ -613,10 +613,6 @@ fn peaks_match_a_brute_force_window_search() {
         assert_eq!(found, brute, "min distance {d}");
     }
 }
-
-/// The committed weights (config/grasp/ggrcnn-small-synth.safetensors).
-const COMMITTED_WEIGHTS: &[u8] =
-    include_bytes!("../../../config/grasp/ggrcnn-small-synth.safetensors");
 
 #[test]
 fn committed_weights_give_their_golden_output() {

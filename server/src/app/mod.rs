@@ -47,7 +47,8 @@ pub struct RobotServer {
     pub media: Media,
     /// The web dashboard (none without `[dashboard]`).
     pub dashboard: Option<DashboardServer>,
-    _previews: Option<zenoh::pubsub::Subscriber<()>>,
+    /// The dashboard's subscriptions (previews, grasps).
+    _previews: Option<[zenoh::pubsub::Subscriber<()>; 2]>,
     replies: Arc<QueryReplies>,
     shutdown: Shutdown,
     control: Option<std::thread::JoinHandle<Vec<StopReport>>>,
@@ -276,7 +277,7 @@ impl RobotServer {
                     .await
                     .context("starting the dashboard")?;
                 let store = server.state.previews.clone();
-                let subscriber = crate::transport::subscribe_previews(
+                let previews = crate::transport::subscribe_previews(
                     &transport.session,
                     &keys,
                     move |camera, payload| {
@@ -284,7 +285,13 @@ impl RobotServer {
                     },
                 )
                 .await?;
-                (Some(server), Some(subscriber))
+                let store = server.state.grasps.clone();
+                let grasps =
+                    crate::transport::subscribe_grasps(&transport.session, &keys, move |payload| {
+                        store.ingest(&payload);
+                    })
+                    .await?;
+                (Some(server), Some([previews, grasps]))
             }
             None => (None, None),
         };

@@ -32,10 +32,6 @@ pub const DEFAULT_HARDWARE_TOML: &str = include_str!("../../../config/hardware.t
 pub const DEFAULT_COLLISION_TOML: &str = include_str!("../../../config/open_arms_collision.toml");
 /// The Open Arms robot description, compiled in for `asha-server demo`.
 pub const DEFAULT_URDF: &str = include_str!("../../../config/open_arms.urdf");
-/// The committed grasp weights, compiled in for the built-in demo (feature `grasp`).
-#[cfg(feature = "grasp")]
-const DEMO_GRASP_WEIGHTS: &[u8] =
-    include_bytes!("../../../config/grasp/ggrcnn-small-synth.safetensors");
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -1063,7 +1059,7 @@ impl RobotConfig {
             config.grasp = Some(crate::grasp::settings::GraspSettings {
                 weights: crate::grasp::settings::GraspWeights::Builtin {
                     name: "ggrcnn-small-synth.safetensors",
-                    bytes: DEMO_GRASP_WEIGHTS,
+                    bytes: asha_grasp::COMMITTED_WEIGHTS,
                 },
                 camera: camera.name.clone(),
                 rate_hz: 2.0,

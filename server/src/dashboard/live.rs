@@ -22,6 +22,7 @@ use futures_util::{Sink, SinkExt as _, Stream, StreamExt as _};
 use tokio_util::sync::CancellationToken;
 
 use super::AppState;
+use super::grasps::GraspOverlay;
 use super::previews::PreviewSummary;
 use super::settings::DashboardSettings;
 
@@ -241,6 +242,7 @@ struct DashboardView {
     wrong_tokens: u64,
     rate_limited: u64,
     rejected_previews: u64,
+    rejected_grasps: u64,
     dropped_events: u64,
 }
 
@@ -257,6 +259,7 @@ struct LiveFrame<'a> {
     events: Vec<&'a Event>,
     operators: Vec<OperatorView>,
     previews: Vec<PreviewSummary>,
+    grasps: Vec<GraspOverlay>,
     recorder: bool,
     dashboard: DashboardView,
 }
@@ -289,6 +292,7 @@ pub fn build_frame(state: &AppState) -> Utf8Bytes {
         wrong_tokens: state.auth.wrong_tokens.load(Ordering::Relaxed),
         rate_limited: state.auth.limited.load(Ordering::Relaxed),
         rejected_previews: state.previews.rejected.load(Ordering::Relaxed),
+        rejected_grasps: state.grasps.rejected.load(Ordering::Relaxed),
         dropped_events: parts.events.dropped(),
     };
     let previews = state.previews.summaries();
@@ -305,6 +309,7 @@ pub fn build_frame(state: &AppState) -> Utf8Bytes {
         events: latest.events.iter().skip(skip).collect(),
         operators,
         previews,
+        grasps: state.grasps.overlays(),
         recorder: latest
             .status
             .as_ref()

@@ -3,15 +3,17 @@
 //!
 //! It owns HTTP: routes, token roles (viewer, supervisor), the login cookie, the rate limit on
 //! wrong tokens, the embedded static assets, the per-client live stream (throttled, bounded
-//! queues that drop their oldest frame) and the store of the newest JPEG preview per camera.
-//! It does no Zenoh and makes no control decisions: robot data comes in-process from the
-//! telemetry thread's [`Latest`] watch, previews through [`crate::transport::subscribe_previews`]
-//! (wired by `app`), and a command goes through [`crate::transport::admit_command_as`], the path
+//! queues that drop their oldest frame) and the stores of the newest JPEG preview and the newest
+//! grasps per camera. It does no Zenoh and makes no control decisions: robot data comes
+//! in-process from the telemetry thread's [`Latest`] watch, previews through
+//! [`crate::transport::subscribe_previews`] and grasps through
+//! [`crate::transport::subscribe_grasps`] (both wired by `app`), and a command goes through [`crate::transport::admit_command_as`], the path
 //! of a Zenoh command, answered by whoever applies it; it is logged as an event naming the role.
 
 pub mod api;
 pub mod assets;
 pub mod auth;
+pub mod grasps;
 pub mod live;
 pub mod previews;
 pub mod recordings;
@@ -63,6 +65,8 @@ pub struct AppState {
     pub live: Arc<live::Live>,
     /// Newest preview per camera.
     pub previews: Arc<previews::Previews>,
+    /// Newest grasps per camera.
+    pub grasps: Arc<grasps::Grasps>,
     /// Sequence of command replies.
     pub reply_seq: AtomicU64,
     /// Cancelled when the server stops (ends the live streams).
@@ -70,13 +74,14 @@ pub struct AppState {
 }
 
 impl AppState {
-    /// The state for `parts`, with an empty preview store.
+    /// The state for `parts`, with empty preview and grasp stores.
     pub fn new(parts: DashboardParts, shutdown: CancellationToken) -> Arc<AppState> {
         let live = Arc::new(live::Live::new(&parts.settings));
         Arc::new(AppState {
             auth: auth::Limiter::new(&parts.settings),
             live,
             previews: Arc::new(previews::Previews::default()),
+            grasps: Arc::new(grasps::Grasps::default()),
             reply_seq: AtomicU64::new(0),
             shutdown,
             parts,

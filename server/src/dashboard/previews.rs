@@ -33,6 +33,8 @@ pub struct PreviewSummary {
     pub camera: String,
     /// Frame sequence number (the page reloads the image when it changes).
     pub seq: u64,
+    /// Capture time, µs since the epoch.
+    pub stamp_us: u64,
     /// Width, px.
     pub width: u16,
     /// Height, px.
@@ -92,6 +94,7 @@ impl Previews {
             .map(|(camera, preview)| PreviewSummary {
                 camera: camera.clone(),
                 seq: preview.seq,
+                stamp_us: preview.stamp_us,
                 width: preview.width,
                 height: preview.height,
             })

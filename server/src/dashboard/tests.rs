@@ -776,3 +776,81 @@ fn token_hashes_round_trip_and_match_only_their_token() {
         assert!(TokenHash::parse(bad).is_err(), "{bad}");
     }
 }
+
+/// GraspDetections of `camera` for depth frame `frame_seq` with `count` grasps.
+fn grasp_detections(camera: &str, frame_seq: u64, count: usize) -> Vec<u8> {
+    use asha_protocol::robot_to_operator::{
+        GraspDetection, GraspDetections, GraspDetectorInfo, ImageSize,
+    };
+    let stamp_us = 1_765_000_000_000_000 + frame_seq * 200_000;
+    let grasps = (0..count)
+        .map(|index| {
+            let x = 100.0 + 20.0 * index as f64;
+            GraspDetection {
+                corners: [[x, 90.0], [x + 40.0, 90.0], [x + 40.0, 110.0], [x, 110.0]],
+                center: [x + 20.0, 100.0],
+                angle_rad: 0.0,
+                width_px: 20.0,
+                length_px: 40.0,
+                quality: 0.9 - 0.05 * index as f64,
+                grasp_3d: None,
+                grasp_robot: None,
+            }
+        })
+        .collect();
+    asha_protocol::encode(&GraspDetections {
+        header: asha_protocol::Header::new(frame_seq, stamp_us + 30_000),
+        camera: camera.to_owned(),
+        frame_stamp_us: stamp_us,
+        frame_seq,
+        image: ImageSize {
+            width: 640,
+            height: 360,
+        },
+        grasps,
+        detector: GraspDetectorInfo {
+            weights: "ggrcnn-small-synth.safetensors".to_owned(),
+            inference_ms: 31.5,
+        },
+    })
+    .unwrap()
+}
+
+#[tokio::test]
+async fn the_newest_grasps_per_camera_go_into_the_live_frame_and_bad_payloads_are_counted() {
+    let fixture = fixture();
+    let grasps = &fixture.state.grasps;
+    grasps.ingest(&grasp_detections("head_stereo", 2, 12));
+    // An older depth frame does not replace a newer one.
+    grasps.ingest(&grasp_detections("head_stereo", 1, 1));
+    grasps.ingest(b"garbage");
+    let mut out_of_range: serde_json::Value =
+        serde_json::from_slice(&grasp_detections("head_stereo", 3, 1)).unwrap();
+    out_of_range["grasps"][0]["quality"] = serde_json::json!(7.0);
+    grasps.ingest(out_of_range.to_string().as_bytes());
+    for index in 0..crate::dashboard::previews::MAX_CAMERAS {
+        grasps.ingest(&grasp_detections(&format!("camera{index:02}"), 1, 0));
+    }
+    // The garbage, the out-of-range quality and the one camera too many.
+    assert_eq!(
+        grasps.rejected.load(std::sync::atomic::Ordering::Relaxed),
+        3
+    );
+    let frame: serde_json::Value =
+        serde_json::from_str(live::build_frame(&fixture.state).as_str()).unwrap();
+    assert_eq!(frame["dashboard"]["rejected_grasps"], 3);
+    let overlays = frame["grasps"].as_array().unwrap();
+    assert_eq!(overlays.len(), crate::dashboard::previews::MAX_CAMERAS);
+    let head = overlays
+        .iter()
+        .find(|overlay| overlay["camera"] == "head_stereo")
+        .unwrap();
+    assert_eq!(head["frame_seq"], 2);
+    assert_eq!(head["found"], 12);
+    assert_eq!(head["image"], serde_json::json!([640, 360]));
+    assert_eq!(head["inference_ms"], 31.5);
+    let drawn = head["grasps"].as_array().unwrap();
+    assert_eq!(drawn.len(), crate::dashboard::grasps::MAX_OVERLAY_GRASPS);
+    assert_eq!(drawn[0]["quality"], 0.9);
+    assert_eq!(drawn[0]["corners"][1], serde_json::json!([140.0, 90.0]));
+}

@@ -51,6 +51,7 @@ pub async fn run(options: MediaBenchOptions) -> anyhow::Result<serde_json::Value
         elbow_follow: false,
         best_effort_orientation_m_per_rad: None,
         media,
+        grasp: true,
         dashboard_clients: 0,
         record: false,
         record_to: None,

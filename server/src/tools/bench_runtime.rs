@@ -36,6 +36,9 @@ pub struct RuntimeBenchOptions {
     pub best_effort_orientation_m_per_rad: Option<f64>,
     /// Run the demo's camera and decode it at the operator (false: no camera, `--no-video`).
     pub media: bool,
+    /// Run the demo's grasp worker on the camera's depth (false: `[grasp]` off; without the
+    /// camera it has nothing to run on either way).
+    pub grasp: bool,
     /// WebSocket clients reading the dashboard's live stream at its full rate (0: no dashboard).
     pub dashboard_clients: usize,
     /// Measure twice in the same run: recording off, then the robot recording itself
@@ -278,6 +281,7 @@ fn process_thread_cpu(
             || stat.comm == "telemetry"
             || stat.comm.starts_with("video-")
             || stat.comm.starts_with("recorder")
+            || stat.comm == "grasp"
         {
             stat.comm.clone()
         } else {
@@ -286,6 +290,30 @@ fn process_thread_cpu(
         *totals.entry(group).or_insert(0.0) += (stat.utime + stat.stime) as f64 / ticks_per_s;
     }
     totals
+}
+
+/// The grasp worker's (inferences, detection µs, published, failed) so far; none when it is off.
+fn grasp_counts(server: &RobotServer) -> Option<(u64, u64, u64, u64)> {
+    #[cfg(feature = "grasp")]
+    {
+        server.grasp.as_ref().map(|worker| {
+            let counters = &worker.counters;
+            let load = |counter: &std::sync::atomic::AtomicU64| {
+                counter.load(std::sync::atomic::Ordering::Relaxed)
+            };
+            (
+                load(&counters.inferences),
+                load(&counters.total_us),
+                load(&counters.published),
+                load(&counters.failures),
+            )
+        })
+    }
+    #[cfg(not(feature = "grasp"))]
+    {
+        let _ = server;
+        None
+    }
 }
 
 /// Resident set size and its peak (MB), from `/proc/self/status`.
@@ -463,6 +491,9 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if !options.media {
         config.media.cameras.clear();
     }
+    if !options.media || !options.grasp {
+        config.grasp = None;
+    }
     let record_dir = std::env::temp_dir().join(format!("asha-bench-record-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&record_dir);
     #[cfg(feature = "record")]
@@ -593,6 +624,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         .load(std::sync::atomic::Ordering::Relaxed);
     let cpu_start = thread_cpu();
     let operator_cpu_start = process_thread_cpu(child_process());
+    let grasp_start = grasp_counts(&server);
     let wall_start = Instant::now();
     let decode_status = |bytes: Vec<u8>| asha_protocol::decode::<Status>(&bytes).ok();
     let mut soak = vec![SoakSample::take(
@@ -622,6 +654,16 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
         None
     };
     let wall_s = wall_start.elapsed().as_secs_f64();
+    let grasp_report = grasp_start.zip(grasp_counts(&server)).map(|(start, end)| {
+        let inferences = end.0 - start.0;
+        serde_json::json!({
+            "inferences": inferences,
+            "rate_hz": inferences as f64 / wall_s,
+            "mean_ms": (end.1 - start.1) as f64 / 1e3 / inferences.max(1) as f64,
+            "published": end.2 - start.2,
+            "failed": end.3 - start.3,
+        })
+    });
     let cpu_end = thread_cpu();
     let operator_cpu_end = process_thread_cpu(child_process());
     let encode_ms: Vec<serde_json::Value> = media
@@ -771,6 +813,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     Ok(serde_json::json!({
         "measured_s": wall_s,
         "placement": placement,
+        "grasp": grasp_report,
         "load_average_at_start": load_at_start,
         "load_average_at_end": load_average(),
         "mode": status.mode,

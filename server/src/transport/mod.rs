@@ -983,6 +983,21 @@ pub async fn subscribe_previews(
         .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
 }
 
+/// Subscribes, on the server's session, to `robot/grasp` and calls `on_grasps` with each payload
+/// (GraspDetections JSON, undecoded); dropping the subscriber stops it.
+pub async fn subscribe_grasps(
+    session: &zenoh::Session,
+    keys: &KeySpace,
+    on_grasps: impl Fn(Vec<u8>) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let key = keys.stream(Stream::Grasp);
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| on_grasps(sample.payload().to_bytes().into_owned()))
+        .await
+        .map_err(|error| anyhow::anyhow!("subscribing to {key}: {error}"))
+}
+
 impl RobotPublishers {
     async fn declare(session: &zenoh::Session, keys: &KeySpace) -> anyhow::Result<Self> {
         let publisher = |stream| declare_publisher(session, keys.stream(stream), stream);

@@ -192,21 +192,80 @@ function updateClients(frame) {
 function updatePreviews(frame) {
   const box = $('previews');
   if (!frame.previews.length) return;
+  const overlays = new Map((frame.grasps ?? []).map((overlay) => [overlay.camera, overlay]));
   for (const preview of frame.previews) {
     let img = document.getElementById('preview-' + preview.camera);
     if (!img) {
       if (!lastPreviewSeq.size) box.innerHTML = '';
+      const figure = document.createElement('figure');
+      figure.className = 'preview';
       img = document.createElement('img');
       img.id = 'preview-' + preview.camera;
       img.alt = preview.camera;
-      box.append(img);
+      const canvas = document.createElement('canvas');
+      canvas.id = 'grasps-' + preview.camera;
+      canvas.className = 'grasps';
+      const caption = document.createElement('figcaption');
+      caption.id = 'grasp-caption-' + preview.camera;
+      caption.className = 'small';
+      figure.append(img, canvas, caption);
+      box.append(figure);
     }
     if (lastPreviewSeq.get(preview.camera) !== preview.seq) {
       lastPreviewSeq.set(preview.camera, preview.seq);
       img.src = `/api/preview/${encodeURIComponent(preview.camera)}?seq=${preview.seq}`;
       img.title = `${preview.camera} ${preview.width}×${preview.height} #${preview.seq}`;
     }
+    drawGrasps(preview, overlays.get(preview.camera));
   }
+}
+
+// Grasps older than this (against the preview's capture time) are not drawn.
+const GRASP_STALE_MS = 2000;
+
+// The detector's rectangles over the preview: the depth image's pixels scaled to the preview's
+// (a depth registered with the left view, as the pattern camera's and a ZED's are). The jaws
+// (the edges across the closing direction) are thick; the best grasp is green, the others amber.
+function drawGrasps(preview, overlay) {
+  const canvas = document.getElementById('grasps-' + preview.camera);
+  const caption = document.getElementById('grasp-caption-' + preview.camera);
+  if (canvas.width !== preview.width || canvas.height !== preview.height) {
+    canvas.width = preview.width;
+    canvas.height = preview.height;
+  }
+  const ctx = canvas.getContext('2d');
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  canvas.dataset.drawn = '0';
+  if (!overlay) {
+    caption.textContent = '';
+    return;
+  }
+  const lagMs = (preview.stamp_us - overlay.frame_stamp_us) / 1000;
+  if (lagMs > GRASP_STALE_MS) {
+    caption.textContent = `grasps: none in the last ${(GRASP_STALE_MS / 1000).toFixed(0)} s (newest from depth #${overlay.frame_seq}, ${(lagMs / 1000).toFixed(1)} s old)`;
+    return;
+  }
+  const sx = preview.width / overlay.image[0];
+  const sy = preview.height / overlay.image[1];
+  overlay.grasps.forEach((grasp, index) => {
+    const p = grasp.corners.map(([x, y]) => [x * sx, y * sy]);
+    ctx.strokeStyle = index === 0 ? 'rgb(0, 255, 0)' : 'rgba(255, 176, 0, 0.9)';
+    ctx.lineWidth = 1;
+    ctx.beginPath();
+    ctx.moveTo(p[0][0], p[0][1]);
+    for (const corner of [p[1], p[2], p[3], p[0]]) ctx.lineTo(corner[0], corner[1]);
+    ctx.stroke();
+    ctx.lineWidth = 3;
+    ctx.beginPath();
+    ctx.moveTo(p[1][0], p[1][1]); ctx.lineTo(p[2][0], p[2][1]);
+    ctx.moveTo(p[3][0], p[3][1]); ctx.lineTo(p[0][0], p[0][1]);
+    ctx.stroke();
+  });
+  canvas.dataset.drawn = String(overlay.grasps.length);
+  const best = overlay.grasps[0];
+  caption.textContent = overlay.found
+    ? `grasps: ${overlay.found} found · best quality ${best.quality.toFixed(2)} · ${overlay.inference_ms.toFixed(1)} ms · depth #${overlay.frame_seq}`
+    : `grasps: none found · ${overlay.inference_ms.toFixed(1)} ms · depth #${overlay.frame_seq}`;
 }
 
 let recordingsKey = null;

@@ -1,13 +1,15 @@
-//! The synthetic camera: a stereo scene with real motion, rendered as I420, with its depth.
+//! The synthetic camera: a stereo table-top scene with real motion, rendered as I420, and its
+//! depth.
 //!
-//! A textured wall (value noise, panning 2 px per frame) whose distance grows from 2 m at the
-//! bottom of the view to 3.5 m at the top, and a textured box at 1.2 m moving on a Lissajous
-//! path (about 6 px per frame at 1280×720), with ±3 luma of sensor noise. The right view of a
-//! stereo pair sees the same scene shifted by the disparity of each point (focal length
-//! 0.8 × view width in pixels, a 63 mm baseline, as on a ZED mini), so stereo and depth agree.
-//! The frame stamp (capture time and counter, [`asha_protocol::stamp`]) goes into the top-left
-//! of the left view. The depth stream is a different scene, a table top seen from above with
-//! three objects on it (so a grasp detector has something to find; [`PatternScene::depth`]).
+//! The camera looks straight down at a textured table [`TABLE_MM`] below it, with
+//! [`TABLE_OBJECTS`] on it (two of them turning slowly) and [`SLIDING_BOX`] circling around them
+//! (about 5 px per frame at 1280×720), and ±3 luma of sensor noise. Video and depth show the same
+//! scene through the same pinhole (focal length 0.8 × view width in pixels, principal point at the
+//! centre; the depth image is half the left view's size, its focal length halved with it), so a
+//! grasp found in the depth lies on the object in the left view. The right view of a stereo pair
+//! is seen from a camera [`BASELINE_MM`] to the right (as on a ZED mini), so every surface shows
+//! the disparity of its distance. Object tops only (no sides). The frame stamp (capture time and
+//! counter, [`asha_protocol::stamp`]) goes into the top-left of the left view.
 //! Pure: the caller passes the counter and the capture time.
 
 use asha_protocol::media::StereoLayout;
@@ -18,8 +20,10 @@ const TILE: usize = 512;
 const NOISE: usize = 4096;
 /// Stereo baseline, millimetres.
 pub const BASELINE_MM: f64 = 63.0;
-/// Distance of the box, millimetres.
-pub const BOX_MM: u16 = 1200;
+/// Texture pixels per metre of an object's top.
+const OBJECT_TEXELS_PER_M: f64 = 2400.0;
+/// Side of a checker square on an object's top, metres.
+const CHECK_M: f64 = 0.015;
 
 /// The scene and its pre-computed textures.
 #[derive(Debug, Clone)]
@@ -31,23 +35,114 @@ pub struct PatternScene {
     noise: Vec<i8>,
 }
 
-/// The box's rectangle in the left view, pixels: `(x0, y0, x1, y1)`.
-fn box_rect(counter: u32, view_w: usize, view_h: usize) -> (i64, i64, i64, i64) {
-    let t = f64::from(counter) / 30.0;
-    let (box_w, box_h) = (view_w as f64 / 5.0, view_h as f64 / 3.75);
-    let cx = view_w as f64 / 2.0 + view_w as f64 / 3.0 * (t * 0.45).sin();
-    let cy = view_h as f64 / 2.0 + view_h as f64 / 5.0 * (t * 0.7).sin();
-    (
-        (cx - box_w / 2.0) as i64,
-        (cy - box_h / 2.0) as i64,
-        (cx + box_w / 2.0) as i64,
-        (cy + box_h / 2.0) as i64,
-    )
+/// One object where it is at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacedObject {
+    /// Centre on the table, metres in the camera's x (right) and y (down).
+    pub x_m: f64,
+    /// See `x_m`.
+    pub y_m: f64,
+    /// Orientation (counter-clockwise on screen, from the camera's x).
+    pub angle_rad: f64,
+    /// Footprint.
+    pub shape: Footprint,
+    /// Distance of its top from the camera, millimetres.
+    pub top_mm: f64,
+    /// Luma added to its texture, and its chroma `(u, v)`.
+    pub tint: (u8, u8, u8),
 }
 
-/// The wall's distance at row `row` of a view `view_h` tall, millimetres.
-fn wall_mm(row: usize, view_h: usize) -> f64 {
-    3500.0 - 1500.0 * row as f64 / view_h.max(1) as f64
+impl PlacedObject {
+    /// Whether the point `(x_m, y_m)` of the plane of its top is on it, and where in its own frame
+    /// (`along`, `across`, metres).
+    fn hit(&self, (cos, sin): (f64, f64), x_m: f64, y_m: f64) -> Option<(f64, f64)> {
+        let (dx, dy) = (x_m - self.x_m, y_m - self.y_m);
+        let (along, across) = (cos * dx + sin * dy, -sin * dx + cos * dy);
+        self.shape
+            .contains(along, across)
+            .then_some((along, across))
+    }
+}
+
+/// Where the scene's objects are at frame `counter` (30 frames a second), farthest top first, so
+/// that painting them in order leaves the nearest top visible.
+pub fn objects_at(counter: u32) -> Vec<PlacedObject> {
+    const TINTS: [(u8, u8, u8); 3] = [(30, 100, 190), (10, 90, 90), (45, 180, 110)];
+    let t = f64::from(counter) / 30.0;
+    let mut objects: Vec<PlacedObject> = TABLE_OBJECTS
+        .iter()
+        .zip(TINTS)
+        .map(|(object, tint)| PlacedObject {
+            x_m: object.x_m,
+            y_m: object.y_m,
+            angle_rad: object.angle_rad + object.turn_rad_s * t,
+            shape: object.shape,
+            top_mm: f64::from(TABLE_MM) - object.height_mm,
+            tint,
+        })
+        .collect();
+    let orbit = SLIDING_BOX;
+    let phase = orbit.rate_rad_s * t;
+    objects.push(PlacedObject {
+        x_m: orbit.radius_x_m * phase.cos(),
+        y_m: orbit.radius_y_m * phase.sin(),
+        angle_rad: phase,
+        shape: orbit.shape,
+        top_mm: f64::from(TABLE_MM) - orbit.height_mm,
+        tint: (20, 60, 150),
+    });
+    objects.sort_by(|a, b| b.top_mm.total_cmp(&a.top_mm));
+    objects
+}
+
+/// A pinhole view of the scene: `width × height` pixels, focal length `focal` pixels, principal
+/// point at the centre, the camera `offset_m` to the right of the left camera.
+#[derive(Debug, Clone, Copy)]
+struct View {
+    width: usize,
+    height: usize,
+    focal: f64,
+    offset_m: f64,
+}
+
+impl View {
+    /// The plane point at `depth_m` that pixel `(col, row)` sees, metres in the left camera's x, y.
+    fn ray(&self, col: usize, row: usize, depth_m: f64) -> (f64, f64) {
+        let (cx, cy) = (self.width as f64 / 2.0, self.height as f64 / 2.0);
+        (
+            (col as f64 + 0.5 - cx) / self.focal * depth_m + self.offset_m,
+            (row as f64 + 0.5 - cy) / self.focal * depth_m,
+        )
+    }
+
+    /// Disparity of the table in this view relative to the left one, pixels.
+    fn table_shift(&self) -> usize {
+        (self.focal * self.offset_m / (f64::from(TABLE_MM) / 1000.0)).round() as usize
+    }
+
+    /// Calls `paint(col, row, object, along, across)` for every pixel that sees the top of
+    /// `object` (only the pixels of its bounding square are tested).
+    fn for_each_pixel(&self, object: &PlacedObject, mut paint: impl FnMut(usize, usize, f64, f64)) {
+        let depth_m = object.top_mm / 1000.0;
+        let turn = (object.angle_rad.cos(), object.angle_rad.sin());
+        let (cx, cy) = (self.width as f64 / 2.0, self.height as f64 / 2.0);
+        let centre_col = self.focal * (object.x_m - self.offset_m) / depth_m + cx;
+        let centre_row = self.focal * object.y_m / depth_m + cy;
+        let reach = self.focal * object.shape.bounding_radius_m() / depth_m + 1.0;
+        let span = |centre: f64, size: usize| {
+            let low = (centre - reach).floor().max(0.0) as usize;
+            let high = ((centre + reach).ceil().max(0.0) as usize).min(size);
+            low..high
+        };
+        for row in span(centre_row, self.height) {
+            for col in span(centre_col, self.width) {
+                let (x_m, y_m) = self.ray(col, row, depth_m);
+                if let Some((along, across)) = object.hit(turn, x_m, y_m) {
+                    paint(col, row, along, across);
+                }
+            }
+        }
+    }
 }
 
 impl PatternScene {
@@ -105,11 +200,6 @@ impl PatternScene {
         0.8 * self.view().0 as f64
     }
 
-    /// Disparity of a point at `mm`, pixels.
-    fn disparity(&self, mm: f64) -> i64 {
-        (self.focal_px() * BASELINE_MM / mm).round() as i64
-    }
-
     /// Renders frame `counter` captured at `stamp_us` into `frame` (resized if needed), stamp
     /// included.
     pub fn render(&self, counter: u32, stamp_us: u64, frame: &mut I420Frame) {
@@ -124,62 +214,76 @@ impl PatternScene {
             StereoLayout::TopBottom => &[(0, 0, false), (0, view_h, true)],
             _ => &[(0, 0, false)],
         };
-        let rect = box_rect(counter, view_w, view_h);
-        let pan = 2 * counter as usize;
-        let box_d = self.disparity(f64::from(BOX_MM));
+        let objects = objects_at(counter);
+        let frame_w = self.width;
         for &(x0, y0, right) in views {
+            let offset_m = if right { BASELINE_MM / 1000.0 } else { 0.0 };
+            let luma_view = View {
+                width: view_w,
+                height: view_h,
+                focal: self.focal_px(),
+                offset_m,
+            };
+            // The table: its texture, shifted by the table's disparity in the right view.
+            let shift = luma_view.table_shift();
             for row in 0..view_h {
-                let wall_d = if right {
-                    self.disparity(wall_mm(row, view_h))
-                } else {
-                    0
-                };
-                let shift = if right { box_d } else { 0 };
-                let line = &mut frame.y[(y0 + row) * self.width + x0..][..view_w];
                 let tile_row = &self.tile[(row % TILE) * TILE..][..TILE];
-                let noise_base = (row * 131 + counter as usize * 977) % NOISE;
-                let in_rows = (row as i64) >= rect.1 && (row as i64) < rect.3;
+                let line = &mut frame.y[(y0 + row) * frame_w + x0..][..view_w];
                 for (col, pixel) in line.iter_mut().enumerate() {
-                    let scene_x = col as i64 + shift;
-                    let base = if in_rows && scene_x >= rect.0 && scene_x < rect.2 {
-                        // Box: a checkerboard over its own texture, moving with the box.
-                        let (bx, by) =
-                            ((scene_x - rect.0) as usize, (row as i64 - rect.1) as usize);
-                        let check = if ((bx / 24) + (by / 24)) % 2 == 0 {
-                            60
-                        } else {
-                            0
-                        };
-                        tile_row_at(&self.tile, bx * 3, by * 3) / 2 + check + 50
-                    } else {
-                        let wall_x = (col as i64 + if right { wall_d } else { 0 }) as usize + pan;
-                        u32::from(tile_row[wall_x % TILE])
-                    };
-                    let noisy = base as i32 + i32::from(self.noise[(noise_base + col) % NOISE]);
+                    *pixel = tile_row[(col + shift) % TILE];
+                }
+            }
+            // The objects' tops: a checkerboard over their own texture, moving with them.
+            for object in &objects {
+                let (lift, _, _) = object.tint;
+                luma_view.for_each_pixel(object, |col, row, along, across| {
+                    let (tx, ty) = (
+                        (along + 1.0) * OBJECT_TEXELS_PER_M,
+                        (across + 1.0) * OBJECT_TEXELS_PER_M,
+                    );
+                    let texel = tile_at(&self.tile, tx as usize, ty as usize) / 2;
+                    let check =
+                        ((along + 1.0) / CHECK_M) as i64 + ((across + 1.0) / CHECK_M) as i64;
+                    let value = texel + if check % 2 == 0 { 50 } else { 0 } + u32::from(lift) + 40;
+                    frame.y[(y0 + row) * frame_w + x0 + col] = value.min(255) as u8;
+                });
+            }
+            // Sensor noise over everything.
+            for row in 0..view_h {
+                let noise_base = (row * 131 + counter as usize * 977) % NOISE;
+                let line = &mut frame.y[(y0 + row) * frame_w + x0..][..view_w];
+                for (col, pixel) in line.iter_mut().enumerate() {
+                    let noisy =
+                        i32::from(*pixel) + i32::from(self.noise[(noise_base + col) % NOISE]);
                     *pixel = noisy.clamp(16, 235) as u8;
                 }
             }
-            // Chroma: a bluish wall with a gentle gradient, a reddish box.
-            let (chroma_w, frame_cw) = (view_w / 2, self.width / 2);
-            for row in 0..view_h / 2 {
-                let luma_row = row * 2;
-                let shift = if right { box_d } else { 0 };
-                let in_rows = (luma_row as i64) >= rect.1 && (luma_row as i64) < rect.3;
+            // Chroma at half size: a warm table with a gentle gradient, each object its colour.
+            let chroma_view = View {
+                width: view_w / 2,
+                height: view_h / 2,
+                focal: self.focal_px() / 2.0,
+                offset_m,
+            };
+            let (chroma_w, chroma_h, frame_cw) = (view_w / 2, view_h / 2, frame_w / 2);
+            for row in 0..chroma_h {
                 let start = (y0 / 2 + row) * frame_cw + x0 / 2;
-                let (u_line, v_line) = (
-                    &mut frame.u[start..start + chroma_w],
-                    &mut frame.v[start..start + chroma_w],
-                );
-                for (col, (u, v)) in u_line.iter_mut().zip(v_line.iter_mut()).enumerate() {
-                    let scene_x = (col * 2) as i64 + shift;
-                    if in_rows && scene_x >= rect.0 && scene_x < rect.2 {
-                        *u = 100;
-                        *v = 190;
-                    } else {
-                        *u = 150 - (row * 40 / (view_h / 2).max(1)) as u8;
-                        *v = 110 + (col * 20 / chroma_w.max(1)) as u8;
-                    }
+                let u_line = &mut frame.u[start..start + chroma_w];
+                for (col, u) in u_line.iter_mut().enumerate() {
+                    *u = 110 - (col * 12 / chroma_w.max(1)) as u8;
                 }
+                let v_line = &mut frame.v[start..start + chroma_w];
+                for v in v_line.iter_mut() {
+                    *v = 150 - (row * 16 / chroma_h.max(1)) as u8;
+                }
+            }
+            for object in &objects {
+                let (_, u, v) = object.tint;
+                chroma_view.for_each_pixel(object, |col, row, _, _| {
+                    let at = (y0 / 2 + row) * frame_cw + x0 / 2 + col;
+                    frame.u[at] = u;
+                    frame.v[at] = v;
+                });
             }
         }
         frame.embed_stamp(view_w);
@@ -199,36 +303,20 @@ impl PatternScene {
         (view_w / 2, view_h / 2)
     }
 
-    /// The depth image at half the left view's size: the table-top scene ([`TABLE_MM`],
-    /// [`TABLE_OBJECTS`], slowly turning), not the stereo pair's wall and box (docs/media.md).
+    /// The depth image of the left view at half its size: the table and the objects' tops
+    /// (registered with the left view: pixel `(c, r)` is the left view's `(2c, 2r)` block).
     pub fn depth(&self, counter: u32, stamp_us: u64) -> DepthFrame {
         let (width, height) = self.depth_size();
-        let [fx, fy, cx, cy] = self.depth_intrinsics();
-        let t = f64::from(counter) / 30.0;
-        let objects: Vec<(f64, f64, f64, f64, &TableObject)> = TABLE_OBJECTS
-            .iter()
-            .map(|object| {
-                let angle = object.angle_rad + object.turn_rad_s * t;
-                let top_mm = f64::from(TABLE_MM) - object.height_mm;
-                (angle.cos(), angle.sin(), top_mm, top_mm / 1000.0, object)
-            })
-            .collect();
-        let mut mm = Vec::with_capacity(width * height);
-        for row in 0..height {
-            let ray_y = (row as f64 + 0.5 - cy) / fy;
-            for col in 0..width {
-                let ray_x = (col as f64 + 0.5 - cx) / fx;
-                // The nearest object top the pixel's ray meets (sides are not drawn).
-                let mut depth = f64::from(TABLE_MM);
-                for &(cos, sin, top_mm, top_m, object) in &objects {
-                    let (dx, dy) = (ray_x * top_m - object.x_m, ray_y * top_m - object.y_m);
-                    let (along, across) = (cos * dx + sin * dy, -sin * dx + cos * dy);
-                    if top_mm < depth && object.shape.contains(along, across) {
-                        depth = top_mm;
-                    }
-                }
-                mm.push(depth.round() as u16);
-            }
+        let view = View {
+            width,
+            height,
+            focal: self.focal_px() / 2.0,
+            offset_m: 0.0,
+        };
+        let mut mm = vec![TABLE_MM; width * height];
+        for object in objects_at(counter) {
+            let top = object.top_mm.round() as u16;
+            view.for_each_pixel(&object, |col, row, _, _| mm[row * width + col] = top);
         }
         DepthFrame {
             width,
@@ -239,7 +327,7 @@ impl PatternScene {
     }
 }
 
-/// Distance of the depth scene's table from the camera (looking straight down), millimetres.
+/// Distance of the table from the camera (looking straight down), millimetres.
 pub const TABLE_MM: u16 = 650;
 
 /// An object's footprint in its own frame (metres).
@@ -269,9 +357,17 @@ impl Footprint {
             Footprint::Disc { radius_m } => along * along + across * across <= radius_m * radius_m,
         }
     }
+
+    /// The radius of a circle around the centre that holds the whole footprint, metres.
+    pub fn bounding_radius_m(self) -> f64 {
+        match self {
+            Footprint::Block { length_m, width_m } => 0.5 * length_m.hypot(width_m),
+            Footprint::Disc { radius_m } => radius_m,
+        }
+    }
 }
 
-/// One object on the depth scene's table.
+/// One object standing on the table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TableObject {
     /// Centre on the table, metres in the camera's x (right) and y (down).
@@ -288,7 +384,7 @@ pub struct TableObject {
     pub turn_rad_s: f64,
 }
 
-/// The objects of the depth scene: a block, a can and a bar, inside the central 300-pixel square
+/// The standing objects: a block, a can and a bar, inside the central 300-pixel square
 /// that the grasp detector crops.
 pub const TABLE_OBJECTS: [TableObject; 3] = [
     TableObject {
@@ -323,6 +419,35 @@ pub const TABLE_OBJECTS: [TableObject; 3] = [
     },
 ];
 
-fn tile_row_at(tile: &[u8], x: usize, y: usize) -> u32 {
+fn tile_at(tile: &[u8], x: usize, y: usize) -> u32 {
     u32::from(tile[(y % TILE) * TILE + x % TILE])
 }
+
+/// An object that circles the others on an ellipse centred under the camera, turning with its
+/// path: the scene's fast motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Orbit {
+    /// Half-axis along the camera's x, metres.
+    pub radius_x_m: f64,
+    /// Half-axis along the camera's y, metres.
+    pub radius_y_m: f64,
+    /// Angular rate along the ellipse.
+    pub rate_rad_s: f64,
+    /// Footprint.
+    pub shape: Footprint,
+    /// Height above the table, millimetres.
+    pub height_mm: f64,
+}
+
+/// The sliding box: 60 × 40 × 40 mm on a 0.25 × 0.16 m ellipse, once every 15.7 s (up to
+/// 0.1 m/s, about 5 px per frame at 1280×720).
+pub const SLIDING_BOX: Orbit = Orbit {
+    radius_x_m: 0.25,
+    radius_y_m: 0.16,
+    rate_rad_s: 0.4,
+    shape: Footprint::Block {
+        length_m: 0.06,
+        width_m: 0.04,
+    },
+    height_mm: 40.0,
+};

@@ -7,7 +7,7 @@ use openh264::formats::YUVSource;
 
 use super::encoder::{EncoderSettings, H264Encoder};
 use super::frame::I420Frame;
-use super::pattern::{PatternScene, TABLE_MM, TABLE_OBJECTS};
+use super::pattern::{PatternScene, TABLE_MM, TABLE_OBJECTS, objects_at};
 use super::preview::encode_preview;
 
 const STAMP0: u64 = 1_765_000_000_000_000;
@@ -139,18 +139,19 @@ fn depth_of_the_pattern_is_the_table_top_scene() {
     assert_eq!((depth.width, depth.height), (640, 360));
     assert_eq!(depth.mm.len(), 640 * 360);
     assert_eq!(scene.depth_intrinsics(), [512.0, 512.0, 320.0, 180.0]);
-    // The table at the corners, every object's top somewhere, nothing else.
+    // The table at the corners, every object's top somewhere (the sliding box too), nothing else.
     assert_eq!(depth.mm[0], TABLE_MM);
     assert_eq!(depth.mm[359 * 640 + 639], TABLE_MM);
-    for object in TABLE_OBJECTS {
-        let top = TABLE_MM - object.height_mm as u16;
-        assert!(depth.mm.contains(&top), "no pixel at {top} mm");
-    }
-    let heights: Vec<u16> = TABLE_OBJECTS
+    let objects = objects_at(10);
+    assert_eq!(objects.len(), TABLE_OBJECTS.len() + 1);
+    let heights: Vec<u16> = objects
         .iter()
-        .map(|object| TABLE_MM - object.height_mm as u16)
+        .map(|object| object.top_mm as u16)
         .chain([TABLE_MM])
         .collect();
+    for top in &heights {
+        assert!(depth.mm.contains(top), "no pixel at {top} mm");
+    }
     assert!(depth.mm.iter().all(|mm| heights.contains(mm)));
     // The can (a disc of 30 mm radius at 570 mm) projects to a disc of 512 × 0.03 / 0.57 px.
     let can = TABLE_OBJECTS[1];
@@ -160,8 +161,55 @@ fn depth_of_the_pattern_is_the_table_top_scene() {
     );
     assert_eq!(depth.mm[row * 640 + col], 570);
     assert_eq!(depth.mm[row * 640 + col + 30], TABLE_MM);
-    // The block and the bar turn: a later frame differs.
+    // The block and the bar turn and the box slides: a later frame differs.
     assert_ne!(scene.depth(100, STAMP0).mm, depth.mm);
+}
+
+/// Mean luma of the `size × size` square of `frame` at `(x, y)`.
+fn mean_luma(frame: &I420Frame, x: usize, y: usize, size: usize) -> f64 {
+    let mut sum = 0u64;
+    for row in y..y + size {
+        sum += frame.y[row * frame.width + x..][..size]
+            .iter()
+            .map(|&value| u64::from(value))
+            .sum::<u64>();
+    }
+    sum as f64 / (size * size) as f64
+}
+
+#[test]
+fn video_and_depth_show_the_same_scene_and_the_right_view_its_disparity() {
+    let scene = PatternScene::new(2560, 720, StereoLayout::SideBySide);
+    let mut frame = I420Frame::new(2560, 720);
+    scene.render(10, STAMP0, &mut frame);
+    let depth = scene.depth(10, STAMP0);
+    // The can's centre: on the can in the depth and in the can's colour in the left view's
+    // chroma (the table is warm, the can greenish).
+    let can = TABLE_OBJECTS[1];
+    let (col, row) = (
+        (640.0 + 1024.0 * can.x_m / 0.57) as usize,
+        (360.0 + 1024.0 * can.y_m / 0.57) as usize,
+    );
+    assert_eq!(depth.mm[(row / 2) * 640 + col / 2], 570);
+    let chroma = |x: usize, y: usize| {
+        let at = (y / 2) * 1280 + x / 2;
+        (frame.u[at], frame.v[at])
+    };
+    assert_eq!(chroma(col, row), (90, 90));
+    assert_ne!(chroma(col + 80, row), (90, 90), "the table beside it");
+    // The right view sees the can shifted left by its disparity (1024 × 63 / 570 = 113 px) and
+    // the table by the table's (1024 × 63 / 650 = 99 px).
+    assert_eq!(chroma(1280 + col - 113, row), (90, 90));
+    let left = mean_luma(&frame, 100, 600, 16);
+    let right = mean_luma(&frame, 1280 + 100 - 99, 600, 16);
+    assert!(
+        (left - right).abs() < 3.0,
+        "table texture: {left} vs {right}"
+    );
+    // Motion: the sliding box moves a few pixels a frame.
+    let mut later = I420Frame::new(2560, 720);
+    scene.render(11, STAMP0, &mut later);
+    assert_ne!(later.y, frame.y);
 }
 
 #[test]
