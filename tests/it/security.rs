@@ -200,8 +200,12 @@ async fn secure_demo_enforces_roles_and_hands_over_control() {
     let status: Status = asha_protocol::decode(&status.expect("status reply")).unwrap();
     assert!(status.security.access_control);
 
-    // The operator takes control and drives.
-    let mut operator = connect_as(&endpoint, &dir, "operator", "e2e-pilot", true).await;
+    // The operator takes control and drives, on the `quic/` twin: its two-way traffic over
+    // Zenoh's `tls/` link sometimes dropped the link right after teleop began (the pilot then
+    // has to take control again), as it did for stations (docs/security.md §1.3). The viewer and
+    // the supervisor stay on `tls/`.
+    let operator_endpoint = quic_twin(&endpoint);
+    let mut operator = connect_as(&operator_endpoint, &dir, "operator", "e2e-pilot", true).await;
     take_control(&mut operator).await;
     let streamer = TrackerStreamer::start(&operator);
     let arm = right_arm();
@@ -253,7 +257,7 @@ async fn secure_demo_enforces_roles_and_hands_over_control() {
     assert_eq!(after.pilot.as_deref(), Some("e2e-pilot"));
 
     // A second operator station (same role): told who holds control; body spoofing refused.
-    let mut second = connect_as(&endpoint, &dir, "operator", "e2e-second", true).await;
+    let mut second = connect_as(&operator_endpoint, &dir, "operator", "e2e-second", true).await;
     tokio::time::sleep(Duration::from_millis(500)).await;
     let reply = second.command(Command::TakeControl).await.unwrap();
     assert!(
@@ -364,7 +368,7 @@ async fn secure_demo_enforces_roles_and_hands_over_control() {
             .is_some(),
         "the pilot's control outlived its liveliness token"
     );
-    let mut second = connect_as(&endpoint, &dir, "operator", "e2e-second", true).await;
+    let mut second = connect_as(&operator_endpoint, &dir, "operator", "e2e-second", true).await;
     tokio::time::sleep(Duration::from_millis(300)).await;
     assert_eq!(statuses.latest(WAIT).unwrap().pilot, None);
     take_control(&mut second).await;
