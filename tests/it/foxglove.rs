@@ -316,7 +316,8 @@ async fn foxglove_serves_the_recording_channels_live() {
 ///
 /// Ignored: in both clean-clone CI runs of session 7 (whole suite, 2 cores) the client received
 /// the station's trackers and heartbeats but no gloves within 30 s; run alone it passes every
-/// time. Cause not found (the closing note of session 7; #15). Run it with `--ignored`.
+/// time (session 9: five runs, three of them beside three busy loops at load 4, all passed in
+/// 2–5 s). Cause not found (the closing note of session 7; #15). Run it with `--ignored`.
 #[ignore = "in the whole suite on a clean clone, no operator/gloves reach the client (cause not found)"]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_server_started_before_the_station_gets_the_stations_streams() {
