@@ -39,12 +39,21 @@ build() {
         cargo build --profile "$profile" --locked --bins "${features[@]}")
 }
 
+# The input size limit of a target. The config loaders' seeds are the shipped files (up to
+# 15 KB): a shorter limit would cut them, and a cut TOML file never gets past the parser.
+max_len() {
+    case "$1" in
+        hardware_config | robot_config | operator_config) echo 32768 ;;
+        *) echo 4096 ;;
+    esac
+}
+
 # One target on its committed corpus (read-only) plus a work corpus for what it finds.
 run() {
     local target="$1"
     shift
     mkdir -p "$here/artifacts/$target" "$here/artifacts/work/$target" "$here/corpus/$target"
-    "$bin_dir/$target" -artifact_prefix="$here/artifacts/$target/" -max_len=4096 \
+    "$bin_dir/$target" -artifact_prefix="$here/artifacts/$target/" -max_len="$(max_len "$target")" \
         -print_final_stats=1 "$@" "$here/artifacts/work/$target" "$here/corpus/$target"
 }
 
@@ -74,7 +83,7 @@ case "${1:-}" in
     minimize)
         target="$2"
         mkdir -p "$here/corpus/$target.min"
-        "$bin_dir/$target" -merge=1 -max_len=4096 "$here/corpus/$target.min" \
+        "$bin_dir/$target" -merge=1 -max_len="$(max_len "$target")" "$here/corpus/$target.min" \
             "$here/corpus/$target" "$here/artifacts/work/$target"
         rm -rf "$here/corpus/$target"
         mv "$here/corpus/$target.min" "$here/corpus/$target"
