@@ -29,11 +29,16 @@ fn wall_us() -> u64 {
         .unwrap_or(0)
 }
 
+/// Whether `ASHA_STRICT_TIMING=1` asks for the contract's bounds (an idle machine).
+fn strict_timing() -> bool {
+    std::env::var_os("ASHA_STRICT_TIMING").is_some_and(|v| v == "1")
+}
+
 /// The hold bound asserted: the contract's 100 ms with `ASHA_STRICT_TIMING=1`, else the 2 s
 /// park threshold, which separates "held first" from "did not hold" even when the machine
 /// starves the robot and the test of CPU (measured: 77 ms at load 10, 1.2-1.6 s at load 14).
 fn hold_bound() -> Duration {
-    if std::env::var_os("ASHA_STRICT_TIMING").is_some_and(|v| v == "1") {
+    if strict_timing() {
         Duration::from_millis(100)
     } else {
         Duration::from_millis(2000)
@@ -46,7 +51,7 @@ fn hold_bound() -> Duration {
 /// control period and the event's way out: 125 ms with `ASHA_STRICT_TIMING=1` (docs/safety.md
 /// §3), else the loose [`hold_bound`].
 fn stall_hold_bound() -> Duration {
-    if std::env::var_os("ASHA_STRICT_TIMING").is_some_and(|v| v == "1") {
+    if strict_timing() {
         Duration::from_millis(125)
     } else {
         hold_bound()
@@ -57,7 +62,7 @@ fn stall_hold_bound() -> Duration {
 /// idle machine), else half of it (two shared cores at a load of 10 starve the loop itself;
 /// the rate measured is printed either way).
 fn rate_floor() -> f64 {
-    if std::env::var_os("ASHA_STRICT_TIMING").is_some_and(|v| v == "1") {
+    if strict_timing() {
         0.95 * CONTROL_RATE_HZ
     } else {
         0.5 * CONTROL_RATE_HZ
