@@ -7,6 +7,7 @@ use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use asha_protocol::robot_to_operator::{JointState, RobotMode, Status};
 use asha_server::record::inspect;
 use asha_tests::{Proc, binary, free_endpoint};
 
@@ -51,6 +52,70 @@ async fn arrivals(
         .await
         .unwrap();
     (session, subscriber, times)
+}
+
+/// What a robot driven by a replay must show, as any robot a pilot takes: the replay's pilot
+/// gets soft start before teleop, and no commanded joint position moves faster than its limit
+/// from `query/config` (`joints[].max_velocity_rad_s`) between two published joint states, the
+/// step from the measured pose into the recorded motion included.
+fn assert_eased_in_within_limits(
+    statuses: &[Status],
+    states: &[JointState],
+    config: &serde_json::Value,
+) {
+    let piloted = |mode: RobotMode| {
+        statuses.iter().position(|status| {
+            status.mode == mode && status.pilot.as_deref() == Some("replay-pilot")
+        })
+    };
+    let soft_start = piloted(RobotMode::SoftStart);
+    let teleop = piloted(RobotMode::Teleop);
+    let modes: Vec<_> = statuses.iter().map(|status| status.mode).collect();
+    assert!(
+        matches!((soft_start, teleop), (Some(soft), Some(teleop)) if soft < teleop),
+        "soft start must come before teleop: {modes:?}"
+    );
+    let limits: std::collections::BTreeMap<&str, f64> = config["joints"]
+        .as_array()
+        .expect("query/config lists the joints")
+        .iter()
+        .filter_map(|joint| {
+            Some((
+                joint["name"].as_str()?,
+                joint["max_velocity_rad_s"].as_f64()?,
+            ))
+        })
+        .collect();
+    let mut states: Vec<&JointState> = states.iter().collect();
+    states.sort_by_key(|state| state.header.stamp_us);
+    assert!(states.len() > 300, "{} joint states seen", states.len());
+    let mut checked = 0;
+    let mut fastest = 0.0_f64;
+    for pair in states.windows(2) {
+        let dt_s = (pair[1].header.stamp_us - pair[0].header.stamp_us) as f64 * 1e-6;
+        if dt_s <= 0.0 {
+            continue;
+        }
+        for (before, after) in pair[0].joints.iter().zip(&pair[1].joints) {
+            let Some(limit) = limits.get(after.name.as_str()) else {
+                continue;
+            };
+            let speed = (after.commanded - before.commanded).abs() / dt_s;
+            // 1 % and 1 mrad for rounding of the published values.
+            assert!(
+                speed <= limit * 1.01 + 1e-3 / dt_s,
+                "{}: commanded {:.4} → {:.4} rad in {:.1} ms = {speed:.3} rad/s, limit {limit:.3}",
+                after.name,
+                before.commanded,
+                after.commanded,
+                dt_s * 1e3
+            );
+            checked += 1;
+            fastest = fastest.max(speed / limit);
+        }
+    }
+    assert!(checked > 1000, "{checked} joint steps checked");
+    eprintln!("replay onto the robot: {checked} joint steps, fastest at {fastest:.2} of its limit");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -179,6 +244,19 @@ async fn a_recorded_demo_replays_at_its_recorded_rate_and_reproduces_in_the_simu
     let secure = crate::security::start_secure_robot(&secrets, &tls, &["--no-operator"]);
     let secrets_arg = secrets.display().to_string();
     let quic = crate::security::quic_twin(&tls);
+    // A supervisor watches the robot the replay drives: it must ease in and obey the law.
+    let supervisor = asha_tests::ClientSecurity::from_secrets(&secrets, "supervisor").unwrap();
+    let watcher = asha_tests::Client::connect_with(&tls, "replay-watch", Some(&supervisor), false)
+        .await
+        .unwrap();
+    let config = watcher
+        .query_raw(asha_protocol::key::Query::Config, Vec::new())
+        .await
+        .unwrap()
+        .expect("query/config answers a supervisor");
+    let config: serde_json::Value = serde_json::from_slice(&config).unwrap();
+    let statuses = watcher.subscribe::<Status>().await.unwrap();
+    let states = watcher.subscribe::<JointState>().await.unwrap();
     let (ok, stdout, stderr) = run_replay(&[
         &file_arg,
         "--into-sim",
@@ -200,6 +278,8 @@ async fn a_recorded_demo_replays_at_its_recorded_rate_and_reproduces_in_the_simu
         report["reproduced_samples"].as_u64().unwrap_or(0) > 100,
         "{report}"
     );
+    assert_eased_in_within_limits(&statuses.drain(), &states.drain(), &config);
+    drop(watcher);
     drop(secure);
     // Without --into-sim --connect, --secrets is refused by the argument parser.
     let (ok, _, stderr) = run_replay(&[&file_arg, "--secrets", &secrets_arg]);

@@ -461,6 +461,11 @@ impl<M> Subscription<M> {
         Some(latest)
     }
 
+    /// Every sample received so far and not yet taken, oldest first.
+    pub fn drain(&self) -> Vec<M> {
+        self.rx.try_iter().collect()
+    }
+
     /// Waits up to `timeout` for a sample satisfying `check`.
     pub fn wait_for(&self, timeout: Duration, mut check: impl FnMut(&M) -> bool) -> Option<M> {
         let deadline = Instant::now() + timeout;
