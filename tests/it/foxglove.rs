@@ -71,6 +71,12 @@ struct FoxgloveClient {
     /// Foxglove app shows them all.
     ids_by_topic: BTreeMap<String, Vec<u64>>,
     subscriptions: HashMap<u32, String>,
+    /// Subscription id per subscribed channel id, to subscribe again.
+    subscribed: HashMap<u64, u32>,
+    /// Channels whose subscription the server refused as unknown, to be sent again.
+    refused: Vec<u64>,
+    /// Subscriptions sent again after such a refusal.
+    resubscribed: usize,
     received: BTreeMap<String, Vec<Vec<u8>>>,
     next_subscription: u32,
 }
@@ -96,6 +102,9 @@ impl FoxgloveClient {
             channels: BTreeMap::new(),
             ids_by_topic: BTreeMap::new(),
             subscriptions: HashMap::new(),
+            subscribed: HashMap::new(),
+            refused: Vec::new(),
+            resubscribed: 0,
             received: BTreeMap::new(),
             next_subscription: 1,
         }
@@ -136,8 +145,34 @@ impl FoxgloveClient {
                     topic_ids.retain(|id| !ids.contains(id));
                 }
             }
+            // The foxglove crate (0.30) sends an advertisement before it records the channel
+            // as advertised to this client, so a subscription sent at once can be refused as
+            // unknown; a client then subscribes again (docs/recording.md "Live in Foxglove").
+            Some("status") => {
+                let message = value["message"].as_str().unwrap_or_default();
+                if let Some(id) = message
+                    .strip_prefix("Unknown channel ID: ")
+                    .and_then(|id| id.trim().parse::<u64>().ok())
+                    .filter(|id| self.subscribed.contains_key(id))
+                {
+                    self.refused.push(id);
+                }
+            }
             _ => {}
         }
+    }
+
+    /// Sends `subscriptions` (subscription id, channel id) in one `subscribe`.
+    async fn send_subscribe(&mut self, subscriptions: &[(u32, u64)]) {
+        let subscriptions: Vec<_> = subscriptions
+            .iter()
+            .map(|(id, channel)| serde_json::json!({ "id": id, "channelId": channel }))
+            .collect();
+        let message = serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions });
+        self.socket
+            .send(Message::Text(message.to_string().into()))
+            .await
+            .unwrap();
     }
 
     fn handle_binary(&mut self, bytes: &[u8]) {
@@ -160,7 +195,17 @@ impl FoxgloveClient {
         while !done(self) {
             let next = tokio::time::timeout_at(deadline, self.socket.next()).await;
             match next {
-                Ok(Some(Ok(Message::Text(text)))) => self.handle_text(&text),
+                Ok(Some(Ok(Message::Text(text)))) => {
+                    self.handle_text(&text);
+                    if !self.refused.is_empty() {
+                        let again: Vec<_> = std::mem::take(&mut self.refused)
+                            .into_iter()
+                            .map(|channel| (self.subscribed[&channel], channel))
+                            .collect();
+                        self.resubscribed += again.len();
+                        self.send_subscribe(&again).await;
+                    }
+                }
                 Ok(Some(Ok(Message::Binary(bytes)))) => self.handle_binary(&bytes),
                 Ok(Some(Ok(_))) => {}
                 Ok(Some(Err(error))) => panic!("websocket error: {error}"),
@@ -178,14 +223,11 @@ impl FoxgloveClient {
                 let id = self.next_subscription;
                 self.next_subscription += 1;
                 self.subscriptions.insert(id, (*topic).to_owned());
-                subscriptions.push(serde_json::json!({ "id": id, "channelId": channel }));
+                self.subscribed.insert(channel, id);
+                subscriptions.push((id, channel));
             }
         }
-        let message = serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions });
-        self.socket
-            .send(Message::Text(message.to_string().into()))
-            .await
-            .unwrap();
+        self.send_subscribe(&subscriptions).await;
     }
 
     fn count(&self, topic: &str) -> usize {
@@ -314,11 +356,13 @@ async fn foxglove_serves_the_recording_channels_live() {
 /// server, a Zenoh client of the robot) subscribes first, and the station (a Zenoh *peer* of the
 /// robot, the default of config/operator.toml) connects afterwards.
 ///
-/// Ignored: in both clean-clone CI runs of session 7 (whole suite, 2 cores) the client received
-/// the station's trackers and heartbeats but no gloves within 30 s; run alone it passes every
-/// time (session 9: five runs, three of them beside three busy loops at load 4, all passed in
-/// 2–5 s). Cause not found (the closing note of session 7; #15). Run it with `--ignored`.
-#[ignore = "in the whole suite on a clean clone, no operator/gloves reach the client (cause not found)"]
+/// It failed now and then, one of the three streams never arriving (session 7: twice in
+/// clean-clone CI; session 10: 2 of 40 runs, on a loaded machine or the first run of fresh
+/// binaries).
+/// Session 10's failures showed the cause: the foxglove server had refused the subscription of
+/// the channel advertised last as `Unknown channel ID`, because the foxglove crate (0.30.3) sends
+/// an advertisement before it records the channel for that client. The client now subscribes
+/// again on that error, as a client must (session 10: 40 of 40 passed, 3 of them after a retry).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_server_started_before_the_station_gets_the_stations_streams() {
     let _serial = asha_tests::serial().await;
@@ -371,11 +415,30 @@ async fn a_server_started_before_the_station_gets_the_stations_streams() {
             operator.iter().all(|topic| client.count(topic) >= 10)
         })
         .await;
-    assert!(
-        received,
-        "received {:?}",
-        client.received.keys().collect::<Vec<_>>()
-    );
+    if !received {
+        // What each side saw, for the cause of the whole-suite failure (#15).
+        let counts: Vec<_> = operator
+            .iter()
+            .map(|topic| (*topic, client.count(topic), client.ids_by_topic.get(*topic)))
+            .collect();
+        let mut server = _server;
+        server.terminate(Duration::from_secs(10));
+        panic!(
+            "received (topic, messages, channel ids) {counts:?}; subscriptions {:?}, {} sent \
+             again\nfoxglove server: {}\nstation: {}\nrobot: {}",
+            client.subscriptions,
+            client.resubscribed,
+            server.output(),
+            station.output(),
+            robot.output()
+        );
+    }
+    if client.resubscribed > 0 {
+        eprintln!(
+            "{} subscriptions refused as unknown and sent again",
+            client.resubscribed
+        );
+    }
     let trackers: serde_json::Value =
         serde_json::from_slice(client.received["operator/trackers"].last().unwrap()).unwrap();
     assert!(trackers["header"]["seq"].as_u64().is_some(), "{trackers}");
