@@ -422,7 +422,8 @@ async fn secure_demo_enforces_roles_and_hands_over_control() {
 }
 
 /// `demo --secure` with an `asha-operator` station configured from the written secrets
-/// (TLS, client certificate, usrpwd): it takes control and its samples are accepted.
+/// (TLS, client certificate, usrpwd): it takes control and its samples are accepted, as a Zenoh
+/// peer of the robot (the shipped `mode`) and as a Zenoh client.
 /// It connects on the robot's `quic/` twin: over `tls/` the station's link failed every few
 /// seconds (zenoh's TLS link, docs/security.md §1.3).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -453,53 +454,64 @@ async fn a_station_with_the_written_secrets_drives_the_secure_demo() {
             "password_file = \"operator-password\"\n[zenoh.tls]\nroot_ca_certificate = \"ca.pem\"\ncertificate = \"operator.pem\"\nprivate_key = \"operator-key.pem\"\n",
             1,
         );
-    let config_path = dir.join("operator.toml");
-    std::fs::write(&config_path, config).unwrap();
-    let config_text = config_path.to_string_lossy().into_owned();
-    let mut station = Proc::spawn(
-        "asha-operator",
-        &[
-            "run",
-            "--config",
-            &config_text,
-            "--connect",
-            &endpoint,
-            "--robot",
-            asha_tests::DEMO_ROBOT,
-            "--client-id",
-            "e2e-secure-station",
-            "--no-tui",
-            "--source-all",
-            "scripted",
-            "--script",
-            "reach",
-            "--duration-s",
-            "8",
-        ],
-    );
-    // Authenticated, in control, and its samples accepted.
-    let teleop = statuses.wait_for(WAIT, |status| {
-        status.pilot.as_deref() == Some("e2e-secure-station")
-            && status
-                .watchdog("trackers")
-                .is_some_and(|trackers| trackers.accepted > 0)
-            && status
-                .echoes
-                .iter()
-                .any(|echo| echo.client_id == "e2e-secure-station")
-    });
-    assert!(
-        teleop.is_some(),
-        "the station with the written secrets did not drive the robot: {:?}\n{}",
-        statuses.latest(WAIT),
-        station.output()
-    );
-    let exit = station.wait_exit(WAIT).expect("the station exits");
-    assert!(
-        exit.success(),
-        "station exit {exit:?}:\n{}",
-        station.output()
-    );
+    // The station as shipped (a peer), then as a Zenoh client of the robot: both must drive it.
+    for mode in ["peer", "client"] {
+        let config = config.replacen("mode = \"peer\"", &format!("mode = \"{mode}\""), 1);
+        assert!(config.contains(&format!("mode = \"{mode}\"")));
+        let config_path = dir.join(format!("operator-{mode}.toml"));
+        std::fs::write(&config_path, config).unwrap();
+        let config_text = config_path.to_string_lossy().into_owned();
+        let client_id = format!("e2e-secure-{mode}");
+        let mut station = Proc::spawn(
+            "asha-operator",
+            &[
+                "run",
+                "--config",
+                &config_text,
+                "--connect",
+                &endpoint,
+                "--robot",
+                asha_tests::DEMO_ROBOT,
+                "--client-id",
+                &client_id,
+                "--no-tui",
+                "--source-all",
+                "scripted",
+                "--script",
+                "reach",
+                "--duration-s",
+                "8",
+            ],
+        );
+        // Authenticated, in control, and its samples (declared publishers) accepted.
+        let teleop = statuses.wait_for(WAIT, |status| {
+            status.pilot.as_deref() == Some(client_id.as_str())
+                && status.mode == RobotMode::Teleop
+                && status
+                    .watchdog("trackers")
+                    .is_some_and(|trackers| trackers.accepted > 0)
+                && status.echoes.iter().any(|echo| echo.client_id == client_id)
+        });
+        assert!(
+            teleop.is_some(),
+            "the {mode} station with the written secrets did not drive the robot: {:?}\n{}",
+            statuses.latest(WAIT),
+            station.output()
+        );
+        let exit = station.wait_exit(WAIT).expect("the station exits");
+        assert!(
+            exit.success(),
+            "{mode} station exit {exit:?}:\n{}",
+            station.output()
+        );
+        // The robot sees the pilot leave before the next one takes control.
+        assert!(
+            statuses
+                .wait_for(WAIT, |status| status.pilot.is_none())
+                .is_some(),
+            "the {mode} station's control was not released"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -135,3 +135,63 @@ fn common_names_map_to_roles() {
     );
     assert_eq!(table.role_of_common_name("guest"), None);
 }
+
+/// The fields of each entry of `list` that say what it allows, keyed by its `id`, or by its
+/// subjects for a policy (the generated policies have ids, the document's do not).
+fn entries(
+    block: &Value,
+    list: &str,
+    fields: &[&str],
+) -> std::collections::BTreeMap<String, Value> {
+    block[list]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|entry| {
+            let key = entry
+                .get("id")
+                .filter(|_| list != "policies")
+                .unwrap_or(&entry["subjects"])
+                .to_string();
+            let kept: serde_json::Map<String, Value> = fields
+                .iter()
+                .filter_map(|field| Some(((*field).to_owned(), entry.get(*field)?.clone())))
+                .collect();
+            (key, Value::Object(kept))
+        })
+        .collect()
+}
+
+#[test]
+fn docs_security_md_shows_the_generated_block_for_a_router() {
+    let doc = include_str!("../../../../docs/security.md");
+    let section = &doc[doc.find("### 4.1").expect("docs/security.md §4.1")..];
+    let start = section.find("```json5\n").expect("its json5 block") + "```json5\n".len();
+    let end = start + section[start..].find("```").unwrap();
+    let config =
+        zenoh::Config::from_json5(&section[start..end]).expect("the block is a zenohd config");
+    let shown: Value = serde_json::from_str(&config.get_json("access_control").unwrap()).unwrap();
+    let generated = access_control_json(
+        &KeySpace::new(RobotId::new("asha-1").unwrap()),
+        &AccessControl::by_role_name(),
+    );
+    assert_eq!(shown["default_permission"], generated["default_permission"]);
+    let without_robot = |mut map: std::collections::BTreeMap<String, Value>, key: &str| {
+        assert!(map.remove(key).is_some(), "the router's block has {key}");
+        map
+    };
+    let rule_fields = ["messages", "flows", "permission", "key_exprs"];
+    assert_eq!(
+        without_robot(entries(&shown, "rules", &rule_fields), "\"robot-all\""),
+        entries(&generated, "rules", &rule_fields)
+    );
+    let subject_fields = ["cert_common_names", "usernames"];
+    assert_eq!(
+        without_robot(entries(&shown, "subjects", &subject_fields), "\"robot\""),
+        entries(&generated, "subjects", &subject_fields)
+    );
+    assert_eq!(
+        without_robot(entries(&shown, "policies", &["rules"]), "[\"robot\"]"),
+        entries(&generated, "policies", &["rules"])
+    );
+}
