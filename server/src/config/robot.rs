@@ -119,7 +119,7 @@ fn resolve_grasp(
     file: &Path,
     raw: Option<&RawGrasp>,
     media: &MediaSettings,
-    urdf: &str,
+    model: &crate::ik::RobotModel,
 ) -> Result<Option<crate::grasp::settings::GraspSettings>, ConfigError> {
     let Some(raw) = raw.filter(|raw| raw.enabled) else {
         return Ok(None);
@@ -153,16 +153,18 @@ fn resolve_grasp(
     if !(raw.min_quality.is_finite() && (0.0..=1.0).contains(&raw.min_quality)) {
         return Err(invalid(file, "grasp.min_quality", "between 0 and 1"));
     }
-    crate::ik::Chain::from_urdf_str(urdf, &raw.robot_frame, &raw.camera_link).map_err(|error| {
-        invalid(
-            file,
-            "grasp.camera_link",
-            format!(
-                "no URDF chain {} → {}: {error}",
-                raw.robot_frame, raw.camera_link
-            ),
-        )
-    })?;
+    model
+        .chain(&raw.robot_frame, &raw.camera_link)
+        .map_err(|error| {
+            invalid(
+                file,
+                "grasp.camera_link",
+                format!(
+                    "no URDF chain {} → {}: {error}",
+                    raw.robot_frame, raw.camera_link
+                ),
+            )
+        })?;
     let weights = file.parent().unwrap_or(Path::new(".")).join(&raw.weights);
     std::fs::File::open(&weights).map_err(|error| {
         invalid(
@@ -1098,7 +1100,10 @@ impl RobotConfig {
             None => hardware,
         };
         let urdf = read(&raw.urdf).map_err(|error| error.referenced_by(file, "urdf"))?;
-        let (mut ik, chains) = resolve_ik(file, &raw, &urdf)?;
+        // Parsed once here: every chain and the collision model below come from this model.
+        let model = crate::ik::RobotModel::from_urdf_str(&urdf)
+            .map_err(|error| invalid(file, "urdf", error.to_string()))?;
+        let (mut ik, chains) = resolve_ik(file, &raw, &model)?;
         if let Some(name) = &raw.ik.collision {
             let path = file.parent().unwrap_or(Path::new(".")).join(name);
             let config = read(name)
@@ -1113,7 +1118,7 @@ impl RobotConfig {
                 .arms
                 .first()
                 .map_or("torso_link", |arm| arm.torso.as_str());
-            crate::ik::CollisionModel::new(&urdf, root, &arms, config.clone())
+            crate::ik::CollisionModel::of_model(&model, root, &arms, config.clone())
                 .map_err(|error| invalid(file, "ik.collision", error.to_string()))?;
             ik.collision = Some(config);
         }
@@ -1144,7 +1149,7 @@ impl RobotConfig {
         media.cpus = raw.media.cpus.clone();
         let dashboard = resolve_dashboard(file, raw.dashboard.as_ref())?;
         let foxglove = resolve_foxglove(file, raw.foxglove.as_ref())?;
-        let grasp = resolve_grasp(file, raw.grasp.as_ref(), &media, &urdf)?;
+        let grasp = resolve_grasp(file, raw.grasp.as_ref(), &media, &model)?;
         #[cfg(feature = "record")]
         let record = resolve_record(file, &raw.record)?;
         #[cfg(not(feature = "record"))]
@@ -1316,16 +1321,18 @@ fn apply_calibration_file(
 fn resolve_ik(
     file: &Path,
     raw: &RawRobot,
-    urdf: &str,
+    model: &crate::ik::RobotModel,
 ) -> Result<(IkSettings, Vec<(Side, crate::ik::Chain)>), ConfigError> {
     let mut arms = Vec::new();
     let mut chains = Vec::new();
     for (arm_idx, arm) in raw.ik.arm.iter().enumerate() {
         let key = format!("ik.arm[{arm_idx}]");
         let side = Side::from(arm.side);
-        let chain = crate::ik::Chain::from_urdf_str(urdf, &arm.base, &arm.tip)
+        let chain = model
+            .chain(&arm.base, &arm.tip)
             .map_err(|error| invalid(file, &key, error.to_string()))?;
-        crate::ik::Chain::from_urdf_str(urdf, &arm.torso, &arm.shoulder)
+        model
+            .chain(&arm.torso, &arm.shoulder)
             .map_err(|error| invalid(file, format!("{key}.shoulder"), error.to_string()))?;
         if raw.retarget.follow_operator_elbow && arm.elbow.is_none() {
             return Err(invalid(

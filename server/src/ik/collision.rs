@@ -193,6 +193,16 @@ impl CollisionModel {
         arms: &[(&str, &str)],
         config: CollisionConfig,
     ) -> Result<CollisionModel, CollisionError> {
+        CollisionModel::of_model(&RobotModel::from_urdf_str(urdf)?, root, arms, config)
+    }
+
+    /// [`CollisionModel::new`] from an already parsed URDF.
+    pub fn of_model(
+        model: &RobotModel,
+        root: &str,
+        arms: &[(&str, &str)],
+        config: CollisionConfig,
+    ) -> Result<CollisionModel, CollisionError> {
         let usable = config.margin_m.is_finite()
             && config.margin_m >= 0.0
             && config.activation_m.is_finite()
@@ -205,7 +215,6 @@ impl CollisionModel {
                 "need 0 <= margin_m < activation_m, barrier_weight >= 0 and fitted_radius_m > 0",
             ));
         }
-        let model = RobotModel::from_urdf_str(urdf)?;
         let robot = model.robot();
         let links: Vec<String> = robot.links.iter().map(|link| link.name.clone()).collect();
         let index = |name: &str| {

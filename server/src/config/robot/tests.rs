@@ -219,3 +219,27 @@ fn bad_camera_values_name_the_key_and_file() {
         assert!(error.contains("robot.toml"), "{error}");
     }
 }
+
+#[test]
+fn a_urdf_that_does_not_parse_is_an_error_naming_the_urdf_key() {
+    let error =
+        RobotConfig::from_parts(
+            Path::new("robot.toml"),
+            DEFAULT_ROBOT_TOML,
+            |name| match name.to_str() {
+                Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
+                Some("open_arms.urdf") => Ok(DEFAULT_URDF[..DEFAULT_URDF.len() / 2].to_owned()),
+                Some("open_arms_collision.toml") => Ok(DEFAULT_COLLISION_TOML.to_owned()),
+                _ => Err(ConfigError::Read {
+                    path: name.to_owned(),
+                    source: std::io::Error::new(std::io::ErrorKind::NotFound, "not in this test"),
+                }),
+            },
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("robot.toml") && error.contains("urdf"),
+        "{error}"
+    );
+}
