@@ -16,11 +16,14 @@ asha_missing_packages() {
     [ -x /usr/bin/chromium ] || missing+=(chromium)
     command -v chromedriver >/dev/null 2>&1 || missing+=(chromium-driver)
     command -v node >/dev/null 2>&1 || missing+=(nodejs)
+    # The lip-sync test's real speech (server/src/media/lips/tests.rs).
+    command -v espeak-ng >/dev/null 2>&1 || missing+=(espeak-ng)
   fi
   printf '%s\n' "${missing[@]}"
 }
 
-# `asha_setup tests` also installs what the tests need beyond the build (the browser test's).
+# `asha_setup tests` also installs what the tests need beyond the build (the browser test's,
+# espeak-ng for the lip-sync test).
 asha_setup() {
   if ! command -v cargo >/dev/null 2>&1; then
     echo "asha: cargo not found; install a Rust toolchain (https://rustup.rs) first" >&2

@@ -358,6 +358,44 @@ impl std::str::FromStr for WindowView {
     }
 }
 
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawAudio {
+    jitter_depth_packets: usize,
+    jitter_max_packets: usize,
+}
+
+impl Default for RawAudio {
+    fn default() -> Self {
+        let defaults = AudioSettings::default();
+        Self {
+            jitter_depth_packets: defaults.jitter_depth_packets,
+            jitter_max_packets: defaults.jitter_max_packets,
+        }
+    }
+}
+
+/// `[audio]`: how the station buffers the robot's audio before playing it (the microphone and
+/// the speaker are chosen with `--audio-in` and `--audio-out`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AudioSettings {
+    /// 20 ms packets of `robot/audio` buffered before playout starts and after every underrun,
+    /// 1..=25: each one adds 20 ms of latency and rides out 20 ms more network jitter.
+    pub jitter_depth_packets: usize,
+    /// Packets held at most (older ones are dropped), `jitter_depth_packets`..=50.
+    pub jitter_max_packets: usize,
+}
+
+impl Default for AudioSettings {
+    fn default() -> Self {
+        // The robot's defaults (robot.toml `[audio]`): one packet of pre-buffer, six at most.
+        Self {
+            jitter_depth_packets: 1,
+            jitter_max_packets: 6,
+        }
+    }
+}
+
 /// The configuration file as written, before any value is checked.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -376,6 +414,8 @@ pub struct RawConfig {
     tui: RawTui,
     #[serde(default)]
     video: RawVideo,
+    #[serde(default)]
+    audio: RawAudio,
 }
 
 /// Command-line values that replace the file's.
@@ -569,6 +609,8 @@ pub struct OperatorConfig {
     pub audio_in: String,
     /// Where robot audio is played (`none`: not subscribed).
     pub audio_out: String,
+    /// `[audio]`: the playback buffer of robot audio.
+    pub audio: AudioSettings,
 }
 
 /// A `.wav` path on its own means `wav:<path>`.
@@ -950,6 +992,25 @@ impl RawConfig {
             .audio_out
             .as_deref()
             .map_or_else(|| "none".to_owned(), audio_endpoint);
+        let audio = AudioSettings {
+            jitter_depth_packets: self.audio.jitter_depth_packets,
+            jitter_max_packets: self.audio.jitter_max_packets,
+        };
+        if !(1..=25).contains(&audio.jitter_depth_packets) {
+            return Err(invalid(
+                "audio.jitter_depth_packets",
+                format!("{} is not in 1..=25", audio.jitter_depth_packets),
+            ));
+        }
+        if !(audio.jitter_depth_packets..=50).contains(&audio.jitter_max_packets) {
+            return Err(invalid(
+                "audio.jitter_max_packets",
+                format!(
+                    "{} is not in audio.jitter_depth_packets..=50",
+                    audio.jitter_max_packets
+                ),
+            ));
+        }
         #[cfg(feature = "media")]
         for (key, text) in [("--audio-in", &audio_in), ("--audio-out", &audio_out)] {
             text.parse::<crate::media::audio::source::Endpoint>()
@@ -984,6 +1045,7 @@ impl RawConfig {
             video,
             audio_in,
             audio_out,
+            audio,
         })
     }
 }

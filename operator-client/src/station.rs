@@ -517,6 +517,7 @@ pub async fn run(
         &link,
         &config.audio_in,
         &config.audio_out,
+        config.audio,
     )
     .await
     .map_err(|error| StationError::Unavailable(error.to_string()))?;

@@ -289,3 +289,38 @@ fn the_built_in_config_is_the_shipped_file() {
     assert_eq!(config.zenoh, shipped.zenoh);
     assert_eq!(config.sources, shipped.sources);
 }
+
+#[test]
+fn the_audio_jitter_buffer_is_configured_and_checked() {
+    let config = resolve(DEFAULT_TOML, &Overrides::default()).unwrap();
+    assert_eq!(config.audio, AudioSettings::default());
+    // An older file without [audio] gets the defaults.
+    let start = DEFAULT_TOML.find("[audio]").unwrap();
+    let without = &DEFAULT_TOML[..start];
+    assert_eq!(
+        resolve(without, &Overrides::default()).unwrap().audio,
+        AudioSettings::default()
+    );
+    let deeper = DEFAULT_TOML
+        .replacen("jitter_depth_packets = 1", "jitter_depth_packets = 3", 1)
+        .replacen("jitter_max_packets = 6", "jitter_max_packets = 10", 1);
+    let audio = resolve(&deeper, &Overrides::default()).unwrap().audio;
+    assert_eq!(
+        (audio.jitter_depth_packets, audio.jitter_max_packets),
+        (3, 10)
+    );
+    check_invalid(
+        "jitter_depth_packets = 1",
+        "jitter_depth_packets = 0",
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key audio.jitter_depth_packets: 0 is not in 1..=25"
+        ],
+    );
+    check_invalid(
+        "jitter_max_packets = 6",
+        "jitter_max_packets = 0",
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key audio.jitter_max_packets: 0 is not in audio.jitter_depth_packets..=50"
+        ],
+    );
+}

@@ -1136,7 +1136,7 @@ impl RobotConfig {
             max_acceleration,
         };
         let mut joints = actuated_joints(file, &hardware, &chains, limits)?;
-        joints.extend(neck_joints(&raw.neck, limits));
+        joints.extend(neck_joints(file, &raw.neck, limits)?);
         let face_weight_names: Vec<String> = law::DEFAULT_FACE_WEIGHT_NAMES
             .iter()
             .map(|name| (*name).to_owned())
@@ -1477,34 +1477,64 @@ fn actuated_joints(
 }
 
 /// The `[[neck]]` joints.
-fn neck_joints(necks: &[RawNeck], limits: RateLimits) -> Vec<JointConfig> {
+/// `limits_deg` of a neck or face joint as radians: both finite, lower below upper.
+fn joint_limits(file: &Path, key: &str, limits_deg: [f64; 2]) -> Result<(f64, f64), ConfigError> {
+    let [lower, upper] = limits_deg;
+    if !(lower.is_finite() && upper.is_finite() && lower < upper) {
+        return Err(invalid(
+            file,
+            format!("{key}.limits_deg"),
+            format!("[{lower}, {upper}] must be finite with the lower limit below the upper"),
+        ));
+    }
+    Ok((lower.to_radians(), upper.to_radians()))
+}
+
+/// `value` when it is finite.
+fn finite(file: &Path, key: String, value: f64) -> Result<f64, ConfigError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(invalid(
+            file,
+            key,
+            format!("{value} is not a finite number"),
+        ))
+    }
+}
+
+fn neck_joints(
+    file: &Path,
+    necks: &[RawNeck],
+    limits: RateLimits,
+) -> Result<Vec<JointConfig>, ConfigError> {
     let RateLimits {
         max_velocity,
         max_acceleration,
     } = limits;
     let mut joints = Vec::new();
-    for neck in necks {
+    for (neck_idx, neck) in necks.iter().enumerate() {
+        let key = format!("neck[{neck_idx}]");
         let axis = NeckAxis::from(neck.axis);
+        let (lower, upper) = joint_limits(file, &key, neck.limits_deg)?;
         joints.push(JointConfig {
             name: neck.name.clone(),
             group: JointGroup::Head,
             source: JointSource::Neck {
                 axis,
-                gain: neck.gain,
-                offset_rad: neck.offset_deg.to_radians(),
+                gain: finite(file, format!("{key}.gain"), neck.gain)?,
+                offset_rad: finite(file, format!("{key}.offset_deg"), neck.offset_deg)?
+                    .to_radians(),
             },
-            lower_rad: neck.limits_deg[0].to_radians(),
-            upper_rad: neck.limits_deg[1].to_radians(),
+            lower_rad: lower,
+            upper_rad: upper,
             max_velocity_rad_s: max_velocity,
             max_acceleration_rad_s2: max_acceleration,
-            rest_rad: 0.0_f64.clamp(
-                neck.limits_deg[0].to_radians(),
-                neck.limits_deg[1].to_radians(),
-            ),
+            rest_rad: 0.0_f64.clamp(lower, upper),
             has_feedback: false,
         });
     }
-    joints
+    Ok(joints)
 }
 
 /// The `[[face]]` joints, their terms resolved against the face weight names.
@@ -1531,25 +1561,20 @@ fn face_joints(
                 })?;
             terms.push(FaceTerm {
                 weight_idx,
-                gain_rad: gain_deg.to_radians(),
+                gain_rad: finite(file, format!("{key}.terms.{weight}"), *gain_deg)?.to_radians(),
             });
         }
-        let (lower, upper) = (
-            face.limits_deg[0].to_radians(),
-            face.limits_deg[1].to_radians(),
-        );
+        let (lower, upper) = joint_limits(file, &key, face.limits_deg)?;
+        let offset_rad = finite(file, format!("{key}.offset_deg"), face.offset_deg)?.to_radians();
         joints.push(JointConfig {
             name: face.name.clone(),
             group: JointGroup::Face,
-            source: JointSource::Face {
-                terms,
-                offset_rad: face.offset_deg.to_radians(),
-            },
+            source: JointSource::Face { terms, offset_rad },
             lower_rad: lower,
             upper_rad: upper,
             max_velocity_rad_s: 4.0 * max_velocity,
             max_acceleration_rad_s2: 4.0 * max_acceleration,
-            rest_rad: face.offset_deg.to_radians().clamp(lower, upper),
+            rest_rad: offset_rad.clamp(lower, upper),
             has_feedback: false,
         });
     }

@@ -9,6 +9,7 @@ use super::codec::EncoderSettings;
 use super::jitter::JitterSettings;
 use super::pipeline::{AudioStats, StopFlag, spawn_capture, spawn_playback};
 use super::source::{Endpoint, open_sink, open_source};
+use crate::config::AudioSettings;
 use crate::link::{AudioLink, Link, RobotAudioHandler};
 
 /// The running audio threads of a station.
@@ -34,12 +35,13 @@ fn parse(text: &str) -> Result<Endpoint, StationAudioError> {
 }
 
 impl StationAudio {
-    /// Starts capture from `audio_in` and playback into `audio_out` (`None` when both are
-    /// `none`).
+    /// Starts capture from `audio_in` and playback into `audio_out` through a jitter buffer
+    /// set by `settings` (`None` when both are `none`).
     pub async fn start(
         link: &Link,
         audio_in: &str,
         audio_out: &str,
+        settings: AudioSettings,
     ) -> Result<Option<StationAudio>, StationAudioError> {
         let (source, sink) = (parse(audio_in)?, parse(audio_out)?);
         if source == Endpoint::None && sink == Endpoint::None {
@@ -54,7 +56,10 @@ impl StationAudio {
             let sink = open_sink(&sink).map_err(|error| StationAudioError(error.to_string()))?;
             let (input, handle) = spawn_playback(
                 sink,
-                JitterSettings::default(),
+                JitterSettings {
+                    depth_packets: settings.jitter_depth_packets,
+                    max_packets: settings.jitter_max_packets,
+                },
                 Box::new(|_| {}),
                 incoming.clone(),
                 stop.clone(),

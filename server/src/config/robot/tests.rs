@@ -243,3 +243,26 @@ fn a_urdf_that_does_not_parse_is_an_error_naming_the_urdf_key() {
         "{error}"
     );
 }
+
+/// Found by fuzzing `robot_config` (session 10): a `[[neck]]` whose lower limit lies above its
+/// upper one panicked in `f64::clamp` while the rest pose was computed. Now each neck and face
+/// joint's limits must be finite and ordered, and their gains and offsets finite.
+#[test]
+fn neck_and_face_limits_out_of_order_or_not_finite_are_errors_not_panics() {
+    expect_test::expect![[r#"robot.toml: key `neck[0].limits_deg`: [620, 20] must be finite with the lower limit below the upper"#]]
+        .assert_eq(&error_of(
+            "limits_deg = [-60.0, 60.0]",
+            "limits_deg = [620.0, 20.0]",
+        ));
+    expect_test::expect![[r#"robot.toml: key `face[0].limits_deg`: [25, 25] must be finite with the lower limit below the upper"#]]
+        .assert_eq(&error_of("limits_deg = [0.0, 25.0]", "limits_deg = [25.0, 25.0]"));
+    assert!(
+        error_of("limits_deg = [-30.0, 30.0]", "limits_deg = [-30.0, nan]")
+            .contains("neck[1].limits_deg")
+    );
+    assert!(
+        error_of("terms = { jaw_open = 25.0 }", "terms = { jaw_open = inf }")
+            .contains("face[0].terms.jaw_open")
+    );
+    assert!(error_of("axis = \"yaw\"", "axis = \"yaw\"\ngain = nan").contains("neck[0].gain"));
+}

@@ -22,7 +22,7 @@ pub struct AudioSettings {
     pub fec: bool,
     /// Expected loss, percent (FEC is produced only above 0); default 10.
     pub expected_loss_pct: u8,
-    /// Packets buffered before playout starts; default 2 (40 ms).
+    /// Packets buffered before playout starts; default 1 (20 ms).
     pub jitter_depth_packets: usize,
     /// Packets buffered at most (older ones are dropped); default 6.
     pub jitter_max_packets: usize,

@@ -8,7 +8,8 @@
 //! sit below 1 kHz; the zero-crossing rate marks fricatives. Band ratios instead of formant
 //! peak picking: they survive merged F1/F2 (O) and a strong F3. The viseme follows
 //! (docs/media.md "Lip sync"): silence → rest; noise → spread, barely open (S/T); a nasal murmur
-//! (over 97 % of the power below 400 Hz) → closed (M/B/P); `front_db` > −5 → spread (E/I);
+//! (over 97 % of the power below 400 Hz, or over 70 % with the F2 region 18 dB down and no
+//! rounded vowel's dip) → closed (M/B/P); `front_db` > −5 → spread (E/I);
 //! `back_db` < −10 → rounded (O/U); anything else → open (A and neutral vowels).
 //! The jaw opens with the level scaled by the F1 estimate (F1 rises with jaw opening); rounding and spreading
 //! drive `lip_pucker` and the lip corners. Weights move towards their target with a fast attack
@@ -186,6 +187,15 @@ pub fn features(block: &[f32], sample_rate_hz: u32) -> BlockFeatures {
     }
 }
 
+/// A nasal murmur (M; the closures of B and P are silence): nearly all the power below 400 Hz,
+/// or most of it with the F2 region 18 dB below 800–1400 Hz and without the dip at 1000–1400 Hz
+/// of a rounded vowel. Measured: espeak-ng's M has 80–84 % below 400 Hz, `front_db` −22 and
+/// `back_db` −6; a synthetic U 79 %, −14 and −16; an I 93 % but `front_db` +3.
+fn is_murmur(features: &BlockFeatures) -> bool {
+    features.low_share > 0.97
+        || (features.low_share > 0.7 && features.front_db < -18.0 && features.back_db > -10.0)
+}
+
 /// The viseme and unsmoothed target of a block.
 pub fn classify(features: &BlockFeatures, settings: &LipSettings) -> (Viseme, LipFrame) {
     if features.level_db.is_nan() || features.level_db < settings.silence_db {
@@ -197,7 +207,7 @@ pub fn classify(features: &BlockFeatures, settings: &LipSettings) -> (Viseme, Li
     let fricative = features.zero_crossing_rate > 0.25;
     let viseme = if fricative {
         Viseme::Spread
-    } else if features.low_share > 0.97 {
+    } else if is_murmur(features) {
         Viseme::Closed
     } else if features.front_db > -5.0 {
         Viseme::Spread

@@ -206,3 +206,99 @@ fn odd_blocks_never_panic() {
     let frame = estimator.estimate(Some(&[0.5; 480]), 0);
     assert!(frame.jaw_open.is_finite());
 }
+
+/// Real speech: espeak-ng (Debian's `espeak-ng`, which `./test.sh` installs) says "pa pa pa.
+/// ma ma ma." at 22.05 kHz, read at 48 kHz as the robot plays it. The syllables are found from the
+/// sound alone (blocks within 12 dB of the loudest, gaps of one block merged); the jaw must open
+/// in each of them and close between them (the stops' closures and the murmurs of `m`, which
+/// must show as closed lips), and rest in the silence after.
+#[cfg(feature = "media")]
+#[test]
+fn espeak_speech_opens_and_closes_the_jaw_in_step_and_rests_after() {
+    let dir = std::env::temp_dir().join(format!("asha-lips-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let wav = dir.join("pa-ma.wav");
+    let status = std::process::Command::new("espeak-ng")
+        .args(["-v", "en", "-s", "130", "-w"])
+        .arg(&wav)
+        .arg("pa pa pa. ma ma ma.")
+        .status()
+        .expect("espeak-ng runs (apt-get install espeak-ng; ./test.sh installs it)");
+    assert!(status.success(), "espeak-ng: {status}");
+    let mut speech = asha_audio::source::read_wav(&wav).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    speech.extend(silence(50 * BLOCK));
+
+    let levels: Vec<f64> = speech
+        .chunks(BLOCK)
+        .map(|block| features(block, RATE).level_db)
+        .collect();
+    let loudest = levels.iter().copied().fold(f64::MIN, f64::max);
+    let loud: Vec<bool> = levels.iter().map(|level| *level > loudest - 12.0).collect();
+    // Syllables: runs of loud blocks, a one-block gap merged.
+    let mut syllables: Vec<(usize, usize)> = Vec::new();
+    for (idx, is_loud) in loud.iter().enumerate() {
+        if !is_loud {
+            continue;
+        }
+        match syllables.last_mut() {
+            Some((_, end)) if idx <= *end + 2 => *end = idx + 1,
+            _ => syllables.push((idx, idx + 1)),
+        }
+    }
+    let mut estimator = LipEstimator::new(LipSettings::default());
+    let frames = run(&mut estimator, &speech);
+    let trace: Vec<String> = frames
+        .iter()
+        .zip(&levels)
+        .map(|(frame, level)| format!("{level:.0}dB {:.2} {:?}", frame.jaw_open, frame.viseme))
+        .collect();
+    if std::env::var_os("ASHA_LIPS_TRACE").is_some() {
+        for (idx, block) in speech.chunks(BLOCK).enumerate() {
+            eprintln!("{idx}: {} {:?}", trace[idx], features(block, RATE));
+        }
+    }
+    assert_eq!(syllables.len(), 6, "syllables {syllables:?}\n{trace:#?}");
+    // Open in every syllable (the smoothing lags by a block or two) ...
+    for &(from, to) in &syllables {
+        let peak = frames[from..(to + 2).min(frames.len())]
+            .iter()
+            .map(|frame| frame.jaw_open)
+            .fold(0.0, f64::max);
+        assert!(
+            peak > 0.4,
+            "syllable {from}..{to} opened to {peak:.2}\n{trace:#?}"
+        );
+    }
+    // ... and closing between them: at least halfway down from the smaller neighbouring peak.
+    for pair in syllables.windows(2) {
+        let (first, second) = (pair[0], pair[1]);
+        let peak_of = |(from, to): (usize, usize)| {
+            frames[from..to]
+                .iter()
+                .map(|frame| frame.jaw_open)
+                .fold(0.0, f64::max)
+        };
+        let gap = frames[first.1..second.0 + 1]
+            .iter()
+            .map(|frame| frame.jaw_open)
+            .fold(1.0, f64::min);
+        let around = peak_of(first).min(peak_of(second));
+        assert!(
+            gap < 0.5 * around,
+            "between {first:?} and {second:?} the jaw stayed at {gap:.2} (peaks {around:.2})\n{trace:#?}"
+        );
+    }
+    // The murmur of each `m` (before the 4th, 5th and 6th syllables) closes the lips.
+    for pair in syllables.windows(2).skip(2) {
+        assert!(
+            frames[pair[0].1..pair[1].0 + 1]
+                .iter()
+                .any(|frame| frame.viseme == Some(Viseme::Closed)),
+            "no closed lips between {:?} and {:?}\n{trace:#?}",
+            pair[0],
+            pair[1]
+        );
+    }
+    assert!(frames.last().unwrap().at_rest(), "{:?}", frames.last());
+}
