@@ -13,14 +13,28 @@ fn load_with(from: &str, to: &str) -> Result<RobotConfig, ConfigError> {
 
 /// Loads `text` as robot.toml beside the shipped hardware.toml and URDF.
 fn load_text(text: &str) -> Result<RobotConfig, ConfigError> {
-    RobotConfig::from_parts(Path::new("robot.toml"), text, |name| match name.to_str() {
-        Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
-        Some("open_arms.urdf") => Ok(DEFAULT_URDF.to_owned()),
-        Some("open_arms_collision.toml") => Ok(DEFAULT_COLLISION_TOML.to_owned()),
-        _ => Err(ConfigError::Read {
-            path: name.to_owned(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "not in this test"),
-        }),
+    load_text_with(text, |_| None)
+}
+
+/// [`load_text`], with the files `replace` returns text for read as that text instead.
+fn load_text_with(
+    text: &str,
+    replace: impl Fn(&str) -> Option<String>,
+) -> Result<RobotConfig, ConfigError> {
+    RobotConfig::from_parts(Path::new("robot.toml"), text, |name| {
+        let name_text = name.to_str().unwrap_or_default();
+        if let Some(text) = replace(name_text) {
+            return Ok(text);
+        }
+        match name_text {
+            "hardware.toml" => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
+            "open_arms.urdf" => Ok(DEFAULT_URDF.to_owned()),
+            "open_arms_collision.toml" => Ok(DEFAULT_COLLISION_TOML.to_owned()),
+            _ => Err(ConfigError::Read {
+                path: name.to_owned(),
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "not in this test"),
+            }),
+        }
     })
 }
 
@@ -222,22 +236,11 @@ fn bad_camera_values_name_the_key_and_file() {
 
 #[test]
 fn a_urdf_that_does_not_parse_is_an_error_naming_the_urdf_key() {
-    let error =
-        RobotConfig::from_parts(
-            Path::new("robot.toml"),
-            DEFAULT_ROBOT_TOML,
-            |name| match name.to_str() {
-                Some("hardware.toml") => Ok(DEFAULT_HARDWARE_TOML.to_owned()),
-                Some("open_arms.urdf") => Ok(DEFAULT_URDF[..DEFAULT_URDF.len() / 2].to_owned()),
-                Some("open_arms_collision.toml") => Ok(DEFAULT_COLLISION_TOML.to_owned()),
-                _ => Err(ConfigError::Read {
-                    path: name.to_owned(),
-                    source: std::io::Error::new(std::io::ErrorKind::NotFound, "not in this test"),
-                }),
-            },
-        )
-        .unwrap_err()
-        .to_string();
+    let error = load_text_with(DEFAULT_ROBOT_TOML, |name| {
+        (name == "open_arms.urdf").then(|| DEFAULT_URDF[..DEFAULT_URDF.len() / 2].to_owned())
+    })
+    .unwrap_err()
+    .to_string();
     assert!(
         error.contains("robot.toml") && error.contains("urdf"),
         "{error}"
