@@ -19,7 +19,7 @@ if [ -n "${FUZZ_PROTOCOL_ONLY:-}" ]; then
     # FUZZ_PROTOCOL_ONLY=1: only the protocol targets (a build of seconds, no Zenoh).
     targets=(protocol_messages media)
 else
-    targets=(feetech_receiver feetech_driver maestro protocol_messages media bridge_json hardware_config robot_config operator_config)
+    targets=(feetech_receiver feetech_driver maestro protocol_messages media bridge_json hardware_config robot_config collision_config operator_config)
 fi
 target_dir="${CARGO_TARGET_DIR:-$here/target}"
 # dev (default): shares the dependencies of the workspace's debug build; fuzz: all optimised.
@@ -43,7 +43,7 @@ build() {
 # 15 KB): a shorter limit would cut them, and a cut TOML file never gets past the parser.
 max_len() {
     case "$1" in
-        hardware_config | robot_config | operator_config) echo 32768 ;;
+        hardware_config | robot_config | collision_config | operator_config) echo 32768 ;;
         *) echo 4096 ;;
     esac
 }
