@@ -58,6 +58,9 @@ async fn arrivals(
 /// gets soft start before teleop, and no commanded joint position moves faster than its limit
 /// from `query/config` (`joints[].max_velocity_rad_s`) between two published joint states, the
 /// step from the measured pose into the recorded motion included.
+/// How far a published joint state's stamp may be from its control step's start.
+const STAMP_SLACK_S: f64 = 0.010;
+
 fn assert_eased_in_within_limits(
     statuses: &[Status],
     states: &[JointState],
@@ -101,9 +104,11 @@ fn assert_eased_in_within_limits(
                 continue;
             };
             let speed = (after.commanded - before.commanded).abs() / dt_s;
-            // 1 % and 1 mrad for rounding of the published values.
+            // The stamps are taken when each step publishes, the law's dt when it starts: on a
+            // loaded machine they differ by up to a step's own time, so allow 10 ms of it (a
+            // jump into the recorded pose is tens of rad/s), plus 1 % and 1 mrad of rounding.
             assert!(
-                speed <= limit * 1.01 + 1e-3 / dt_s,
+                speed <= limit * 1.01 * (dt_s + STAMP_SLACK_S) / dt_s + 1e-3 / dt_s,
                 "{}: commanded {:.4} → {:.4} rad in {:.1} ms = {speed:.3} rad/s, limit {limit:.3}",
                 after.name,
                 before.commanded,
