@@ -358,26 +358,11 @@ impl std::str::FromStr for WindowView {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct RawAudio {
-    jitter_depth_packets: usize,
-    jitter_max_packets: usize,
-}
-
-impl Default for RawAudio {
-    fn default() -> Self {
-        let defaults = AudioSettings::default();
-        Self {
-            jitter_depth_packets: defaults.jitter_depth_packets,
-            jitter_max_packets: defaults.jitter_max_packets,
-        }
-    }
-}
-
 /// `[audio]`: how the station buffers the robot's audio before playing it (the microphone and
-/// the speaker are chosen with `--audio-in` and `--audio-out`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// the speaker are chosen with `--audio-in` and `--audio-out`). Read as written, then checked
+/// in `resolve`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct AudioSettings {
     /// 20 ms packets of `robot/audio` buffered before playout starts and after every underrun,
     /// 1..=25: each one adds 20 ms of latency and rides out 20 ms more network jitter.
@@ -415,7 +400,7 @@ pub struct RawConfig {
     #[serde(default)]
     video: RawVideo,
     #[serde(default)]
-    audio: RawAudio,
+    audio: AudioSettings,
 }
 
 /// Command-line values that replace the file's.
@@ -992,10 +977,7 @@ impl RawConfig {
             .audio_out
             .as_deref()
             .map_or_else(|| "none".to_owned(), audio_endpoint);
-        let audio = AudioSettings {
-            jitter_depth_packets: self.audio.jitter_depth_packets,
-            jitter_max_packets: self.audio.jitter_max_packets,
-        };
+        let audio = self.audio;
         if !(1..=25).contains(&audio.jitter_depth_packets) {
             return Err(invalid(
                 "audio.jitter_depth_packets",
