@@ -1,6 +1,7 @@
 //! Trains a preset on synthetic scenes and writes the best weights (the committed small weights
 //! come from `asha-server grasp train`; this example runs the same library call):
-//! `cargo run --release -p asha-grasp --example train_synth -- OUT.safetensors STEPS [PRESET [MINUTES]]`.
+//! `cargo run --release -p asha-grasp --example train_synth -- OUT.safetensors STEPS [PRESET [MINUTES
+//! [INPUT_SIZE CROP_PX [BATCH [VALIDATION]]]]]`.
 
 #![allow(clippy::print_stdout)]
 
@@ -25,6 +26,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     options.eval_every = 100;
     options.batch = 4;
     options.validation_scenes = 150;
+    if let (Some(input), Some(crop)) = (args.get(5), args.get(6)) {
+        options.model.input_size = input.parse()?;
+        options.model.crop_px = crop.parse()?;
+    }
+    if let Some(batch) = args.get(7) {
+        options.batch = batch.parse()?;
+    }
+    if let Some(validation) = args.get(8) {
+        options.validation_scenes = validation.parse()?;
+    }
+    println!("{options:?}");
     let start = std::time::Instant::now();
     train(
         &options,

@@ -33,6 +33,12 @@ pub enum GraspCommand {
         /// Model preset: small or paper.
         #[arg(long, value_name = "PRESET", default_value = "small")]
         model: String,
+        /// Network input size in pixels (a multiple of 8), instead of the preset's.
+        #[arg(long, value_name = "PX")]
+        input_size: Option<usize>,
+        /// Square camera crop (pixels) resized to the input, instead of the preset's.
+        #[arg(long, value_name = "PX")]
+        crop_px: Option<usize>,
         /// Weights file to write (the best validation checkpoint), with a `.json` sidecar.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,

@@ -145,6 +145,8 @@ fn gen_synth(
 fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> {
     let GraspCommand::Train {
         model,
+        input_size,
+        crop_px,
         out: weights_path,
         steps,
         batch,
@@ -163,7 +165,10 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
     let families_list = Family::parse_list(families)
         .map_err(anyhow::Error::msg)
         .context("--families")?;
-    let mut options = TrainOptions::new(ModelConfig::preset(model)?);
+    let mut config = ModelConfig::preset(model)?;
+    config.input_size = input_size.unwrap_or(config.input_size);
+    config.crop_px = crop_px.unwrap_or(config.crop_px);
+    let mut options = TrainOptions::new(config);
     options.synth.families = families_list.clone();
     options.steps = *steps;
     options.batch = (*batch).max(1);
@@ -265,7 +270,7 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
     )?;
     let report = progress.validation.unwrap_or_default();
     let sidecar = serde_json::json!({
-        "model": ModelConfig::preset(model)?,
+        "model": options.model,
         "n_parameters": n_parameters,
         "data": data_source,
         "steps": progress.step,
