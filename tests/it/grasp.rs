@@ -136,6 +136,28 @@ fn the_grasp_commands_generate_evaluate_detect_and_train_as_documented() {
     let (correct, total) = counts.unwrap_or_else(|| panic!("no correct/total in {out:?}"));
     assert_eq!(total, 6, "{out}");
     assert!(correct >= 4, "the committed weights: {out}");
+    assert!(out.contains("(Cornell layout)"), "{out}");
+    // The same scenes in the Jacquard layout give the same score.
+    let jacquard = dir.join("jacquard").display().to_string();
+    let (ok, out, err) = grasp_cli(&[
+        "grasp",
+        "gen-synth",
+        "--out",
+        &jacquard,
+        "--n",
+        "6",
+        "--seed",
+        "1000",
+        "--layout",
+        "jacquard",
+    ]);
+    assert!(ok, "{out}{err}");
+    let (ok, out, err) = grasp_cli(&["grasp", "eval", "--data", &jacquard]);
+    assert!(ok, "{out}{err}");
+    assert!(
+        out.starts_with(&format!("all images: {correct}/6 ")) && out.contains("(Jacquard layout)"),
+        "{out}"
+    );
 
     // `detect --json`: corners in Cornell order, the first edge the opening, best first.
     let depth = std::fs::read_dir(data.join("01"))

@@ -3,7 +3,7 @@
 
 use std::f32::consts::{FRAC_PI_2, FRAC_PI_6, PI};
 
-use crate::dataset::{self, Split, cornell, depth_file};
+use crate::dataset::{self, Dataset, Split, cornell, depth_file, jacquard};
 use crate::geometry::{Grasp, angle_difference, wrap_half_turn};
 use crate::inference::FusedNet;
 use crate::metric::RectangleMetric;
@@ -369,18 +369,122 @@ fn cornell_layout_round_trips_generated_scenes() {
                 check_close(p[1], q[1], 0.01);
             }
         }
-        let window = crate::synth::scene::Window {
-            x0: 0,
-            y0: 0,
-            width: 640,
-            height: 480,
-        };
-        let expected = scene.depth(window, &synth.noise);
+        let expected = scene.depth_image(&synth.noise).data;
         let tolerance = if idx == 2 { 2e-5 } else { 0.0 };
         for (a, b) in sample.depth.data.iter().zip(&expected).step_by(97) {
             check_close(*a, *b, tolerance);
         }
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn jacquard_layout_round_trips_generated_scenes_and_opens_beside_cornell() {
+    let dir = temp_dir("jacquard");
+    let synth = SynthConfig::default();
+    // Two objects with two scenes each, in a distribution part directory as downloaded.
+    let part = dir.join("Jacquard_Dataset_0");
+    let mut written = Vec::new();
+    for idx in 0..4u64 {
+        let scene = generate(&synth, 9, idx);
+        let object = if idx < 2 { "b0ffee" } else { "a1cafe" };
+        let depth = scene.depth_image(&synth.noise);
+        jacquard::write_image(
+            &part,
+            idx as usize % 2,
+            object,
+            &depth,
+            &scene.grasp_rects(),
+        )
+        .unwrap();
+        written.push((object, idx as usize % 2, depth, scene.grasp_rects()));
+    }
+    let data = Dataset::open(&dir).unwrap();
+    assert_eq!(data.layout(), "Jacquard");
+    assert_eq!(data.len(), 4);
+    // Objects are numbered by name: a1cafe is 0, b0ffee is 1; images sort by object, scene.
+    assert_eq!(data.object_ids(), [0, 0, 1, 1]);
+    let Dataset::Jacquard(entries) = &data else {
+        unreachable!()
+    };
+    assert_eq!(entries[0].name, "0_a1cafe");
+    assert!(
+        entries[0]
+            .depth
+            .to_string_lossy()
+            .ends_with("0_a1cafe_perfect_depth.tiff")
+    );
+    for (idx, entry) in entries.iter().enumerate() {
+        let (_, _, depth, rects) = written
+            .iter()
+            .find(|(object, scene, ..)| entry.name == format!("{scene}_{object}"))
+            .unwrap();
+        let sample = data.load(idx).unwrap();
+        assert_eq!(sample.object_id, data.object_ids()[idx]);
+        assert_eq!(sample.depth.data, depth.data);
+        assert_eq!(sample.rects.len(), rects.len());
+        for (a, b) in sample.rects.iter().zip(rects) {
+            let (a, b) = (a.grasp(), b.grasp());
+            check_close(a.x, b.x, 0.01);
+            check_close(a.y, b.y, 0.01);
+            check_close(angle_difference(a.angle_rad, b.angle_rad), 0.0, 1e-3);
+            check_close(a.length_px, b.length_px, 0.01);
+            check_close(a.width_px, b.width_px, 0.01);
+        }
+    }
+    // A Cornell copy beside it is opened as Cornell.
+    let cornell_dir = temp_dir("jacquard-cornell");
+    let scene = generate(&synth, 9, 0);
+    let options = cornell::WriteOptions {
+        point_clouds: false,
+        tiff: true,
+    };
+    cornell::write_scene(&cornell_dir, 0, &scene, &synth.noise, options).unwrap();
+    assert_eq!(Dataset::open(&cornell_dir).unwrap().layout(), "Cornell");
+    std::fs::remove_dir_all(&cornell_dir).unwrap();
+    // A grasps file without its depth is an error naming the image.
+    std::fs::remove_file(entries[3].depth.clone()).unwrap();
+    let error = Dataset::open(&dir).unwrap_err().to_string();
+    assert!(error.contains("no depth for image 1_b0ffee"), "{error}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn jacquard_angles_are_clockwise_on_screen_and_bad_lines_are_refused() {
+    let path = std::path::Path::new("0_x_grasps.txt");
+    // 30° clockwise on screen (y down): the closing edge goes right and down.
+    let rects = jacquard::parse_grasps("100;200;30;40;10\n\n", path).unwrap();
+    assert_eq!(rects.len(), 1);
+    let grasp = rects[0].grasp();
+    check_close(grasp.angle_rad, -FRAC_PI_6, 1e-5);
+    check_close(grasp.length_px, 40.0, 1e-3);
+    check_close(grasp.width_px, 10.0, 1e-3);
+    let [p0, p1, ..] = rects[0].corners;
+    assert!(p1[0] > p0[0] && p1[1] > p0[1], "{:?}", rects[0]);
+    check_close(p1[1] - p0[1], 40.0 * 0.5, 1e-3);
+    // Jacquard's ±90° are the same grasp.
+    let a = jacquard::parse_grasps("0;0;90;40;10", path).unwrap()[0].grasp();
+    let b = jacquard::parse_grasps("0;0;-90;40;10", path).unwrap()[0].grasp();
+    check_close(angle_difference(a.angle_rad, b.angle_rad), 0.0, 1e-5);
+    for (text, expected) in [
+        ("1;2;3;4", "line 1: 4 fields"),
+        (
+            "1;2;3;4;5\n1;2;x;4;5",
+            "line 2: `1;2;x;4;5` is not five numbers",
+        ),
+        ("1;2;3;0;5", "positive opening and jaw"),
+        ("1;2;NaN;4;5", "must be finite"),
+    ] {
+        let error = jacquard::parse_grasps(text, path).unwrap_err().to_string();
+        assert!(error.contains(expected), "{text:?}: {error}");
+        assert!(error.contains("0_x_grasps.txt"), "{error}");
+    }
+    let dir = temp_dir("neither");
+    let error = Dataset::open(&dir).unwrap_err().to_string();
+    assert!(
+        error.contains("no Cornell images") && error.contains("no Jacquard images"),
+        "{error}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

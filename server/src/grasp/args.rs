@@ -24,11 +24,16 @@ pub enum GraspCommand {
         /// bottle) or the sets training, held-out, all; comma-separated.
         #[arg(long, value_name = "LIST", default_value = "training")]
         families: String,
-        /// Also write the ASCII point clouds pcdNNNN.txt (about 10 MB per scene).
+        /// Also write the ASCII point clouds pcdNNNN.txt (about 10 MB per scene; Cornell only).
         #[arg(long)]
         point_clouds: bool,
+        /// Dataset layout: cornell (`NN/pcdNNNNd.tiff`, `pcdNNNNcpos.txt`) or jacquard
+        /// (`<object>/<scene>_<object>_perfect_depth.tiff`, `_grasps.txt`).
+        #[arg(long, value_name = "LAYOUT", default_value = "cornell")]
+        layout: String,
     },
-    /// Train a network on synthetic scenes (or a Cornell-layout dataset's training split).
+    /// Train a network on synthetic scenes (or a Cornell- or Jacquard-layout dataset's training
+    /// split).
     Train {
         /// Model preset: small or paper.
         #[arg(long, value_name = "PRESET", default_value = "small")]
@@ -66,17 +71,18 @@ pub enum GraspCommand {
         /// Validation scenes.
         #[arg(long, value_name = "N", default_value_t = 150)]
         validation: usize,
-        /// Train on a Cornell-layout dataset instead (the training part of --split).
-        #[arg(long, value_name = "DIR")]
+        /// Train on a dataset instead: the Cornell or Jacquard layout (the training part of
+        /// --split).
+        #[arg(long, value_name = "DIR", visible_alias = "data")]
         cornell: Option<PathBuf>,
         /// Split of --cornell: image or object.
         #[arg(long, value_name = "SPLIT", default_value = "image")]
         split: String,
     },
-    /// Evaluate weights on a Cornell-layout dataset by the rectangle metric (top-1, IoU > 25%,
+    /// Evaluate weights on a Cornell- or Jacquard-layout dataset by the rectangle metric (top-1, IoU > 25%,
     /// angle within 30°).
     Eval {
-        /// The dataset (a Cornell copy, or gen-synth output).
+        /// The dataset (a Cornell or Jacquard copy, or gen-synth output).
         #[arg(long, value_name = "DIR")]
         data: PathBuf,
         /// Evaluate only the held-out fold of this split: image (shuffled, seeded) or object.

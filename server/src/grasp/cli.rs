@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::Path;
 
 use anyhow::Context;
-use asha_grasp::dataset::{self, Sample, Split, cornell, depth_file};
+use asha_grasp::dataset::{self, Dataset, Sample, Split, cornell, depth_file, jacquard};
 use asha_grasp::metric::{RectangleMetric, Report};
 use asha_grasp::model::{GgrCnn, ModelConfig};
 use asha_grasp::postprocess::grasp_3d;
@@ -25,7 +25,8 @@ pub fn run(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> {
             seed,
             families,
             point_clouds,
-        } => gen_synth(dir, *n, *seed, families, *point_clouds, out),
+            layout,
+        } => gen_synth(dir, *n, *seed, families, *point_clouds, layout, out),
         GraspCommand::Train { .. } => run_train(command, out),
         GraspCommand::Eval {
             data,
@@ -98,8 +99,14 @@ fn gen_synth(
     seed: u64,
     families: &str,
     point_clouds: bool,
+    layout: &str,
     out: &mut dyn Write,
 ) -> anyhow::Result<()> {
+    let jacquard = match layout {
+        "cornell" => false,
+        "jacquard" => true,
+        other => anyhow::bail!("--layout must be cornell or jacquard, not {other}"),
+    };
     let families = Family::parse_list(families)
         .map_err(anyhow::Error::msg)
         .context("--families")?;
@@ -117,6 +124,12 @@ fn gen_synth(
     for idx in 0..n {
         let scene = generate(&config, seed, idx as u64);
         n_rects += scene.rects.len();
+        if jacquard {
+            let depth = scene.depth_image(&config.noise);
+            let object = format!("synth{idx:05}");
+            jacquard::write_image(dir, 0, &object, &depth, &scene.grasp_rects())?;
+            continue;
+        }
         z.push_str(&cornell::write_scene(
             dir,
             idx,
@@ -125,10 +138,12 @@ fn gen_synth(
             options,
         )?);
     }
-    std::fs::write(dir.join("z.txt"), z)
-        .with_context(|| format!("writing {}", dir.join("z.txt").display()))?;
+    if !jacquard {
+        std::fs::write(dir.join("z.txt"), z)
+            .with_context(|| format!("writing {}", dir.join("z.txt").display()))?;
+    }
     let names: Vec<&str> = families.iter().map(|family| family.name()).collect();
-    let info = serde_json::json!({ "generator": "asha-grasp synth", "seed": seed, "scenes": n, "families": names, "grasps": n_rects });
+    let info = serde_json::json!({ "generator": "asha-grasp synth", "seed": seed, "scenes": n, "families": names, "grasps": n_rects, "layout": layout });
     std::fs::write(
         dir.join("synth.json"),
         serde_json::to_string_pretty(&info)? + "\n",
@@ -234,13 +249,12 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
                 "object" => Split::ObjectWise,
                 other => anyhow::bail!("--split must be image or object, not {other}"),
             };
-            let entries = cornell::list(dir)?;
-            let ids: Vec<usize> = entries.iter().map(|entry| entry.object_id).collect();
-            let held = dataset::held_out(&ids, split, 5, 0);
+            let data = Dataset::open(dir)?;
+            let held = dataset::held_out(&data.object_ids(), split, 5, 0);
             let mut train_samples = Vec::new();
             let mut validation = Vec::new();
-            for (idx, entry) in entries.iter().enumerate() {
-                let sample = cornell::load(entry)?;
+            for idx in 0..data.len() {
+                let sample = data.load(idx)?;
                 if held.binary_search(&idx).is_ok() {
                     validation.push(sample)
                 } else {
@@ -261,7 +275,7 @@ fn run_train(command: &GraspCommand, out: &mut dyn Write) -> anyhow::Result<()> 
                 &mut on_progress,
                 &mut best_step,
             )?;
-            serde_json::json!({ "cornell": { "dir": dir.display().to_string(), "split": split_name(split), "held_out_fold": "0 of 5" } })
+            serde_json::json!({ data.layout().to_lowercase(): { "dir": dir.display().to_string(), "split": split_name(split), "held_out_fold": "0 of 5" } })
         }
     };
     flush(&mut log, out);
@@ -314,16 +328,15 @@ fn eval(
     crop_on_labels: bool,
     out: &mut dyn Write,
 ) -> anyhow::Result<()> {
-    let entries = cornell::list(data)?;
-    let ids: Vec<usize> = entries.iter().map(|entry| entry.object_id).collect();
+    let dataset = Dataset::open(data)?;
     anyhow::ensure!(folds >= 1 && fold < folds, "--fold must be below --folds");
     let chosen: Vec<usize> = match split {
-        Some(split) => dataset::held_out(&ids, split, folds, fold),
-        None => (0..entries.len()).collect(),
+        Some(split) => dataset::held_out(&dataset.object_ids(), split, folds, fold),
+        None => (0..dataset.len()).collect(),
     };
     let mut report = Report::default();
     for idx in chosen {
-        let mut sample: Sample = cornell::load(&entries[idx])?;
+        let mut sample: Sample = dataset.load(idx)?;
         if crop_on_labels && !sample.rects.is_empty() {
             let n = sample.rects.len() as f32;
             let sum = sample
@@ -348,8 +361,9 @@ fn eval(
     };
     writeln!(
         out,
-        "{label}: {report} (top-1, {iou} > 0.25, angle <= 30 deg) on {}",
-        data.display()
+        "{label}: {report} (top-1, {iou} > 0.25, angle <= 30 deg) on {} ({} layout)",
+        data.display(),
+        dataset.layout()
     )?;
     Ok(())
 }
@@ -508,18 +522,7 @@ fn bench(
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     // A synthetic scene (objects on a table, noise and holes) as the depth image.
     let synth = SynthConfig::default();
-    let intrinsics = synth.intrinsics;
-    let window = asha_grasp::synth::scene::Window {
-        x0: 0,
-        y0: 0,
-        width: intrinsics.width,
-        height: intrinsics.height,
-    };
-    let image = DepthImage {
-        width: intrinsics.width,
-        height: intrinsics.height,
-        data: generate(&synth, 1, 0).depth(window, &synth.noise),
-    };
+    let image = generate(&synth, 1, 0).depth_image(&synth.noise);
     let n = options.iterations;
     let mut rows = Vec::new();
     for preset in models.split(',').map(str::trim) {

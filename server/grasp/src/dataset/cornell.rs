@@ -10,32 +10,17 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use super::Sample;
-use super::depth_file;
+use super::{Sample, bad, depth_file, read_dir, read_text};
 use crate::GraspError;
 use crate::geometry::GraspRect;
 use crate::preprocess::DepthImage;
 use crate::synth::SynthScene;
-use crate::synth::scene::{NoiseModel, Window};
+use crate::synth::scene::NoiseModel;
 
 /// Cornell frames are 640×480.
 pub const WIDTH: usize = 640;
 /// Cornell frames are 640×480.
 pub const HEIGHT: usize = 480;
-
-fn bad(path: &Path, message: impl Into<String>) -> GraspError {
-    GraspError::BadFile {
-        path: path.display().to_string(),
-        message: message.into(),
-    }
-}
-
-fn read_text(path: &Path) -> Result<String, GraspError> {
-    std::fs::read_to_string(path).map_err(|source| GraspError::Io {
-        path: path.display().to_string(),
-        source,
-    })
-}
 
 /// Parses a `cpos.txt` file's text.
 pub fn parse_rects(text: &str, path: &Path) -> Result<Vec<GraspRect>, GraspError> {
@@ -215,15 +200,6 @@ fn image_number(name: &str) -> Option<usize> {
 
 /// Lists a dataset's images, sorted by number.
 pub fn list(root: &Path) -> Result<Vec<Entry>, GraspError> {
-    let read_dir = |dir: &Path| -> Result<Vec<PathBuf>, GraspError> {
-        let entries = std::fs::read_dir(dir).map_err(|source| GraspError::Io {
-            path: dir.display().to_string(),
-            source,
-        })?;
-        Ok(entries
-            .filter_map(|entry| entry.ok().map(|entry| entry.path()))
-            .collect())
-    };
     let mut dirs = vec![root.to_path_buf()];
     dirs.extend(read_dir(root)?.into_iter().filter(|path| path.is_dir()));
     let objects = match std::fs::read_to_string(root.join("z.txt")) {
@@ -330,17 +306,7 @@ pub fn write_scene(
         })
     };
     let intrinsics = scene.scene.intrinsics;
-    let window = Window {
-        x0: 0,
-        y0: 0,
-        width: intrinsics.width,
-        height: intrinsics.height,
-    };
-    let depth = DepthImage {
-        width: window.width,
-        height: window.height,
-        data: scene.depth(window, noise),
-    };
+    let depth = scene.depth_image(noise);
     write(
         format!("pcd{number:04}cpos.txt"),
         format_rects(&scene.grasp_rects()).as_bytes(),

@@ -202,6 +202,22 @@ impl SynthScene {
         scene::add_noise(&mut depth, window.width, noise, &mut rng);
         depth
     }
+
+    /// The noisy range image of the whole frame.
+    pub fn depth_image(&self, noise: &NoiseModel) -> crate::preprocess::DepthImage {
+        let intrinsics = self.scene.intrinsics;
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            width: intrinsics.width,
+            height: intrinsics.height,
+        };
+        crate::preprocess::DepthImage {
+            width: window.width,
+            height: window.height,
+            data: self.depth(window, noise),
+        }
+    }
 }
 
 /// The seed of scene `idx` of a generator seed (splitmix64 of both).
