@@ -4,10 +4,13 @@
 
 use super::*;
 use expect_test::expect;
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
 
 pub(crate) const OPEN_ARMS: &str = include_str!("../../../../config/open_arms.urdf");
 pub(crate) const IIWA: &str = include_str!("../testdata/iiwa_like.urdf");
 pub(crate) const UR5: &str = include_str!("../testdata/ur5_like.urdf");
+pub(crate) const PANDA: &str = include_str!("../testdata/panda_like.urdf");
+pub(crate) const GEN3: &str = include_str!("../testdata/gen3_like.urdf");
 
 const PLANAR: &str = r#"<robot name="planar">
   <link name="base"/><link name="l1"/><link name="l2"/><link name="tip"/>
@@ -218,6 +221,40 @@ fn generic_arms_match_reference() {
         &[0.1, -1.5, 0.7, 1.2, -0.3, 0.9],
     );
     check_against_reference(PLANAR, "base", "tip", &[0.4, -0.2, 0.1]);
+}
+
+#[test]
+fn panda_and_gen3_like_arms_reach_their_published_poses() {
+    // Written from published DH tables (testdata comments); these are the poses the makers
+    // publish: the Panda's flange at its "ready" posture, the Gen3 standing straight up.
+    let panda = Chain::from_urdf_str(PANDA, "base", "tool0").unwrap();
+    check_position(&panda, &[0.0; 7], [0.088, 0.0, 0.926]);
+    let ready = [
+        0.0,
+        -FRAC_PI_4,
+        0.0,
+        -3.0 * FRAC_PI_4,
+        0.0,
+        FRAC_PI_2,
+        FRAC_PI_4,
+    ];
+    check_position(&panda, &ready, [0.30690, 0.0, 0.59025]);
+    let gen3 = Chain::from_urdf_str(GEN3, "base", "tool0").unwrap();
+    check_position(&gen3, &[0.0; 7], [0.0, -0.0246, 1.1873]);
+    let upright = gen3.fk(&[0.0; 7]).unwrap().rotation;
+    assert!(upright.angle() < 1e-5, "{upright:?}");
+    check_against_reference(
+        PANDA,
+        "base",
+        "tool0",
+        &[0.1, -0.5, 0.7, -1.2, -0.3, 0.9, 2.0],
+    );
+    check_against_reference(
+        GEN3,
+        "base",
+        "tool0",
+        &[0.1, -0.5, 0.7, 1.2, -0.3, 0.9, 2.0],
+    );
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! three arms), determinism, stages and flags, budgets, and bad inputs.
 
 use super::*;
-use crate::ik::model::tests::{IIWA, OPEN_ARMS, UR5};
+use crate::ik::model::tests::{GEN3, IIWA, OPEN_ARMS, PANDA, UR5};
 use crate::ik::pose_error_target_frame;
 use expect_test::expect;
 use proptest::prelude::{ProptestConfig, prop_assert, proptest};
@@ -57,10 +57,12 @@ fn solve_rate(chain: Chain, n_targets: usize) -> f64 {
 }
 
 #[test]
-fn solves_random_reachable_targets_on_three_arms() {
+fn solves_random_reachable_targets_on_five_arms() {
     // Not a benchmark (see benches/ik.rs); a deterministic sanity check with the iteration cap.
     assert!(solve_rate(open_arms_right(), 300) >= 0.99);
     assert!(solve_rate(Chain::from_urdf_str(IIWA, "world", "tool0").unwrap(), 300) >= 0.99);
+    assert!(solve_rate(Chain::from_urdf_str(PANDA, "base", "tool0").unwrap(), 300) >= 0.99);
+    assert!(solve_rate(Chain::from_urdf_str(GEN3, "base", "tool0").unwrap(), 300) >= 0.99);
     assert!(
         solve_rate(
             Chain::from_urdf_str(UR5, "base_link", "ee_link").unwrap(),
