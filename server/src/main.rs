@@ -55,6 +55,9 @@ enum Command {
         /// Run without the grasp worker (the demo's `[grasp]`, on the camera's depth).
         #[arg(long)]
         no_grasp: bool,
+        /// Run without self-collision avoidance (`[ik] collision` off), to compare its cost.
+        #[arg(long)]
+        no_collision: bool,
         /// Also serve the dashboard to this many WebSocket clients reading at the full rate.
         #[arg(long, default_value_t = 0)]
         dashboard_clients: usize,
@@ -390,6 +393,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             best_effort_orientation,
             no_media,
             no_grasp,
+            no_collision,
             dashboard_clients,
             record,
             record_to,
@@ -402,6 +406,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 best_effort_orientation_m_per_rad: best_effort_orientation,
                 media: !no_media,
                 grasp: !no_grasp,
+                collision: !no_collision,
                 dashboard_clients,
                 record,
                 record_to,

@@ -52,6 +52,7 @@ pub async fn run(options: MediaBenchOptions) -> anyhow::Result<serde_json::Value
         best_effort_orientation_m_per_rad: None,
         media,
         grasp: true,
+        collision: true,
         dashboard_clients: 0,
         record: false,
         record_to: None,

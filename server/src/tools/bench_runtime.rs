@@ -36,6 +36,8 @@ pub struct RuntimeBenchOptions {
     pub best_effort_orientation_m_per_rad: Option<f64>,
     /// Run the demo's camera and decode it at the operator (false: no camera, `--no-video`).
     pub media: bool,
+    /// Self-collision avoidance as configured (false: `[ik] collision` off).
+    pub collision: bool,
     /// Run the demo's grasp worker on the camera's depth (false: `[grasp]` off; without the
     /// camera it has nothing to run on either way).
     pub grasp: bool,
@@ -347,6 +349,9 @@ struct IkCounts {
     active: [u64; 2],
     tight: [u64; 2],
     limited: [u64; 2],
+    collision_limited: [u64; 2],
+    /// Smallest reported distance of the closest checked pair (metres), per arm.
+    closest_m: [Option<f64>; 2],
     /// Position and orientation errors of the active reports that missed the tight stage.
     misses: [Vec<(f64, f64)>; 2],
 }
@@ -376,6 +381,11 @@ async fn watch_ik(
                 counts.active[arm_idx] += 1;
                 counts.tight[arm_idx] += u64::from(arm.stage == crate::ik::Stage::Tight.as_u8());
                 counts.limited[arm_idx] += u64::from(arm.limited);
+                counts.collision_limited[arm_idx] += u64::from(arm.collision_limited);
+                if let Some(distance) = arm.closest_distance_m {
+                    let closest = &mut counts.closest_m[arm_idx];
+                    *closest = Some(closest.map_or(distance, |c: f64| c.min(distance)));
+                }
                 if arm.stage != crate::ik::Stage::Tight.as_u8() {
                     counts.misses[arm_idx].push((arm.position_error_m, arm.orientation_error_rad));
                 }
@@ -494,6 +504,10 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     if !options.media || !options.grasp {
         config.grasp = None;
     }
+    if !options.collision {
+        config.ik.collision = None;
+    }
+    let collision_on = config.ik.collision.is_some();
     let record_dir = std::env::temp_dir().join(format!("asha-bench-record-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&record_dir);
     #[cfg(feature = "record")]
@@ -805,6 +819,8 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
                 "active_reports": ik.active[arm_idx],
                 "tight_share": ik.tight[arm_idx] as f64 / active,
                 "jump_limited_share": ik.limited[arm_idx] as f64 / active,
+                "collision_limited_share": ik.collision_limited[arm_idx] as f64 / active,
+                "closest_pair_distance_min_m": ik.closest_m[arm_idx],
                 "missed_position_error_mm": spread(|(position, _)| position * 1e3),
                 "missed_orientation_error_deg": spread(|(_, orientation)| orientation.to_degrees()),
             })
@@ -813,6 +829,7 @@ pub async fn run(options: RuntimeBenchOptions) -> anyhow::Result<serde_json::Val
     Ok(serde_json::json!({
         "measured_s": wall_s,
         "placement": placement,
+        "collision_avoidance": collision_on,
         "grasp": grasp_report,
         "load_average_at_start": load_at_start,
         "load_average_at_end": load_average(),
