@@ -5,6 +5,13 @@
 //! so the decoder can use its in-band FEC); a packet older than the playout point is late and
 //! dropped; the buffer never holds more than `max_packets`, dropping the oldest, so latency stays
 //! bounded after a burst. When it runs dry it stops and pre-buffers again.
+//!
+//! The delay adapts both ways. It grows on its own: an underrun pre-buffers again, so the
+//! playout point moves as late as the late packet that caused it. It shrinks by trimming: when
+//! the buffer has held more than `depth_packets` at every tick of the last `trim_window_packets`
+//! ticks (a surplus the arrivals never needed, as after a stall and the burst that follows it),
+//! the due packet is dropped and the next one played in its place, 20 ms less delay, at most
+//! once per window. A trim never causes a loss: the packet played instead is already buffered.
 //! No clock and no I/O: the caller ticks [`JitterBuffer::pop`] at the frame rate.
 
 use std::collections::BTreeMap;
@@ -19,18 +26,34 @@ pub struct JitterSettings {
     pub depth_packets: usize,
     /// Packets held at most; older ones are dropped (at least `depth_packets`).
     pub max_packets: usize,
+    /// Trim one packet of surplus delay after this many ticks in a row with more than
+    /// `depth_packets` buffered (0: never trim).
+    pub trim_window_packets: usize,
 }
 
 impl Default for JitterSettings {
     fn default() -> Self {
         // One packet: a frame plays at the first tick after it arrives. A packet that comes late
         // makes the buffer run dry once and restart one frame later, which leaves the arrivals
-        // early enough from then on (docs/media.md "Audio": measured latency and loss).
+        // early enough from then on (docs/media.md "Audio": measured latency and loss). A surplus
+        // that lasts 2 s is trimmed.
         Self {
             depth_packets: 1,
             max_packets: 6,
+            trim_window_packets: DEFAULT_TRIM_WINDOW_PACKETS,
         }
     }
+}
+
+/// The default trim window: 100 ticks, 2 s of 20 ms frames.
+pub const DEFAULT_TRIM_WINDOW_PACKETS: usize = 100;
+
+/// What a configured trim window must be (the rule `trim_window_is_valid` checks).
+pub const TRIM_WINDOW_RULE: &str = "must be 0 (never trim) or 5..=3000 packets";
+
+/// Whether a configured trim window is allowed: 0 (off) or 5 to 3000 ticks (0.1 to 60 s).
+pub fn trim_window_is_valid(packets: usize) -> bool {
+    packets == 0 || (5..=3000).contains(&packets)
 }
 
 /// What the buffer did, since it was made.
@@ -50,6 +73,8 @@ pub struct JitterStats {
     pub overflow: u64,
     /// Times the buffer ran dry and pre-buffered again.
     pub underruns: u64,
+    /// Packets dropped to trim surplus delay (the next packet played in their place).
+    pub trimmed: u64,
 }
 
 /// What to play this tick.
@@ -85,6 +110,8 @@ pub struct JitterBuffer<P = Vec<u8>> {
     packets: BTreeMap<u64, P>,
     next_seq: Option<u64>,
     playing: bool,
+    /// Ticks in a row that found more than `depth_packets` buffered.
+    surplus_ticks: usize,
     stats: JitterStats,
 }
 
@@ -96,10 +123,12 @@ impl<P: Clone> JitterBuffer<P> {
             settings: JitterSettings {
                 depth_packets,
                 max_packets: settings.max_packets.max(depth_packets),
+                trim_window_packets: settings.trim_window_packets,
             },
             packets: BTreeMap::new(),
             next_seq: None,
             playing: false,
+            surplus_ticks: 0,
             stats: JitterStats::default(),
         }
     }
@@ -132,6 +161,7 @@ impl<P: Clone> JitterBuffer<P> {
             self.packets.clear();
             self.next_seq = None;
             self.playing = false;
+            self.surplus_ticks = 0;
         }
         if self.packets.contains_key(&seq) {
             self.stats.duplicate += 1;
@@ -159,7 +189,7 @@ impl<P: Clone> JitterBuffer<P> {
             self.playing = true;
             self.next_seq = self.packets.keys().next().copied();
         }
-        let Some(seq) = self.next_seq else {
+        let Some(mut seq) = self.next_seq else {
             self.playing = false;
             return Playout::Idle;
         };
@@ -170,12 +200,16 @@ impl<P: Clone> JitterBuffer<P> {
             self.packets.pop_first();
             self.stats.late += 1;
         }
+        if self.trim(seq) {
+            seq += 1;
+        }
         self.next_seq = Some(seq + 1);
         if let Some(payload) = self.packets.remove(&seq) {
             self.stats.played += 1;
             return Playout::Packet(payload);
         }
         self.stats.lost += 1;
+        self.surplus_ticks = 0;
         if self.packets.is_empty() {
             // Ran dry: conceal this frame, then pre-buffer again.
             self.stats.underruns += 1;
@@ -185,6 +219,27 @@ impl<P: Clone> JitterBuffer<P> {
         Playout::Lost {
             next: self.packets.get(&(seq + 1)).cloned(),
         }
+    }
+
+    /// Counts a tick with surplus and, after a whole window of them, drops the due packet `seq`
+    /// when the one after it is here to play instead. True when it dropped.
+    fn trim(&mut self, seq: u64) -> bool {
+        let window = self.settings.trim_window_packets;
+        let surplus = self.packets.len() > self.settings.depth_packets
+            && self.packets.contains_key(&seq)
+            && self.packets.contains_key(&(seq + 1));
+        if window == 0 || !surplus {
+            self.surplus_ticks = 0;
+            return false;
+        }
+        self.surplus_ticks += 1;
+        if self.surplus_ticks < window {
+            return false;
+        }
+        self.surplus_ticks = 0;
+        self.packets.remove(&seq);
+        self.stats.trimmed += 1;
+        true
     }
 }
 

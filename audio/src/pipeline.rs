@@ -56,6 +56,8 @@ pub struct AudioStats {
     pub overflow: AtomicU64,
     /// Times the jitter buffer ran dry and pre-buffered again.
     pub underruns: AtomicU64,
+    /// Packets the jitter buffer dropped to trim surplus delay.
+    pub trimmed: AtomicU64,
     /// Lost frames rebuilt from in-band FEC.
     pub fec: AtomicU64,
     /// Lost frames concealed (PLC).
@@ -370,6 +372,7 @@ pub fn spawn_playback(
                     .store(jitter.late + jitter.duplicate, Ordering::Relaxed);
                 stats.overflow.store(jitter.overflow, Ordering::Relaxed);
                 stats.underruns.store(jitter.underruns, Ordering::Relaxed);
+                stats.trimmed.store(jitter.trimmed, Ordering::Relaxed);
                 stats.fec.store(decode.fec, Ordering::Relaxed);
                 stats.concealed.store(decode.concealed, Ordering::Relaxed);
                 stats

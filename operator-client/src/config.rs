@@ -369,14 +369,19 @@ pub struct AudioSettings {
     pub jitter_depth_packets: usize,
     /// Packets held at most (older ones are dropped), `jitter_depth_packets`..=50.
     pub jitter_max_packets: usize,
+    /// Trim 20 ms of surplus delay after this many packets in a row found more than
+    /// `jitter_depth_packets` buffered: 0 (never) or 5..=3000; default 100 (2 s).
+    pub jitter_trim_window_packets: usize,
 }
 
 impl Default for AudioSettings {
     fn default() -> Self {
-        // The robot's defaults (robot.toml `[audio]`): one packet of pre-buffer, six at most.
+        // The robot's defaults (robot.toml `[audio]`): one packet of pre-buffer, six at most,
+        // a surplus trimmed after 2 s.
         Self {
             jitter_depth_packets: 1,
             jitter_max_packets: 6,
+            jitter_trim_window_packets: 100,
         }
     }
 }
@@ -990,6 +995,17 @@ impl RawConfig {
                 format!(
                     "{} is not in audio.jitter_depth_packets..=50",
                     audio.jitter_max_packets
+                ),
+            ));
+        }
+        if audio.jitter_trim_window_packets != 0
+            && !(5..=3000).contains(&audio.jitter_trim_window_packets)
+        {
+            return Err(invalid(
+                "audio.jitter_trim_window_packets",
+                format!(
+                    "{} is not 0 (never trim) or in 5..=3000",
+                    audio.jitter_trim_window_packets
                 ),
             ));
         }

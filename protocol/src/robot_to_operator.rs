@@ -468,7 +468,8 @@ pub struct AudioStatus {
     pub concealed: u64,
     /// Packets that arrived after their frame was played or concealed, and duplicates.
     pub late: u64,
-    /// Packets dropped because the jitter buffer or the playback queue was full.
+    /// Packets dropped because the jitter buffer or the playback queue was full, or trimmed to
+    /// shorten the buffer's delay after a lasting surplus.
     pub dropped: u64,
     /// Packets refused before decoding (bad header, not one 20 ms mono Opus frame).
     pub rejected: u64,

@@ -46,6 +46,7 @@ fn round_trip_at_depth(
     let mut jitter = JitterBuffer::new(JitterSettings {
         depth_packets,
         max_packets: 6,
+        ..JitterSettings::default()
     });
     let mut out = Vec::new();
     for (idx, frame) in signal.chunks_exact(FRAME_SAMPLES).enumerate() {

@@ -1,4 +1,5 @@
-//! Tests of the jitter buffer: ordering, loss, lateness, overflow, underrun and restart.
+//! Tests of the jitter buffer: ordering, loss, lateness, overflow, underrun, restart, and the
+//! trimming of surplus delay on simulated arrival traces.
 
 use super::*;
 
@@ -6,6 +7,7 @@ fn buffer(depth_packets: usize, max_packets: usize) -> JitterBuffer {
     JitterBuffer::new(JitterSettings {
         depth_packets,
         max_packets,
+        trim_window_packets: 0,
     })
 }
 
@@ -113,4 +115,117 @@ fn settings_are_clamped() {
     let mut jb = buffer(0, 0);
     jb.push(5, packet(5));
     assert_eq!(play(&mut jb, 1), ["5"]);
+}
+
+/// What a simulated stream did: per played packet the delay from its send time to its tick,
+/// and the buffer's counters.
+struct Trace {
+    delays_ms: Vec<u64>,
+    stats: JitterStats,
+}
+
+impl Trace {
+    fn mean_delay_ms(&self, from: usize) -> f64 {
+        let tail = &self.delays_ms[from.min(self.delays_ms.len())..];
+        tail.iter().sum::<u64>() as f64 / tail.len().max(1) as f64
+    }
+}
+
+/// Sends `n` packets, packet i at 20·i ms arriving `delay_ms(i)` later, into a buffer ticked
+/// every 20 ms at phase 7 ms (1 ms resolution).
+fn simulate(settings: JitterSettings, n: u64, delay_ms: impl Fn(u64) -> u64) -> Trace {
+    let mut jb: JitterBuffer<u64> = JitterBuffer::new(settings);
+    let mut arrivals: Vec<(u64, u64)> = (0..n).map(|i| (20 * i + delay_ms(i), i)).collect();
+    arrivals.sort_unstable();
+    let end = arrivals.last().map_or(0, |a| a.0) + 200;
+    let mut next = 0;
+    let mut delays_ms = Vec::new();
+    for now in 0..end {
+        while next < arrivals.len() && arrivals[next].0 <= now {
+            jb.push(arrivals[next].1, arrivals[next].1);
+            next += 1;
+        }
+        if now % 20 == 7
+            && let Playout::Packet(seq) = jb.pop()
+        {
+            delays_ms.push(now - 20 * seq);
+        }
+    }
+    Trace {
+        delays_ms,
+        stats: jb.stats(),
+    }
+}
+
+fn settings(trim_window_packets: usize) -> JitterSettings {
+    JitterSettings {
+        trim_window_packets,
+        ..JitterSettings::default()
+    }
+}
+
+#[test]
+fn a_stall_and_its_burst_leave_surplus_delay_that_trimming_removes() {
+    // 5 ms of network delay, and a 120 ms stall at packet 100: packets 100..106 arrive together.
+    let stall = |i: u64| {
+        if (100..106).contains(&i) {
+            5 + 20 * (106 - i)
+        } else {
+            5
+        }
+    };
+    let fixed = simulate(settings(0), 1500, stall);
+    let trimmed = simulate(settings(DEFAULT_TRIM_WINDOW_PACKETS), 1500, stall);
+    // Without trimming the stall's delay stays for good; with it, it is gone within a few
+    // windows and nothing else is lost.
+    assert!(
+        fixed.mean_delay_ms(1000) > 100.0,
+        "{}",
+        fixed.mean_delay_ms(1000)
+    );
+    assert!(
+        trimmed.mean_delay_ms(1000) < 30.0,
+        "{}",
+        trimmed.mean_delay_ms(1000)
+    );
+    assert!(trimmed.stats.trimmed >= 4, "{:?}", trimmed.stats);
+    assert_eq!(trimmed.stats.lost, fixed.stats.lost, "{:?}", trimmed.stats);
+    assert_eq!(
+        trimmed.stats.played + trimmed.stats.trimmed,
+        fixed.stats.played,
+        "every packet is played or trimmed"
+    );
+    // One trim per window at most.
+    assert!(trimmed.stats.trimmed <= 1500 / DEFAULT_TRIM_WINDOW_PACKETS as u64);
+}
+
+#[test]
+fn steady_arrivals_are_never_trimmed_and_jitter_keeps_its_margin() {
+    let steady = simulate(settings(DEFAULT_TRIM_WINDOW_PACKETS), 1000, |_| 5);
+    assert_eq!(steady.stats.trimmed, 0);
+    // The one loss is the tick after the stream ends (the buffer cannot know it ended).
+    assert_eq!(steady.stats.lost, 1);
+    assert_eq!(steady.stats.played, 1000);
+    // Random delays of 0..60 ms (a jittery link): trimming must not cost more losses than the
+    // fixed buffer has, because a window with a deep arrival never counts as surplus.
+    let mut state = 7u64;
+    let delays: Vec<u64> = (0..3000)
+        .map(|_| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) % 60
+        })
+        .collect();
+    let fixed = simulate(settings(0), 3000, |i| delays[i as usize]);
+    let trimmed = simulate(settings(DEFAULT_TRIM_WINDOW_PACKETS), 3000, |i| {
+        delays[i as usize]
+    });
+    assert!(
+        trimmed.stats.lost <= fixed.stats.lost + fixed.stats.lost / 10 + 3,
+        "fixed {:?} trimmed {:?}",
+        fixed.stats,
+        trimmed.stats
+    );
+    assert!(trimmed.mean_delay_ms(0) <= fixed.mean_delay_ms(0) + 1.0);
 }

@@ -323,4 +323,18 @@ fn the_audio_jitter_buffer_is_configured_and_checked() {
             "config file /etc/asha/operator.toml: key audio.jitter_max_packets: 0 is not in audio.jitter_depth_packets..=50"
         ],
     );
+    check_invalid(
+        "jitter_trim_window_packets = 100",
+        "jitter_trim_window_packets = 3",
+        expect_test::expect![
+            "config file /etc/asha/operator.toml: key audio.jitter_trim_window_packets: 3 is not 0 (never trim) or in 5..=3000"
+        ],
+    );
+    let off = DEFAULT_TOML.replacen(
+        "jitter_trim_window_packets = 100",
+        "jitter_trim_window_packets = 0",
+        1,
+    );
+    let audio = resolve(&off, &Overrides::default()).unwrap().audio;
+    assert_eq!(audio.jitter_trim_window_packets, 0);
 }

@@ -59,6 +59,7 @@ impl StationAudio {
                 JitterSettings {
                     depth_packets: settings.jitter_depth_packets,
                     max_packets: settings.jitter_max_packets,
+                    trim_window_packets: settings.jitter_trim_window_packets,
                 },
                 Box::new(|_| {}),
                 incoming.clone(),

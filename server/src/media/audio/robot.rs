@@ -16,7 +16,6 @@ use std::thread::JoinHandle;
 
 use anyhow::Context as _;
 use asha_audio::codec::{EncoderSettings, SAMPLE_RATE_HZ};
-use asha_audio::jitter::JitterSettings;
 use asha_audio::pipeline::{AudioStats, FrameHook, StopFlag, spawn_capture, spawn_playback};
 use asha_audio::source::{Endpoint, open_sink, open_source};
 
@@ -54,7 +53,9 @@ pub fn audio_status(
         fec: incoming.fec.load(Relaxed),
         concealed: incoming.concealed.load(Relaxed),
         late: incoming.late.load(Relaxed),
-        dropped: incoming.overflow.load(Relaxed) + incoming.queue_full.load(Relaxed),
+        dropped: incoming.overflow.load(Relaxed)
+            + incoming.queue_full.load(Relaxed)
+            + incoming.trimmed.load(Relaxed),
         rejected: incoming.rejected.load(Relaxed),
         decode_errors: incoming.undecodable.load(Relaxed),
         underruns: incoming.underruns.load(Relaxed),
@@ -133,10 +134,7 @@ impl RobotAudio {
         };
         let (input, playback) = spawn_playback(
             sink_device,
-            JitterSettings {
-                depth_packets: settings.jitter_depth_packets,
-                max_packets: settings.jitter_max_packets,
-            },
+            settings.jitter(),
             hook,
             incoming.clone(),
             stop.clone(),

@@ -1,6 +1,7 @@
 //! The `[audio]` table of `robot.toml`: what the robot captures and plays, the codec, the jitter
 //! buffer and lip sync.
 
+use asha_audio::jitter::{self, JitterSettings};
 use serde::Deserialize;
 
 use crate::media::lips::LipSettings;
@@ -26,6 +27,9 @@ pub struct AudioSettings {
     pub jitter_depth_packets: usize,
     /// Packets buffered at most (older ones are dropped); default 6.
     pub jitter_max_packets: usize,
+    /// Trim 20 ms of surplus delay after this many packets in a row found more than
+    /// `jitter_depth_packets` buffered (0: never); default 100 (2 s).
+    pub jitter_trim_window_packets: usize,
     /// Drive the jaw and lips from the pilot's speech; default true.
     pub lip_sync: bool,
     /// Extra lip delay, ms, for a speaker whose output buffer delays the sound (multiple of
@@ -49,6 +53,7 @@ impl Default for AudioSettings {
             expected_loss_pct: 10,
             jitter_depth_packets: 1,
             jitter_max_packets: 6,
+            jitter_trim_window_packets: jitter::DEFAULT_TRIM_WINDOW_PACKETS,
             lip_sync: true,
             lip_delay_ms: 0,
             silence_db: lips.silence_db,
@@ -58,6 +63,15 @@ impl Default for AudioSettings {
 }
 
 impl AudioSettings {
+    /// The playback jitter buffer's settings.
+    pub fn jitter(&self) -> JitterSettings {
+        JitterSettings {
+            depth_packets: self.jitter_depth_packets,
+            max_packets: self.jitter_max_packets,
+            trim_window_packets: self.jitter_trim_window_packets,
+        }
+    }
+
     /// The lip estimator's settings.
     pub fn lip_settings(&self) -> LipSettings {
         LipSettings {
@@ -84,6 +98,12 @@ impl AudioSettings {
                 "must be at least jitter_depth_packets and at most 50".to_owned(),
             ));
         }
+        if !jitter::trim_window_is_valid(self.jitter_trim_window_packets) {
+            return Err((
+                "audio.jitter_trim_window_packets",
+                jitter::TRIM_WINDOW_RULE.to_owned(),
+            ));
+        }
         if self.lip_delay_ms > 500 || !self.lip_delay_ms.is_multiple_of(20) {
             return Err((
                 "audio.lip_delay_ms",
@@ -106,5 +126,42 @@ impl AudioSettings {
                 .map_err(|error| (key, error.to_string()))?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_jitter_settings_are_checked_and_handed_to_the_buffer() {
+        let defaults = AudioSettings::default();
+        assert_eq!(defaults.validate(), Ok(()));
+        assert_eq!(
+            defaults.jitter(),
+            JitterSettings {
+                depth_packets: 1,
+                max_packets: 6,
+                trim_window_packets: 100
+            }
+        );
+        for (window, ok) in [
+            (0, true),
+            (4, false),
+            (5, true),
+            (3000, true),
+            (3001, false),
+        ] {
+            let settings = AudioSettings {
+                jitter_trim_window_packets: window,
+                ..AudioSettings::default()
+            };
+            let result = settings.validate();
+            assert_eq!(result.is_ok(), ok, "{window}: {result:?}");
+            if let Err((key, message)) = result {
+                assert_eq!(key, "audio.jitter_trim_window_packets");
+                assert!(message.contains("5..=3000"), "{message}");
+            }
+        }
     }
 }
