@@ -164,7 +164,7 @@ impl Default for RetargetSettings {
             min_reach_m: 0.08,
             operator_forearm_length_m: 0.26,
             follow_operator_elbow: false,
-            elbow_tracker_max_age_ms: 50.0,
+            elbow_tracker_max_age_ms: 30.0,
         }
     }
 }
