@@ -46,13 +46,14 @@ impl ModelConfig {
         }
     }
 
-    /// The small network, trained at 64² on a 300 px crop (what two shared CPU cores can train).
+    /// The small network, trained at 96² on a 300 px crop (what one shared CPU core trains in
+    /// 85 minutes; the committed weights). Before session 11 it was trained at 64².
     pub fn small() -> ModelConfig {
         ModelConfig {
             preset: "small".into(),
             channels: [8, 16, 32, 64],
             n_residual: 3,
-            input_size: 64,
+            input_size: 96,
             crop_px: 300,
         }
     }

@@ -738,9 +738,9 @@ fn committed_weights_give_their_golden_output() {
         ));
     }
     expect_test::expect![[r#"
-        scene 0: x 175.3 y 105.0 angle -81.9 deg opening 92.5 px quality 0.88 correct true
-        scene 1: x 123.7 y 100.3 angle 79.0 deg opening 32.8 px quality 0.31 correct true
-        scene 2: x 198.7 y 137.8 angle 37.4 deg opening 92.2 px quality 1.05 correct true
+        scene 0: x 154.2 y 116.7 angle -72.9 deg opening 81.4 px quality 1.14 correct false
+        scene 1: x 126.1 y 101.1 angle 71.1 deg opening 39.3 px quality 0.34 correct true
+        scene 2: x 72.9 y 157.3 angle -3.1 deg opening 78.3 px quality 1.02 correct true
     "#]]
     .assert_eq(&lines);
 }
