@@ -736,13 +736,19 @@ async fn flooded_and_oversized_input_keeps_memory_bounded_and_is_rejected_and_co
     let rss_before = rss_kb(pid);
     let oversized = flood(&mut client, Duration::from_secs(8));
     let rss_after = rss_kb(pid);
+    // Every stream's counter, not only the trackers': each stream is checked on its own
+    // subscriber, so one can still be counting its last samples when another is done (a CI run
+    // saw pedals at 148 of 149 in a status whose trackers had 149).
+    let streams = ["trackers", "hmd", "gloves", "pedals", "face"];
     let status = statuses
         .wait_for(WAIT, |status| {
-            status
-                .watchdog("trackers")
-                .is_some_and(|health| health.rejected >= oversized)
+            streams.iter().all(|name| {
+                status
+                    .watchdog(name)
+                    .is_some_and(|health| health.rejected >= oversized)
+            })
         })
-        .expect("oversized samples counted");
+        .expect("oversized samples counted on every stream");
     let trackers = status.watchdog("trackers").unwrap();
     let growth_kb = rss_after.saturating_sub(rss_before);
     eprintln!(
