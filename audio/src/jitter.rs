@@ -48,9 +48,6 @@ impl Default for JitterSettings {
 /// The default trim window: 100 ticks, 2 s of 20 ms frames.
 pub const DEFAULT_TRIM_WINDOW_PACKETS: usize = 100;
 
-/// What a configured trim window must be (the rule `trim_window_is_valid` checks).
-pub const TRIM_WINDOW_RULE: &str = "must be 0 (never trim) or 5..=3000 packets";
-
 /// Whether a configured trim window is allowed: 0 (off) or 5 to 3000 ticks (0.1 to 60 s).
 pub fn trim_window_is_valid(packets: usize) -> bool {
     packets == 0 || (5..=3000).contains(&packets)

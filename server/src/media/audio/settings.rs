@@ -1,7 +1,6 @@
 //! The `[audio]` table of `robot.toml`: what the robot captures and plays, the codec, the jitter
 //! buffer and lip sync.
 
-use asha_audio::jitter::{self, JitterSettings};
 use serde::Deserialize;
 
 use crate::media::lips::LipSettings;
@@ -53,7 +52,8 @@ impl Default for AudioSettings {
             expected_loss_pct: 10,
             jitter_depth_packets: 1,
             jitter_max_packets: 6,
-            jitter_trim_window_packets: jitter::DEFAULT_TRIM_WINDOW_PACKETS,
+            // asha_audio::jitter::DEFAULT_TRIM_WINDOW_PACKETS (2 s).
+            jitter_trim_window_packets: 100,
             lip_sync: true,
             lip_delay_ms: 0,
             silence_db: lips.silence_db,
@@ -64,8 +64,9 @@ impl Default for AudioSettings {
 
 impl AudioSettings {
     /// The playback jitter buffer's settings.
-    pub fn jitter(&self) -> JitterSettings {
-        JitterSettings {
+    #[cfg(feature = "media")]
+    pub fn jitter(&self) -> asha_audio::jitter::JitterSettings {
+        asha_audio::jitter::JitterSettings {
             depth_packets: self.jitter_depth_packets,
             max_packets: self.jitter_max_packets,
             trim_window_packets: self.jitter_trim_window_packets,
@@ -98,10 +99,13 @@ impl AudioSettings {
                 "must be at least jitter_depth_packets and at most 50".to_owned(),
             ));
         }
-        if !jitter::trim_window_is_valid(self.jitter_trim_window_packets) {
+        // The range of `asha_audio::jitter::trim_window_is_valid`, written out because this type
+        // also builds without the `media` feature (a unit test keeps the two equal).
+        let window = self.jitter_trim_window_packets;
+        if window != 0 && !(5..=3000).contains(&window) {
             return Err((
                 "audio.jitter_trim_window_packets",
-                jitter::TRIM_WINDOW_RULE.to_owned(),
+                "must be 0 (never trim) or 5..=3000 packets".to_owned(),
             ));
         }
         if self.lip_delay_ms > 500 || !self.lip_delay_ms.is_multiple_of(20) {
@@ -129,9 +133,10 @@ impl AudioSettings {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "media"))]
 mod tests {
     use super::*;
+    use asha_audio::jitter::{self, JitterSettings};
 
     #[test]
     fn the_jitter_settings_are_checked_and_handed_to_the_buffer() {
@@ -142,22 +147,20 @@ mod tests {
             JitterSettings {
                 depth_packets: 1,
                 max_packets: 6,
-                trim_window_packets: 100
+                trim_window_packets: jitter::DEFAULT_TRIM_WINDOW_PACKETS
             }
         );
-        for (window, ok) in [
-            (0, true),
-            (4, false),
-            (5, true),
-            (3000, true),
-            (3001, false),
-        ] {
+        for window in [0, 4, 5, 3000, 3001] {
             let settings = AudioSettings {
                 jitter_trim_window_packets: window,
                 ..AudioSettings::default()
             };
             let result = settings.validate();
-            assert_eq!(result.is_ok(), ok, "{window}: {result:?}");
+            assert_eq!(
+                result.is_ok(),
+                jitter::trim_window_is_valid(window),
+                "{window}: {result:?}"
+            );
             if let Err((key, message)) = result {
                 assert_eq!(key, "audio.jitter_trim_window_packets");
                 assert!(message.contains("5..=3000"), "{message}");
