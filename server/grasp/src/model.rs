@@ -8,9 +8,14 @@
 
 use std::collections::HashMap;
 
-use candle_core::{DType, Device, Module, ModuleT, Tensor};
+use std::sync::Mutex;
+
+use candle_core::{DType, Device, Module, ModuleT, Shape, Tensor, Var};
+use candle_nn::init::NormalOrUniform;
+use candle_nn::var_builder::SimpleBackend;
 use candle_nn::{
-    BatchNorm, Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, VarBuilder, VarMap,
+    BatchNorm, Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, Init, VarBuilder,
+    VarMap,
 };
 use serde::{Deserialize, Serialize};
 
@@ -85,6 +90,102 @@ impl ModelConfig {
             )));
         }
         Ok(())
+    }
+}
+
+/// A variable store whose new variables are drawn from a seeded generator, in the order the
+/// layers ask for them.
+struct SeededInit {
+    varmap: VarMap,
+    rng: Mutex<fastrand::Rng>,
+}
+
+impl SeededInit {
+    fn draw(&self, shape: &Shape, init: Init) -> candle_core::Result<Tensor> {
+        let n = shape.elem_count();
+        let mut rng = self
+            .rng
+            .lock()
+            .map_err(|_| candle_core::Error::Msg("initialiser lock poisoned".into()))?;
+        let mut uniform = |lo: f64, up: f64| -> Vec<f32> {
+            (0..n)
+                .map(|_| (lo + (up - lo) * rng.f64()) as f32)
+                .collect()
+        };
+        let values = match init {
+            Init::Const(value) => vec![value as f32; n],
+            Init::Uniform { lo, up } => uniform(lo, up),
+            Init::Randn { mean, stdev } => normal(&mut rng, n, mean, stdev),
+            Init::Kaiming {
+                dist,
+                fan,
+                non_linearity,
+            } => {
+                let std = non_linearity.gain() / (fan.for_shape(shape) as f64).sqrt();
+                match dist {
+                    NormalOrUniform::Uniform => {
+                        let bound = 3f64.sqrt() * std;
+                        uniform(-bound, bound)
+                    }
+                    NormalOrUniform::Normal => normal(&mut rng, n, 0.0, std),
+                }
+            }
+        };
+        Tensor::from_vec(values, shape.clone(), &Device::Cpu)
+    }
+}
+
+/// `n` normal draws (Box–Muller).
+fn normal(rng: &mut fastrand::Rng, n: usize, mean: f64, stdev: f64) -> Vec<f32> {
+    (0..n)
+        .map(|_| {
+            let radius = (-2.0 * (1.0 - rng.f64()).ln()).sqrt();
+            let turn = std::f64::consts::TAU * rng.f64();
+            (mean + stdev * radius * turn.cos()) as f32
+        })
+        .collect()
+}
+
+impl SimpleBackend for SeededInit {
+    fn get(
+        &self,
+        shape: Shape,
+        name: &str,
+        init: Init,
+        dtype: DType,
+        device: &Device,
+    ) -> candle_core::Result<Tensor> {
+        let mut data = self
+            .varmap
+            .data()
+            .lock()
+            .map_err(|_| candle_core::Error::Msg("varmap lock poisoned".into()))?;
+        if let Some(var) = data.get(name) {
+            if var.shape() != &shape {
+                candle_core::bail!("shape mismatch on {name}: {shape:?} <> {:?}", var.shape());
+            }
+            return Ok(var.as_tensor().clone());
+        }
+        let var = Var::from_tensor(
+            &self
+                .draw(&shape, init)?
+                .to_dtype(dtype)?
+                .to_device(device)?,
+        )?;
+        let tensor = var.as_tensor().clone();
+        data.insert(name.to_string(), var);
+        Ok(tensor)
+    }
+
+    fn get_unchecked(&self, name: &str, _: DType, _: &Device) -> candle_core::Result<Tensor> {
+        candle_core::bail!("`{name}` needs a shape to be created")
+    }
+
+    fn contains_tensor(&self, name: &str) -> bool {
+        self.varmap
+            .data()
+            .lock()
+            .is_ok_and(|data| data.contains_key(name))
     }
 }
 
@@ -212,11 +313,22 @@ pub struct GgrCnn {
 }
 
 impl GgrCnn {
-    /// A freshly initialised network (candle's default init, seeded by the device).
+    /// A freshly initialised network, seed 0 (see [`GgrCnn::seeded`]).
     pub fn new(config: ModelConfig) -> Result<GgrCnn, GraspError> {
+        GgrCnn::seeded(config, 0)
+    }
+
+    /// A freshly initialised network: each layer's own initialisation rule (candle's: Kaiming
+    /// for convolutions, uniform biases, unit batch norm), drawn from a generator seeded with
+    /// `seed`, so the same seed gives the same weights (candle's CPU generator cannot be seeded).
+    pub fn seeded(config: ModelConfig, seed: u64) -> Result<GgrCnn, GraspError> {
         config.check()?;
         let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let backend = SeededInit {
+            varmap: varmap.clone(),
+            rng: Mutex::new(fastrand::Rng::with_seed(seed)),
+        };
+        let vb = VarBuilder::from_backend(Box::new(backend), DType::F32, Device::Cpu);
         let [c1, c2, c3, c4] = config.channels;
         let build = || -> candle_core::Result<Layers> {
             let down = vec![

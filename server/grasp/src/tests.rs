@@ -553,32 +553,34 @@ fn splits_partition_images_and_objects() {
 }
 
 #[test]
-fn short_training_lowers_the_loss() {
-    // A tiny network on single boxes and lying cylinders at 48², 60 steps (seconds).
-    // Only the loss is asserted: #17 also asks that the best grasp lands on a valid rectangle
-    // in most held-out scenes after a seconds-long run, which this net does not reach (0 of 32
-    // after 60 steps, and 0 of 32 after 200 steps of batch 8 on boxes at a 200 px crop in
-    // release, 90 s loaded: the width and quality maps converge last; open in docs/grasp.md).
-    // The trained accuracy is measured in release (`grasp eval`).
-    let model = ModelConfig {
-        preset: "custom".into(),
-        channels: [8, 8, 16, 16],
-        n_residual: 1,
-        input_size: 48,
-        crop_px: 300,
-    };
+fn short_training_lowers_the_loss_and_puts_the_best_grasp_on_a_valid_rectangle() {
+    // The small preset at 64² of a 200 px crop, on boxes and standing cylinders (up to three per
+    // scene), 400 steps of batch 4: about 80 s on one core. Seeds 1-6 of this recipe end at 24-26
+    // of the 32 held-out scenes (release, session 12); the initial weights are seeded, so the
+    // run is the same every time. Tiny networks never got there (at most 3 of 32 after 180 s):
+    // the width and quality maps need the small preset's capacity.
+    let mut model = ModelConfig::small();
+    model.input_size = 64;
+    model.crop_px = 200;
     let synth = SynthConfig {
-        families: vec![Family::Box, Family::LyingCylinder],
-        max_objects: 1,
+        families: vec![Family::Box, Family::Cylinder],
+        max_objects: 3,
         ..SynthConfig::default()
     };
     let mut options = TrainOptions::new(model.clone());
     options.synth = synth.clone();
-    options.steps = 60;
+    options.seed = 2;
+    options.steps = 400;
     options.batch = 4;
-    options.learning_rate = 1e-2;
-    options.eval_every = 20;
+    options.learning_rate = 5e-3;
+    options.eval_every = 50;
     options.validation_scenes = 0;
+    let held_out: Vec<_> = (0..32)
+        .map(|idx| synth_sample(&synth, &model, 77, idx))
+        .collect();
+    let metric = RectangleMetric::default();
+    let untrained = GraspDetector::new(GgrCnn::seeded(model.clone(), options.seed).unwrap());
+    let floor = evaluate(&untrained, &held_out, &metric).unwrap();
     let mut losses = Vec::new();
     let trained = train(
         &options,
@@ -591,13 +593,26 @@ fn short_training_lowers_the_loss() {
         "losses {losses:?}"
     );
     let detector = GraspDetector::new(trained);
-    let held_out: Vec<_> = (0..4)
-        .map(|idx| synth_sample(&synth, &model, 77, idx))
-        .collect();
-    let report = evaluate(&detector, &held_out, &RectangleMetric::default()).unwrap();
-    assert_eq!(report.total, 4);
+    let report = evaluate(&detector, &held_out, &metric).unwrap();
+    assert_eq!(report.total, 32);
+    assert!(
+        report.correct * 2 > report.total && floor.correct * 4 < floor.total,
+        "trained {report}, untrained {floor}"
+    );
     let best = detector.detect(&held_out[0].depth, None).unwrap()[0];
     assert!(best.rect().is_finite() && best.quality.is_finite());
+}
+
+#[test]
+fn seeded_networks_repeat_and_differ_by_seed() {
+    let weights = |seed| {
+        GgrCnn::seeded(ModelConfig::small(), seed)
+            .unwrap()
+            .to_bytes()
+            .unwrap()
+    };
+    assert_eq!(weights(3), weights(3));
+    assert_ne!(weights(3), weights(4));
 }
 
 #[test]

@@ -22,7 +22,7 @@ pub struct TrainOptions {
     pub model: ModelConfig,
     /// The generator.
     pub synth: SynthConfig,
-    /// Generator seed of the training scenes.
+    /// Generator seed of the training scenes and of the initial weights.
     pub seed: u64,
     /// Generator seed of the validation scenes.
     pub validation_seed: u64,
@@ -195,7 +195,7 @@ pub fn train_on(
     mut on_progress: impl FnMut(&Progress),
     mut on_best: impl FnMut(&GgrCnn, &Progress) -> Result<(), GraspError>,
 ) -> Result<GgrCnn, GraspError> {
-    let model = GgrCnn::new(options.model.clone())?;
+    let model = GgrCnn::seeded(options.model.clone(), options.seed)?;
     let params = ParamsAdamW {
         lr: options.learning_rate,
         weight_decay: options.weight_decay,

@@ -56,7 +56,7 @@ pub enum GraspCommand {
         /// Peak learning rate (AdamW, warm-up then cosine decay).
         #[arg(long, value_name = "LR", default_value_t = 2e-3)]
         lr: f64,
-        /// Generator seed of the training scenes (validation uses seed + 1).
+        /// Generator seed of the training scenes and of the initial weights (validation uses seed + 1).
         #[arg(long, value_name = "S", default_value_t = 1)]
         seed: u64,
         /// Training shape families (as for gen-synth).
