@@ -53,6 +53,61 @@ pub fn trim_window_is_valid(packets: usize) -> bool {
     packets == 0 || (5..=3000).contains(&packets)
 }
 
+impl JitterSettings {
+    /// Checks what a config may set: depth 1..=25 (each packet adds 20 ms), at most `depth`..=50
+    /// held, and a trim window that [`trim_window_is_valid`]. The buffer itself only clamps.
+    pub fn check(&self) -> Result<(), JitterSettingsError> {
+        if !(1..=25).contains(&self.depth_packets) {
+            return Err(JitterSettingsError::Depth(self.depth_packets));
+        }
+        if !(self.depth_packets..=50).contains(&self.max_packets) {
+            return Err(JitterSettingsError::Max(self.max_packets));
+        }
+        if !trim_window_is_valid(self.trim_window_packets) {
+            return Err(JitterSettingsError::TrimWindow(self.trim_window_packets));
+        }
+        Ok(())
+    }
+}
+
+/// A [`JitterSettings`] field out of its range, with the value found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JitterSettingsError {
+    /// `depth_packets` is not in 1..=25.
+    Depth(usize),
+    /// `max_packets` is not in `depth_packets`..=50.
+    Max(usize),
+    /// `trim_window_packets` is neither 0 nor in 5..=3000.
+    TrimWindow(usize),
+}
+
+impl JitterSettingsError {
+    /// The field's key in the `[audio]` table of both the robot's and the station's config.
+    pub fn key(self) -> &'static str {
+        match self {
+            JitterSettingsError::Depth(_) => "audio.jitter_depth_packets",
+            JitterSettingsError::Max(_) => "audio.jitter_max_packets",
+            JitterSettingsError::TrimWindow(_) => "audio.jitter_trim_window_packets",
+        }
+    }
+}
+
+impl std::fmt::Display for JitterSettingsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            JitterSettingsError::Depth(value) => write!(f, "{value} is not in 1..=25"),
+            JitterSettingsError::Max(value) => {
+                write!(f, "{value} is not in audio.jitter_depth_packets..=50")
+            }
+            JitterSettingsError::TrimWindow(value) => {
+                write!(f, "{value} is not 0 (never trim) or in 5..=3000")
+            }
+        }
+    }
+}
+
+impl std::error::Error for JitterSettingsError {}
+
 /// What the buffer did, since it was made.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct JitterStats {

@@ -5,9 +5,12 @@
 //! WAV file, and sound cards through cpal with the `device` feature: [`source`]), and the
 //! capture and playback threads ([`pipeline`]).
 
+#[cfg(feature = "codec")]
 pub mod codec;
 #[cfg(feature = "device")]
 pub mod device;
 pub mod jitter;
+#[cfg(feature = "codec")]
 pub mod pipeline;
+#[cfg(feature = "codec")]
 pub mod source;

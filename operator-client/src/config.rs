@@ -10,6 +10,7 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use asha_audio::jitter::JitterSettings;
 use asha_protocol::operator_to_robot::Role;
 use asha_protocol::{ClientId, RobotId};
 use serde::Deserialize;
@@ -378,10 +379,22 @@ impl Default for AudioSettings {
     fn default() -> Self {
         // The robot's defaults (robot.toml `[audio]`): one packet of pre-buffer, six at most,
         // a surplus trimmed after 2 s.
+        let jitter = JitterSettings::default();
         Self {
-            jitter_depth_packets: 1,
-            jitter_max_packets: 6,
-            jitter_trim_window_packets: 100,
+            jitter_depth_packets: jitter.depth_packets,
+            jitter_max_packets: jitter.max_packets,
+            jitter_trim_window_packets: jitter.trim_window_packets,
+        }
+    }
+}
+
+impl AudioSettings {
+    /// The playback jitter buffer's settings.
+    pub fn jitter(&self) -> JitterSettings {
+        JitterSettings {
+            depth_packets: self.jitter_depth_packets,
+            max_packets: self.jitter_max_packets,
+            trim_window_packets: self.jitter_trim_window_packets,
         }
     }
 }
@@ -983,32 +996,10 @@ impl RawConfig {
             .as_deref()
             .map_or_else(|| "none".to_owned(), audio_endpoint);
         let audio = self.audio;
-        if !(1..=25).contains(&audio.jitter_depth_packets) {
-            return Err(invalid(
-                "audio.jitter_depth_packets",
-                format!("{} is not in 1..=25", audio.jitter_depth_packets),
-            ));
-        }
-        if !(audio.jitter_depth_packets..=50).contains(&audio.jitter_max_packets) {
-            return Err(invalid(
-                "audio.jitter_max_packets",
-                format!(
-                    "{} is not in audio.jitter_depth_packets..=50",
-                    audio.jitter_max_packets
-                ),
-            ));
-        }
-        if audio.jitter_trim_window_packets != 0
-            && !(5..=3000).contains(&audio.jitter_trim_window_packets)
-        {
-            return Err(invalid(
-                "audio.jitter_trim_window_packets",
-                format!(
-                    "{} is not 0 (never trim) or in 5..=3000",
-                    audio.jitter_trim_window_packets
-                ),
-            ));
-        }
+        audio
+            .jitter()
+            .check()
+            .map_err(|error| invalid(error.key(), error.to_string()))?;
         #[cfg(feature = "media")]
         for (key, text) in [("--audio-in", &audio_in), ("--audio-out", &audio_out)] {
             text.parse::<crate::media::audio::source::Endpoint>()

@@ -229,3 +229,50 @@ fn steady_arrivals_are_never_trimmed_and_jitter_keeps_its_margin() {
     );
     assert!(trimmed.mean_delay_ms(0) <= fixed.mean_delay_ms(0) + 1.0);
 }
+
+#[test]
+fn settings_are_checked_field_by_field() {
+    assert_eq!(JitterSettings::default().check(), Ok(()));
+    let with = |depth_packets, max_packets, trim_window_packets| JitterSettings {
+        depth_packets,
+        max_packets,
+        trim_window_packets,
+    };
+    assert_eq!(with(25, 50, 3000).check(), Ok(()));
+    assert_eq!(with(1, 1, 0).check(), Ok(()));
+    for (settings, key, message) in [
+        (
+            with(0, 6, 100),
+            "audio.jitter_depth_packets",
+            "0 is not in 1..=25",
+        ),
+        (
+            with(26, 50, 100),
+            "audio.jitter_depth_packets",
+            "26 is not in 1..=25",
+        ),
+        (
+            with(4, 3, 100),
+            "audio.jitter_max_packets",
+            "3 is not in audio.jitter_depth_packets..=50",
+        ),
+        (
+            with(4, 51, 100),
+            "audio.jitter_max_packets",
+            "51 is not in audio.jitter_depth_packets..=50",
+        ),
+        (
+            with(1, 6, 4),
+            "audio.jitter_trim_window_packets",
+            "4 is not 0 (never trim) or in 5..=3000",
+        ),
+        (
+            with(1, 6, 3001),
+            "audio.jitter_trim_window_packets",
+            "3001 is not 0 (never trim) or in 5..=3000",
+        ),
+    ] {
+        let error = settings.check().unwrap_err();
+        assert_eq!((error.key(), error.to_string().as_str()), (key, message));
+    }
+}

@@ -6,7 +6,6 @@ use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 
 use super::codec::EncoderSettings;
-use super::jitter::JitterSettings;
 use super::pipeline::{AudioStats, StopFlag, spawn_capture, spawn_playback};
 use super::source::{Endpoint, open_sink, open_source};
 use crate::config::AudioSettings;
@@ -56,11 +55,7 @@ impl StationAudio {
             let sink = open_sink(&sink).map_err(|error| StationAudioError(error.to_string()))?;
             let (input, handle) = spawn_playback(
                 sink,
-                JitterSettings {
-                    depth_packets: settings.jitter_depth_packets,
-                    max_packets: settings.jitter_max_packets,
-                    trim_window_packets: settings.jitter_trim_window_packets,
-                },
+                settings.jitter(),
                 Box::new(|_| {}),
                 incoming.clone(),
                 stop.clone(),

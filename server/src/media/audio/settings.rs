@@ -1,6 +1,7 @@
 //! The `[audio]` table of `robot.toml`: what the robot captures and plays, the codec, the jitter
 //! buffer and lip sync.
 
+use asha_audio::jitter::JitterSettings;
 use serde::Deserialize;
 
 use crate::media::lips::LipSettings;
@@ -43,6 +44,7 @@ pub struct AudioSettings {
 impl Default for AudioSettings {
     fn default() -> Self {
         let lips = LipSettings::default();
+        let jitter = JitterSettings::default();
         Self {
             enabled: true,
             source: "silence".to_owned(),
@@ -50,10 +52,9 @@ impl Default for AudioSettings {
             bitrate_bps: 32_000,
             fec: true,
             expected_loss_pct: 10,
-            jitter_depth_packets: 1,
-            jitter_max_packets: 6,
-            // asha_audio::jitter::DEFAULT_TRIM_WINDOW_PACKETS (2 s).
-            jitter_trim_window_packets: 100,
+            jitter_depth_packets: jitter.depth_packets,
+            jitter_max_packets: jitter.max_packets,
+            jitter_trim_window_packets: jitter.trim_window_packets,
             lip_sync: true,
             lip_delay_ms: 0,
             silence_db: lips.silence_db,
@@ -64,9 +65,8 @@ impl Default for AudioSettings {
 
 impl AudioSettings {
     /// The playback jitter buffer's settings.
-    #[cfg(feature = "media")]
-    pub fn jitter(&self) -> asha_audio::jitter::JitterSettings {
-        asha_audio::jitter::JitterSettings {
+    pub fn jitter(&self) -> JitterSettings {
+        JitterSettings {
             depth_packets: self.jitter_depth_packets,
             max_packets: self.jitter_max_packets,
             trim_window_packets: self.jitter_trim_window_packets,
@@ -90,24 +90,9 @@ impl AudioSettings {
         if self.expected_loss_pct > 100 {
             return Err(("audio.expected_loss_pct", "must be 0..=100".to_owned()));
         }
-        if !(1..=25).contains(&self.jitter_depth_packets) {
-            return Err(("audio.jitter_depth_packets", "must be 1..=25".to_owned()));
-        }
-        if self.jitter_max_packets < self.jitter_depth_packets || self.jitter_max_packets > 50 {
-            return Err((
-                "audio.jitter_max_packets",
-                "must be at least jitter_depth_packets and at most 50".to_owned(),
-            ));
-        }
-        // The range of `asha_audio::jitter::trim_window_is_valid`, written out because this type
-        // also builds without the `media` feature (a unit test keeps the two equal).
-        let window = self.jitter_trim_window_packets;
-        if window != 0 && !(5..=3000).contains(&window) {
-            return Err((
-                "audio.jitter_trim_window_packets",
-                "must be 0 (never trim) or 5..=3000 packets".to_owned(),
-            ));
-        }
+        self.jitter()
+            .check()
+            .map_err(|error| (error.key(), error.to_string()))?;
         if self.lip_delay_ms > 500 || !self.lip_delay_ms.is_multiple_of(20) {
             return Err((
                 "audio.lip_delay_ms",
@@ -133,10 +118,10 @@ impl AudioSettings {
     }
 }
 
-#[cfg(all(test, feature = "media"))]
+#[cfg(test)]
 mod tests {
     use super::*;
-    use asha_audio::jitter::{self, JitterSettings};
+    use asha_audio::jitter;
 
     #[test]
     fn the_jitter_settings_are_checked_and_handed_to_the_buffer() {
