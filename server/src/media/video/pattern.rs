@@ -224,13 +224,27 @@ impl PatternScene {
                 focal: self.focal_px(),
                 offset_m,
             };
-            // The table: its texture, shifted by the table's disparity in the right view.
+            // The table: its texture, shifted by the table's disparity in the right view, with
+            // the sensor noise; then the objects' tops with the same noise (every pixel gets the
+            // noise of its place once, whoever painted it last).
             let shift = luma_view.table_shift();
             for row in 0..view_h {
                 let tile_row = &self.tile[(row % TILE) * TILE..][..TILE];
+                let noise_base = noise_start(row, counter);
                 let line = &mut frame.y[(y0 + row) * frame_w + x0..][..view_w];
-                for (col, pixel) in line.iter_mut().enumerate() {
-                    *pixel = tile_row[(col + shift) % TILE];
+                let mut col = 0;
+                while col < view_w {
+                    // A run where neither the texture nor the noise wraps.
+                    let (tile_at, noise_at) = ((col + shift) % TILE, (noise_base + col) % NOISE);
+                    let run = (TILE - tile_at).min(NOISE - noise_at).min(view_w - col);
+                    let texture = &tile_row[tile_at..tile_at + run];
+                    let noise = &self.noise[noise_at..noise_at + run];
+                    for ((pixel, &value), &grain) in
+                        line[col..col + run].iter_mut().zip(texture).zip(noise)
+                    {
+                        *pixel = with_noise(value, grain);
+                    }
+                    col += run;
                 }
             }
             // The objects' tops: a checkerboard over their own texture, moving with them.
@@ -245,18 +259,10 @@ impl PatternScene {
                     let check =
                         ((along + 1.0) / CHECK_M) as i64 + ((across + 1.0) / CHECK_M) as i64;
                     let value = texel + if check % 2 == 0 { 50 } else { 0 } + u32::from(lift) + 40;
-                    frame.y[(y0 + row) * frame_w + x0 + col] = value.min(255) as u8;
+                    let grain = self.noise[(noise_start(row, counter) + col) % NOISE];
+                    frame.y[(y0 + row) * frame_w + x0 + col] =
+                        with_noise(value.min(255) as u8, grain);
                 });
-            }
-            // Sensor noise over everything.
-            for row in 0..view_h {
-                let noise_base = (row * 131 + counter as usize * 977) % NOISE;
-                let line = &mut frame.y[(y0 + row) * frame_w + x0..][..view_w];
-                for (col, pixel) in line.iter_mut().enumerate() {
-                    let noisy =
-                        i32::from(*pixel) + i32::from(self.noise[(noise_base + col) % NOISE]);
-                    *pixel = noisy.clamp(16, 235) as u8;
-                }
             }
             // Chroma at half size: a warm table with a gentle gradient, each object its colour.
             let chroma_view = View {
@@ -269,13 +275,16 @@ impl PatternScene {
             for row in 0..chroma_h {
                 let start = (y0 / 2 + row) * frame_cw + x0 / 2;
                 let u_line = &mut frame.u[start..start + chroma_w];
-                for (col, u) in u_line.iter_mut().enumerate() {
-                    *u = 110 - (col * 12 / chroma_w.max(1)) as u8;
+                if row == 0 {
+                    for (col, u) in u_line.iter_mut().enumerate() {
+                        *u = 110 - (col * 12 / chroma_w.max(1)) as u8;
+                    }
+                } else {
+                    // Every row's gradient is the first row's.
+                    let first = y0 / 2 * frame_cw + x0 / 2;
+                    frame.u.copy_within(first..first + chroma_w, start);
                 }
-                let v_line = &mut frame.v[start..start + chroma_w];
-                for v in v_line.iter_mut() {
-                    *v = 150 - (row * 16 / chroma_h.max(1)) as u8;
-                }
+                frame.v[start..start + chroma_w].fill(150 - (row * 16 / chroma_h.max(1)) as u8);
             }
             for object in &objects {
                 let (_, u, v) = object.tint;
@@ -418,6 +427,16 @@ pub const TABLE_OBJECTS: [TableObject; 3] = [
         turn_rad_s: -0.15,
     },
 ];
+
+/// Where row `row` of frame `counter` starts in the noise table.
+fn noise_start(row: usize, counter: u32) -> usize {
+    (row * 131 + counter as usize * 977) % NOISE
+}
+
+/// A luma value with sensor noise, kept in video range.
+fn with_noise(value: u8, grain: i8) -> u8 {
+    (i16::from(value) + i16::from(grain)).clamp(16, 235) as u8
+}
 
 fn tile_at(tile: &[u8], x: usize, y: usize) -> u32 {
     u32::from(tile[(y % TILE) * TILE + x % TILE])
