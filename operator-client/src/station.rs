@@ -349,6 +349,7 @@ fn video_report(state: &State) -> serde_json::Value {
                 "bad_frames": stats.bad_frames,
                 "decode_errors": stats.decode_errors,
                 "dropped": stats.dropped,
+                "gaps": stats.gaps,
                 "unstamped": stats.unstamped,
                 "keyframe_requests": stats.keyframe_requests,
                 "size": stats.size,

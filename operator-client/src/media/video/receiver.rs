@@ -147,6 +147,7 @@ fn decode_loop(
         }
     };
     let mut synced = false;
+    let mut last_seq: Option<u64> = None;
     // Every queued frame is handled; the senders' drop ends the loop.
     while let Ok(bytes) = frames.recv() {
         lock(stats).received += 1;
@@ -157,9 +158,17 @@ fn decode_loop(
                 continue;
             }
         };
+        let follows = last_seq.is_some_and(|last| frame.seq == last.wrapping_add(1));
+        last_seq = Some(frame.seq);
         if frame.keyframe {
             lock(stats).keyframes += 1;
             synced = true;
+        } else if synced && !follows {
+            // An access unit is missing (dropped at the queue, lost, or refused above): this
+            // frame's reference may be gone, so wait for the next keyframe instead of feeding
+            // the decoder a stream it cannot decode.
+            lock(stats).gaps += 1;
+            synced = false;
         }
         if !synced {
             // Nothing to decode from yet: a P frame without its reference.

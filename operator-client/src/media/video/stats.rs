@@ -56,6 +56,10 @@ pub struct VideoStats {
     pub decode_errors: u64,
     /// Frames dropped because the decoder was still busy.
     pub dropped: u64,
+    /// Gaps in `seq` after a keyframe (a frame dropped here, lost on the way or refused): the
+    /// frames after one are not decoded, because their reference is missing, until the next
+    /// keyframe (which is asked for).
+    pub gaps: u64,
     /// Decoded pictures whose stamp could not be read.
     pub unstamped: u64,
     /// Keyframe requests sent.

@@ -76,3 +76,42 @@ fn a_p_frame_before_any_keyframe_asks_for_one() {
     assert!(!receiver.take_keyframe_request());
     assert_eq!(receiver.stats().decoded, 0);
 }
+
+#[test]
+fn a_gap_in_seq_waits_for_the_next_keyframe_instead_of_decoding_a_broken_stream() {
+    use openh264::encoder::{Encoder, FrameType};
+    use openh264::formats::YUVBuffer;
+    // One IDR and five P frames of a changing 64×64 picture, numbered 0..=5.
+    let mut encoder = Encoder::new().unwrap();
+    let units: Vec<Vec<u8>> = (0..6u64)
+        .map(|seq| {
+            let mut yuv = vec![128u8; 64 * 64 * 3 / 2];
+            yuv[..64 * 64].fill(40 + 30 * seq as u8);
+            let unit = encoder.encode(&YUVBuffer::from_vec(yuv, 64, 64)).unwrap();
+            let keyframe = matches!(unit.frame_type(), FrameType::IDR | FrameType::I);
+            assert_eq!(keyframe, seq == 0, "frame {seq}");
+            VideoFrame {
+                seq,
+                ..VideoFrame::decode(&h264(keyframe, unit.to_vec())).unwrap()
+            }
+            .encode()
+            .unwrap()
+        })
+        .collect();
+    let receiver = VideoReceiver::start("head_stereo", None).unwrap();
+    // Frame 3 is lost: 4 and 5 must not reach the decoder.
+    for (pushed, seq) in [0, 1, 2, 4, 5].into_iter().enumerate() {
+        receiver.push(units[seq].clone());
+        wait_for(&receiver, |stats| stats.received == pushed as u64 + 1);
+    }
+    let stats = receiver.stats().clone();
+    assert_eq!(
+        (stats.decoded, stats.gaps, stats.decode_errors),
+        (3, 1, 0),
+        "{stats:?}"
+    );
+    assert!(receiver.take_keyframe_request());
+    // The next keyframe decodes again.
+    receiver.push(keyframe());
+    wait_for(&receiver, |stats| stats.decoded == 4);
+}
