@@ -7,7 +7,6 @@
 //! the model config (`asha.grasp.model`, JSON), so a file describes itself.
 
 use std::collections::HashMap;
-
 use std::sync::Mutex;
 
 use candle_core::{DType, Device, Module, ModuleT, Shape, Tensor, Var};

@@ -272,16 +272,14 @@ impl PatternScene {
                 offset_m,
             };
             let (chroma_w, chroma_h, frame_cw) = (view_w / 2, view_h / 2, frame_w / 2);
+            // U varies along a row only (computed once, copied), V down the rows only.
+            let first = y0 / 2 * frame_cw + x0 / 2;
+            for (col, u) in frame.u[first..first + chroma_w].iter_mut().enumerate() {
+                *u = 110 - (col * 12 / chroma_w.max(1)) as u8;
+            }
             for row in 0..chroma_h {
-                let start = (y0 / 2 + row) * frame_cw + x0 / 2;
-                let u_line = &mut frame.u[start..start + chroma_w];
-                if row == 0 {
-                    for (col, u) in u_line.iter_mut().enumerate() {
-                        *u = 110 - (col * 12 / chroma_w.max(1)) as u8;
-                    }
-                } else {
-                    // Every row's gradient is the first row's.
-                    let first = y0 / 2 * frame_cw + x0 / 2;
+                let start = first + row * frame_cw;
+                if row > 0 {
                     frame.u.copy_within(first..first + chroma_w, start);
                 }
                 frame.v[start..start + chroma_w].fill(150 - (row * 16 / chroma_h.max(1)) as u8);
