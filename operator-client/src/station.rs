@@ -340,7 +340,7 @@ fn video_report(state: &State) -> serde_json::Value {
         .iter()
         .map(|camera| {
             let stats = camera.receiver.stats();
-            let (decode_ms, latency_ms) = stats.run_spreads();
+            let spreads = stats.run_spreads();
             serde_json::json!({
                 "camera": camera.receiver.camera(),
                 "received": stats.received,
@@ -353,8 +353,9 @@ fn video_report(state: &State) -> serde_json::Value {
                 "unstamped": stats.unstamped,
                 "keyframe_requests": stats.keyframe_requests,
                 "size": stats.size,
-                "decode_ms": decode_ms,
-                "glass_to_glass_ms": latency_ms,
+                "decode_ms": spreads.decode_ms,
+                "glass_to_glass_ms": spreads.latency_ms,
+                "glass_to_glass_keyframes_ms": spreads.keyframe_latency_ms,
                 "warmup_excluded_s": crate::media::video::stats::RUN_WARMUP.as_secs_f64(),
             })
         })

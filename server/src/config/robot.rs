@@ -264,6 +264,10 @@ struct RawCamera {
     bitrate_kbps: u32,
     #[serde(default = "default_keyframe_interval")]
     keyframe_interval_s: f64,
+    #[serde(default = "default_encoder_threads")]
+    encoder_threads: u16,
+    #[serde(default = "default_slice_max_bytes")]
+    slice_max_bytes: u32,
     #[serde(default)]
     depth_hz: f64,
     #[serde(default = "default_preview_hz")]
@@ -283,6 +287,12 @@ fn default_bitrate() -> u32 {
 }
 fn default_keyframe_interval() -> f64 {
     2.0
+}
+fn default_encoder_threads() -> u16 {
+    2
+}
+fn default_slice_max_bytes() -> u32 {
+    20_000
 }
 fn default_preview_hz() -> f64 {
     5.0
@@ -384,6 +394,23 @@ fn resolve_cameras(file: &Path, raw: &[RawCamera]) -> Result<MediaSettings, Conf
                 format!("{} must be 0.1 to 60 seconds", camera.keyframe_interval_s),
             ));
         }
+        if !(1..=4).contains(&camera.encoder_threads) {
+            return Err(invalid(
+                file,
+                key("encoder_threads"),
+                format!("{} must be 1 to 4", camera.encoder_threads),
+            ));
+        }
+        if !(camera.slice_max_bytes == 0 || (1000..=1_000_000).contains(&camera.slice_max_bytes)) {
+            return Err(invalid(
+                file,
+                key("slice_max_bytes"),
+                format!(
+                    "{} must be 0 (one slice) or 1000 to 1000000",
+                    camera.slice_max_bytes
+                ),
+            ));
+        }
         for (field, value) in [
             ("depth_hz", camera.depth_hz),
             ("preview_hz", camera.preview_hz),
@@ -412,6 +439,8 @@ fn resolve_cameras(file: &Path, raw: &[RawCamera]) -> Result<MediaSettings, Conf
             layout,
             bitrate_bps: camera.bitrate_kbps * 1000,
             keyframe_interval_s: camera.keyframe_interval_s,
+            encoder_threads: camera.encoder_threads,
+            slice_max_bytes: camera.slice_max_bytes,
             depth_hz: camera.depth_hz,
             preview_hz: camera.preview_hz,
             preview_quality: camera.preview_quality,

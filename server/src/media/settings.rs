@@ -37,6 +37,10 @@ pub struct CameraSettings {
     pub bitrate_bps: u32,
     /// A keyframe at least this often, seconds (besides the ones on request).
     pub keyframe_interval_s: f64,
+    /// H.264 encoder threads, 1–4.
+    pub encoder_threads: u16,
+    /// Largest H.264 slice, bytes (0: one slice per picture).
+    pub slice_max_bytes: u32,
     /// Depth frames per second on `robot/depth/<camera>` (0 = none).
     pub depth_hz: f64,
     /// JPEG previews per second on `robot/preview/<camera>` (0 = none).

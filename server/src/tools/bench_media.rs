@@ -78,6 +78,7 @@ pub async fn run(options: MediaBenchOptions) -> anyhow::Result<serde_json::Value
                 "input_to_write": ratio(&on, &off, "input_to_write"),
             },
             "glass_to_glass_ms": on["operator_video"]["cameras"][0]["glass_to_glass_ms"],
+            "glass_to_glass_keyframes_ms": on["operator_video"]["cameras"][0]["glass_to_glass_keyframes_ms"],
         }));
         last = Some((off, on));
     }
@@ -89,6 +90,7 @@ pub async fn run(options: MediaBenchOptions) -> anyhow::Result<serde_json::Value
         "rounds": rounds,
         "video": {
             "glass_to_glass_ms": video["glass_to_glass_ms"],
+            "glass_to_glass_keyframes_ms": video["glass_to_glass_keyframes_ms"],
             "encode_ms": on["encode_ms"],
             "decode_ms": video["decode_ms"],
             "decoded": video["decoded"],

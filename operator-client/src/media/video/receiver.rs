@@ -207,7 +207,7 @@ fn decode_loop(
                 let mut stats = lock(stats);
                 stats.size = Some((width, height));
                 stats.last_counter = stamp.map(|stamp| stamp.counter);
-                stats.decoded(start.elapsed(), decode_ms, latency_ms);
+                stats.decoded(start.elapsed(), frame.keyframe, decode_ms, latency_ms);
             }
             Ok(None) => {}
             Err(error) => {

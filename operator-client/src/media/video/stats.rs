@@ -73,7 +73,20 @@ pub struct VideoStats {
     window_latency_ms: Vec<f64>,
     window_decode_ms: Vec<f64>,
     run_latency_ms: Vec<f64>,
+    run_keyframe_latency_ms: Vec<f64>,
     run_decode_ms: Vec<f64>,
+}
+
+/// Decode time and latency over a run (after [`RUN_WARMUP`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunSpreads {
+    /// Decode time of every decoded picture, ms.
+    pub decode_ms: Spread,
+    /// Glass-to-glass latency of every stamped picture, ms.
+    pub latency_ms: Spread,
+    /// The same, of the keyframes alone (they are the largest access units, so the slowest to
+    /// encode, carry and decode).
+    pub keyframe_latency_ms: Spread,
 }
 
 /// One view's worth of numbers.
@@ -89,7 +102,13 @@ pub struct VideoSnapshot {
 
 impl VideoStats {
     /// Records a decoded picture at `now` (since the start of the run).
-    pub fn decoded(&mut self, now: Duration, decode_ms: f64, latency_ms: Option<f64>) {
+    pub fn decoded(
+        &mut self,
+        now: Duration,
+        keyframe: bool,
+        decode_ms: f64,
+        latency_ms: Option<f64>,
+    ) {
         self.decoded += 1;
         self.rate.record(now);
         let first = *self.first_decoded.get_or_insert(now);
@@ -103,6 +122,9 @@ impl VideoStats {
                 self.window_latency_ms.push(latency);
                 if in_run && self.run_latency_ms.len() < MAX_SAMPLES {
                     self.run_latency_ms.push(latency);
+                    if keyframe {
+                        self.run_keyframe_latency_ms.push(latency);
+                    }
                 }
             }
             None => self.unstamped += 1,
@@ -132,8 +154,11 @@ impl VideoStats {
     }
 
     /// Decode time and latency over the run (after [`RUN_WARMUP`]).
-    pub fn run_spreads(&self) -> (Spread, Spread) {
-        let (mut decode, mut latency) = (self.run_decode_ms.clone(), self.run_latency_ms.clone());
-        (Spread::of(&mut decode), Spread::of(&mut latency))
+    pub fn run_spreads(&self) -> RunSpreads {
+        RunSpreads {
+            decode_ms: Spread::of(&mut self.run_decode_ms.clone()),
+            latency_ms: Spread::of(&mut self.run_latency_ms.clone()),
+            keyframe_latency_ms: Spread::of(&mut self.run_keyframe_latency_ms.clone()),
+        }
     }
 }

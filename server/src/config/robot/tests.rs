@@ -200,6 +200,10 @@ fn the_shipped_config_has_the_head_stereo_pattern_camera() {
     assert_eq!((camera.width, camera.height, camera.fps), (2560, 720, 30.0));
     assert_eq!(camera.left_view(), (1280, 720));
     assert_eq!(camera.bitrate_bps, 6_000_000);
+    assert_eq!(
+        (camera.encoder_threads, camera.slice_max_bytes),
+        (2, 20_000)
+    );
 }
 
 #[test]
@@ -222,6 +226,16 @@ fn bad_camera_values_name_the_key_and_file() {
         ),
         ("width = 2560 ", "width = 2561 ", "camera[0].width"),
         ("fps = 30\n", "fps = 0\n", "camera[0].fps"),
+        (
+            "encoder_threads = 2 ",
+            "encoder_threads = 5 ",
+            "camera[0].encoder_threads",
+        ),
+        (
+            "slice_max_bytes = 20000 ",
+            "slice_max_bytes = 999 ",
+            "camera[0].slice_max_bytes",
+        ),
         (
             "name = \"head_stereo\"",
             "name = \"head/stereo\"",

@@ -1,6 +1,7 @@
 //! H.264 encoding with OpenH264 (the `openh264` crate, built from source with its nasm
-//! assembly): constrained baseline, no B-frames, bitrate rate control, one slice, a periodic
-//! keyframe and one on request; every keyframe carries SPS and PPS (docs/media.md).
+//! assembly): constrained baseline, no B-frames, bitrate rate control, slices of a bounded size
+//! encoded on a few threads, a periodic keyframe and one on request; every keyframe carries SPS
+//! and PPS (docs/media.md).
 
 use openh264::OpenH264API;
 use openh264::encoder::{
@@ -45,6 +46,10 @@ pub struct EncoderSettings {
     pub bitrate_bps: u32,
     /// Frames between periodic keyframes.
     pub keyframe_every: u32,
+    /// Encoder threads (OpenH264 encodes slices in parallel), 1–4.
+    pub threads: u16,
+    /// Largest slice, bytes; 0: one slice per picture (then one thread is all that works).
+    pub slice_max_bytes: u32,
 }
 
 /// One encoded access unit (Annex B, 4-byte start codes).
@@ -81,11 +86,17 @@ impl H264Encoder {
             .skip_frames(false)
             .intra_frame_period(IntraFramePeriod::from_num_frames(settings.keyframe_every))
             .complexity(Complexity::Low)
-            .num_threads(1)
+            .num_threads(settings.threads)
             .sps_pps_strategy(SpsPpsStrategy::ConstantId)
             .scene_change_detect(false)
             .profile(Profile::Baseline)
             .vui(VuiConfig::bt709());
+        // Slices of a bounded size are what OpenH264 spreads over its threads: a keyframe (four
+        // to six times the bytes of a P frame) then becomes several slices encoded at once.
+        let config = match settings.slice_max_bytes {
+            0 => config,
+            bytes => config.max_slice_len(bytes),
+        };
         let encoder = Encoder::with_api_config(OpenH264API::from_source(), config)
             .map_err(|error| EncodeError::OpenH264(error.to_string()))?;
         Ok(Self { encoder, settings })

@@ -181,6 +181,8 @@ pub fn spawn(
         fps: settings.fps,
         bitrate_bps: settings.bitrate_bps,
         keyframe_every: ((settings.keyframe_interval_s * settings.fps).round() as u32).max(1),
+        threads: settings.encoder_threads,
+        slice_max_bytes: settings.slice_max_bytes,
     };
     let to_encoder: Arc<Handoff<Arc<I420Frame>>> = Arc::new(Handoff::default());
     let to_aux: Arc<Handoff<Arc<I420Frame>>> = Arc::new(Handoff::default());

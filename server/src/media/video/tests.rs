@@ -19,6 +19,8 @@ fn settings() -> EncoderSettings {
         fps: 30.0,
         bitrate_bps: 6_000_000,
         keyframe_every: 60,
+        threads: 2,
+        slice_max_bytes: 20_000,
     }
 }
 
@@ -39,18 +41,19 @@ fn psnr(source: &I420Frame, decoded: &openh264::decoder::DecodedYUV<'_>) -> f64 
     10.0 * (255.0f64 * 255.0 / mse.max(1e-9)).log10()
 }
 
-fn nal_types(unit: &[u8]) -> Vec<u8> {
-    let mut types = Vec::new();
-    let mut idx = 0;
-    while idx + 4 < unit.len() {
-        if unit[idx..idx + 4] == [0, 0, 0, 1] {
-            types.push(unit[idx + 4] & 0x1f);
-            idx += 4;
-        } else {
-            idx += 1;
-        }
-    }
-    types
+/// The NAL units of an Annex B access unit with 4-byte start codes: (type, bytes).
+fn nal_units(unit: &[u8]) -> Vec<(u8, usize)> {
+    let starts: Vec<usize> = (0..unit.len().saturating_sub(4))
+        .filter(|&idx| unit[idx..idx + 4] == [0, 0, 0, 1])
+        .collect();
+    starts
+        .iter()
+        .enumerate()
+        .map(|(i, &start)| {
+            let end = starts.get(i + 1).copied().unwrap_or(unit.len());
+            (unit[start + 4] & 0x1f, end - start - 4)
+        })
+        .collect()
 }
 
 #[test]
@@ -72,10 +75,21 @@ fn decoded_pattern_frames_match_the_source_and_carry_their_stamp() {
         }
         let unit = encoder.encode(&frame).unwrap();
         assert!(!unit.bytes.is_empty(), "frame {counter} was skipped");
-        let types = nal_types(&unit.bytes);
+        let nals = nal_units(&unit.bytes);
+        let types: Vec<u8> = nals.iter().map(|&(kind, _)| kind).collect();
         if counter == 1 || counter == 30 {
             assert!(unit.keyframe, "frame {counter} should be a keyframe");
             assert_eq!(&types[..3], &[7, 8, 5], "keyframe NALs: {types:?}");
+            // Slices of at most `slice_max_bytes`, so a keyframe is several (encoded in
+            // parallel).
+            let slices = &nals[2..];
+            assert!(slices.len() >= 2, "one keyframe slice: {slices:?}");
+            assert!(
+                slices
+                    .iter()
+                    .all(|&(kind, bytes)| kind == 5 && bytes <= 20_000),
+                "{slices:?}"
+            );
         } else {
             assert!(!unit.keyframe, "frame {counter} should be a P frame");
             assert!(types.iter().all(|&nal| nal == 1), "{types:?}");

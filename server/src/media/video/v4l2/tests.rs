@@ -32,6 +32,8 @@ fn camera() -> CameraSettings {
         layout: asha_protocol::media::StereoLayout::SideBySide,
         bitrate_bps: 6_000_000,
         keyframe_interval_s: 2.0,
+        encoder_threads: 2,
+        slice_max_bytes: 20_000,
         depth_hz: 0.0,
         preview_hz: 5.0,
         preview_quality: 70,
