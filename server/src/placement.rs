@@ -87,6 +87,14 @@ pub fn apply_and_log(thread: &str, placement: &Placement) {
     }
 }
 
+/// Makes the calling thread's sleeps end within a nanosecond of their deadline instead of the
+/// default 50 µs timer slack (Linux `PR_SET_TIMERSLACK`; permitted to any thread). Returns
+/// whether it was applied. For threads that pace time by sleeping (the emulators' wire time), so
+/// they can sleep closer to a deadline and spin less.
+pub fn tighten_timer_slack() -> bool {
+    os::set_timer_slack_ns(1)
+}
+
 /// The calling thread's current scheduling policy is `SCHED_FIFO` (tests and benchmarks).
 pub fn current_thread_is_fifo() -> bool {
     os::is_fifo()
@@ -138,6 +146,18 @@ mod os {
         }
     }
 
+    pub(super) fn set_timer_slack_ns(slack_ns: libc::c_ulong) -> bool {
+        // SAFETY: PR_SET_TIMERSLACK takes one integer argument and changes only the calling
+        // thread's timer slack; the unused arguments are zero.
+        unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, slack_ns, 0, 0, 0) == 0 }
+    }
+
+    #[cfg(test)]
+    pub(super) fn timer_slack_ns() -> i32 {
+        // SAFETY: PR_GET_TIMERSLACK only reads the calling thread's timer slack.
+        unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) }
+    }
+
     pub(super) fn is_fifo() -> bool {
         // SAFETY: pid 0 is the calling thread; the call only reads.
         unsafe { libc::sched_getscheduler(0) == libc::SCHED_FIFO }
@@ -154,6 +174,10 @@ mod os {
 
     pub(super) fn set_fifo(_priority: u8) -> Result<(), PlacementError> {
         Err(PlacementError::Unsupported)
+    }
+
+    pub(super) fn set_timer_slack_ns(_slack_ns: u64) -> bool {
+        false
     }
 
     pub(super) fn is_fifo() -> bool {

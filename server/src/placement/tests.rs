@@ -65,3 +65,16 @@ fn realtime_priority_is_applied_or_refused_cleanly() {
         }
     }
 }
+
+#[cfg(target_os = "linux")]
+#[test]
+fn the_timer_slack_is_tightened_for_the_calling_thread_and_those_it_creates() {
+    let (applied, own, other) = on_new_thread(|| {
+        let applied = tighten_timer_slack();
+        let own = os::timer_slack_ns();
+        (applied, own, on_new_thread(os::timer_slack_ns))
+    });
+    assert!(applied);
+    assert_eq!(own, 1, "the calling thread sleeps with 1 ns of slack");
+    assert_eq!(other, 1, "threads it creates inherit the slack");
+}

@@ -38,8 +38,15 @@ impl Default for RealClock {
     }
 }
 
-/// Below this remaining time the clock spins instead of sleeping.
-const SPIN_THRESHOLD: Duration = Duration::from_micros(150);
+/// Below this remaining time the clock spins instead of sleeping: a sleep with a 1 ns timer
+/// slack overshoots by 24 µs at the median and 53 µs at p99 on the 2-core development machine
+/// (73 and 110 µs with the default 50 µs slack, which needed a 150 µs window).
+const SPIN_THRESHOLD: Duration = Duration::from_micros(60);
+
+thread_local! {
+    /// This thread's timer slack has been tightened.
+    static SLACK_TIGHTENED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
 
 impl SimClock for RealClock {
     fn now(&self) -> Duration {
@@ -47,6 +54,12 @@ impl SimClock for RealClock {
     }
 
     fn sleep_until(&self, deadline: Duration) {
+        SLACK_TIGHTENED.with(|tightened| {
+            if !tightened.get() {
+                crate::placement::tighten_timer_slack();
+                tightened.set(true);
+            }
+        });
         loop {
             let now = self.now();
             if now >= deadline {

@@ -68,10 +68,12 @@ pub async fn run(options: MediaBenchOptions) -> anyhow::Result<serde_json::Value
             "control_media_off": {
                 "period_jitter": stage(&off, "period_jitter"),
                 "input_to_write": stage(&off, "input_to_write"),
+                "input_to_goal": stage(&off, "input_to_goal"),
             },
             "control_media_on": {
                 "period_jitter": stage(&on, "period_jitter"),
                 "input_to_write": stage(&on, "input_to_write"),
+                "input_to_goal": stage(&on, "input_to_goal"),
             },
             "p99_ratio_on_over_off": {
                 "period_jitter": ratio(&on, &off, "period_jitter"),

@@ -403,7 +403,10 @@ fn stage_numbers(status: Option<&Status>) -> serde_json::Value {
     status
         .latency
         .iter()
-        .filter(|stage| matches!(stage.stage.as_str(), "period_jitter" | "input_to_write" | "step"))
+        .filter(|stage| matches!(
+                stage.stage.as_str(),
+                "period_jitter" | "input_to_write" | "input_to_goal" | "step"
+            ))
         .map(|stage| {
             (
                 stage.stage.clone(),
