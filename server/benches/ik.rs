@@ -175,7 +175,8 @@ fn benches(c: &mut Criterion) {
     let path = generate_trajectory(&chain, N_TARGETS, 42);
     let path_targets: Vec<Isometry3<f64>> =
         path.iter().map(|(q, _)| chain.fk(q).expect("fk")).collect();
-    let tracker = TrackingSolver::new(chain.clone(), TrackingConfig::default()).expect("tracker");
+    let mut tracker =
+        TrackingSolver::new(chain.clone(), TrackingConfig::default()).expect("tracker");
     let mut current = path[0].0.clone();
     let mut step = 0;
     c.bench_function("ik_tracking_step", |b| {
@@ -208,7 +209,7 @@ fn benches(c: &mut Criterion) {
             let stopwatch = InstantStopwatch::start();
             let time_s = step as f64 * 0.01;
             let report = lookahead.track(
-                &tracker,
+                &mut tracker,
                 &path_targets[step],
                 time_s,
                 &current,

@@ -399,7 +399,7 @@ impl ArmController {
             self.solver.set_point_goal(goal)?;
         }
         let report = self.lookahead.track(
-            &self.solver,
+            &mut self.solver,
             &target_in_base,
             time_s,
             current,

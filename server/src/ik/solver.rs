@@ -629,6 +629,19 @@ pub(crate) struct NearestSearch {
     /// A solution's rank is its max-norm distance from `seed_q` minus this weight times its
     /// [`limit_margin`]: a solution deeper inside the limits is worth a slightly longer way.
     pub(crate) margin_weight: f64,
+    /// A solution for a nearby target (the previous step's migration goal) to continue first.
+    pub(crate) warm: Option<WarmStart>,
+}
+
+/// The continuation of an earlier solution in [`nearest_solution`]: one descent from `start`;
+/// when it converges within `max_shift` (max-norm) of `start`, that solution is the one to
+/// beat, and only `attempts` more descents (instead of [`NearestSearch::attempts`]) look for a
+/// nearer one.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct WarmStart {
+    pub(crate) start: JointVector,
+    pub(crate) max_shift: f64,
+    pub(crate) attempts: u32,
 }
 
 /// Global search for the tight solution nearest (max-norm) to `seed_q`, preferring solutions
@@ -658,8 +671,19 @@ pub(crate) fn nearest_solution(
         loose: None,
         best: (*seed_q, target.error(&chain.fk_frame(seed_q))),
     };
+    let rank =
+        |q: &JointVector| (q - seed_q).amax() - search.margin_weight * limit_margin(chain, q);
     let mut nearest: Option<(JointVector, f64)> = None;
-    for attempt in 0..search.attempts {
+    let mut attempts = search.attempts;
+    if let Some(warm) = &search.warm {
+        let mut q = warm.start;
+        let converged = descent.run(&mut q, budget, &mut candidates) == DescentEnd::Converged;
+        if converged && (q - warm.start).amax() <= warm.max_shift {
+            nearest = Some((q, rank(&q)));
+            attempts = warm.attempts;
+        }
+    }
+    for attempt in 0..attempts {
         let mut q = JointVector::zeros();
         let radius = search.local_radius * f64::from(1 + attempt / 2);
         for joint_idx in 0..n_joints {
@@ -682,7 +706,7 @@ pub(crate) fn nearest_solution(
         }
         match descent.run(&mut q, budget, &mut candidates) {
             DescentEnd::Converged => {
-                let rank = (q - seed_q).amax() - search.margin_weight * limit_margin(chain, &q);
+                let rank = rank(&q);
                 if nearest.is_none_or(|(_, best)| rank < best) {
                     nearest = Some((q, rank));
                 }

@@ -113,6 +113,25 @@ type PostureMatrix = nalgebra::SMatrix<f64, { super::model::MAX_DOF }, { super::
 /// Iteration cap of the position-first best effort.
 const BEST_EFFORT_ITERATIONS: u32 = 30;
 
+/// A remembered migration goal is continued when one descent to the new target moves it at most
+/// this far (max-norm, radians): the hand moves about a centimetre per sample, its solution a
+/// few hundredths of a radian.
+const MIGRATION_MAX_SHIFT: f64 = 0.25;
+/// Descents (near the current state and uniform, alternately) that look for a solution nearer
+/// than the continued goal, instead of [`TrackingConfig::recovery_attempts`].
+const MIGRATION_ATTEMPTS: u32 = 4;
+
+/// The exact solution a recovery is migrating to, kept between steps so that the next step
+/// continues it with one descent instead of a new global search.
+#[derive(Debug, Clone, Copy)]
+struct Migration {
+    /// The solution found for the previous target.
+    goal: JointVector,
+    /// The previous step's output: the goal is used only by a step that starts within the jump
+    /// limit of it (the next sample of the same motion).
+    from: JointVector,
+}
+
 /// Smallest curvature a joint gets in the posture metric.
 const CURVATURE_FLOOR: f64 = 0.01;
 /// Weight of the point goal's cost `w · ‖goal − p‖² / s²` ...
@@ -183,6 +202,7 @@ pub struct TrackingSolver {
     preferred: JointVector,
     point_goal: Option<PointGoal>,
     collision: Option<ArmCollision>,
+    migration: Option<Migration>,
 }
 
 fn per_joint(
@@ -242,6 +262,7 @@ impl TrackingSolver {
             preferred,
             point_goal: None,
             collision: None,
+            migration: None,
         })
     }
 
@@ -443,36 +464,59 @@ impl TrackingSolver {
     /// Solves for `target` starting from the current joint state `current`, writing the result
     /// to `out`. Every output value is within the joint limits and within
     /// [`TrackingConfig::max_jump`] of `current` (after `current` is clamped into the limits).
+    ///
+    /// While the arm migrates to an exact solution outside the jump limit, the solver keeps that
+    /// solution, and the next solve that starts within the jump limit of this one's output
+    /// continues it (one descent and a few more instead of the full recovery search).
     pub fn solve(
-        &self,
+        &mut self,
         target: &Isometry3<f64>,
         current: &[f64],
         out: &mut [f64],
         stopwatch: &dyn Stopwatch,
     ) -> Result<SolveReport, IkError> {
-        self.solve_with(target, current, out, &self.default_posture(), stopwatch)
+        self.solve_with(target, current, out, None, stopwatch)
             .map(|(_, report)| report)
     }
 
-    /// [`TrackingSolver::solve`] with a given posture objective; also returns the solution as
-    /// a padded vector.
+    /// The remembered migration, when a step from `seed_q` continues the motion whose last
+    /// output it was (the seed is within the jump limit of that output).
+    fn continued_migration(&self, seed_q: &JointVector) -> Option<Migration> {
+        self.migration.filter(|migration| {
+            (seed_q - migration.from).amax() <= self.config.max_jump * (1.0 + 1e-9)
+        })
+    }
+
+    /// [`TrackingSolver::solve`] with a given posture objective (`None`: the solver's own);
+    /// also returns the solution as a padded vector.
     pub(crate) fn solve_with(
-        &self,
+        &mut self,
         target: &Isometry3<f64>,
         current: &[f64],
         out: &mut [f64],
-        posture: &Posture,
+        posture: Option<&Posture>,
         stopwatch: &dyn Stopwatch,
     ) -> Result<(JointVector, SolveReport), IkError> {
         check_target(target)?;
         let (seed_q, seed_clamped) = prepare_seed(&self.chain, current, out.len())?;
-        let (result, mut report) = self.step(
+        let migration = self.continued_migration(&seed_q);
+        let own_posture;
+        let posture = match posture {
+            Some(posture) => posture,
+            None => {
+                own_posture = self.default_posture();
+                &own_posture
+            }
+        };
+        let (result, mut report, goal) = self.step(
             target,
             &seed_q,
             posture,
             &StepLimits::of(&self.config),
+            migration.as_ref().map(|migration| &migration.goal),
             stopwatch,
         );
+        self.migration = goal.map(|goal| Migration { goal, from: result });
         report.seed_clamped = seed_clamped;
         out.copy_from_slice(&result.as_slice()[..self.chain.dof()]);
         Ok((result, report))
@@ -596,14 +640,17 @@ impl TrackingSolver {
     /// One tracking step from `seed_q` (inside the limits) towards a checked `target`: a local
     /// descent with restarts inside the jump box, then (below the tight stage) the search for
     /// the nearest exact solution, then (with none anywhere) the position-first best effort.
+    /// `migrating_to` is the previous step's migration goal, if any; the third value returned
+    /// is this step's (the exact solution it is moving to, when that is outside the jump box).
     pub(crate) fn step(
         &self,
         target: &Isometry3<f64>,
         seed_q: &JointVector,
         posture: &Posture,
         limits: &StepLimits,
+        migrating_to: Option<&JointVector>,
         stopwatch: &dyn Stopwatch,
-    ) -> (JointVector, SolveReport) {
+    ) -> (JointVector, SolveReport, Option<JointVector>) {
         let seed_q = *seed_q;
         let (lower, upper) = self.jump_box(&seed_q);
         let target = Target::new(target);
@@ -650,18 +697,21 @@ impl TrackingSolver {
             (Stage::None, candidates.best.0, candidates.best.1)
         };
         let mut exact_elsewhere = false;
+        let mut goal = None;
         if stage != Stage::Tight && limits.recovery_attempts > 0 {
             let recovered = self.recover(
                 &descent,
                 &seed_q,
                 limits.recovery_attempts,
                 stage,
+                migrating_to,
                 &mut budget,
                 &mut rng,
             );
-            if let Some(recovered) = recovered {
+            if let Some((recovered, solution)) = recovered {
                 exact_elsewhere = true;
                 (stage, result, error) = recovered;
+                goal = (stage != Stage::Tight).then_some(solution);
             }
         }
         // Only when there is no exact solution to migrate to (the recovery's step stands).
@@ -681,10 +731,11 @@ impl TrackingSolver {
             collision_limited: false,
             closest: None,
         };
-        match &self.collision {
+        let (result, report) = match &self.collision {
             Some(collision) => self.guard(collision, &target, &seed_q, result, report),
             None => (result, report),
-        }
+        };
+        (result, report, goal)
     }
 
     /// The joint limits intersected with `max_jump` around `seed_q`.
@@ -711,22 +762,33 @@ impl TrackingSolver {
         })
     }
 
-    /// Searches the nearest exact solution anywhere and moves towards it inside the jump box.
-    /// Returns the new stage, joints and error when one was found.
+    /// Searches the nearest exact solution anywhere (continuing `migrating_to` when it is
+    /// still one) and moves towards it inside the jump box. Returns the new stage, joints and
+    /// error, and the solution, when one was found.
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the step's search state, passed as the step holds it"
+    )]
     fn recover(
         &self,
         descent: &Descent<'_>,
         seed_q: &JointVector,
         attempts: u32,
         stage: Stage,
+        migrating_to: Option<&JointVector>,
         budget: &mut Budget<'_>,
         rng: &mut Rng,
-    ) -> Option<(Stage, JointVector, PoseError)> {
+    ) -> Option<((Stage, JointVector, PoseError), JointVector)> {
         let solver_config = &self.config.solver;
         let search = super::solver::NearestSearch {
             attempts,
             local_radius: 0.25,
             margin_weight: self.config.recovery_margin_weight,
+            warm: migrating_to.map(|start| super::solver::WarmStart {
+                start: *start,
+                max_shift: MIGRATION_MAX_SHIFT,
+                attempts: MIGRATION_ATTEMPTS.min(attempts),
+            }),
         };
         let solution = super::solver::nearest_solution(
             &self.chain,
@@ -759,7 +821,7 @@ impl TrackingSolver {
         } else {
             stage
         };
-        Some((stage, result, error))
+        Some(((stage, result, error), solution))
     }
 
     /// The position-first best effort: the same descent on the orientation-weighted error,

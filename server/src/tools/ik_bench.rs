@@ -411,10 +411,17 @@ fn run_tracking(
         let stopwatch = InstantStopwatch::start();
         let clock = solver_clock(&stopwatch, args.deterministic);
         let report = if args.lookahead > 0 && args.preview {
-            lookahead
-                .track_with_preview(&solver, &row.pose, time_s, &preview, &seed, &mut out, clock)
+            lookahead.track_with_preview(
+                &mut solver,
+                &row.pose,
+                time_s,
+                &preview,
+                &seed,
+                &mut out,
+                clock,
+            )
         } else if args.lookahead > 0 {
-            lookahead.track(&solver, &row.pose, time_s, &seed, &mut out, clock)
+            lookahead.track(&mut solver, &row.pose, time_s, &seed, &mut out, clock)
         } else {
             solver.solve(&row.pose, &seed, &mut out, clock)
         }

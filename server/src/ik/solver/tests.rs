@@ -310,6 +310,7 @@ fn nearest_solution_prefers_nearby_solutions_to_global_ones() {
                 attempts: 8,
                 local_radius,
                 margin_weight: 0.0,
+                warm: None,
             };
             let found = nearest_solution(
                 &chain,

@@ -159,7 +159,7 @@ impl Lookahead {
     /// target path extrapolated from the recent samples.
     pub fn track(
         &mut self,
-        solver: &TrackingSolver,
+        solver: &mut TrackingSolver,
         target: &Isometry3<f64>,
         time_s: f64,
         current: &[f64],
@@ -178,7 +178,7 @@ impl Lookahead {
     )]
     pub fn track_with_preview(
         &mut self,
-        solver: &TrackingSolver,
+        solver: &mut TrackingSolver,
         target: &Isometry3<f64>,
         time_s: f64,
         preview: &[Isometry3<f64>],
@@ -203,7 +203,7 @@ impl Lookahead {
     #[expect(clippy::too_many_arguments, reason = "the union of both entry points")]
     fn track_inner(
         &mut self,
-        solver: &TrackingSolver,
+        solver: &mut TrackingSolver,
         target: &Isometry3<f64>,
         time_s: f64,
         preview: Option<&[Isometry3<f64>]>,
@@ -219,20 +219,14 @@ impl Lookahead {
             // with the true elbow, detours cost 0.1–0.3 % of the steps).
             self.detour = None;
         }
-        let detour_posture;
-        let posture = match &self.detour {
-            Some(goal) => {
-                detour_posture = Posture {
-                    preferred: goal,
-                    weights: &self.detour_weights,
-                    max_step: self.config.detour_step,
-                    point_goal: None,
-                };
-                &detour_posture
-            }
-            None => &solver.default_posture(),
-        };
-        let (result, report) = solver.solve_with(target, current, out, posture, stopwatch)?;
+        let detour_posture = self.detour.as_ref().map(|goal| Posture {
+            preferred: goal,
+            weights: &self.detour_weights,
+            max_step: self.config.detour_step,
+            point_goal: None,
+        });
+        let (result, report) =
+            solver.solve_with(target, current, out, detour_posture.as_ref(), stopwatch)?;
         if report.stage != Stage::Tight {
             // Lost exact tracking: the recovery inside the step is in charge.
             self.detour = None;
@@ -338,7 +332,7 @@ impl Lookahead {
             if stopwatch.elapsed_us() >= deadline_us {
                 return None;
             }
-            let (next, report) = solver.step(predicted, &q, &posture, &limits, &NoClock);
+            let (next, report, _) = solver.step(predicted, &q, &posture, &limits, None, &NoClock);
             if report.stage != Stage::Tight {
                 return Some(step_idx);
             }

@@ -36,7 +36,7 @@ proptest! {
     ) {
         let chain = right_arm();
         let config = TrackingConfig { max_jump: max_jump_rad, ..TrackingConfig::default() };
-        let solver = TrackingSolver::new(chain.clone(), config).unwrap();
+        let mut solver = TrackingSolver::new(chain.clone(), config).unwrap();
         let current = unit_to_q(&chain, &current);
         let target = chain.fk(&unit_to_q(&chain, &goal)).unwrap();
         let mut out = vec![0.0; 7];
@@ -55,7 +55,7 @@ proptest! {
 #[test]
 fn tracks_a_smooth_path_exactly_and_without_jumps() {
     let chain = right_arm();
-    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
     let mid = chain.mid_limits();
     let mut current: Vec<f64> = (0..7).map(|joint_idx| mid[joint_idx]).collect();
     let mut out = vec![0.0; 7];
@@ -88,7 +88,7 @@ fn unreachable_step_is_flagged_and_limited() {
         recovery_attempts: 0,
         ..TrackingConfig::default()
     };
-    let solver = TrackingSolver::new(chain.clone(), config).unwrap();
+    let mut solver = TrackingSolver::new(chain.clone(), config).unwrap();
     // A reachable pose far from the current one: not reachable within one 0.1 rad step.
     let far = unit_to_q(&chain, &[0.9, 0.1, 0.9, 0.1, 0.9, 0.1, 0.9]);
     let target = chain.fk(&far).unwrap();
@@ -105,7 +105,7 @@ fn unreachable_step_is_flagged_and_limited() {
 #[test]
 fn recovery_steps_towards_a_solution_at_the_jump_limit() {
     let chain = right_arm();
-    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
     let mid = chain.mid_limits();
     let mut current: Vec<f64> = (0..7).map(|joint_idx| mid[joint_idx]).collect();
     let far = unit_to_q(&chain, &[0.9, 0.1, 0.9, 0.1, 0.9, 0.1, 0.9]);
@@ -235,7 +235,7 @@ fn track_unreachable_orientation(weight: f64, steps: usize) -> (f64, f64) {
         best_effort_orientation_m_per_rad: weight,
         ..TrackingConfig::default()
     };
-    let solver = TrackingSolver::new(chain.clone(), config).unwrap();
+    let mut solver = TrackingSolver::new(chain.clone(), config).unwrap();
     let start = unit_to_q(&chain, &[0.4, 0.5, 0.5, 0.6, 0.5, 0.5, 0.5]);
     let reachable = chain.fk(&start).unwrap();
     let twist = nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 60f64.to_radians());
@@ -275,4 +275,59 @@ fn an_unreachable_orientation_gives_way_to_the_hand_position() {
     );
     assert!(orientation_given_up >= orientation_plain);
     assert!(orientation_given_up < 60f64.to_radians());
+}
+
+/// A target far from the current state (an exact solution outside the jump box): the first
+/// step finds the solution and keeps it, the following steps of the same motion continue that
+/// same solution (up to the nearer ones its few extra descents find), the arm arrives there
+/// without a jump beyond the limit, and the memory ends with the migration. A step from a state the last output does not lead to ignores it.
+#[test]
+fn a_migration_continues_its_goal_until_it_arrives() {
+    let chain = right_arm();
+    let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let start = unit_to_q(&chain, &[0.3, 0.4, 0.5, 0.3, 0.5, 0.5, 0.5]);
+    let far = unit_to_q(&chain, &[0.7, 0.6, 0.5, 0.8, 0.5, 0.5, 0.5]);
+    let target = chain.fk(&far).unwrap();
+    let mut current = start.clone();
+    let mut out = vec![0.0; 7];
+    let first = solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+    assert_ne!(first.stage, Stage::Tight);
+    assert!(first.jump_limited);
+    let goal = solver
+        .migration
+        .expect("the first step keeps its goal")
+        .goal;
+    let solution: Vec<f64> = goal.as_slice()[..7].to_vec();
+    let error = crate::ik::pose_error_target_frame(&target, &chain.fk(&solution).unwrap());
+    assert!(error.iter().all(|component| component.abs() <= 1e-5));
+    assert!(max_jump(&out, &current) <= 0.1 + 1e-12);
+    current.copy_from_slice(&out);
+
+    // A seed the last output does not lead to (the arm was moved meanwhile): no memory.
+    let elsewhere: Vec<f64> = start.iter().map(|value| value - 0.05).collect();
+    let (elsewhere_q, _) = prepare_seed(&chain, &elsewhere, 7).unwrap();
+    assert!(solver.continued_migration(&elsewhere_q).is_none());
+    let (current_q, _) = prepare_seed(&chain, &current, 7).unwrap();
+    assert!(solver.continued_migration(&current_q).is_some());
+
+    let mut steps = 1;
+    loop {
+        let report = solver.solve(&target, &current, &mut out, &NoClock).unwrap();
+        assert!(max_jump(&out, &current) <= 0.1 + 1e-12, "step {steps}");
+        current.copy_from_slice(&out);
+        steps += 1;
+        if report.stage == Stage::Tight {
+            break;
+        }
+        let kept = solver.migration.expect("a migration keeps its goal").goal;
+        // The same solution, at most slid along its self-motion to a nearer one found by the
+        // few extra descents.
+        assert!((kept - goal).amax() < 0.05, "step {steps}: the goal moved");
+        assert!(steps < 40, "the migration does not arrive");
+    }
+    assert!(solver.migration.is_none());
+    assert!(
+        max_jump(&current, &solution) < 0.05,
+        "{current:?} vs {solution:?}"
+    );
 }

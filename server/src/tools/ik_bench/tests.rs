@@ -164,7 +164,7 @@ enum Tracker {
 /// Tracks `rows` from the first row's true configuration, checking the jump limit, the joint
 /// limits and the tolerance of every tight step; returns the rows that missed the tight stage.
 fn segment_misses(chain: &Chain, rows: &[(Vec<f64>, Vec<f64>)], tracker: Tracker) -> Vec<usize> {
-    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
     let mut lookahead = ik::Lookahead::new(chain.dof(), ik::LookaheadConfig::default()).unwrap();
     let horizon = lookahead.config().horizon_steps;
     let targets: Vec<Isometry3<f64>> = rows
@@ -180,11 +180,16 @@ fn segment_misses(chain: &Chain, rows: &[(Vec<f64>, Vec<f64>)], tracker: Tracker
             &targets[(row_idx + 1).min(targets.len())..(row_idx + 1 + horizon).min(targets.len())];
         let report = match tracker {
             Tracker::Plain => solver.solve(target, &current, &mut out, &ik::NoClock),
-            Tracker::Lookahead => {
-                lookahead.track(&solver, target, time_s, &current, &mut out, &ik::NoClock)
-            }
+            Tracker::Lookahead => lookahead.track(
+                &mut solver,
+                target,
+                time_s,
+                &current,
+                &mut out,
+                &ik::NoClock,
+            ),
             Tracker::Preview => lookahead.track_with_preview(
-                &solver,
+                &mut solver,
                 target,
                 time_s,
                 preview,

@@ -59,7 +59,7 @@ fn a_pause_or_a_clock_going_back_restarts_the_history() {
 #[test]
 fn without_history_it_tracks_like_the_plain_solver() {
     let chain = right_arm();
-    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
     let mut lookahead = Lookahead::new(chain.dof(), LookaheadConfig::default()).unwrap();
     let q = [0.4, 0.6, 0.2, 1.1, 0.1, 0.05, -0.1];
     let target = chain.fk(&q).unwrap();
@@ -68,7 +68,7 @@ fn without_history_it_tracks_like_the_plain_solver() {
     let mut ahead = [0.0; 7];
     let plain_report = solver.solve(&target, &seed, &mut plain, &NoClock).unwrap();
     let ahead_report = lookahead
-        .track(&solver, &target, 0.0, &seed, &mut ahead, &NoClock)
+        .track(&mut solver, &target, 0.0, &seed, &mut ahead, &NoClock)
         .unwrap();
     assert_eq!(plain_report, ahead_report);
     assert_eq!(plain, ahead);
@@ -78,18 +78,26 @@ fn without_history_it_tracks_like_the_plain_solver() {
 #[test]
 fn bad_inputs_and_configurations_give_clear_errors() {
     let chain = right_arm();
-    let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+    let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
     let mut lookahead = Lookahead::new(chain.dof(), LookaheadConfig::default()).unwrap();
     let target = chain.fk(&[0.0; 7]).unwrap();
     let mut out = [0.0; 7];
     let mut bad = target;
     bad.translation.vector.x = f64::NAN;
     let error = lookahead
-        .track_with_preview(&solver, &target, 0.0, &[bad], &[0.0; 7], &mut out, &NoClock)
+        .track_with_preview(
+            &mut solver,
+            &target,
+            0.0,
+            &[bad],
+            &[0.0; 7],
+            &mut out,
+            &NoClock,
+        )
         .unwrap_err();
     assert_eq!(error.to_string(), "target pose is not finite");
     let error = lookahead
-        .track(&solver, &target, 0.0, &[0.0; 6], &mut out, &NoClock)
+        .track(&mut solver, &target, 0.0, &[0.0; 6], &mut out, &NoClock)
         .unwrap_err();
     assert!(error.to_string().starts_with("invalid seed"), "{error}");
     for config in [
@@ -124,7 +132,7 @@ proptest::proptest! {
         end in proptest::collection::vec(0.0f64..1.0, 7),
     ) {
         let chain = right_arm();
-        let solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
+        let mut solver = TrackingSolver::new(chain.clone(), TrackingConfig::default()).unwrap();
         let mut lookahead = Lookahead::new(chain.dof(), LookaheadConfig {
             check_every: 1,
             ..LookaheadConfig::default()
@@ -141,7 +149,7 @@ proptest::proptest! {
         for step_idx in 0..30 {
             let target = chain.fk(&unit(&end, step_idx + 1)).unwrap();
             lookahead
-                .track(&solver, &target, step_idx as f64 * 0.01, &current, &mut out, &NoClock)
+                .track(&mut solver, &target, step_idx as f64 * 0.01, &current, &mut out, &NoClock)
                 .unwrap();
             for (joint_idx, limits) in chain.limits().iter().enumerate() {
                 proptest::prop_assert!(limits.contains(out[joint_idx]));
