@@ -19,6 +19,7 @@ fn value_after<'a>(stdout: &'a str, marker: &str) -> Option<&'a str> {
 
 #[test]
 fn the_dashboard_goes_live_in_a_browser_and_only_a_supervisor_can_e_stop() {
+    let _serial = asha_tests::serial_blocking();
     let dir = std::env::temp_dir().join(format!("asha-it-dashboard-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let (stdout_path, stderr_path) = (dir.join("stdout.txt"), dir.join("stderr.txt"));

@@ -108,6 +108,7 @@ fn grasp_cli(args: &[&str]) -> (bool, String, String) {
 
 #[test]
 fn the_grasp_commands_generate_evaluate_detect_and_train_as_documented() {
+    let _serial = asha_tests::serial_blocking();
     let dir = std::env::temp_dir().join(format!("asha-it-grasp-cli-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let data = dir.join("synth");

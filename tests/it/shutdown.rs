@@ -8,6 +8,7 @@ use asha_tests::{Proc, binary, free_endpoint};
 
 #[test]
 fn the_demo_parks_the_arms_then_reports_torque_off_per_bus_when_it_ends() {
+    let _serial = asha_tests::serial_blocking();
     let dir = std::env::temp_dir().join(format!("asha-it-shutdown-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let (stdout_path, stderr_path) = (dir.join("stdout.txt"), dir.join("stderr.txt"));

@@ -565,3 +565,11 @@ static SERIAL: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 pub async fn serial() -> tokio::sync::MutexGuard<'static, ()> {
     SERIAL.lock().await
 }
+
+/// [`serial`] for a plain `#[test]` (not inside a runtime). Every test that runs a whole demo
+/// or keeps a core busy for long takes it: a demo with its camera and a browser beside a timing
+/// test starved that test's station (CI: the link-fault test saw the robot hold and soft-start
+/// again and again, its trackers stale, while the dashboard's browser test ran).
+pub fn serial_blocking() -> tokio::sync::MutexGuard<'static, ()> {
+    SERIAL.blocking_lock()
+}
