@@ -280,7 +280,8 @@ fn an_unreachable_orientation_gives_way_to_the_hand_position() {
 /// A target far from the current state (an exact solution outside the jump box): the first
 /// step finds the solution and keeps it, the following steps of the same motion continue that
 /// same solution (up to the nearer ones its few extra descents find), the arm arrives there
-/// without a jump beyond the limit, and the memory ends with the migration. A step from a state the last output does not lead to ignores it.
+/// without a jump beyond the limit, and the memory ends with the migration. A step from a state
+/// further than the jump limit from the last output ignores it.
 #[test]
 fn a_migration_continues_its_goal_until_it_arrives() {
     let chain = right_arm();
